@@ -1,0 +1,39 @@
+# gradnav: `make demo` and `make test` set themselves up (virtual environment, plugin
+# build) on a fresh machine; everything else is a convenience.
+
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+# Reinstall whenever a packaged source changes: tests run against the installed
+# package (plugin, start-up hook and package data included), as a user would.
+SOURCES := $(shell git ls-files 'gradnav/*' 'testbed/*' pyproject.toml setup.py 2>/dev/null)
+STAMP  := $(VENV)/.installed
+REPORT ?= reports/demo-$(shell date +%Y%m%d-%H%M%S)
+
+.PHONY: install demo test lint bench clean
+
+install: $(STAMP)
+
+$(STAMP): $(SOURCES)
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet ".[test]"
+	@touch $@
+
+demo: $(STAMP)
+	$(BIN)/testbed hil models/paper1993.xml --report $(REPORT)
+	@echo "report written to $(REPORT)/"
+
+# pytest runs from its own entry point (not `python -m`) so that the package under
+# test is the installed one, not the source tree.
+test: $(STAMP)
+	$(BIN)/pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check gradnav testbed tests benchmarks
+
+bench: $(STAMP)
+	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) build *.egg-info reports

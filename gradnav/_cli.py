@@ -1,0 +1,47 @@
+"""Shared machinery of the ``gradnav`` and ``testbed`` command lines.
+
+Each subcommand is a module with ``add_parser(subparsers)`` (which registers its parser
+and ``set_defaults(func=run)``) and ``run(args) -> int``. Errors the user can fix come
+out as one line on stderr with exit status 2; anything else is a bug and keeps its
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+
+class UserError(Exception):
+    """An error in the user's input: printed as one line, no traceback."""
+
+
+def build_parser(prog: str, package: str, commands: Sequence[str], doc: str):
+    """Build a parser whose subcommands are the modules ``package.<name>``."""
+    from gradnav import __version__
+
+    parser = argparse.ArgumentParser(prog=prog, description=doc)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in commands:
+        importlib.import_module(f"{package}.{name}").add_parser(sub)
+    return parser
+
+
+def dispatch(
+    parser: argparse.ArgumentParser,
+    argv: Sequence[str] | None,
+    user_errors: tuple[type[BaseException], ...] = (),
+) -> int:
+    """Parse ``argv``, run the chosen subcommand, turn user errors into one line."""
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, FileNotFoundError, *user_errors) as exc:
+        print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{parser.prog} {args.command}: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,1 @@
+"""Subcommands of the ``gradnav`` command line, one module each."""

@@ -1,0 +1,1 @@
+"""Package data: the DBC file that defines every CAN frame."""

@@ -1,0 +1,1 @@
+"""Subcommands of the ``testbed`` command line, one module each."""

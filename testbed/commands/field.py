@@ -1,0 +1,57 @@
+"""``testbed field``: the reference gravity-gradient tensor T_J at a position, as JSON."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from gradnav.earth import ELLIPSOIDS
+
+
+def add_parser(sub) -> None:
+    """Register the subcommand."""
+    p = sub.add_parser(
+        "field",
+        help="print the normal gravity-gradient tensor T_J (ENU, s^-2) as JSON",
+        description="Print the normal gravitational gradient tensor T_J in ENU axes.",
+    )
+    p.add_argument("--latitude", type=float, required=True, metavar="DEG",
+                   help="geodetic latitude, degrees")
+    p.add_argument("--height", type=float, required=True, metavar="M",
+                   help="height above the ellipsoid, m")
+    p.add_argument("--model", choices=("paper", "ellipsoid"), default="paper",
+                   help="(7.1) of the paper, or the exact normal field (default: paper)")
+    p.add_argument("--ellipsoid", choices=ELLIPSOIDS, default="GRS80")
+    p.add_argument("--mjcf", action="store_true",
+                   help="print the gradfield plugin <config> lines instead of JSON")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Print T_J (or the plugin configuration)."""
+    from gradnav._cli import UserError
+    from testbed.field import make_field
+
+    if not -90 <= args.latitude <= 90:
+        raise UserError(f"--latitude: must be within [-90, 90] degrees, got {args.latitude}")
+    if not np.isfinite(args.height):
+        raise UserError("--height: must be finite")
+    fld = make_field(np.radians(args.latitude), args.height, args.model, args.ellipsoid)
+    if args.mjcf:
+        from testbed.simulation import plugin_config
+
+        for key, value in plugin_config(fld).items():
+            print(f'        <config key="{key}" value="{value}"/>')
+        return 0
+    out = {
+        "frame": "ENU",
+        "units": "s^-2",
+        "model": args.model,
+        "ellipsoid": args.ellipsoid,
+        "latitude_deg": args.latitude,
+        "height_m": args.height,
+        "T_J": fld.T_normal.tolist(),
+    }
+    print(json.dumps(out, indent=2))
+    return 0

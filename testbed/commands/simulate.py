@@ -1,0 +1,34 @@
+"""``testbed simulate``: run a scenario and write readings, truth and nav files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    """Register the subcommand."""
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a scenario; write readings.npz, truth.npz and nav.toml",
+        description="Simulate an MJCF scenario and write DIR/readings.npz, DIR/truth.npz "
+        "and DIR/nav.toml (what the navigator is told).",
+    )
+    p.add_argument("scenario", type=Path, metavar="SCENARIO.xml")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated time, s (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (0)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR")
+    p.add_argument("--ideal", action="store_true",
+                   help="turn every sensor error and the noise off")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    """Simulate and save."""
+    from testbed.simulation import simulate
+
+    r = simulate(args.scenario, args.duration, args.seed, args.ideal, not args.quiet)
+    out = r.save(args.out)
+    print(f"{len(r.t)} samples ({r.t[-1]:.2f} s at {r.sample_step} s) written to {out}/")
+    return 0

@@ -1,0 +1,64 @@
+"""The ``gradfield`` MuJoCo sensor plugin: build metadata and loading.
+
+``import mujoco`` registers the plugin by itself (a ``.pth`` start-up hook installed
+with the package, see :mod:`testbed.plugin._hook`); :func:`load` does the same
+explicitly and is what the testbed calls before compiling a model.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+PLUGIN_NAME = "gradnav.gradfield"
+LIBRARY = Path(__file__).with_name("libgradfield.so")
+
+_loaded: str | None = None
+
+
+class PluginError(RuntimeError):
+    """The plugin is missing or was built for another MuJoCo."""
+
+
+def built_for() -> str | None:
+    """Return the MuJoCo version the plugin was compiled against, or None if unbuilt."""
+    try:
+        from testbed.plugin._build import MUJOCO_VERSION
+    except ImportError:
+        return None
+    return MUJOCO_VERSION
+
+
+def check_version(running: str) -> None:
+    """Raise :class:`PluginError` unless the plugin was built for MuJoCo ``running``."""
+    built = built_for()
+    if built is None or not LIBRARY.exists():
+        raise PluginError(
+            f"gradfield plugin is not built ({LIBRARY} missing): reinstall the package "
+            "with `pip install .` (or `make install`)"
+        )
+    if built != running:
+        raise PluginError(
+            f"gradfield plugin was built against MuJoCo {built} but MuJoCo {running} is "
+            f"running: reinstall gradnav (`pip install --force-reinstall .`) or install "
+            f"mujoco=={built}"
+        )
+
+
+def load() -> str:
+    """Register the plugin with MuJoCo once; return the library path.
+
+    Raises
+    ------
+    PluginError
+        If the plugin is missing or was built for a different MuJoCo version.
+    """
+    global _loaded
+    import mujoco
+
+    if _loaded is None:
+        check_version(mujoco.__version__)
+        # dlopen of an already loaded path returns the same handle without running
+        # the registration again, so this is safe after the start-up hook too.
+        mujoco.mj_loadPluginLibrary(str(LIBRARY))
+        _loaded = str(LIBRARY)
+    return _loaded

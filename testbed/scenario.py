@@ -1,0 +1,239 @@
+"""Scenarios: an MJCF file with the gradfield plugin and a ``gradnav/*`` custom block.
+
+Every parameter of a run lives in the scenario's MJCF file, so a new scenario is a
+copied file. The body, its ball joint at the swing point O and the newtonmeter sites
+``nm0``..``nm3`` are ordinary MJCF; the rest sits in ``<custom>`` under names prefixed
+``gradnav/`` (numbers in ``<numeric>``, words in ``<text>``):
+
+================================  =====  ==============================================
+name                              kind   meaning (default)
+================================  =====  ==============================================
+``latitude_deg``, ``height_m``    num    geodetic position of O (required)
+``field_model``                   text   ``paper`` (7.1) or ``ellipsoid`` (exact)
+``ellipsoid``                     text   ``GRS80`` or ``WGS84``
+``anomaly``                       num    U, 6 values ee nn uu en eu nu, s^-2 (zero)
+``anomaly_max``                   num    draw U uniformly in ±this with the seed (0)
+``anomaly_known``                 text   ``yes``: nav.toml carries U (a map); ``no``
+``deflection_arcsec``             num    deflection of the vertical xi, eta (0 0)
+``gravity_disturbance``           num    added to normal gravity, m/s^2 (0)
+``motion``                        text   ``sine``, ``earth_fixed`` or ``dynamics``
+``omega_amplitude``               num    alpha, s^-1 (sine)
+``omega_frequency``               num    nu, s^-1 (sine)
+``initial_euler_seq``             text   scipy sequence of the initial C, e.g. ``ZY``
+``initial_euler_deg``             num    its angles, degrees
+``initial_omega``                 num    initial joint rate for dynamics, s^-1 (0 0 0)
+``torque_amplitude``              num    wave torque on the body, N m, body axes (0)
+``torque_frequency``              num    its angular frequencies, rad/s
+``sample_step``                   num    s (0.01)
+``duration``                      num    s
+``arm_error_m``                   num    the navigator is told rho* = rho + this (0)
+``bias_max``                      num    biases uniform in ±this, m/s^2 (0)
+``scale_factor_std``              num    per-axis scale errors, N(0, std^2) (0)
+``misalignment_std_rad``          num    per-sensor small rotations, rad (0)
+``noise_std``                     num    white noise per component, m/s^2 (0)
+``quantization``                  num    reading LSB, m/s^2 (0: none)
+``saturation``                    num    reading range ±this, m/s^2 (0: none)
+``omega0_error_range``            num    |delta omega0_i| uniform in [lo, hi], random sign
+``error_model``                   text   what the navigator estimates: ``arm_lengths`` or
+                                         ``biases``
+================================  =====  ==============================================
+
+The plugin's own numeric configuration (``tensor``, ``gravity``, ``earth_rate``,
+``origin``) is derived from this block whenever the testbed loads a scenario. The values
+written in the files are the normal field at the position, what ``testbed field --mjcf``
+prints, so a bare ``mujoco.MjModel.from_xml_path`` sees the same normal world; the
+anomalies (U, deflection, gravity disturbance) are added by the testbed per run (tests
+check the files agree with their ``<custom>`` block).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PREFIX = "gradnav/"
+SITES = ("nm0", "nm1", "nm2", "nm3")
+
+
+class ScenarioError(ValueError):
+    """A scenario file is malformed; the message names the file and the element."""
+
+
+# name: (kind, number of values or None for "any", default)
+_SCHEMA: dict[str, tuple[str, int | None, Any]] = {
+    "latitude_deg": ("num", 1, None),
+    "height_m": ("num", 1, None),
+    "field_model": ("text", None, "paper"),
+    "ellipsoid": ("text", None, "GRS80"),
+    "anomaly": ("num", 6, [0.0] * 6),
+    "anomaly_max": ("num", 1, 0.0),
+    "anomaly_known": ("text", None, "no"),
+    "deflection_arcsec": ("num", 2, [0.0, 0.0]),
+    "gravity_disturbance": ("num", 1, 0.0),
+    "motion": ("text", None, None),
+    "omega_amplitude": ("num", 3, [0.0] * 3),
+    "omega_frequency": ("num", 3, [0.0] * 3),
+    "initial_euler_seq": ("text", None, ""),
+    "initial_euler_deg": ("num", None, []),
+    "initial_omega": ("num", 3, [0.0] * 3),
+    "torque_amplitude": ("num", 3, [0.0] * 3),
+    "torque_frequency": ("num", 3, [0.0] * 3),
+    "sample_step": ("num", 1, 0.01),
+    "duration": ("num", 1, None),
+    "arm_error_m": ("num", 3, [0.0] * 3),
+    "bias_max": ("num", 1, 0.0),
+    "scale_factor_std": ("num", 1, 0.0),
+    "misalignment_std_rad": ("num", 1, 0.0),
+    "noise_std": ("num", 1, 0.0),
+    "quantization": ("num", 1, 0.0),
+    "saturation": ("num", 1, 0.0),
+    "omega0_error_range": ("num", 2, [0.0, 0.0]),
+    "error_model": ("text", None, "arm_lengths"),
+}
+_CHOICES = {
+    "field_model": ("paper", "ellipsoid"),
+    "ellipsoid": ("GRS80", "WGS84"),
+    "anomaly_known": ("yes", "no"),
+    "motion": ("sine", "earth_fixed", "dynamics"),
+    "error_model": ("arm_lengths", "biases"),
+}
+_NONNEGATIVE = (
+    "anomaly_max", "bias_max", "scale_factor_std", "misalignment_std_rad", "noise_std",
+    "quantization", "saturation", "omega0_error_range",
+)
+
+
+@dataclass
+class Scenario:
+    """A parsed scenario: the MJCF spec plus its ``gradnav/*`` parameters.
+
+    Attributes
+    ----------
+    path : Path
+        The MJCF file.
+    params : dict
+        Every name of the schema, with defaults filled in; numbers as floats or
+        float arrays.
+    spec : mujoco.MjSpec
+        The loaded spec (the plugin configuration is filled by :meth:`compile`).
+    """
+
+    path: Path
+    params: dict[str, Any]
+    spec: Any = field(repr=False)
+
+    def __getitem__(self, name: str) -> Any:
+        return self.params[name]
+
+    @property
+    def name(self) -> str:
+        """The file's stem."""
+        return self.path.stem
+
+
+def _fail(path: Path, what: str, why: str) -> ScenarioError:
+    return ScenarioError(f"{path}: {what}: {why}")
+
+
+def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load and validate a scenario file.
+
+    Parameters
+    ----------
+    path : str or Path
+        MJCF file.
+    overrides : dict, optional
+        Values replacing the file's ``gradnav/*`` entries (names without the prefix).
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the file, the element and the reason.
+    """
+    import mujoco
+
+    from testbed import plugin
+
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such scenario file")
+    plugin.load()
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except Exception as exc:  # MuJoCo's parser says where; keep it to one line
+        raise ScenarioError(f"{path}: {str(exc).strip().splitlines()[-1]}") from None
+
+    raw: dict[str, Any] = {}
+    for n in spec.numerics:
+        if n.name.startswith(PREFIX):
+            raw[n.name[len(PREFIX):]] = ("num", list(n.data))
+    for t in spec.texts:
+        if t.name.startswith(PREFIX):
+            raw[t.name[len(PREFIX):]] = ("text", t.data.strip())
+    for key, value in (overrides or {}).items():
+        if key not in _SCHEMA:
+            raise _fail(path, f"override {key!r}", "unknown parameter")
+        kind = _SCHEMA[key][0]
+        raw[key] = (kind, value if kind == "text" else list(np.ravel(value)))
+
+    params: dict[str, Any] = {}
+    for key in raw:
+        if key not in _SCHEMA:
+            raise _fail(path, f"<custom> {PREFIX}{key}", "unknown parameter")
+    for key, (kind, count, default) in _SCHEMA.items():
+        elem = f"<{'numeric' if kind == 'num' else 'text'} name=\"{PREFIX}{key}\">"
+        if key not in raw:
+            if default is None and not (key in ("duration",) or key == "motion"):
+                raise _fail(path, elem, "required but missing")
+            value = default
+        else:
+            got_kind, value = raw[key]
+            if got_kind != kind:
+                raise _fail(path, elem, f"must be a <{'numeric' if kind == 'num' else 'text'}>")
+            if kind == "num":
+                if count is not None and len(value) != count:
+                    raise _fail(path, elem, f"expected {count} values, got {len(value)}")
+                if not np.all(np.isfinite(value)):
+                    raise _fail(path, elem, "values must be finite")
+        if key in _CHOICES and value is not None and value not in _CHOICES[key]:
+            raise _fail(path, elem, f"must be one of {', '.join(_CHOICES[key])}, got {value!r}")
+        if kind == "num" and value is not None:
+            arr = np.atleast_1d(np.asarray(value, dtype=float))
+            if key in _NONNEGATIVE and np.any(arr < 0):
+                raise _fail(path, elem, "must not be negative")
+            value = float(arr[0]) if count == 1 else arr
+        params[key] = value
+    if params["motion"] is None:
+        raise _fail(path, f'<text name="{PREFIX}motion">', "required but missing")
+    lo, hi = params["omega0_error_range"]
+    if lo > hi:
+        raise _fail(path, f'<numeric name="{PREFIX}omega0_error_range">', "lo must not exceed hi")
+    if params["sample_step"] <= 0:
+        raise _fail(path, f'<numeric name="{PREFIX}sample_step">', "must be positive")
+    if params["initial_euler_seq"] and len(params["initial_euler_seq"]) != len(
+        params["initial_euler_deg"]
+    ):
+        raise _fail(
+            path, f'<numeric name="{PREFIX}initial_euler_deg">',
+            f"needs one angle per axis of initial_euler_seq {params['initial_euler_seq']!r}",
+        )
+
+    names = [s.name for s in spec.sites]
+    for site in SITES:
+        if site not in names:
+            raise _fail(path, f'<site name="{site}">', "required newtonmeter site is missing")
+    plugged = {
+        s.objname for s in spec.sensors
+        if s.type == mujoco.mjtSensor.mjSENS_PLUGIN
+    }
+    for site in SITES:
+        if site not in plugged:
+            raise _fail(path, f'<sensor><plugin objname="{site}">', "missing gradfield sensor")
+    if len([p for p in spec.plugins if p.plugin_name == plugin.PLUGIN_NAME]) != 1:
+        raise _fail(path, "<extension><plugin>", f"needs exactly one {plugin.PLUGIN_NAME} instance")
+    if len(spec.joints) != 1 or spec.joints[0].type != mujoco.mjtJoint.mjJNT_BALL:
+        raise _fail(path, "<joint>", "the body must have exactly one joint, of type ball")
+    return Scenario(path=path, params=params, spec=spec)

@@ -1,0 +1,39 @@
+"""Test helpers shared by the test modules (imported as ``_support``).
+
+The tests folder has no ``__init__.py`` on purpose: pytest then puts this folder, not
+the repository root, on ``sys.path``, so the package under test is the installed one.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = sorted((ROOT / "models").glob("*.xml"))
+
+
+def phi(v: np.ndarray) -> np.ndarray:
+    """Skew matrices of vectors (..., 3) -> (..., 3, 3), independent of the package."""
+    v = np.asarray(v)
+    z = np.zeros(v.shape[:-1])
+    x, y, w = v[..., 0], v[..., 1], v[..., 2]
+    return np.stack(
+        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2
+    )
+
+
+def run_cli(*args: str, check: bool = True, cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    """Run a console script of the installed package (``testbed`` or ``gradnav``)."""
+    exe = Path(sys.executable).with_name(args[0])
+    proc = subprocess.run(
+        [str(exe), *args[1:]], capture_output=True, text=True, cwd=cwd, timeout=600
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(f"{args} failed ({proc.returncode}):\n{proc.stderr}")
+    return proc
+
+
