@@ -163,8 +163,9 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     plugin.load()
     try:
         spec = mujoco.MjSpec.from_file(str(path))
-    except Exception as exc:  # MuJoCo's parser says where; keep it to one line
-        raise ScenarioError(f"{path}: {str(exc).strip().splitlines()[-1]}") from None
+    except Exception as exc:  # MuJoCo's parser says what and where: keep it on one line
+        why = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        raise ScenarioError(f"{path}: {why}") from None
 
     raw: dict[str, Any] = {}
     for n in spec.numerics:

@@ -179,6 +179,7 @@ def test_outputs_follow_the_contract(tmp_path):
          "gradnav/motion"),
         (('<site name="nm2" pos="0 1 -0.3" size="0.03"/>', ""), 'site name="nm2"'),
         (('<numeric name="gradnav/height_m" data="5"/>', ""), "gradnav/height_m"),
+        (('<site name="nm1" pos', '<site nme="nm1" pos'), "unrecognized attribute: 'nme'"),
         (('<numeric name="gradnav/duration" data="150"/>',
           '<numeric name="gradnav/durations" data="150"/>'), "gradnav/durations"),
     ],

@@ -5,7 +5,7 @@
 # private apt configuration (the host's apt sources, lists and dpkg state are
 # left untouched), extracts both into a cache dir and patches a copy of
 # linux.uml to run with that libc.  Host tools that are missing (patchelf,
-# iproute2, kmod) are installed with apt-get.  Idempotent: once prepared, it
+# iproute2, kmod, can-utils) are installed with apt-get.  Idempotent: once prepared, it
 # only checks the cache and exits.  On success it prints the cache dir.
 #
 # Environment:
@@ -28,6 +28,7 @@ reason() {
 
 cache_ok() {
     [ -f "$STAMP" ] && [ -x "$CACHE/linux.uml" ] || return 1
+    command -v candump >/dev/null 2>&1 && command -v patchelf >/dev/null 2>&1 || return 1
     # shellcheck source=/dev/null
     . "$STAMP" || return 1
     [ -d "${GRADNAV_UML_MODDIR:-/nonexistent}" ] || return 1
@@ -58,6 +59,8 @@ need_pkgs=()
 command -v patchelf >/dev/null 2>&1 || need_pkgs+=(patchelf)
 command -v ip >/dev/null 2>&1 || [ -x /usr/sbin/ip ] || need_pkgs+=(iproute2)
 command -v insmod >/dev/null 2>&1 || [ -x /usr/sbin/insmod ] || need_pkgs+=(kmod)
+# candump/canplayer: the independent consumer the SocketCAN tests check our traffic with.
+command -v candump >/dev/null 2>&1 || need_pkgs+=(can-utils)
 command -v dpkg-deb >/dev/null 2>&1 || die "dpkg-deb not found: this needs a Debian-based host"
 command -v apt-get >/dev/null 2>&1 || die "apt-get not found: this needs a Debian-based host"
 if [ ${#need_pkgs[@]} -gt 0 ]; then

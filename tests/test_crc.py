@@ -1,0 +1,106 @@
+"""CRC and E2E protection: catalogue check values, independent implementations, bit flips."""
+
+from __future__ import annotations
+
+import can
+import crccheck.crc
+import numpy as np
+import pytest
+from cantools.autosar.end_to_end import compute_profile5_crc
+from hypothesis import given
+from hypothesis import strategies as st
+
+from gradnav import frames as F
+
+CHECK = b"123456789"
+
+
+def _bitwise_crc8(data: bytes, init: int) -> int:
+    reg = init
+    for byte in data:
+        reg ^= byte
+        for _ in range(8):
+            reg = ((reg << 1) ^ 0x1D) & 0xFF if reg & 0x80 else (reg << 1) & 0xFF
+    return reg
+
+
+def _autosar_crc8(data: bytes, start: int, first: bool) -> int:
+    """AUTOSAR Crc_CalculateCRC8 (SAE J1850) with its chaining convention."""
+    return _bitwise_crc8(data, 0xFF if first else start ^ 0xFF) ^ 0xFF
+
+
+def _p01_reference(data: bytes, data_id: int) -> int:
+    """E2E_P01 CRC, DataID mode BOTH, CRC at offset 0, written as the profile chains it."""
+    crc = _autosar_crc8(bytes([data_id & 0xFF]), 0xFF, False)
+    crc = _autosar_crc8(bytes([data_id >> 8]), crc, False)
+    crc = _autosar_crc8(data[1:], crc, False)
+    return crc ^ 0xFF
+
+
+def test_catalogue_check_values():
+    # reveng catalogue: CRC-8/SAE-J1850 0x4B, CRC-8/GSM-A (P01's start/xor 0) 0x37,
+    # CRC-16/IBM-3740 a.k.a. CCITT-FALSE 0x29B1
+    assert F.crc8(CHECK) == 0x4B
+    assert F.crc8(CHECK, 0x00, 0x00) == 0x37
+    assert F.crc16(CHECK) == 0x29B1
+
+
+@given(st.binary(max_size=80))
+def test_crcs_match_crccheck(data):
+    assert F.crc8(data) == crccheck.crc.Crc8SaeJ1850.calc(data)
+    assert F.crc8(data, 0, 0) == crccheck.crc.Crc8GsmA.calc(data)
+    assert F.crc16(data) == crccheck.crc.Crc16CcittFalse.calc(data)
+
+
+@given(st.binary(min_size=8, max_size=8), st.integers(0, 0xFFFF))
+def test_p01_matches_autosar_chaining(data, data_id):
+    assert F.e2e_p01_crc(data, data_id) == _p01_reference(data, data_id)
+
+
+@given(st.binary(min_size=24, max_size=24), st.integers(0, 0xFFFF))
+def test_p05_matches_cantools(data, data_id):
+    # cantools' own AUTOSAR E2E profile 5 implementation is the oracle
+    assert F.e2e_p05_crc(data, data_id) == compute_profile5_crc(data, data_id)
+
+
+def _frames(fd: bool) -> list:
+    rng = np.random.default_rng(3)
+    return F.encode_sample(123457, rng.normal(size=(4, 3)) * 30, fd=fd)
+
+
+@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
+def test_every_single_bit_flip_is_detected(fd):
+    codec = F.default_codec()
+    n = 0
+    for msg in _frames(fd):
+        codec.decode(msg)  # the intact frame is accepted
+        for bit in range(8 * len(msg.data)):
+            data = bytearray(msg.data)
+            data[bit // 8] ^= 1 << (bit % 8)
+            bad = _copy(msg, data)
+            with pytest.raises(F.FrameError) as err:
+                codec.decode(bad)
+            assert err.value.reason is F.Reason.BAD_CRC
+            n += 1
+    assert n == (8 * (8 + 12 * 8) if not fd else 8 * (12 + 4 * 24))
+
+
+def _copy(msg, data):
+    return can.Message(arbitration_id=msg.arbitration_id, is_extended_id=msg.is_extended_id,
+                       is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch, data=data)
+
+
+@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
+def test_frame_under_another_known_id_fails_crc(fd):
+    # the Data ID in the CRC binds a payload to its message
+    codec = F.default_codec()
+    msgs = _frames(fd)
+    for a in msgs[1:]:
+        for b in msgs[1:]:
+            if a is b:
+                continue
+            moved = _copy(a, a.data)
+            moved.arbitration_id = b.arbitration_id
+            with pytest.raises(F.FrameError) as err:
+                codec.decode(moved)
+            assert err.value.reason is F.Reason.BAD_CRC
