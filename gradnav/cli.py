@@ -6,13 +6,15 @@ import sys
 
 from gradnav._cli import build_parser, dispatch
 
-COMMANDS: tuple[str, ...] = ()
+COMMANDS: tuple[str, ...] = ("listen",)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``gradnav`` console script."""
+    from gradnav.receiver import LogError
+
     parser = build_parser("gradnav", "gradnav.commands", COMMANDS, __doc__.splitlines()[0])
-    return dispatch(parser, argv)
+    return dispatch(parser, argv, (LogError,))
 
 
 if __name__ == "__main__":

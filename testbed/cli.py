@@ -6,7 +6,7 @@ import sys
 
 from gradnav._cli import build_parser, dispatch
 
-COMMANDS: tuple[str, ...] = ("field", "simulate")
+COMMANDS: tuple[str, ...] = ("field", "simulate", "run")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from gradnav import frames
 from testbed import errors, scenario
 from testbed.field import Field, make_field, random_anomaly
 from testbed.truth import EarthFixedMotion, SineMotion, mat_ij, prescribed_trajectory
@@ -102,7 +103,8 @@ class Run:
     t : ndarray, shape (n,)
         Sample times, s.
     specific_force : ndarray, shape (n, 4, 3)
-        Readings after the error models, m/s^2, each in its newtonmeter's axes.
+        Readings after the error models, m/s^2, each in its newtonmeter's axes, on the
+        bus word's grid (``raw * lsb``, LSB 1e-12 m/s^2) unless ideal.
     saturated : ndarray of bool, shape (n, 4, 3)
         Components clipped by the range.
     sample_step : float
@@ -237,7 +239,8 @@ def simulate(
     seed : int
         Seeds every random draw (anomaly, sensor errors, noise, prior error).
     ideal : bool
-        Turn every error off: no readout errors or noise, rho* = rho, exact prior.
+        Turn every error off: no readout errors or noise, rho* = rho, exact prior, and
+        no rounding to the bus LSB (the exact float64 physics).
     progress : bool or callable
         True shows a progress bar; a callable gets ``(done, total)`` samples.
     overrides : dict, optional
@@ -303,6 +306,11 @@ def simulate(
         g = errors.rng(seed, errors.STREAM_OMEGA0)
         d_omega0 = g.uniform(lo, hi, 3) * g.choice([-1.0, 1.0], 3)
     readings, saturated = errs.apply(ideal_f, seed)
+    if not ideal:
+        # The newtonmeters' digital output is the bus word (48 bits, LSB from the DBC),
+        # so readings.npz holds exactly what a receiver decodes.
+        readings, _, clipped = frames.quantize(readings)
+        saturated |= clipped
 
     sites = _sites(model)
     mujoco.mj_kinematics(model, data)

@@ -6,6 +6,7 @@ the repository root, on ``sys.path``, so the package under test is the installed
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -37,3 +38,32 @@ def run_cli(*args: str, check: bool = True, cwd: Path = ROOT) -> subprocess.Comp
     return proc
 
 
+
+
+_SIG = re.compile(r"(Reading[XYZ]?): (\S+) m/s\^2")
+
+
+def cantools_decode(log: Path, dbc, fd: bool, n: int) -> np.ndarray:
+    """Readings (n, 4, 3) of a candump log as the ``cantools decode`` command reads it.
+
+    An independent decoder: cantools' own CLI with our DBC, parsed from its text.
+    """
+    exe = Path(sys.executable).with_name("cantools")
+    with open(log) as fh:
+        proc = subprocess.run([str(exe), "decode", "--single-line", str(dbc)], stdin=fh,
+                              capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    got = np.full((n, 4, 3), np.nan)
+    k = -1
+    for line in proc.stdout.splitlines():
+        if " :: " not in line:
+            continue
+        name = line.split(" :: ")[1].split("(")[0]
+        if name.startswith("SYNC"):
+            k = int(re.search(r"SampleIndex: (\d+)", line)[1])
+            continue
+        nm = int(name[2])
+        for sig, val in _SIG.findall(line):
+            axis = "XYZ".index(sig[-1] if fd else name[-1])
+            got[k, nm, axis] = float(val)
+    return got

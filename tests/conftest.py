@@ -1,9 +1,28 @@
 """Shared fixtures: ideal simulation runs of every scenario (computed once)."""
 
+import os
 from pathlib import Path
 
 import pytest
 from _support import MODELS, run_cli
+
+from testbed.socketcan_uml import available_vcan
+
+
+@pytest.fixture(scope="session")
+def vcan() -> str:
+    """A real SocketCAN ``vcan0``: the host's, or the UML guest's.
+
+    Without one the test is skipped here and runs in the guest through
+    tests/test_socketcan.py; inside the guest (GRADNAV_REQUIRE_VCAN=1) a missing
+    vcan0 is a failure, never a skip.
+    """
+    name = available_vcan()
+    if name is None:
+        if os.environ.get("GRADNAV_REQUIRE_VCAN") == "1":
+            pytest.fail("GRADNAV_REQUIRE_VCAN=1 but no usable vcan0")
+        pytest.skip("no SocketCAN vcan0 on this kernel: test_socketcan.py runs it in UML")
+    return name
 
 
 @pytest.fixture(scope="session")

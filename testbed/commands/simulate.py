@@ -19,7 +19,7 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (0)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
     p.add_argument("--ideal", action="store_true",
-                   help="turn every sensor error and the noise off")
+                   help="turn every sensor error, the noise and the bus rounding off")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 

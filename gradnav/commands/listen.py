@@ -1,0 +1,258 @@
+"""``gradnav listen``: watch the newtonmeter traffic and its health.
+
+Reads a live bus (python-can's ``-i/-c/-b``, ``--fd``, ``CAN_INTERFACE``/``CAN_CHANNEL``,
+config file) or a log file (``--log``, anything ``can.LogReader`` reads), rebuilds
+samples with :class:`gradnav.receiver.Receiver` and shows the sample rate, the bus load
+and the health counters in a live table; ``--json`` writes them at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+
+import can
+import can.cli
+from rich.console import Console, Group
+from rich.live import Live
+from rich.table import Table
+
+import numpy as np
+
+from gradnav.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
+
+DEFAULT_BITRATE = 1_000_000
+DEFAULT_DATA_BITRATE = 5_000_000
+
+
+def _error(msg: str) -> None:
+    """Print a one-line error (plain text: rich would wrap it and read [..] as markup)."""
+    print(f"gradnav listen: {msg}", file=sys.stderr)
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``listen`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
+        "listen",
+        help="show sample rate, bus load and health counters of the newtonmeter frames",
+        description=__doc__.split("\n\n")[0] if __doc__ else None,
+    )
+    can.cli.add_bus_arguments(p)
+    p.add_argument("--log", type=Path, metavar="FILE",
+                   help="read a log file (.log candump, .asc, .blf, ...) instead of a bus")
+    p.add_argument("--json", type=Path, metavar="FILE", help="write the final counters here")
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="stop after S seconds (wall clock on a bus, frame time in a log)")
+    p.add_argument("--sample-step", type=float, default=0.01, metavar="H",
+                   help="sample period h, s (default 0.01)")
+    p.add_argument("--silence-periods", type=float, default=10.0, metavar="N",
+                   help="count a pause longer than N periods as a silence (default 10)")
+    p.add_argument("--window", type=int, default=2, metavar="N",
+                   help="samples of reordering tolerated before a sample is lost (default 2)")
+    p.add_argument("--samples", type=Path, metavar="FILE.npz",
+                   help="save the received samples (index, t, specific_force, status) and gaps")
+    p.add_argument("--idle", type=float, metavar="S",
+                   help="on a bus, stop S seconds after the last frame (counted from the first)")
+    p.add_argument("--quiet", action="store_true", help="no live table, only the final one")
+    p.set_defaults(func=run)
+    return p
+
+
+class _Rates:
+    """Sample rate, frame rate and bus load over the last ~2 s of frame time."""
+
+    def __init__(self, span: float = 2.0) -> None:
+        self.span = span
+        self.hist: deque[tuple[float, int, int, float]] = deque()
+
+    def update(self, st: ReceiverStats) -> tuple[float, float, float]:
+        if st.last_timestamp is None:
+            return 0.0, 0.0, 0.0
+        self.hist.append((st.last_timestamp, st.samples, st.received, st.bus_time_s))
+        while len(self.hist) > 2 and self.hist[-1][0] - self.hist[1][0] >= self.span:
+            self.hist.popleft()
+        (t0, s0, f0, b0), (t1, s1, f1, b1) = self.hist[0], self.hist[-1]
+        dt = t1 - t0
+        if dt <= 0:  # one snapshot only (e.g. the final table): whole-run averages
+            span = st.span_s
+            if span <= 0:
+                return 0.0, 0.0, 0.0
+            return st.samples / span, st.received / span, st.bus_time_s / span
+        return (s1 - s0) / dt, (f1 - f0) / dt, (b1 - b0) / dt
+
+
+def _table(source: str, st: ReceiverStats, rates: tuple[float, float, float],
+           silent_s: float) -> Group:
+    sr, fr, load = rates
+    top = Table(title=f"gradnav listen: {source}", show_header=False)
+    top.add_column("quantity")
+    top.add_column("value", justify="right")
+    rejected = ", ".join(f"{k} {v}" for k, v in sorted(st.rejected.items())) or "none"
+    for name, value in (
+        ("sample rate", f"{sr:.1f} Hz"),
+        ("frame rate", f"{fr:.0f} frames/s"),
+        ("bus load", f"{100 * load:.1f} %"),
+        ("samples", f"{st.samples} (index {st.first_index}..{st.last_index})"),
+        ("missing samples", f"{st.missing_samples} in {st.gaps} gaps"),
+        ("duplicates", f"{st.duplicates}"),
+        ("out of order", f"{st.out_of_order}"),
+        ("CRC failures", f"{st.crc_failures}"),
+        ("counter jumps", f"{st.counter_jumps}"),
+        ("saturated / invalid readings", f"{st.saturated_readings} / {st.invalid_readings}"),
+        ("silences", f"{st.silences} (longest {st.longest_silence_s:.3f} s, now {silent_s:.1f} s)"),
+        ("unknown IDs / wrong length", f"{st.unknown_ids} / {st.wrong_length}"),
+        ("frames received = used + rejected + pending",
+         f"{st.received} = {st.used} + {st.rejected_total} + {st.pending}"),
+        ("rejected by reason", rejected),
+    ):
+        top.add_row(name, value)
+    per = Table(title="per newtonmeter")
+    per.add_column("")
+    for name in ("SYNC", "NM0", "NM1", "NM2", "NM3"):
+        per.add_column(name, justify="right")
+    chans = [st.sync, *st.newtonmeters]
+    for field in ("frames", "used", "crc_failures", "wrong_length", "duplicates",
+                  "out_of_order", "counter_jumps", "missing_samples", "saturated_readings",
+                  "invalid_readings"):
+        per.add_row(field.replace("_", " "), *(str(getattr(c, field)) for c in chans))
+    return Group(top, per)
+
+
+def _report(source: str, rx: Receiver, bitrate: float, data_bitrate: float) -> dict[str, object]:
+    st = rx.stats
+    span = st.span_s
+    return {
+        "source": source,
+        "fd": rx.fd,
+        "sample_step": rx.h,
+        "bitrate": bitrate,
+        "data_bitrate": data_bitrate if rx.fd else None,
+        "sample_rate_hz": st.samples / span if span > 0 else 0.0,
+        "frames_per_s": st.received / span if span > 0 else 0.0,
+        "bus_load": st.bus_time_s / span if span > 0 else 0.0,
+        "stats": st.to_dict(),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``gradnav listen``; return the exit status (0 ok, 1 bus failure, 2 bad input)."""
+    if args.log is not None and ("interface" in args or "channel" in args):
+        _error("give either -i/-c (a bus) or --log FILE, not both")
+        return 2
+    if args.log is not None and not args.log.is_file():
+        _error(f"--log {args.log}: no such file")
+        return 2
+    if args.duration is not None and not args.duration > 0:
+        _error(f"--duration {args.duration}: must be positive")
+        return 2
+    fd = bool(getattr(args, "fd", False))
+    bitrate = getattr(args, "bitrate", None) or DEFAULT_BITRATE
+    data_bitrate = getattr(args, "data_bitrate", None) or DEFAULT_DATA_BITRATE
+    try:
+        rx = Receiver(fd=fd, sample_step=args.sample_step, window=args.window,
+                      silence_periods=args.silence_periods, bitrate=bitrate,
+                      data_bitrate=data_bitrate)
+    except ValueError as exc:
+        _error(f"{exc}")
+        return 2
+    console = Console()
+    rates = _Rates()
+    status = 0
+    source = str(args.log) if args.log is not None else "bus"
+
+    def view(now: float | None) -> Group:
+        silent = rx.silent_for(now) if now is not None else 0.0
+        return _table(source, rx.stats, rates.update(rx.stats), silent)
+
+    live = None if args.quiet else Live(view(None), console=console, auto_refresh=False)
+    next_draw = 0.0
+
+    def draw(now: float | None) -> None:
+        nonlocal next_draw
+        if live is not None and time.monotonic() >= next_draw:
+            live.update(view(now), refresh=True)
+            next_draw = time.monotonic() + 0.25
+
+    samples: list[Sample] = []
+    gaps: list[Gap] = []
+
+    def keep(events) -> None:
+        if args.samples is not None:
+            for ev in events:
+                (samples if isinstance(ev, Sample) else gaps).append(ev)
+
+    if live is not None:
+        live.start()
+    try:
+        if args.log is not None:
+            t_end = None
+            for msg in log_frames(args.log):
+                if args.duration is not None:
+                    t_end = msg.timestamp + args.duration if t_end is None else t_end
+                    if msg.timestamp > t_end:
+                        break
+                keep(rx.feed(msg))
+                draw(rx.stats.last_timestamp)
+        else:
+            status = _listen_bus(args, rx, draw, keep)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        keep(rx.flush())
+        if live is not None:
+            live.update(view(None), refresh=True)
+            live.stop()
+        else:
+            console.print(view(None))
+    if args.json is not None:
+        report = _report(source, rx, bitrate, data_bitrate)
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
+    if args.samples is not None:
+        save_samples(args.samples, samples, gaps)
+    return status
+
+
+def save_samples(path: Path, samples: list[Sample], gaps: list[Gap]) -> None:
+    """Write received samples as ``index`` (n,), ``t`` (n,) s, ``specific_force``
+    (n, 4, 3) m/s^2, ``status`` (n, 4, 3) and ``gaps`` (m, 2) = (first index, count)."""
+    np.savez(
+        path,
+        index=np.array([s.index for s in samples], dtype=np.int64),
+        t=np.array([s.t for s in samples], dtype=float),
+        specific_force=np.array([s.specific_force for s in samples], dtype=float).reshape(-1, 4, 3),
+        status=np.array([s.status for s in samples]).reshape(-1, 4, 3),
+        gaps=np.array([(g.first_index, g.count) for g in gaps], dtype=np.int64).reshape(-1, 2),
+    )
+
+
+def _listen_bus(args: argparse.Namespace, rx: Receiver,
+                draw: Callable[[float | None], None], keep: Callable) -> int:
+    try:
+        bus = can.cli.create_bus_from_namespace(args)
+    except argparse.ArgumentError as exc:
+        cause = exc.__cause__ if exc.__cause__ is not None else exc
+        _error(f"cannot open CAN bus: {cause}")
+        return 1
+    try:
+        reader = BusReader(bus, rx).start()
+        # A line a supervising process (or person) can wait for: frames sent from now
+        # on are received.
+        print(f"gradnav listen: listening on {bus.channel_info}", file=sys.stderr, flush=True)
+        try:
+            for ev in reader.events(duration=args.duration, idle=args.idle):
+                if ev is not None:
+                    keep((ev,))
+                draw(time.time())
+        except can.CanError as exc:
+            _error(f"{exc}")
+            return 1
+        finally:
+            reader.stop()  # the notifier must stop before the bus shuts down
+    finally:
+        bus.shutdown()
+    return 0

@@ -1,0 +1,691 @@
+"""Frames to samples: the estimator's input side, as a hardware driver would do it.
+
+A :class:`Receiver` takes CAN frames one at a time (from any python-can bus, a log
+file read by ``can.LogReader``, or a list) and hands out, strictly in sample order,
+
+* :class:`Sample` -- a complete sample k: the SYNC of k and every reading frame of k
+  arrived with a valid CRC; ``t = k h`` comes from the SYNC's index, never from
+  arrival time;
+* :class:`Gap` -- samples that will never be complete (a frame or the SYNC was lost).
+  A gap is never handed out as a sample.
+
+Rules (see :mod:`gradnav.frames` for the frames):
+
+* A SYNC with index k opens sample k. A reading frame joins the open sample whose
+  index matches its counter (``k mod M``); the open samples span fewer than M
+  indices, so the match is unique.
+* Sample k is declared lost once a SYNC with an index above ``k + window`` arrived:
+  up to ``window`` samples of reordering are tolerated, at the cost of that much
+  latency behind a loss (none when nothing is lost).
+* A SYNC jumping more than ``max_jump`` samples ahead is held as implausible (a CRC-8
+  collision on a corrupted frame would otherwise end the stream) until the next SYNC
+  confirms it.
+* Every frame is accounted for: ``received == used + rejected + pending``, each
+  rejection counted by :class:`~gradnav.frames.Reason`; after :meth:`Receiver.flush`
+  nothing is pending.
+* A reading frame that arrives before its own SYNC is rejected (``no_sync``); the
+  SYNC has the lowest frame ID, so CAN arbitration never lets a reading overtake it.
+
+:class:`BusReader` drains a bus in a background thread (a SocketCAN receive socket
+holds only a few hundred frames) and feeds the receiver in the caller's thread.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import queue
+import threading
+import time
+from collections import Counter
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from os import PathLike
+
+import can
+import numpy as np
+
+from gradnav.frames import (
+    E2EChecker,
+    E2EStatus,
+    FrameCodec,
+    FrameError,
+    Layout,
+    Reading,
+    Reason,
+    Sync,
+    default_codec,
+    message_time,
+)
+
+__all__ = [
+    "BusReader",
+    "ChannelStats",
+    "Gap",
+    "Receiver",
+    "ReceiverStats",
+    "Sample",
+    "Status",
+    "read_log",
+]
+
+
+class Status(enum.IntFlag):
+    """Per-reading status bits of a :class:`Sample`."""
+
+    SATURATED = 1
+    INVALID = 2
+
+
+@dataclass(frozen=True, slots=True)
+class Sample:
+    """One complete sample.
+
+    Attributes
+    ----------
+    index : int
+        Sample index k (from the SYNC frame).
+    t : float
+        ``k * h``, s.
+    specific_force : ndarray, shape (4, 3)
+        Newtonmeter 0..3, axis x, y, z, m/s^2, as decoded (bit-exact).
+    status : ndarray, shape (4, 3), uint8
+        :class:`Status` bits per reading.
+    """
+
+    index: int
+    t: float
+    specific_force: np.ndarray
+    status: np.ndarray
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """Saturated flags, shape (4, 3), bool."""
+        return (self.status & Status.SATURATED) != 0
+
+    @property
+    def invalid(self) -> np.ndarray:
+        """Invalid flags, shape (4, 3), bool."""
+        return (self.status & Status.INVALID) != 0
+
+
+@dataclass(frozen=True, slots=True)
+class Gap:
+    """Samples ``first_index .. first_index + count - 1`` are missing.
+
+    Attributes
+    ----------
+    first_index : int
+    count : int
+    t : float
+        ``first_index * h``, s.
+    """
+
+    first_index: int
+    count: int
+    t: float
+
+
+@dataclass
+class ChannelStats:
+    """Health counters of one newtonmeter (or of the SYNC frames).
+
+    ``missing_samples`` counts lost samples in which this channel's frames were
+    missing; ``e2e`` counts the E2E check status of every frame with a valid length.
+    """
+
+    frames: int = 0
+    used: int = 0
+    crc_failures: int = 0
+    wrong_length: int = 0
+    duplicates: int = 0
+    out_of_order: int = 0
+    counter_jumps: int = 0
+    missing_samples: int = 0
+    saturated_readings: int = 0
+    invalid_readings: int = 0
+    e2e: Counter[str] = field(default_factory=Counter)
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready copy."""
+        d = {k: v for k, v in self.__dict__.items() if k != "e2e"}
+        d["e2e"] = dict(sorted(self.e2e.items()))
+        return d
+
+
+@dataclass
+class ReceiverStats:
+    """Totals of a :class:`Receiver`; ``received == used + rejected + pending``.
+
+    Times (``first_timestamp``, ``last_timestamp``) are the frames' own timestamps
+    (kernel or log time), used only for rates, bus load and silence.
+    ``bus_time_s`` sums the worst-case wire time of every received frame.
+    """
+
+    received: int = 0
+    used: int = 0
+    pending: int = 0
+    rejected: Counter[str] = field(default_factory=Counter)
+    samples: int = 0
+    missing_samples: int = 0
+    gaps: int = 0
+    duplicates: int = 0
+    out_of_order: int = 0
+    counter_jumps: int = 0
+    saturated_readings: int = 0
+    invalid_readings: int = 0
+    silences: int = 0
+    longest_silence_s: float = 0.0
+    first_timestamp: float | None = None
+    last_timestamp: float | None = None
+    bus_time_s: float = 0.0
+    first_index: int | None = None
+    last_index: int | None = None
+    sync: ChannelStats = field(default_factory=ChannelStats)
+    newtonmeters: list[ChannelStats] = field(
+        default_factory=lambda: [ChannelStats() for _ in range(4)]
+    )
+
+    @property
+    def rejected_total(self) -> int:
+        """All rejected frames."""
+        return sum(self.rejected.values())
+
+    @property
+    def crc_failures(self) -> int:
+        """Frames with a bad CRC."""
+        return self.rejected[Reason.BAD_CRC.value]
+
+    @property
+    def unknown_ids(self) -> int:
+        """Frames whose ID is not in the DBC."""
+        return self.rejected[Reason.UNKNOWN_ID.value]
+
+    @property
+    def wrong_length(self) -> int:
+        """Frames of a known ID with the wrong length."""
+        return self.rejected[Reason.WRONG_LENGTH.value]
+
+    @property
+    def span_s(self) -> float:
+        """Time between the first and the last frame, s."""
+        if self.first_timestamp is None or self.last_timestamp is None:
+            return 0.0
+        return max(0.0, self.last_timestamp - self.first_timestamp)
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready copy, derived totals included."""
+        d: dict[str, object] = {
+            k: v for k, v in self.__dict__.items() if k not in ("rejected", "sync", "newtonmeters")
+        }
+        d.update(
+            rejected_total=self.rejected_total,
+            rejected=dict(sorted(self.rejected.items())),
+            crc_failures=self.crc_failures,
+            unknown_ids=self.unknown_ids,
+            wrong_length=self.wrong_length,
+            span_s=self.span_s,
+            sync=self.sync.to_dict(),
+            newtonmeters=[nm.to_dict() for nm in self.newtonmeters],
+        )
+        return d
+
+
+class _Open:
+    """A sample whose SYNC arrived and whose readings are being collected."""
+
+    __slots__ = ("filled", "frames", "index", "status", "values")
+
+    def __init__(self, index: int) -> None:
+        self.index = index
+        self.values = np.zeros((4, 3))
+        self.status = np.zeros((4, 3), dtype=np.uint8)
+        self.filled: set[int] = set()  # slot numbers of the reading frames received
+        self.frames = 1  # the SYNC
+
+
+class Receiver:
+    """Rebuild samples from frames; count everything that goes wrong.
+
+    Parameters
+    ----------
+    fd : bool
+        Expect the CAN FD profile (frames of the other profile: ``wrong_profile``).
+    sample_step : float
+        h, s: ``Sample.t = index * h``; also the period for silence detection.
+    window : int
+        Samples of reordering tolerated before a sample is declared lost (>= 0, and
+        below half the counter range so a counter names one open sample).
+    max_jump : int
+        A SYNC more than this many samples ahead of the newest one needs a
+        confirming SYNC.
+    silence_periods : float
+        A pause between frames longer than this many periods counts as a silence.
+    bitrate, data_bitrate : float
+        Bit rates for the bus-time accounting, bit/s.
+    codec : FrameCodec, optional
+        Defaults to the packaged DBC.
+
+    Notes
+    -----
+    :meth:`feed` never raises on a frame: every frame ends up used, rejected with a
+    reason, or pending in an open sample.
+    """
+
+    def __init__(self, *, fd: bool = False, sample_step: float = 0.01, window: int = 2,
+                 max_jump: int = 100, silence_periods: float = 10.0,
+                 bitrate: float = 1_000_000, data_bitrate: float | None = 5_000_000,
+                 codec: FrameCodec | None = None) -> None:
+        self.codec = codec if codec is not None else default_codec()
+        self.fd = bool(fd)
+        sync, readings = self.codec.profiles[self.fd]
+        self._modulus = sync.modulus
+        if not sample_step > 0:
+            raise ValueError(f"sample_step: must be positive, got {sample_step}")
+        if not 0 <= window < self._modulus // 2:
+            raise ValueError(f"window: must be in 0..{self._modulus // 2 - 1}, got {window}")
+        if max_jump < window + 1:
+            raise ValueError(f"max_jump: must be > window, got {max_jump}")
+        self.h = float(sample_step)
+        self.window, self.max_jump = int(window), int(max_jump)
+        self.silence_s = silence_periods * self.h
+        self.bitrate, self.data_bitrate = bitrate, data_bitrate
+        self._slot = {lay.name: i for i, lay in enumerate(readings)}
+        self._n_slots = len(readings)
+        self._checkers = {
+            lay.name: E2EChecker(lay.modulus, lay.max_delta)
+            for lay in self.codec.layouts.values()
+        }
+        self._open: dict[int, _Open] = {}
+        self._by_counter: dict[int, int] = {}  # counter -> open index
+        self._next: int | None = None  # next index to hand out
+        self._newest: int | None = None  # largest accepted SYNC index
+        self._candidate: int | None = None  # unconfirmed jump target
+        self._gap_first: int | None = None
+        self._gap_count = 0
+        self.stats = ReceiverStats()
+
+    # -- public --------------------------------------------------------------------
+
+    def feed(self, msg: can.Message) -> list[Sample | Gap]:
+        """Take one frame; return the samples and gaps it completes, in index order."""
+        st = self.stats
+        st.received += 1
+        self._clock(msg)
+        try:
+            frame = self.codec.decode(msg, self.fd)
+        except FrameError as err:
+            self._reject_decoded(err)
+            return []
+        lay = frame.layout
+        ch = self._channel(lay)
+        ch.frames += 1
+        status = self._checkers[lay.name].check(frame.counter)
+        backwards = status is E2EStatus.WRONG_SEQUENCE and self._is_backwards(lay, frame.counter)
+        ch.e2e[status.value] += 1
+        if status is E2EStatus.REPEATED:
+            ch.duplicates += 1
+            st.duplicates += 1
+        elif backwards:
+            ch.out_of_order += 1
+            st.out_of_order += 1
+        elif status in (E2EStatus.OK_SOME_LOST, E2EStatus.WRONG_SEQUENCE):
+            ch.counter_jumps += 1
+            st.counter_jumps += 1
+        if isinstance(frame, Sync):
+            return self._on_sync(frame, ch, status)
+        return self._on_reading(frame, ch, status)
+
+    def flush(self) -> list[Sample | Gap]:
+        """End of input: declare every open sample lost and return what remains."""
+        if self._newest is None:
+            return []
+        return self._advance(horizon=self._newest + 1, flush=True)
+
+    def iter(self, frames: Iterable[can.Message], *, flush: bool = True) -> Iterator[Sample | Gap]:
+        """Feed ``frames`` and yield samples and gaps as they complete (offline use)."""
+        for msg in frames:
+            yield from self.feed(msg)
+        if flush:
+            yield from self.flush()
+
+    def silent_for(self, now: float) -> float:
+        """Seconds since the last frame, by the frames' clock (0 before any frame)."""
+        last = self.stats.last_timestamp
+        return 0.0 if last is None else max(0.0, now - last)
+
+    # -- internals -----------------------------------------------------------------
+
+    def _clock(self, msg: can.Message) -> None:
+        st = self.stats
+        ts = msg.timestamp
+        if isinstance(ts, (int, float)) and math.isfinite(ts):
+            ts = float(ts)
+            if st.first_timestamp is None:
+                st.first_timestamp = ts
+            elif st.last_timestamp is not None and ts - st.last_timestamp > self.silence_s:
+                st.silences += 1
+                st.longest_silence_s = max(st.longest_silence_s, ts - st.last_timestamp)
+            if st.last_timestamp is None or ts > st.last_timestamp:
+                st.last_timestamp = ts
+        st.bus_time_s += message_time(msg, self.bitrate, self.data_bitrate)
+
+    def _channel(self, lay: Layout) -> ChannelStats:
+        if lay.newtonmeter is None:
+            return self.stats.sync
+        return self.stats.newtonmeters[lay.newtonmeter]
+
+    def _is_backwards(self, lay: Layout, counter: int) -> bool:
+        last = self._checkers[lay.name].last
+        return last is not None and (last - counter) % lay.modulus <= lay.modulus // 2
+
+    def _reject(self, reason: Reason, n: int = 1) -> None:
+        self.stats.rejected[reason.value] += n
+
+    def _reject_decoded(self, err: FrameError) -> None:
+        self._reject(err.reason)
+        lay = err.layout
+        if lay is None:
+            return
+        ch = self._channel(lay)
+        ch.frames += 1
+        if err.reason is Reason.BAD_CRC:
+            ch.crc_failures += 1
+            ch.e2e[E2EStatus.WRONG_CRC.value] += 1
+        elif err.reason is Reason.WRONG_LENGTH:
+            ch.wrong_length += 1
+
+    def _on_sync(self, frame: Sync, ch: ChannelStats, status: E2EStatus) -> list[Sample | Gap]:
+        k = frame.index
+        if self._next is None:
+            self._next = k
+            self.stats.first_index = k
+        elif k < self._next or k in self._open:
+            self._reject(Reason.DUPLICATE if status is E2EStatus.REPEATED or k in self._open
+                         else Reason.LATE)
+            return []
+        elif self._newest is not None and k > self._newest + self.max_jump:
+            confirmed = self._candidate is not None and 0 < k - self._candidate <= self.window + 1
+            if not confirmed:
+                self._candidate = k
+                self._reject(Reason.IMPLAUSIBLE_INDEX)
+                return []
+        self._candidate = None
+        if self._newest is not None and k < self._newest:
+            ch.out_of_order += 1  # a SYNC overtaken by a newer one, still in time
+            self.stats.out_of_order += 1
+        self._open[k] = _Open(k)
+        self._by_counter[k % self._modulus] = k
+        self.stats.pending += 1
+        ch.used += 1
+        if self._newest is None or k > self._newest:
+            self._newest = k
+        return self._advance(horizon=self._newest - self.window)
+
+    def _on_reading(self, frame: Reading, ch: ChannelStats,
+                    status: E2EStatus) -> list[Sample | Gap]:
+        k = self._by_counter.get(frame.counter)
+        slot = self._slot[frame.layout.name]
+        if k is None:
+            # LATE only where the counter names a just-closed sample; beyond that a
+            # 4-bit counter cannot tell a late frame from one whose SYNC was lost.
+            recent = self._next is not None and any(
+                (self._next - 1 - d) % self._modulus == frame.counter
+                for d in range(self.window + 1))
+            self._reject(Reason.DUPLICATE if status is E2EStatus.REPEATED
+                         else Reason.LATE if recent else Reason.NO_SYNC)
+            return []
+        op = self._open[k]
+        if slot in op.filled:
+            if status is not E2EStatus.REPEATED:  # same slot, not caught as a repeat
+                ch.duplicates += 1
+                self.stats.duplicates += 1
+            self._reject(Reason.DUPLICATE)
+            return []
+        nm = frame.layout.newtonmeter
+        assert nm is not None
+        for a, v, s, iv in zip(frame.layout.axes, frame.values, frame.saturated, frame.invalid,
+                               strict=True):
+            op.values[nm, a] = v
+            op.status[nm, a] = (Status.SATURATED if s else 0) | (Status.INVALID if iv else 0)
+        op.filled.add(slot)
+        op.frames += 1
+        self.stats.pending += 1
+        ch.used += 1
+        if self._newest is None:  # pragma: no cover - an open sample implies a SYNC
+            return []
+        return self._advance(horizon=self._newest - self.window)
+
+    def _close(self, k: int) -> _Open | None:
+        op = self._open.pop(k, None)
+        if op is not None:
+            self._by_counter.pop(k % self._modulus, None)
+            self.stats.pending -= op.frames
+        return op
+
+    def _advance(self, horizon: int, flush: bool = False) -> list[Sample | Gap]:
+        """Hand out samples in order; declare those below ``horizon`` lost."""
+        out: list[Sample | Gap] = []
+        st = self.stats
+        while self._next is not None:
+            k = self._next
+            op = self._open.get(k)
+            if op is not None and len(op.filled) == self._n_slots:
+                self._close(k)
+                self._end_gap(out)
+                out.append(self._sample(op))
+                self._next = k + 1
+                continue
+            if k >= horizon:
+                break
+            if op is not None:  # incomplete: its frames are rejected with it
+                self._close(k)
+                self._reject(Reason.INCOMPLETE, op.frames)
+                st.sync.used -= 1
+                for lay in self.codec.profiles[self.fd][1]:
+                    ch = st.newtonmeters[lay.newtonmeter]
+                    if self._slot[lay.name] in op.filled:
+                        ch.used -= 1
+                for nm in range(4):
+                    mine = [self._slot[lay.name] for lay in self.codec.profiles[self.fd][1]
+                            if lay.newtonmeter == nm]
+                    if not all(s in op.filled for s in mine):
+                        st.newtonmeters[nm].missing_samples += 1
+                self._lose(k, 1)
+                self._next = k + 1
+                continue
+            # no SYNC for k: skip to the next open index (or the horizon) at once
+            later = [j for j in self._open if j > k]
+            stop = min(min(later, default=horizon), horizon)
+            st.sync.missing_samples += stop - k
+            self._lose(k, stop - k)
+            self._next = stop
+        if flush:
+            self._end_gap(out)
+        return out
+
+    def _lose(self, k: int, n: int) -> None:
+        self.stats.missing_samples += n
+        if self._gap_first is None:
+            self._gap_first, self._gap_count = k, 0
+        self._gap_count += n
+
+    def _end_gap(self, out: list[Sample | Gap]) -> None:
+        if self._gap_first is not None:
+            out.append(Gap(self._gap_first, self._gap_count, self._gap_first * self.h))
+            self.stats.gaps += 1
+            self._gap_first, self._gap_count = None, 0
+
+    def _sample(self, op: _Open) -> Sample:
+        st = self.stats
+        st.samples += 1
+        st.used += op.frames
+        if st.first_index is None:
+            st.first_index = op.index
+        st.last_index = op.index
+        sat = (op.status & Status.SATURATED) != 0
+        inv = (op.status & Status.INVALID) != 0
+        st.saturated_readings += int(sat.sum())
+        st.invalid_readings += int(inv.sum())
+        for nm in range(4):
+            st.newtonmeters[nm].saturated_readings += int(sat[nm].sum())
+            st.newtonmeters[nm].invalid_readings += int(inv[nm].sum())
+        op.values.flags.writeable = False
+        op.status.flags.writeable = False
+        return Sample(op.index, op.index * self.h, op.values, op.status)
+
+
+class LogError(ValueError):
+    """A log file cannot be read; the message names the file, the frame and why."""
+
+
+def log_frames(path: str | PathLike[str]) -> Iterator[can.Message]:
+    """Yield the frames of a log file, turning reader failures into :class:`LogError`.
+
+    python-can's readers raise whatever their parser meets (``ValueError`` on a short
+    candump line, ``struct.error`` in a truncated BLF, ...); a user gets one line that
+    names the file and the frame after which it failed, and the frames before it.
+    """
+    count = 0
+    try:
+        with can.LogReader(path) as reader:
+            for msg in reader:
+                count += 1
+                yield msg
+    except FileNotFoundError:
+        raise LogError(f"{path}: no such file") from None
+    except Exception as exc:  # noqa: BLE001 - any parser failure becomes one line
+        why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise LogError(f"{path}: unreadable after {count} frames: {why}") from None
+
+
+def read_log(path: str | PathLike[str], receiver: Receiver | None = None,
+             **kwargs: object) -> Iterator[Sample | Gap]:
+    """Yield the samples and gaps of a log file (any format ``can.LogReader`` reads).
+
+    Parameters
+    ----------
+    path : path-like
+        ``.log`` (candump), ``.asc``, ``.blf``, ...
+    receiver : Receiver, optional
+        Pass one to read its ``stats`` afterwards; else built from ``kwargs``.
+    **kwargs
+        :class:`Receiver` options.
+    """
+    rx = receiver if receiver is not None else Receiver(**kwargs)  # type: ignore[arg-type]
+    yield from rx.iter(log_frames(path))
+
+
+class _QueueListener(can.Listener):
+    """Moves frames from the notifier thread to a queue; never raises."""
+
+    def __init__(self, q: queue.SimpleQueue[can.Message | None], poll: float) -> None:
+        self.q, self.poll = q, poll
+        self.error: Exception | None = None
+        self.errors = 0
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.q.put(msg)
+
+    def on_error(self, exc: Exception) -> None:
+        # Handling it keeps can.Notifier's thread alive; the consumer decides to stop.
+        self.errors += 1
+        if self.error is None:
+            self.error = exc
+            self.q.put(None)
+        time.sleep(self.poll)  # a dead bus raises on every recv(): do not spin
+
+
+class BusReader:
+    """Drain a bus into a :class:`Receiver` with a background thread.
+
+    A ``can.Notifier`` thread empties the bus as fast as frames come (a SocketCAN
+    receive socket holds only a few hundred frames) into an unbounded queue; the
+    receiver runs in the caller's thread from :meth:`events`. :meth:`stop` (or leaving
+    the ``with`` block) stops the notifier; shut the bus down only after that.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+    receiver : Receiver
+    poll : float
+        Notifier receive timeout and queue wait, s.
+    """
+
+    def __init__(self, bus: can.BusABC, receiver: Receiver, *, poll: float = 0.05) -> None:
+        self.bus, self.receiver, self.poll = bus, receiver, poll
+        self._q: queue.SimpleQueue[can.Message | None] = queue.SimpleQueue()
+        self._listener = _QueueListener(self._q, poll)
+        self._notifier: can.Notifier | None = None
+        self._lock = threading.Lock()
+        #: Largest queue backlog seen, frames.
+        self.max_backlog = 0
+
+    @property
+    def error(self) -> Exception | None:
+        """First receive error of the bus, if any."""
+        return self._listener.error
+
+    def start(self) -> BusReader:
+        """Start the drain thread (idempotent)."""
+        with self._lock:
+            if self._notifier is None:
+                self._notifier = can.Notifier(self.bus, [self._listener], timeout=self.poll)
+        return self
+
+    def stop(self) -> None:
+        """Stop the drain thread; call before ``bus.shutdown()``."""
+        with self._lock:
+            if self._notifier is not None:
+                self._notifier.stop(timeout=max(1.0, 5 * self.poll))
+                self._notifier = None
+
+    def __enter__(self) -> BusReader:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def events(self, duration: float | None = None, *, until: float | None = None,
+               idle: float | None = None) -> Iterator[Sample | Gap | None]:
+        """Yield samples and gaps as frames arrive.
+
+        Parameters
+        ----------
+        duration : float, optional
+            Stop after this many seconds (wall clock).
+        until : float, optional
+            Stop at this ``time.monotonic()`` instant.
+        idle : float, optional
+            Stop after this many seconds without a frame, counted from the first
+            frame (a listener may start long before its sender).
+
+        Yields
+        ------
+        Sample, Gap or None
+            None every ``poll`` seconds without frames, so a caller can refresh a
+            display or check a condition.
+
+        Raises
+        ------
+        can.CanError
+            If the bus failed (after the frames received before are handed out).
+        """
+        self.start()
+        t0 = time.monotonic()
+        end = until if until is not None else (t0 + duration if duration is not None else None)
+        last: float | None = None
+        while end is None or time.monotonic() < end:
+            try:
+                msg = self._q.get(timeout=self.poll)
+            except queue.Empty:
+                if idle is not None and last is not None and time.monotonic() - last > idle:
+                    return
+                yield None
+                continue
+            if msg is None:
+                err = self._listener.error
+                raise can.CanOperationError(f"bus receive failed: {err}") from err
+            last = time.monotonic()
+            self.max_backlog = max(self.max_backlog, self._q.qsize() + 1)
+            yield from self.receiver.feed(msg)

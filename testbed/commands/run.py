@@ -1,0 +1,148 @@
+"""``testbed run``: simulate a scenario and stream its readings on a CAN bus.
+
+Bus options are python-can's own (``-i/-c/-b``, ``--fd``, ``--data-bitrate``,
+``--bus-kwargs``; then ``CAN_INTERFACE``/``CAN_CHANNEL`` and python-can's config
+file), so a python-can user needs nothing new.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import can
+import can.cli
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from gradnav.frames import bus_load, frames_per_second
+from testbed.streaming import (
+    LOG_SUFFIXES,
+    default_pace,
+    open_bus,
+    parse_pace,
+    resolve_interface,
+    stream,
+)
+
+DEFAULT_BITRATE = 1_000_000
+DEFAULT_DATA_BITRATE = 5_000_000
+
+
+def _error(msg: str) -> None:
+    """Print a one-line error (plain text: rich would wrap it and read [..] as markup)."""
+    print(f"testbed run: {msg}", file=sys.stderr)
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``run`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
+        "run",
+        help="simulate a scenario and stream its readings on a CAN bus",
+        description=__doc__.split("\n\n")[0] if __doc__ else None,
+    )
+    p.add_argument("scenario", type=Path, metavar="SCENARIO.xml", help="MJCF scenario")
+    can.cli.add_bus_arguments(p)
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated seconds (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="error-model seed (default 0)")
+    p.add_argument("--pace", type=parse_pace, default=None, metavar="realtime|max|xN",
+                   help="sending pace (default: realtime on socketcan, max otherwise)")
+    p.add_argument("--log", type=Path, metavar="FILE",
+                   help=f"also log the frames ({', '.join(LOG_SUFFIXES)}, by extension)")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="write readings.npz, truth.npz and nav.toml there")
+    p.set_defaults(func=run)
+    return p
+
+
+def _simulate(args: argparse.Namespace) -> object:
+    try:
+        from testbed.simulation import simulate
+    except ImportError as exc:
+        raise RuntimeError(f"testbed.simulation is not available: {exc}") from exc
+    return simulate(args.scenario, duration=args.duration, seed=args.seed, progress=True)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``testbed run``; return the exit status (0 ok, 1 bus failure, 2 bad input)."""
+    if not args.scenario.is_file():
+        _error(f"{args.scenario}: no such scenario file")
+        return 2
+    if args.log is not None and args.log.suffix.lower() not in LOG_SUFFIXES:
+        _error(f"--log {args.log}: extension must be one of {', '.join(LOG_SUFFIXES)}")
+        return 2
+    if args.duration is not None and not args.duration > 0:
+        _error(f"--duration {args.duration}: must be positive")
+        return 2
+    fd = bool(getattr(args, "fd", False))
+    bitrate = getattr(args, "bitrate", None) or DEFAULT_BITRATE
+    data_bitrate = getattr(args, "data_bitrate", None) or DEFAULT_DATA_BITRATE
+    interface = resolve_interface(args)
+    if interface is None:
+        _error("no CAN interface: give -i/-c, set CAN_INTERFACE/CAN_CHANNEL "
+               "or write python-can's config file")
+        return 2
+    pace = args.pace if args.pace is not None else default_pace(interface)
+
+    sim = _simulate(args)
+    if args.out is not None:
+        sim.save(args.out)
+    sf = np.asarray(sim.specific_force, dtype=np.float64)
+    h = float(sim.sample_step)
+    if sf.ndim != 3 or sf.shape[1:] != (4, 3):
+        _error(f"simulator returned specific_force of shape {sf.shape}, expected (n, 4, 3)")
+        return 2
+    k0 = round(float(np.asarray(sim.t)[0]) / h) if len(sf) else 0
+    samples = [(k0 + i, sf[i]) for i in range(len(sf))]
+
+    console = Console()
+    console.print(
+        f"streaming {len(samples)} samples (h = {h:g} s) on {interface} "
+        f"{getattr(args, 'channel', '')}, {'CAN FD' if fd else 'classic CAN'}, pace {pace}: "
+        f"{frames_per_second(1 / h, fd):.0f} frames/s, bus load "
+        f"{100 * bus_load(1 / h, fd, bitrate, data_bitrate):.1f} % at {bitrate / 1e6:g}"
+        + (f"/{data_bitrate / 1e6:g}" if fd else "") + " Mbit/s"
+    )
+    bus = None
+    try:
+        bus = open_bus(args)
+        with Progress(TextColumn("[bold]streaming"), BarColumn(),
+                      TextColumn("{task.completed}/{task.total} samples"),
+                      TimeRemainingColumn(), console=console, transient=True) as prog:
+            task = prog.add_task("stream", total=len(samples))
+
+            def tick(done: int, total: int | None) -> None:
+                if done % 25 == 0 or done == total:
+                    prog.update(task, completed=done)
+
+            stats = stream(samples, bus, fd=fd, sample_step=h, pace=pace, log=args.log,
+                           progress=tick, bitrate=bitrate, data_bitrate=data_bitrate)
+    except can.CanError as exc:
+        _error(f"{exc}")
+        return 1
+    finally:
+        if bus is not None:
+            bus.shutdown()
+
+    table = Table(title="testbed run")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    for name, value in (
+        ("samples sent", f"{stats.samples}"),
+        ("frames sent", f"{stats.frames}"),
+        ("elapsed", f"{stats.elapsed_s:.2f} s"),
+        ("frame rate", f"{stats.frames_per_s:.0f} frames/s"),
+        ("bus load (at sample rate)", f"{100 * stats.bus_load:.1f} %"),
+        ("ENOBUFS retries", f"{stats.enobufs_retries} ({stats.frames_retried} frames)"),
+        ("late samples", f"{stats.late_samples} (max {1e3 * stats.max_lateness_s:.2f} ms)"),
+    ):
+        table.add_row(name, value)
+    console.print(table)
+    if args.log is not None:
+        console.print(f"log written to {args.log}")
+    return 0
+

@@ -1,0 +1,325 @@
+"""Put simulated readings on a CAN bus the way the real newtonmeter unit would.
+
+The only module of :mod:`testbed` that opens a ``can.Bus``. Frames come from
+:mod:`gradnav.frames` (the DBC); this module adds what a sender needs on a real bus:
+
+* pacing at the sample rate by absolute deadlines (``t0 + n h / speed``), so a late
+  sample is caught up and the schedule never drifts;
+* ENOBUFS (python-can's SocketCAN ``send`` raises at once when the interface queue is
+  full) and "transmit buffer full" are retried with exponential backoff and counted;
+  a frame is never dropped silently: if the bus does not drain within
+  ``max_retry_s`` the stream fails with an error;
+* an optional log through python-can's writers chosen by extension (``.log`` candump,
+  ``.asc``, ``.blf``), stamped with the nominal sample schedule so that
+  ``python -m can.player``, ``canplayer`` and ``cantools decode`` replay and decode it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass
+from os import PathLike
+from pathlib import Path
+from typing import Literal
+
+import can
+import can.cli
+import can.util
+import numpy as np
+
+from gradnav.frames import FrameCodec, bus_load, default_codec, frame_time
+
+__all__ = [
+    "LOG_SUFFIXES",
+    "Pace",
+    "StreamStats",
+    "default_pace",
+    "open_bus",
+    "parse_pace",
+    "resolve_interface",
+    "stream",
+]
+
+Pace = Literal["realtime", "max"] | float
+
+#: Log formats written through python-can and read back by ``can.LogReader``.
+LOG_SUFFIXES = (".log", ".asc", ".blf")
+
+
+@dataclass
+class StreamStats:
+    """What :func:`stream` did.
+
+    Attributes
+    ----------
+    samples, frames : int
+        Sent.
+    enobufs_retries : int
+        Send attempts repeated after ENOBUFS or "transmit buffer full".
+    frames_retried : int
+        Frames that needed at least one retry.
+    longest_retry_s : float
+        Longest time one frame waited for the bus, s.
+    late_samples : int
+        Samples whose sending started more than one period after their deadline.
+    max_lateness_s : float
+        Largest delay of a sample's start behind its deadline, s (paced modes).
+    elapsed_s : float
+        Wall time of the whole stream, s.
+    sample_step : float
+        h, s.
+    fd : bool
+    bus_load : float
+        Worst-case-stuffing load of the data path at the given bit rates, 0..1.
+    """
+
+    samples: int = 0
+    frames: int = 0
+    enobufs_retries: int = 0
+    frames_retried: int = 0
+    longest_retry_s: float = 0.0
+    late_samples: int = 0
+    max_lateness_s: float = 0.0
+    elapsed_s: float = 0.0
+    sample_step: float = 0.0
+    fd: bool = False
+    bus_load: float = 0.0
+
+    @property
+    def frames_per_s(self) -> float:
+        """Achieved frame rate, frames/s."""
+        return self.frames / self.elapsed_s if self.elapsed_s > 0 else 0.0
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready copy."""
+        return {**asdict(self), "frames_per_s": self.frames_per_s}
+
+
+def parse_pace(text: str) -> Pace:
+    """Parse ``--pace``: ``realtime``, ``max`` or ``xN`` (N times real time).
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        With the accepted forms.
+    """
+    t = text.strip().lower()
+    if t in ("realtime", "max"):
+        return t  # type: ignore[return-value]
+    if t.startswith("x"):
+        try:
+            speed = float(t[1:])
+        except ValueError:
+            speed = float("nan")
+        if np.isfinite(speed) and speed > 0:
+            return speed
+    raise argparse.ArgumentTypeError(
+        f"--pace: expected realtime, max or xN with N > 0 (e.g. x2), got {text!r}"
+    )
+
+
+def resolve_interface(namespace: argparse.Namespace) -> str | None:
+    """Return the interface python-can will use for these bus arguments.
+
+    Command line first, then the ``CAN_INTERFACE``/``CAN_CHANNEL`` environment, then
+    python-can's config file; None if none names an interface.
+    """
+    given = {k: getattr(namespace, k) for k in ("interface", "channel") if k in namespace}
+    try:
+        return str(can.util.load_config(config=given)["interface"])
+    except (can.CanInterfaceNotImplementedError, KeyError):
+        return None
+
+
+def default_pace(interface: str | None) -> Pace:
+    """``realtime`` on SocketCAN (real hardware paces at the sample rate), else ``max``."""
+    return "realtime" if interface == "socketcan" else "max"
+
+
+def open_bus(namespace: argparse.Namespace, **kwargs: object) -> can.BusABC:
+    """Open the bus named by python-can's standard bus arguments.
+
+    Parameters
+    ----------
+    namespace : argparse.Namespace
+        Parsed by a parser that got ``can.cli.add_bus_arguments``.
+    **kwargs
+        Extra ``can.Bus`` options.
+
+    Raises
+    ------
+    can.CanError
+        One line naming interface, channel and the cause.
+    """
+    try:
+        return can.cli.create_bus_from_namespace(namespace, **kwargs)
+    except argparse.ArgumentError as exc:
+        cause = exc.__cause__ if exc.__cause__ is not None else exc
+        where = ", ".join(f"{k}={getattr(namespace, k)!r}" for k in ("interface", "channel")
+                          if k in namespace) or "from config/environment"
+        raise can.CanInitializationError(f"cannot open CAN bus ({where}): {cause}") from cause
+
+
+def _is_tx_full(exc: BaseException) -> bool:
+    codes = {getattr(exc, "error_code", None), getattr(exc, "errno", None)}
+    cause = exc.__cause__
+    if isinstance(cause, OSError):
+        codes.add(cause.errno)
+    if errno.ENOBUFS in codes:
+        return True
+    # python-can's SocketCAN send() with a timeout whose select() found no room
+    return isinstance(exc, can.CanOperationError) and "buffer full" in str(exc).lower()
+
+
+def _send(bus: can.BusABC, msg: can.Message, stats: StreamStats, send_timeout: float,
+          max_retry_s: float) -> None:
+    delay, waited, retried = 50e-6, 0.0, False
+    while True:
+        try:
+            bus.send(msg, timeout=send_timeout)
+            break
+        except (can.CanOperationError, OSError) as exc:
+            if not _is_tx_full(exc):
+                raise
+            if waited >= max_retry_s:
+                raise can.CanOperationError(
+                    f"frame 0x{msg.arbitration_id:X}: transmit queue full for {waited:.2f} s "
+                    f"({stats.enobufs_retries} retries): the bus does not drain"
+                ) from exc
+            stats.enobufs_retries += 1
+            retried = True
+            time.sleep(delay)
+            waited += delay
+            delay = min(2 * delay, 5e-3)
+    if retried:
+        stats.frames_retried += 1
+        stats.longest_retry_s = max(stats.longest_retry_s, waited)
+
+
+def stream(
+    samples: Iterable[tuple[int, np.ndarray]],
+    bus: can.BusABC,
+    *,
+    fd: bool = False,
+    sample_step: float,
+    pace: Pace = "max",
+    log: str | PathLike[str] | None = None,
+    progress: Callable[[int, int | None], None] | None = None,
+    bitrate: float = 1_000_000,
+    data_bitrate: float | None = 5_000_000,
+    send_timeout: float = 0.1,
+    max_retry_s: float = 5.0,
+    codec: FrameCodec | None = None,
+) -> StreamStats:
+    """Send samples as frames, SYNC first, one sample period each.
+
+    Parameters
+    ----------
+    samples : iterable of (int, ndarray (4, 3))
+        Sample index k and the specific force of newtonmeters 0..3, axes x, y, z,
+        m/s^2. Indices must increase; the time of sample k is ``k * sample_step``.
+    bus : can.BusABC
+        Open bus (FD-capable if ``fd``). It is not shut down here.
+    fd : bool
+        CAN FD profile.
+    sample_step : float
+        h, s.
+    pace : "realtime", "max" or float
+        ``realtime``: one sample per h; a float N: N times faster; ``max``: as fast
+        as the bus takes frames.
+    log : path-like, optional
+        Also write every sent frame to this file (``.log``, ``.asc`` or ``.blf``).
+    progress : callable(done, total), optional
+        Called after every sample; ``total`` is None for an unsized iterable.
+    bitrate, data_bitrate : float
+        Bit rates, bit/s, for the log's frame spacing and the reported bus load.
+    send_timeout : float
+        Passed to ``bus.send``, s.
+    max_retry_s : float
+        Give up on a frame (raise) after the bus refused it this long, s.
+    codec : FrameCodec, optional
+        Defaults to the packaged DBC.
+
+    Returns
+    -------
+    StreamStats
+
+    Raises
+    ------
+    ValueError
+        Bad arguments, a sample of the wrong shape, or indices that do not increase.
+    can.CanError
+        The bus failed, or stayed full for ``max_retry_s``.
+    """
+    codec = codec if codec is not None else default_codec()
+    if not sample_step > 0:
+        raise ValueError(f"sample_step: must be positive, got {sample_step}")
+    if pace == "realtime":
+        speed: float | None = 1.0
+    elif pace == "max":
+        speed = None
+    elif isinstance(pace, (int, float)) and not isinstance(pace, bool) and pace > 0:
+        speed = float(pace)
+    else:
+        raise ValueError(f"pace: expected 'realtime', 'max' or a positive number, got {pace!r}")
+    if log is not None and Path(log).suffix.lower() not in LOG_SUFFIXES:
+        raise ValueError(f"log: {log}: extension must be one of {', '.join(LOG_SUFFIXES)}")
+    total = len(samples) if hasattr(samples, "__len__") else None  # type: ignore[arg-type]
+    channel = getattr(bus, "channel", None) or getattr(bus, "channel_id", None)
+    channel = channel if isinstance(channel, (str, int)) else None
+    # Frame spacing inside a sample period, for log timestamps like a real bus.
+    sync, readings = codec.profiles[fd]
+    offsets = np.cumsum([0.0] + [
+        frame_time(lay.length, fd=lay.fd, bitrate=bitrate,
+                   data_bitrate=data_bitrate if lay.brs else None)
+        for lay in (sync, *readings)
+    ])[:-1]
+    stats = StreamStats(sample_step=sample_step, fd=fd,
+                        bus_load=bus_load(1.0 / sample_step, fd, bitrate, data_bitrate))
+    writer = can.Logger(log) if log is not None else None
+    wall0, mono0 = time.time(), time.monotonic()
+    k0: int | None = None
+    last: int | None = None
+    try:
+        for n, item in enumerate(samples):
+            try:
+                k, sf = item
+            except (TypeError, ValueError):
+                raise ValueError(f"samples[{n}]: expected (index, array (4, 3))") from None
+            k = int(k)
+            if last is not None and k <= last:
+                raise ValueError(f"samples[{n}]: index {k} does not increase (previous {last})")
+            if k0 is None:
+                k0 = k
+            last = k
+            t_nominal = (k - k0) * sample_step
+            if speed is not None:
+                deadline = mono0 + t_nominal / speed
+                wait = deadline - time.monotonic()
+                if wait > 0:
+                    time.sleep(wait)
+                lateness = time.monotonic() - deadline
+                stats.max_lateness_s = max(stats.max_lateness_s, lateness)
+                if lateness > sample_step:
+                    stats.late_samples += 1
+            try:
+                frames = codec.encode_sample(k, sf, fd=fd, channel=channel)
+            except ValueError as exc:
+                raise ValueError(f"samples[{n}] (index {k}): {exc}") from None
+            for msg, dt in zip(frames, offsets, strict=True):
+                msg.timestamp = wall0 + t_nominal + dt
+                _send(bus, msg, stats, send_timeout, max_retry_s)
+                stats.frames += 1
+                if writer is not None:
+                    writer.on_message_received(msg)
+            stats.samples += 1
+            if progress is not None:
+                progress(stats.samples, total)
+    finally:
+        stats.elapsed_s = time.monotonic() - mono0
+        if writer is not None:
+            writer.stop()
+    return stats

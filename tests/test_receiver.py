@@ -1,0 +1,344 @@
+"""Receiver: loss, duplicates, reordering, bad CRC, silence, saturation, full accounting."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import can
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from gradnav import frames as F
+from gradnav.receiver import BusReader, Gap, Receiver, Sample
+
+H = 0.01
+N = 40
+
+
+def truth(n: int = N, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).normal(size=(n, 4, 3)) * 9.81
+
+
+def stream_frames(x: np.ndarray, fd: bool = False, k0: int = 0) -> list[list[can.Message]]:
+    """Frames per sample, stamped like a bus at 100 Hz."""
+    out = []
+    for i, sf in enumerate(x):
+        frames = F.encode_sample(k0 + i, sf, fd=fd)
+        for j, m in enumerate(frames):
+            m.timestamp = 1000.0 + (k0 + i) * H + j * 1e-4
+        out.append(frames)
+    return out
+
+
+def run(frames: list[can.Message], **kw) -> tuple[list[Sample], list[Gap], Receiver]:
+    rx = Receiver(sample_step=H, **kw)
+    samples, gaps = [], []
+    for m in frames:
+        for ev in rx.feed(m):
+            (samples if isinstance(ev, Sample) else gaps).append(ev)
+        st_ = rx.stats
+        assert st_.received == st_.used + st_.rejected_total + st_.pending
+    for ev in rx.flush():
+        (samples if isinstance(ev, Sample) else gaps).append(ev)
+    st_ = rx.stats
+    assert st_.pending == 0 and st_.received == st_.used + st_.rejected_total
+    return samples, gaps, rx
+
+
+def check_against_truth(samples: list[Sample], x: np.ndarray, k0: int = 0) -> None:
+    q = F.quantize(x)[0]
+    for s in samples:
+        assert np.array_equal(s.specific_force, q[s.index - k0])
+        assert s.t == s.index * H
+
+
+def flat(blocks):
+    return [m for b in blocks for m in b]
+
+
+@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
+def test_clean_stream(fd):
+    x = truth()
+    samples, gaps, rx = run(flat(stream_frames(x, fd)), fd=fd)
+    assert [s.index for s in samples] == list(range(N)) and gaps == []
+    check_against_truth(samples, x)
+    st_ = rx.stats
+    per = 13 if not fd else 5
+    assert st_.received == st_.used == per * N and st_.rejected_total == 0
+    assert st_.samples == N and st_.missing_samples == 0 and st_.counter_jumps == 0
+    assert all(nm.frames == (N * 3 if not fd else N) for nm in st_.newtonmeters)
+    assert st_.sync.e2e == {"initial": 1, "ok": N - 1}
+
+
+@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
+def test_lost_reading_frame_is_a_gap(fd):
+    x = truth()
+    blocks = stream_frames(x, fd)
+    del blocks[10][3]  # NM0_Z (classic) / NM2_FD (fd)
+    samples, gaps, rx = run(flat(blocks), fd=fd)
+    assert gaps == [Gap(10, 1, 10 * H)]
+    assert 10 not in [s.index for s in samples] and len(samples) == N - 1
+    check_against_truth(samples, x)
+    st_ = rx.stats
+    per = 13 if not fd else 5
+    assert st_.rejected == {"incomplete": per - 1}
+    assert st_.missing_samples == 1 and st_.counter_jumps == 1
+    nm = 0 if not fd else 2
+    assert [c.missing_samples for c in st_.newtonmeters] == [int(k == nm) for k in range(4)]
+
+
+def test_lost_sync_is_a_gap_and_its_frames_are_counted():
+    x = truth()
+    blocks = stream_frames(x)
+    del blocks[7][0]
+    del blocks[8][0]
+    samples, gaps, rx = run(flat(blocks))
+    assert gaps == [Gap(7, 2, 7 * H)]
+    assert rx.stats.rejected == {"no_sync": 24}
+    assert rx.stats.sync.missing_samples == 2
+    check_against_truth(samples, x)
+
+
+def test_duplicates_are_rejected_and_counted():
+    x = truth()
+    blocks = stream_frames(x)
+    blocks[5].insert(4, blocks[5][3])  # immediate repeat: E2E REPEATED
+    blocks[6].append(blocks[6][1])  # later repeat of the same slot
+    blocks[9].insert(1, blocks[9][0])  # repeated SYNC
+    samples, gaps, rx = run(flat(blocks))
+    assert len(samples) == N and gaps == []
+    assert rx.stats.rejected == {"duplicate": 3} and rx.stats.duplicates == 3
+    check_against_truth(samples, x)
+
+
+def test_reordered_samples_come_out_in_order():
+    x = truth()
+    blocks = stream_frames(x)
+    blocks[12], blocks[13] = blocks[13], blocks[12]
+    samples, gaps, rx = run(flat(blocks))
+    assert [s.index for s in samples] == list(range(N)) and gaps == []
+    assert rx.stats.out_of_order >= 1
+    check_against_truth(samples, x)
+
+
+def test_reading_late_but_within_window_is_used():
+    x = truth()
+    blocks = stream_frames(x)
+    late = blocks[20].pop(5)
+    blocks[21].append(late)  # arrives after SYNC 21: still in the window
+    samples, gaps, _ = run(flat(blocks))
+    assert len(samples) == N and gaps == []
+    check_against_truth(samples, x)
+
+
+def test_frame_after_its_sample_closed_is_late():
+    x = truth()
+    blocks = stream_frames(x)
+    blocks[23].insert(1, blocks[20].pop(5))  # right after SYNC 23 closed sample 20
+    blocks[33].append(blocks[30].pop(5))  # 3 samples later: the counter cannot tell
+    samples, gaps, rx = run(flat(blocks))
+    assert gaps == [Gap(20, 1, 20 * H), Gap(30, 1, 30 * H)]
+    assert rx.stats.rejected == {"incomplete": 24, "late": 1, "no_sync": 1}
+
+
+def test_bad_crc_and_wrong_length_and_unknown_id():
+    x = truth()
+    blocks = stream_frames(x)
+    bad = blocks[3][2]
+    bad.data[4] ^= 0x10
+    short = blocks[4][6]
+    blocks[4][6] = can.Message(arbitration_id=short.arbitration_id, is_extended_id=False,
+                               data=short.data[:7], timestamp=short.timestamp)
+    blocks[5].append(can.Message(arbitration_id=0x7FF, is_extended_id=False, data=b"\x00"))
+    blocks[5].append(can.Message(arbitration_id=0x100, is_extended_id=True, data=bytes(8)))
+    samples, gaps, rx = run(flat(blocks))
+    assert gaps == [Gap(3, 2, 3 * H)]
+    st_ = rx.stats
+    assert st_.crc_failures == 1 and st_.wrong_length == 1 and st_.unknown_ids == 2
+    assert st_.newtonmeters[0].crc_failures == 1 and st_.newtonmeters[1].wrong_length == 1
+    assert st_.rejected["incomplete"] == 24
+
+
+def test_silence_is_counted():
+    x = truth()
+    blocks = stream_frames(x)
+    for b in blocks[20:]:
+        for m in b:
+            m.timestamp += 0.5
+    samples, gaps, rx = run(flat(blocks), silence_periods=10)
+    assert len(samples) == N and gaps == []
+    assert rx.stats.silences == 1
+    assert rx.stats.longest_silence_s == pytest.approx(0.5 + H - 12e-4, abs=1e-6)
+    assert rx.silent_for(blocks[-1][-1].timestamp + 2.0) == pytest.approx(2.0)
+
+
+def test_saturation_is_counted_per_newtonmeter():
+    x = truth()
+    x[4, 2, 1] = 1e3
+    x[9, 3, 0] = -1e3
+    samples, gaps, rx = run(flat(stream_frames(x)))
+    assert rx.stats.saturated_readings == 2
+    assert [c.saturated_readings for c in rx.stats.newtonmeters] == [0, 0, 1, 1]
+    s4 = samples[4]
+    assert s4.saturated.sum() == 1 and s4.saturated[2, 1]
+    assert s4.specific_force[2, 1] == (2**47 - 1) * 1e-12
+
+
+def test_implausible_sync_jump_is_held_and_confirmed_jump_is_a_gap():
+    x = truth()
+    blocks = stream_frames(x)
+    forged = F.encode_sample(10**9, np.zeros((4, 3)))[0]
+    blocks[15].insert(5, forged)  # a CRC-valid SYNC far ahead, once
+    samples, gaps, rx = run(flat(blocks))
+    assert len(samples) == N and gaps == []
+    assert rx.stats.rejected == {"implausible_index": 1}
+    # a real outage: the stream resumes 1000 samples later (confirmed by the next SYNC)
+    y = truth(10, seed=1)
+    after = stream_frames(y, k0=N + 1000)
+    samples, gaps, rx = run(flat(stream_frames(x)) + flat(after))
+    # 1000 silent samples, plus the first one after the outage: its SYNC is held as
+    # implausible until the next SYNC confirms the jump
+    assert gaps == [Gap(N, 1001, N * H)]
+    assert len(samples) == N + 9
+    assert rx.stats.rejected == {"implausible_index": 1, "no_sync": 12}
+
+
+def test_wrong_profile_is_rejected():
+    x = truth(5)
+    fd_frames = flat(stream_frames(x, fd=True))
+    samples, gaps, rx = run(fd_frames, fd=False)
+    assert samples == [] and rx.stats.rejected == {"wrong_profile": len(fd_frames)}
+
+
+# ------------------------------------------------------------------ properties
+
+frames_st = st.builds(
+    can.Message,
+    timestamp=st.floats(allow_nan=True, allow_infinity=True),
+    arbitration_id=st.one_of(st.sampled_from([0x80, 0x90, *range(0x100, 0x10C),
+                                              *range(0x110, 0x114)]),
+                             st.integers(0, 0x1FFFFFFF)),
+    is_extended_id=st.booleans(),
+    is_remote_frame=st.booleans(),
+    is_error_frame=st.booleans(),
+    is_fd=st.booleans(),
+    bitrate_switch=st.booleans(),
+    data=st.binary(max_size=64),
+    check=st.just(False),
+)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.one_of(frames_st, st.integers(0, 20 * 13 - 1)), max_size=120),
+       st.booleans())
+def test_arbitrary_frames_only_give_samples_or_counted_rejections(items, fd):
+    """Junk, mixed with valid frames (the integers pick one), never raises."""
+    valid = flat(stream_frames(truth(20), fd))
+    frames = [valid[i % len(valid)] if isinstance(i, int) else i for i in items]
+    rx = Receiver(sample_step=H, fd=fd)
+    out = []
+    for m in frames:
+        out += rx.feed(m)
+    out += rx.flush()
+    assert all(isinstance(e, (Sample, Gap)) for e in out)
+    st_ = rx.stats
+    assert st_.received == len(frames) == st_.used + st_.rejected_total and st_.pending == 0
+    idx = [e.index for e in out if isinstance(e, Sample)]
+    assert idx == sorted(set(idx))
+    assert st_.samples == len(idx)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 30 * 13 - 1),
+                          st.sampled_from(["drop", "dup", "flip", "swap"]),
+                          st.integers(0, 10**6)), max_size=25),
+       st.booleans())
+def test_damaged_stream_gives_exact_samples_and_a_consistent_timeline(damage, fd):
+    x = truth(30, seed=2)
+    frames = flat(stream_frames(x, fd))
+    for pos, kind, r in damage:
+        pos %= len(frames)
+        m = frames[pos]
+        if kind == "drop":
+            del frames[pos]
+        elif kind == "dup":
+            frames.insert(pos, m)
+        elif kind == "swap" and pos + 1 < len(frames):
+            frames[pos], frames[pos + 1] = frames[pos + 1], m
+        elif kind == "flip":
+            data = bytearray(m.data)
+            bit = r % (8 * len(data))
+            data[bit // 8] ^= 1 << (bit % 8)
+            frames[pos] = can.Message(arbitration_id=m.arbitration_id, is_extended_id=False,
+                                      is_fd=m.is_fd, bitrate_switch=m.bitrate_switch, data=data)
+    samples, gaps, rx = run(frames, fd=fd)
+    check_against_truth(samples, x)  # single-bit flips never get through the CRC
+    # samples and gaps tile the index range without overlap
+    covered = sorted([s.index for s in samples]
+                     + [g.first_index + i for g in gaps for i in range(g.count)])
+    if covered:
+        assert covered == list(range(covered[0], covered[-1] + 1))
+    assert rx.stats.missing_samples == sum(g.count for g in gaps)
+
+
+# ------------------------------------------------------------------ bus drain
+
+
+def test_bus_reader_drains_in_a_thread_and_stops_before_shutdown():
+    x = truth(200)
+    chan = f"rx-{id(x)}"
+    tx = can.Bus(interface="virtual", channel=chan)
+    rxbus = can.Bus(interface="virtual", channel=chan)
+    rx = Receiver(sample_step=H)
+    try:
+        reader = BusReader(rxbus, rx)
+        with reader:
+            for m in flat(stream_frames(x)):
+                tx.send(m)  # all at once: the drain thread keeps up
+            got = [e for e in reader.events(duration=5.0, idle=0.3) if e is not None]
+        assert reader._notifier is None  # stopped before the bus shuts down
+    finally:
+        tx.shutdown()
+        rxbus.shutdown()
+    rx_samples = [e for e in got if isinstance(e, Sample)]
+    assert len(rx_samples) == 200 and rx.stats.rejected_total == 0
+    check_against_truth(rx_samples, x)
+
+
+class _FailingBus(can.BusABC):
+    """Yields a few frames, then every recv() fails like an unplugged adapter."""
+
+    def __init__(self, frames):
+        super().__init__(channel="failing")
+        self.frames = list(frames)
+        self.calls = 0
+        self.lock = threading.Lock()
+
+    def _recv_internal(self, timeout):
+        with self.lock:
+            self.calls += 1
+            if self.frames:
+                return self.frames.pop(0), False
+        time.sleep(0.001)
+        raise can.CanOperationError("adapter gone")
+
+    def send(self, msg, timeout=None):
+        raise NotImplementedError
+
+
+def test_bus_error_is_reported_after_the_frames_before_it():
+    x = truth(5)
+    bus = _FailingBus(flat(stream_frames(x)))
+    rx = Receiver(sample_step=H, window=0)
+    got = []
+    with BusReader(bus, rx, poll=0.01) as reader:
+        with pytest.raises(can.CanOperationError, match="bus receive failed: adapter gone"):
+            for e in reader.events(duration=5.0):
+                if e is not None:
+                    got.append(e)
+        assert reader.error is not None
+    bus.shutdown()
+    assert [s.index for s in got] == [0, 1, 2, 3, 4]

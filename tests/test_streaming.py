@@ -1,0 +1,352 @@
+"""Streaming: back-to-back on a bus, pacing, ENOBUFS, logs, third-party decoders, commands.
+
+The back-to-back tests are a class whose bus is two class attributes (python-can's
+pattern): :class:`TestBackToBackVirtual` runs them on the in-process virtual bus and
+:class:`TestBackToBackSocketcan` reruns them on a real ``vcan0`` when one is there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import json
+import sys
+import threading
+import time
+import uuid
+from importlib import resources
+from pathlib import Path
+
+import can
+import can.player
+import numpy as np
+import pytest
+from _support import cantools_decode
+
+from gradnav import frames as F
+from gradnav.commands import listen
+from gradnav.receiver import BusReader, Receiver, Sample, read_log
+from testbed.commands import run as run_cmd
+from testbed.streaming import StreamStats, parse_pace, stream
+
+H = 0.01
+DBC = resources.files("gradnav.data").joinpath("gradnav.dbc")
+CANTOOLS = Path(sys.executable).with_name("cantools")
+
+
+@pytest.fixture(autouse=True)
+def no_bus_left_open(monkeypatch):
+    """Fail any test that leaves a python-can bus open (python-can's own test rule)."""
+    opened: list[can.BusABC] = []
+    init = can.BusABC.__init__
+
+    def tracking_init(self, *a, **kw):
+        init(self, *a, **kw)
+        opened.append(self)
+
+    monkeypatch.setattr(can.BusABC, "__init__", tracking_init)
+    yield
+    left = [b for b in opened if not b._is_shutdown]
+    for b in left:
+        b.shutdown()
+    assert not left, f"buses left open: {left}"
+
+
+def truth(n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).normal(size=(n, 4, 3)) * 9.81
+
+
+def exact(samples: list[Sample], x: np.ndarray) -> bool:
+    q = F.quantize(x)[0]
+    return [s.index for s in samples] == list(range(len(x))) and all(
+        np.array_equal(s.specific_force.view(np.int64), q[s.index].view(np.int64))
+        for s in samples)
+
+
+class TestBackToBackVirtual:
+    """Streamer and receiver on one bus; subclasses override the two bus attributes."""
+
+    INTERFACE = "virtual"
+    CHANNEL: str | None = None  # None: a fresh virtual channel per test
+
+    def channel(self) -> str:
+        return self.CHANNEL if self.CHANNEL is not None else f"b2b-{uuid.uuid4().hex[:8]}"
+
+    def open(self, channel: str, fd: bool) -> can.BusABC:
+        return can.Bus(interface=self.INTERFACE, channel=channel, fd=fd)
+
+    def roundtrip(self, x: np.ndarray, fd: bool, **kw) -> tuple[list[Sample], StreamStats,
+                                                                 Receiver]:
+        chan = self.channel()
+        rxbus, txbus = self.open(chan, fd), self.open(chan, fd)
+        rx = Receiver(fd=fd, sample_step=H)
+        try:
+            with BusReader(rxbus, rx) as reader:
+                stats = stream(list(enumerate(x)), txbus, fd=fd, sample_step=H, **kw)
+                got = [e for e in reader.events(duration=10.0, idle=0.3) if e is not None]
+        finally:
+            txbus.shutdown()
+            rxbus.shutdown()
+        return [e for e in got if isinstance(e, Sample)], stats, rx
+
+    @pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
+    def test_stream_is_bit_exact(self, fd):
+        x = truth(400)
+        x[17, 1, 2] = 1e3  # one saturated reading
+        samples, stats, rx = self.roundtrip(x, fd)
+        assert stats.samples == 400 and stats.frames == 400 * (13 if not fd else 5)
+        assert exact(samples, x)
+        assert rx.stats.received == stats.frames == rx.stats.used
+        assert rx.stats.saturated_readings == 1 and rx.stats.missing_samples == 0
+
+    def test_realtime_pace_keeps_the_schedule(self):
+        x = truth(60)
+        samples, stats, _ = self.roundtrip(x, False, pace="realtime")
+        assert exact(samples, x)
+        # Sample 59 is due 0.59 s after sample 0 and is never sent early; the upper
+        # bound only tells pacing from "max" (~5 ms) on a loaded machine.
+        assert 0.59 <= stats.elapsed_s < 0.59 + 0.5
+
+    def test_speed_multiplier(self):
+        x = truth(201)
+        _, stats, _ = self.roundtrip(x, True, pace=4.0)
+        # 2 s of samples at x4: never ahead of 0.5 s, and well short of real time (2 s)
+        # even on a loaded machine or in the UML guest.
+        assert 0.5 <= stats.elapsed_s < 1.5
+
+
+@pytest.mark.socketcan
+@pytest.mark.usefixtures("vcan")
+class TestBackToBackSocketcan(TestBackToBackVirtual):
+    INTERFACE = "socketcan"
+    CHANNEL = "vcan0"
+
+
+# ------------------------------------------------------------------ ENOBUFS
+
+
+class _FullBus(can.BusABC):
+    """Refuses sends with ENOBUFS on a pattern, as python-can's SocketCAN send does."""
+
+    def __init__(self, refuse):
+        super().__init__(channel="full")
+        self.refuse, self.calls, self.sent, self.refused = refuse, 0, [], 0
+
+    def send(self, msg, timeout=None):
+        self.calls += 1
+        if self.refuse(self.calls):
+            self.refused += 1
+            raise can.CanOperationError("Failed to transmit: No buffer space available",
+                                        errno.ENOBUFS)
+        self.sent.append(msg)
+
+    def _recv_internal(self, timeout):
+        return None, False
+
+
+def test_enobufs_is_retried_and_counted_never_dropped():
+    x = truth(30)
+    bus = _FullBus(lambda n: n % 7 in (3, 4, 5))  # bursts of three refusals
+    stats = stream(list(enumerate(x)), bus, sample_step=H)
+    bus.shutdown()
+    assert stats.enobufs_retries == bus.refused > 0
+    assert len(bus.sent) == stats.frames == 30 * 13
+    rx = Receiver(sample_step=H)
+    assert exact([e for e in rx.iter(bus.sent) if isinstance(e, Sample)], x)
+
+
+def test_bus_that_never_drains_fails_loudly():
+    bus = _FullBus(lambda n: n > 5)
+    with pytest.raises(can.CanOperationError, match="transmit queue full .* does not drain"):
+        stream([(0, np.zeros((4, 3)))], bus, sample_step=H, max_retry_s=0.05)
+    bus.shutdown()
+
+
+def test_other_send_errors_are_not_retried():
+    class Broken(_FullBus):
+        def send(self, msg, timeout=None):
+            raise can.CanOperationError("Failed to transmit: Network is down", errno.ENETDOWN)
+
+    bus = Broken(lambda n: False)
+    with pytest.raises(can.CanOperationError, match="Network is down"):
+        stream([(0, np.zeros((4, 3)))], bus, sample_step=H)
+    bus.shutdown()
+
+
+def test_bad_stream_input_is_named():
+    bus = _FullBus(lambda n: False)
+    with pytest.raises(ValueError, match=r"samples\[1\]: index 0 does not increase"):
+        stream([(0, np.zeros((4, 3))), (0, np.zeros((4, 3)))], bus, sample_step=H)
+    with pytest.raises(ValueError, match=r"samples\[0\] \(index 0\): specific_force: shape"):
+        stream([(0, np.zeros(3))], bus, sample_step=H)
+    with pytest.raises(ValueError, match="log: x.txt: extension must be one of"):
+        stream([], bus, sample_step=H, log="x.txt")
+    bus.shutdown()
+    assert parse_pace("x2.5") == 2.5 and parse_pace("REALTIME") == "realtime"
+    with pytest.raises(argparse.ArgumentTypeError, match="--pace: expected"):
+        parse_pace("x0")
+
+
+# ------------------------------------------------------------------ logs
+
+
+def _stream_to_log(x: np.ndarray, path: Path, fd: bool) -> None:
+    bus = can.Bus(interface="virtual", channel=f"log-{uuid.uuid4().hex[:8]}")
+    try:
+        stream(list(enumerate(x)), bus, fd=fd, sample_step=H, log=path)
+    finally:
+        bus.shutdown()
+
+
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
+@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
+def test_log_round_trip(tmp_path, suffix, fd):
+    x = truth(120, seed=5)
+    path = tmp_path / f"traffic{suffix}"
+    _stream_to_log(x, path, fd)
+    rx = Receiver(fd=fd, sample_step=H)
+    samples = [e for e in read_log(path, rx) if isinstance(e, Sample)]
+    assert exact(samples, x)
+    assert rx.stats.rejected_total == 0
+    # the log keeps the nominal schedule: 100 samples/s of frame time
+    assert rx.stats.span_s == pytest.approx(119 * H, abs=2e-3)
+
+
+@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
+def test_cantools_decode_cli_agrees(tmp_path, fd):
+    x = truth(25, seed=6)
+    path = tmp_path / "traffic.log"
+    _stream_to_log(x, path, fd)
+    got = cantools_decode(path, DBC, fd, 25)
+    assert np.array_equal(got.view(np.int64), F.quantize(x)[0].view(np.int64))
+
+
+def test_python_can_player_replays_our_log(tmp_path, monkeypatch):
+    x = truth(40, seed=7)
+    path = tmp_path / "traffic.log"
+    _stream_to_log(x, path, True)
+    chan = f"play-{uuid.uuid4().hex[:8]}"
+    rxbus = can.Bus(interface="virtual", channel=chan)
+    rx = Receiver(fd=True, sample_step=H)
+    monkeypatch.setattr(sys, "argv", ["can.player", "-i", "virtual", "-c", chan, "--fd",
+                                      "--ignore-timestamps", str(path)])
+    try:
+        with BusReader(rxbus, rx) as reader:
+            can.player.main()
+            got = [e for e in reader.events(duration=5.0, idle=0.3) if e is not None]
+    finally:
+        rxbus.shutdown()
+    assert exact([e for e in got if isinstance(e, Sample)], x)
+
+
+# ------------------------------------------------------------------ commands
+
+
+class _FakeRun:
+    def __init__(self, x):
+        self.specific_force, self.sample_step = x, H
+        self.t = np.arange(len(x)) * H
+        self.saved = None
+
+    def save(self, out):
+        self.saved = out
+
+
+def _parser(module) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser()
+    module.add_parser(p.add_subparsers(required=True))
+    return p
+
+
+def test_testbed_run_streams_logs_and_saves(tmp_path, monkeypatch):
+    x = truth(150, seed=8)
+    fake = _FakeRun(x)
+    calls = {}
+
+    def simulate(path, duration=None, seed=0, ideal=False, progress=True):
+        calls.update(path=path, duration=duration, seed=seed)
+        return fake
+
+    monkeypatch.setitem(sys.modules, "testbed.simulation",
+                        type(sys)("testbed.simulation"))
+    sys.modules["testbed.simulation"].simulate = simulate
+    scenario = tmp_path / "scene.xml"
+    scenario.write_text("<mujoco/>")
+    chan = f"run-{uuid.uuid4().hex[:8]}"
+    args = _parser(run_cmd).parse_args(
+        ["run", str(scenario), "-i", "virtual", "-c", chan, "--seed", "3", "--duration", "1.5",
+         "--log", str(tmp_path / "t.blf"), "--out", str(tmp_path / "out")])
+    rxbus = can.Bus(interface="virtual", channel=chan)
+    try:
+        t0 = time.monotonic()
+        assert args.func(args) == 0
+        assert time.monotonic() - t0 < 1.0  # virtual bus: default pace is max
+        rx = Receiver(sample_step=H)
+        frames = []
+        while (m := rxbus.recv(0.2)) is not None:
+            frames.append(m)
+    finally:
+        rxbus.shutdown()
+    assert exact([e for e in rx.iter(frames) if isinstance(e, Sample)], x)
+    assert calls == {"path": scenario, "duration": 1.5, "seed": 3}
+    assert fake.saved == tmp_path / "out"
+    assert exact([e for e in read_log(tmp_path / "t.blf") if isinstance(e, Sample)], x)
+
+
+def test_testbed_run_bad_input_is_named(tmp_path, capsys):
+    args = _parser(run_cmd).parse_args(["run", str(tmp_path / "nope.xml"), "-i", "virtual"])
+    assert args.func(args) == 2
+    assert "nope.xml: no such scenario file" in capsys.readouterr().err
+
+
+def test_gradnav_listen_on_a_log_writes_json(tmp_path):
+    x = truth(200, seed=9)
+    x[50, 0, 0] = -1e3
+    log = tmp_path / "t.log"
+    _stream_to_log(x, log, False)
+    # damage the log: drop one frame, corrupt another
+    lines = log.read_text().splitlines()
+    del lines[13 * 70 + 4]
+    bad = lines[13 * 90 + 2]
+    lines[13 * 90 + 2] = bad[:-4] + ("0" if bad[-3] != "0" else "1") + bad[-3:]
+    log.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "health.json"
+    args = _parser(listen).parse_args(["listen", "--log", str(log), "--json", str(out),
+                                       "--quiet"])
+    assert args.func(args) == 0
+    rep = json.loads(out.read_text())
+    st = rep["stats"]
+    assert st["samples"] == 198 and st["missing_samples"] == 2 and st["gaps"] == 2
+    assert st["crc_failures"] == 1 and st["saturated_readings"] == 1
+    assert st["received"] == st["used"] + st["rejected_total"] == 200 * 13 - 1
+    assert rep["sample_rate_hz"] == pytest.approx(198 / (199 * H + 12 * 135e-6), rel=1e-3)
+    # frames stamped at their wire spacing: measured load == the planned worst case
+    assert rep["bus_load"] == pytest.approx(F.bus_load(100.0), rel=0.01)
+
+
+def test_gradnav_listen_live_on_a_bus(tmp_path):
+    x = truth(50, seed=10)
+    chan = f"listen-{uuid.uuid4().hex[:8]}"
+    out = tmp_path / "live.json"
+    args = _parser(listen).parse_args(["listen", "-i", "virtual", "-c", chan, "--fd",
+                                       "--duration", "1.0", "--json", str(out), "--quiet"])
+    th = threading.Thread(target=args.func, args=(args,))
+    th.start()
+    time.sleep(0.3)  # let listen open its bus
+    tx = can.Bus(interface="virtual", channel=chan)
+    try:
+        stream(list(enumerate(x)), tx, fd=True, sample_step=H)
+    finally:
+        tx.shutdown()
+    th.join(5.0)
+    assert not th.is_alive()
+    st = json.loads(out.read_text())["stats"]
+    assert st["samples"] == 50 and st["rejected_total"] == 0
+
+
+def test_gradnav_listen_rejects_bus_and_log_together(tmp_path, capsys):
+    log = tmp_path / "t.log"
+    log.write_text("")
+    args = _parser(listen).parse_args(["listen", "--log", str(log), "-i", "virtual"])
+    assert args.func(args) == 2
+    assert "either -i/-c (a bus) or --log FILE" in capsys.readouterr().err
