@@ -18,11 +18,10 @@ from pathlib import Path
 
 import can
 import can.cli
+import numpy as np
 from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
-
-import numpy as np
 
 from gradnav.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
 
@@ -218,8 +217,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def save_samples(path: Path, samples: list[Sample], gaps: list[Gap]) -> None:
-    """Write received samples as ``index`` (n,), ``t`` (n,) s, ``specific_force``
-    (n, 4, 3) m/s^2, ``status`` (n, 4, 3) and ``gaps`` (m, 2) = (first index, count)."""
+    """Write received samples and gaps to an ``.npz`` file.
+
+    Arrays: ``index`` (n,), ``t`` (n,) s, ``specific_force`` (n, 4, 3) m/s^2,
+    ``status`` (n, 4, 3) and ``gaps`` (m, 2) = (first index, count).
+    """
     np.savez(
         path,
         index=np.array([s.index for s in samples], dtype=np.int64),

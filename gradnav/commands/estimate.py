@@ -1,0 +1,155 @@
+"""``gradnav estimate``: attitude, rate error and arm lengths (or biases) from a record.
+
+Reads a live bus (python-can's ``-i/-c/-b``), a CAN log (``--log``) or a simulated
+run's ``readings.npz`` (``--readings DIR``), with what the navigator is told in
+``--nav nav.toml``; prints a short report and, with ``--json``, writes the contract
+fields (``delta_omega0``, ``rho`` or ``bias``, ``mat_je``, ``roll_deg``, ``pitch_deg``,
+``azimuth_deg``, ``branch_rule``, ``condition_number``, ``health``, and ``errors`` per
+method when ``--truth DIR`` is given).
+
+A lost, invalid or saturated sample closes the record (omega* cannot be integrated
+across it): the estimate uses the samples before it, and the report says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from gradnav._cli import UserError
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``estimate`` subcommand to ``subparsers``."""
+    import can.cli
+
+    p = subparsers.add_parser(
+        "estimate", help="estimate attitude, rate error and sensor errors from a record",
+        description=__doc__.split("\n\n")[0] if __doc__ else None)
+    can.cli.add_bus_arguments(p)
+    p.add_argument("--log", type=Path, metavar="FILE", help="a CAN log file (.log, .asc, .blf)")
+    p.add_argument("--readings", type=Path, metavar="DIR", help="a run directory with readings.npz")
+    p.add_argument("--nav", type=Path, required=True, metavar="FILE", help="nav.toml")
+    p.add_argument("--truth", type=Path, metavar="DIR", help="a run directory with truth.npz")
+    p.add_argument("--json", type=Path, metavar="FILE", help="write the results here")
+    p.add_argument("--duration", type=float, metavar="S", help="on a bus, stop after S s")
+    p.add_argument("--extra-unknowns", action="store_true",
+                   help="add the two unknowns that absorb an unknown anomaly")
+    p.add_argument("--methods", default="paper,whole_record",
+                   help="comma-separated: paper, whole_record (default both)")
+    p.set_defaults(func=run)
+    return p
+
+
+def _source(args: argparse.Namespace) -> str:
+    bus = getattr(args, "interface", None) is not None or getattr(args, "channel", None) is not None
+    given = [name for name, on in (("bus", bus), ("log", args.log is not None),
+                                   ("readings", args.readings is not None)) if on]
+    if len(given) != 1:
+        raise UserError("give exactly one of -i/-c (a bus), --log FILE or --readings DIR"
+                        + (f" (got {', '.join(given)})" if given else ""))
+    return given[0]
+
+
+def _feed_events(nav, events, health: dict) -> None:
+    from gradnav.navigator import GapError
+    from gradnav.receiver import Gap
+
+    for ev in events:
+        if ev is None:
+            continue
+        if isinstance(ev, Gap):
+            nav.push_gap(f"{ev.count} samples lost at index {ev.first_index}")
+            continue
+        if np.any(ev.status):
+            nav.push_gap(f"invalid or saturated sample {ev.index}")
+        try:
+            nav.push(ev.t, ev.specific_force)
+        except GapError:
+            health["samples_after_gap"] += 1
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``gradnav estimate``; 0 on success, 2 on bad input (via UserError)."""
+    from gradnav.matching import IllConditionedError
+    from gradnav.navconfig import ConfigError, load
+    from gradnav.navigator import Navigator
+
+    source = _source(args)
+    try:
+        cfg = load(args.nav)
+        if args.extra_unknowns:
+            cfg = cfg.replace(extra_unknowns=True)
+        nav = Navigator(cfg, tuple(m.strip() for m in args.methods.split(",") if m.strip()))
+    except (ConfigError, ValueError) as exc:
+        raise UserError(str(exc)) from None
+    health: dict = {"samples_after_gap": 0}
+    try:
+        if source == "readings":
+            path = args.readings / "readings.npz"
+            if not path.is_file():
+                raise UserError(f"{path}: no such file")
+            with np.load(path) as z:
+                nav.push_many(z["t"], z["specific_force"])
+        else:
+            from gradnav.receiver import Receiver
+
+            rx = Receiver(fd=bool(getattr(args, "fd", False)), sample_step=cfg.sample_step_s)
+            if source == "log":
+                from gradnav.receiver import log_frames
+
+                _feed_events(nav, rx.iter(log_frames(args.log)), health)
+            else:
+                _run_bus(args, rx, nav, health)
+            health.update(rx.stats.to_dict())
+        res = nav.result()
+    except (IllConditionedError, ValueError) as exc:
+        raise UserError(str(exc).splitlines()[0]) from None
+    res.health.update(health)
+    truth = None
+    if args.truth is not None:
+        tp = args.truth / "truth.npz"
+        if not tp.is_file():
+            raise UserError(f"{tp}: no such file")
+        with np.load(tp) as z:
+            truth = {k: z[k] for k in z.files}
+    out = res.to_dict(truth)
+    _print(out)
+    if args.json is not None:
+        args.json.write_text(json.dumps(out, indent=2) + "\n")
+    return 0
+
+
+def _run_bus(args, rx, nav, health) -> None:
+    import can
+    import can.cli
+
+    from gradnav.receiver import BusReader
+
+    try:
+        bus = can.cli.create_bus_from_namespace(args)
+    except argparse.ArgumentError as exc:
+        raise UserError(f"cannot open CAN bus: {exc.__cause__ or exc}") from None
+    try:
+        with BusReader(bus, rx) as reader:
+            _feed_events(nav, reader.events(duration=args.duration), health)
+    finally:
+        bus.shutdown()
+
+
+def _print(d: dict) -> None:
+    print(f"samples {d['n_samples']}, t = {d['t_s']:.2f} s, method {d['method']}, "
+          f"condition number {d['condition_number']:.3g}")
+    print(f"azimuth {d['azimuth_deg']:.5f} deg, pitch {d['pitch_deg']:.6f} deg, "
+          f"roll {d['roll_deg']:.6f} deg (branch: {d['branch_rule']}: {d['branch_detail']})")
+    print("delta_omega0 " + " ".join(f"{v:.4e}" for v in d["delta_omega0"]) + " s^-1")
+    if "rho" in d:
+        print("rho " + " ".join(f"{v:.10f}" for v in d["rho"]) + " m")
+    for name, e in d.get("errors", {}).items():
+        coef = e.get("rho_m", e.get("bias"))
+        print(f"errors [{name}]: vertical {e['vertical_arcsec']:.3f} arcsec, azimuth "
+              f"{e['azimuth_arcmin']:.3f} arcmin, |d omega0| {np.abs(e['delta_omega0']).max():.2e}"
+              f" s^-1, |d coef| {np.abs(coef).max():.2e}")

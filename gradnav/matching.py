@@ -1,0 +1,414 @@
+"""Invariant matching (paper §4): estimate Delta omega0 and the error coefficients.
+
+Unknowns ``theta = (Delta omega0 (3), c (m)[, k2, k3])``. For given theta the readings
+and omega* are corrected exactly (:func:`gradnav.errormodels.corrected`), T_E is
+re-formed by (3.4), and its invariants must equal those of T_J (4.1). Residuals per
+epoch, scaled so the three equations weigh alike (SPEC §2)::
+
+    e1 = tr T_c,   e2 = (I2(T_c) - I2_J) / |T_J| - k2,   e3 = (I3(T_c) - I3_J) / |T_J|^2 - k3
+
+k2, k3 are the optional extra unknowns that absorb a constant anomaly.
+
+Two solvers of the same problem:
+
+:func:`solve_lsq`
+    one-shot nonlinear least squares over all epochs (scipy ``least_squares``,
+    Levenberg–Marquardt, analytic Jacobian, from theta = 0).
+:class:`PiecewiseSolver`
+    the paper's scheme: at each epoch (every 0.12 s) the linear equations (4.2) with
+    (3.5) substituted are added to the normal equations; at the end of a segment they
+    are solved, the corrections applied, and the next segment's equations are formed
+    from the corrected data.
+
+Linearization of the invariants about T (derived, checked against finite differences):
+``dI1 = -tr dT``, ``dI2 = tr(T) tr(dT) - tr(T dT)``, ``dI3 = -tr(A dT)`` with A the
+cofactors; (4.2) drops the ``tr(T) tr(dT)`` term (second order, as tr T* -> 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from .errormodels import ErrorModel, corrected, p_matrices
+from .tensor import cofactors, invariants, skew, sym, tensor_estimate
+
+DW0_SCALE = 1e-7
+K_SCALE = 1e-10
+DEFAULT_MAX_CONDITION = 1e6
+
+
+class IllConditionedError(ValueError):
+    """The matching system cannot determine the unknowns; the message says why."""
+
+
+@dataclass
+class Epochs:
+    """The data of the matching equations at a set of epochs.
+
+    Attributes
+    ----------
+    t : ndarray, shape (k,)
+        s.
+    n_star : ndarray, shape (k, 3, 3)
+        Measured N*, s^-2.
+    omega_star : ndarray, shape (k, 3)
+        omega* from the prior, s^-1.
+    q : ndarray, shape (k, m, 3, 3)
+        Q_j of the error model.
+    r : ndarray, shape (k, m, 3)
+        r_j = int vee(Q_j) dt.
+    """
+
+    t: NDArray[np.float64]
+    n_star: NDArray[np.float64]
+    omega_star: NDArray[np.float64]
+    q: NDArray[np.float64]
+    r: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def select(self, idx) -> Epochs:
+        """Subset of the epochs."""
+        return Epochs(self.t[idx], self.n_star[idx], self.omega_star[idx], self.q[idx],
+                      self.r[idx])
+
+
+@dataclass(frozen=True)
+class Problem:
+    """The matching problem's fixed parts.
+
+    Attributes
+    ----------
+    model : ErrorModel
+    t_j : ndarray, shape (3, 3)
+        The navigator's T_J (ENU), s^-2, whose invariants are matched.
+    extra_unknowns : bool
+        Add k2, k3.
+    """
+
+    model: ErrorModel
+    t_j: NDArray[np.float64]
+    extra_unknowns: bool = False
+
+    @property
+    def n_unknowns(self) -> int:
+        """3 + m (+ 2)."""
+        return 3 + self.model.n_params + (2 if self.extra_unknowns else 0)
+
+    @property
+    def scale(self) -> NDArray[np.float64]:
+        """Typical size of every unknown; the solvers work in units of these."""
+        s = [DW0_SCALE] * 3 + [self.model.scale] * self.model.n_params
+        return np.array(s + ([K_SCALE] * 2 if self.extra_unknowns else []))
+
+    @property
+    def labels(self) -> list[str]:
+        """Names of the unknowns."""
+        return ["dw0x", "dw0y", "dw0z"] + self.model.labels + (
+            ["k2", "k3"] if self.extra_unknowns else [])
+
+    @property
+    def norm(self) -> float:
+        """|T_J| (Frobenius), s^-2."""
+        return float(np.linalg.norm(self.t_j))
+
+    @property
+    def target(self) -> NDArray[np.float64]:
+        """(I1, I2, I3) of T_J."""
+        return invariants(self.t_j)
+
+    def split(self, theta: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """(Delta omega0, c, k) from theta."""
+        m = self.model.n_params
+        k = theta[3 + m:] if self.extra_unknowns else np.zeros(2)
+        return theta[:3], theta[3:3 + m], k
+
+    def tensor(self, ep: Epochs, theta: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """Corrected (T_c, N_c, omega_c) at the epochs."""
+        dw0, c, _ = self.split(theta)
+        n_c, w_c = corrected(ep.n_star, ep.omega_star, ep.q, ep.r, dw0, c)
+        return tensor_estimate(n_c, w_c), n_c, w_c
+
+    def residuals(self, ep: Epochs, theta: NDArray) -> NDArray[np.float64]:
+        """Scaled residuals (e1, e2, e3) per epoch, shape (k, 3), s^-2."""
+        t_c, _, _ = self.tensor(ep, theta)
+        _, _, k = self.split(theta)
+        inv = invariants(t_c)
+        tgt, nrm = self.target, self.norm
+        return np.stack([-inv[:, 0], (inv[:, 1] - tgt[1]) / nrm - k[0],
+                         (inv[:, 2] - tgt[2]) / nrm**2 - k[1]], axis=-1)
+
+    def tensor_jacobian(self, ep: Epochs, w_c: NDArray) -> NDArray[np.float64]:
+        """dT_c/dtheta for Delta omega0 and c, shape (k, 3 + m, 3, 3)."""
+        w = skew(w_c)[:, None]
+        dw = -np.concatenate([np.broadcast_to(np.eye(3), (len(ep), 3, 3)), ep.r], axis=1)
+        sd = skew(dw)
+        dt = w @ sd + sd @ w
+        dt[:, 3:] += sym(ep.q)
+        return dt
+
+    def jacobian(self, ep: Epochs, theta: NDArray) -> NDArray[np.float64]:
+        """D residuals / d theta, shape (k, 3, n_unknowns)."""
+        t_c, _, w_c = self.tensor(ep, theta)
+        dt = self.tensor_jacobian(ep, w_c)
+        tr_dt = np.trace(dt, axis1=-2, axis2=-1)
+        tr_t = np.trace(t_c, axis1=-2, axis2=-1)[:, None]
+        d2 = tr_t * tr_dt - np.einsum("kij,kpji->kp", t_c, dt)
+        d3 = -np.einsum("kij,kpji->kp", cofactors(t_c), dt)
+        nrm = self.norm
+        jac = np.zeros((len(ep), 3, self.n_unknowns))
+        jac[:, 0, : dt.shape[1]] = tr_dt
+        jac[:, 1, : dt.shape[1]] = d2 / nrm
+        jac[:, 2, : dt.shape[1]] = d3 / nrm**2
+        if self.extra_unknowns:
+            jac[:, 1, -2] = -1.0
+            jac[:, 2, -1] = -1.0
+        return jac
+
+    def paper_rows(self, ep: Epochs, theta: NDArray) -> tuple[NDArray, NDArray]:
+        """The linear equations (4.2) with (3.5), at the data corrected by ``theta``.
+
+        Unknowns: the errors still left in the corrected data, ``(Delta omega0, c)``
+        (and increments of k2, k3). Returns ``A`` (k, 3, n) and ``b`` (k, 3), scaled like
+        :meth:`residuals`: ``A z = b``.
+        """
+        t_c, _, w_c = self.tensor(ep, theta)
+        dw0, c, k = self.split(theta)
+        del dw0, c
+        # G_p: first-order dT per unit error, (3.5): Phi(w*)Phi(e_m) + Phi(e_m)Phi(w*), P_j
+        w = skew(w_c)[:, None]
+        e = skew(np.eye(3))[None]
+        g = np.concatenate([w @ e + e @ w, p_matrices(ep.q, ep.r, w_c)], axis=1)
+        inv = invariants(t_c)
+        tgt, nrm = self.target, self.norm
+        a = np.zeros((len(ep), 3, self.n_unknowns))
+        a[:, 0, : g.shape[1]] = np.trace(g, axis1=-2, axis2=-1)
+        a[:, 1, : g.shape[1]] = np.einsum("kij,kpji->kp", t_c, g) / nrm
+        a[:, 2, : g.shape[1]] = np.einsum("kij,kpji->kp", cofactors(t_c), g) / nrm**2
+        if self.extra_unknowns:
+            a[:, 1, -2] = -1.0
+            a[:, 2, -1] = -1.0
+        b = np.stack([-inv[:, 0], (tgt[1] + k[0] * nrm - inv[:, 1]) / nrm,
+                      (tgt[2] + k[1] * nrm**2 - inv[:, 2]) / nrm**2], axis=-1)
+        return a, b
+
+
+def condition_number(jac: NDArray) -> float:
+    """Condition number of a Jacobian (rows, n) with its columns scaled to unit norm."""
+    j = jac.reshape(-1, jac.shape[-1])
+    norms = np.linalg.norm(j, axis=0)
+    if np.any(norms == 0):
+        return float("inf")
+    sv = np.linalg.svd(j / norms, compute_uv=False)
+    return float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+
+
+@dataclass
+class MatchResult:
+    """Estimated unknowns.
+
+    Attributes
+    ----------
+    theta : ndarray, shape (n,)
+        Delta omega0 (s^-1), c, [k2, k3].
+    labels : list of str
+    condition_number : float
+        Of the column-scaled Jacobian (LSQ) or equation matrix (piecewise, last segment).
+    rms : ndarray, shape (3,)
+        RMS of the three scaled residuals at the solution, s^-2.
+    n_equations : int
+    method : str
+        ``"lsq"`` or ``"paper"``.
+    history : list of ndarray
+        theta after each segment (piecewise) or the single solution.
+    """
+
+    theta: NDArray[np.float64]
+    labels: list[str]
+    condition_number: float
+    rms: NDArray[np.float64]
+    n_equations: int
+    method: str
+    history: list[NDArray[np.float64]] = field(default_factory=list)
+
+
+def _refuse_if_ill(cond: float, max_condition: float, n_eq: int, n_unk: int) -> None:
+    if n_eq < n_unk:
+        raise IllConditionedError(
+            f"only {n_eq} equations for {n_unk} unknowns: the record is too short")
+    if not np.isfinite(cond) or cond > max_condition:
+        raise IllConditionedError(
+            f"matching system is ill-conditioned (condition number {cond:.3g} > "
+            f"{max_condition:.3g}): the motion does not excite all unknowns; use a longer "
+            "record, more motion, or fewer unknowns")
+
+
+def solve_lsq(
+    problem: Problem, ep: Epochs, max_condition: float = DEFAULT_MAX_CONDITION,
+    theta0: NDArray | None = None,
+) -> MatchResult:
+    """One-shot nonlinear least squares (Levenberg–Marquardt) over all epochs.
+
+    Raises
+    ------
+    IllConditionedError
+        If the scaled Jacobian's condition number exceeds ``max_condition``.
+    """
+    sc = problem.scale
+    n_unk = problem.n_unknowns
+    _refuse_if_ill(1.0, max_condition, 3 * len(ep), n_unk)
+    x0 = np.zeros(n_unk) if theta0 is None else np.asarray(theta0) / sc
+
+    def fun(x):
+        return problem.residuals(ep, x * sc).ravel()
+
+    def jac(x):
+        return problem.jacobian(ep, x * sc).reshape(-1, n_unk) * sc
+
+    sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                        max_nfev=200 * n_unk)
+    theta = sol.x * sc
+    j = jac(sol.x)
+    cond = condition_number(j)
+    _refuse_if_ill(cond, max_condition, 3 * len(ep), n_unk)
+    rms = np.sqrt(np.mean(problem.residuals(ep, theta) ** 2, axis=0))
+    return MatchResult(theta, problem.labels, cond, rms, 3 * len(ep), "lsq", [theta])
+
+
+class PiecewiseSolver:
+    """The paper's linearize-and-refine scheme, fed epoch by epoch.
+
+    Each segment's epochs are kept; at the segment's end its equations (4.2) are formed
+    at the current estimate, their normal equations solved, the corrections applied to
+    omega* and the readings, and the equations re-formed from the corrected data, until
+    the correction is negligible (Gauss–Newton, with step halving should the residual
+    grow). The first segment needs ~10–20 such refinements, because the nonlinear terms
+    dominate at first (dT ~ 60 |T|: a Newton step on the cubic invariant I3 then only
+    removes a fraction of the error); the later ones, starting from the previous
+    segment's estimate, one or two. The estimate of the last segment is the result.
+
+    Parameters
+    ----------
+    problem : Problem
+    boundaries : sequence of float
+        Segment end times relative to t0, s, increasing.
+    t0 : float
+        Start of the record, s.
+    max_condition : float
+        Refuse the final estimate above this condition number.
+    complete : bool
+        Linearize with the complete first-order term (the Jacobian of the exact
+        residuals, which keeps the ``tr(T*) tr(dT)`` term of dI2 that (4.2) drops).
+        With ``False`` the rows are the paper's (4.2) literally; far from the solution,
+        where tr T* is large, the dropped term is as large as the kept ones and the
+        refinement stalls or diverges (tests/test_matching.py shows both).
+    max_refinements : int
+        Per segment.
+    """
+
+    def __init__(self, problem: Problem, boundaries, t0: float = 0.0,
+                 max_condition: float = DEFAULT_MAX_CONDITION, complete: bool = True,
+                 max_refinements: int = 60) -> None:
+        b = np.asarray(boundaries, dtype=float)
+        if b.ndim != 1 or len(b) == 0 or np.any(np.diff(b) <= 0) or b[0] <= 0:
+            raise ValueError(f"segment boundaries must be increasing positive times, got {b}")
+        self.problem = problem
+        self.boundaries = t0 + b
+        self.max_condition = max_condition
+        self.complete = complete
+        self.max_refinements = max_refinements
+        self.theta = np.zeros(problem.n_unknowns)
+        self.history: list[NDArray] = []
+        self.refinements: list[int] = []
+        self._segment = 0
+        self._pending: list[Epochs] = []
+        self.condition = float("nan")
+        self.n_equations = 0
+
+    @property
+    def done(self) -> bool:
+        """True once every segment has been solved."""
+        return self._segment >= len(self.boundaries)
+
+    def add(self, ep: Epochs) -> None:
+        """Add epochs (in time order); a segment is solved when the next one begins."""
+        seg = np.searchsorted(self.boundaries, ep.t - 1e-9, side="left")
+        for j in np.unique(seg):
+            if j > self._segment:
+                self._solve()
+                self._segment = int(j)
+            if self.done:
+                break
+            self._pending.append(ep.select(seg == j))
+
+    def rows(self, ep: Epochs, theta: NDArray) -> tuple[NDArray, NDArray]:
+        """Linear equations ``A z = b`` (scaled unknowns) at ``theta``, (k*3, n), (k*3,)."""
+        if self.complete:  # Newton step on the exact residuals: A = -J, b = e
+            a = -self.problem.jacobian(ep, theta)
+            b = self.problem.residuals(ep, theta)
+        else:
+            a, b = self.problem.paper_rows(ep, theta)
+        return a.reshape(-1, a.shape[-1]) * self.problem.scale, b.ravel()
+
+    def _normal(self, ep: Epochs, theta: NDArray) -> tuple[NDArray, NDArray, float]:
+        # normal equations, accumulated epoch by epoch (= summed over the rows)
+        a, b = self.rows(ep, theta)
+        return a.T @ a, a.T @ b, float(b @ b)
+
+    def _solve(self) -> None:
+        if not self._pending:
+            return
+        ep = Epochs(*(np.concatenate([getattr(e, f) for e in self._pending])
+                      for f in ("t", "n_star", "omega_star", "q", "r")))
+        self._pending = []
+        sc = self.problem.scale
+        theta = self.theta
+        ata, atb, cost = self._normal(ep, theta)
+        k = 0
+        while k < self.max_refinements:
+            k += 1
+            d = np.sqrt(np.diag(ata))
+            if np.any(d == 0):
+                self.condition = float("inf")
+                return
+            ev = np.linalg.eigvalsh(ata / np.outer(d, d))
+            self.condition = float(np.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else float("inf")
+            if not np.isfinite(self.condition):
+                return
+            z = np.linalg.solve(ata, atb)
+            for _ in range(30):  # halve the step while the residual grows
+                trial = theta + z * sc
+                ata_t, atb_t, cost_t = self._normal(ep, trial)
+                if cost_t <= cost or np.max(np.abs(z)) < 1e-9:
+                    break
+                z = z / 2
+            theta, ata, atb, cost = trial, ata_t, atb_t, cost_t
+            if np.max(np.abs(z)) < 1e-7:
+                break
+        self.theta = theta
+        self.n_equations += 3 * len(ep)
+        self.history.append(theta.copy())
+        self.refinements.append(k)
+
+    def finish(self, ep_last: Epochs | None = None) -> MatchResult:
+        """Solve what is pending and return the estimate.
+
+        Raises
+        ------
+        IllConditionedError
+            If no segment could be solved or the last one was ill-conditioned.
+        """
+        self._solve()
+        n_unk = self.problem.n_unknowns
+        if not self.history:
+            _refuse_if_ill(float("inf"), self.max_condition, self.n_equations, n_unk)
+        _refuse_if_ill(self.condition, self.max_condition, self.n_equations, n_unk)
+        rms = (np.sqrt(np.mean(self.problem.residuals(ep_last, self.theta) ** 2, axis=0))
+               if ep_last is not None else np.full(3, np.nan))
+        return MatchResult(self.theta.copy(), self.problem.labels, self.condition, rms,
+                           self.n_equations, "paper", list(self.history))

@@ -1,0 +1,94 @@
+"""The estimator end to end on shortened scenarios, online = offline, gaps."""
+
+import numpy as np
+import pytest
+from synth import paper_record
+
+from gradnav.navconfig import from_dict
+from gradnav.navigator import GapError, Navigator, estimate
+
+SHORT = {"estimation_s": 30.0, "averaging_s": 8.0, "segments_s": (5.0, 15.0, 30.0)}
+
+
+@pytest.fixture(scope="module")
+def world():
+    from testbed.simulation import simulate
+
+    run = simulate("models/paper1993.xml", duration=40.0, seed=0)
+    cfg = from_dict(run.nav, "run.nav").replace(**SHORT)
+    return run, cfg, estimate(cfg, run.t, run.specific_force)
+
+
+def test_shortened_paper_scenario_through_the_world(world):
+    """40 s instead of 150 s: bounds ~3x the spread seen over seeds 0-2."""
+    run, _, res = world
+    e = res.errors(run.truth)
+    p, w = e["paper"], e["whole_record"]
+    assert np.abs(p["delta_omega0"]).max() < 2e-9 and np.abs(p["rho_m"]).max() < 5e-8
+    assert p["vertical_arcsec"] < 8 and abs(p["azimuth_arcmin"]) < 90
+    assert 60 < p["single_epoch_azimuth_rms_arcmin"] < 600  # single epochs: degrees
+    assert np.abs(w["delta_omega0"]).max() < 3e-10 and np.abs(w["rho_m"]).max() < 1e-8
+    assert w["vertical_arcsec"] < 0.5 and abs(w["azimuth_arcmin"]) < 5
+    d = res.to_dict(run.truth)
+    for key in ("delta_omega0", "rho", "mat_je", "roll_deg", "pitch_deg", "azimuth_deg",
+                "branch_rule", "condition_number", "health", "errors"):
+        assert key in d
+    assert d["branch_rule"] == "up+fixed-point" and d["condition_number"] < 1e3
+    assert set(d["errors"]) == {"paper", "whole_record"}
+
+
+def test_uncompensated_arm_errors_ruin_the_attitude(world):
+    """The paper's sensitivity case: rho errors of 1e-6 m left in -> arcminutes of vertical."""
+    run, cfg, _ = world
+    from gradnav.attitude import vertical_error_arcsec
+    from gradnav.orientation import branches
+    from gradnav.tensor import n_matrix, tensor_estimate
+
+    k = np.arange(3000, 3500, 12)
+    arms = np.asarray(run.truth["rho"]) + 1e-6
+    t_c = tensor_estimate(n_matrix(run.specific_force[k], arms), run.truth["omega"][k])
+    c_true = run.truth["mat_je"][k]
+    cand = branches(cfg.t_j, t_c)
+    best = np.min([vertical_error_arcsec(cand[:, b], c_true) for b in range(4)], axis=0)
+    assert np.median(best) > 60
+
+
+def test_online_sample_by_sample_equals_offline():
+    rec = paper_record(12.0, seed=6, estimation_s=8.0, averaging_s=2.0, segments_s=(3.0, 8.0))
+    off = estimate(rec.config, rec.t, rec.specific_force)
+    nav = Navigator(rec.config)
+    for t, f in zip(rec.t, rec.specific_force, strict=True):
+        nav.push(t, f)
+    on = nav.result()
+    for name in ("paper", "whole_record"):
+        np.testing.assert_allclose(on.methods[name].match.theta, off.methods[name].match.theta,
+                                   rtol=1e-12, atol=1e-24)
+        np.testing.assert_allclose(on.methods[name].mat_je, off.methods[name].mat_je,
+                                   atol=1e-14)
+
+
+def test_a_gap_closes_the_record_and_a_jump_is_refused():
+    rec = paper_record(12.0, seed=7, estimation_s=8.0, averaging_s=1.0, segments_s=(3.0, 8.0))
+    nav = Navigator(rec.config)
+    nav.push_many(rec.t[:1000], rec.specific_force[:1000])
+    with pytest.raises(ValueError, match="not the next sample time.*push_gap"):
+        nav.push(rec.t[1005], rec.specific_force[1005])
+    nav.push_gap("3 samples lost")
+    with pytest.raises(GapError, match="closed by a gap"):
+        nav.push(rec.t[1005], rec.specific_force[1005])
+    res = nav.result()
+    assert res.n_samples == 1000 and res.health["gaps"] == 1
+    ref = estimate(rec.config, rec.t[:1000], rec.specific_force[:1000])
+    np.testing.assert_allclose(res.methods["whole_record"].match.theta,
+                               ref.methods["whole_record"].match.theta, rtol=1e-12)
+
+
+def test_short_or_bad_input():
+    rec = paper_record(2.0, seed=8)
+    nav = Navigator(rec.config)
+    with pytest.raises(ValueError, match="too few"):
+        nav.result()
+    with pytest.raises(ValueError, match=r"shape \(n, 4, 3\)"):
+        nav.push_many(rec.t[:2], rec.specific_force[:2, :3])
+    with pytest.raises(ValueError, match="methods must be among"):
+        Navigator(rec.config, methods=("kalman",))
