@@ -10,7 +10,7 @@ SOURCES := $(shell git ls-files 'gradnav/*' 'testbed/*' pyproject.toml setup.py 
 STAMP  := $(VENV)/.installed
 REPORT ?= reports/demo-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test lint bench paper-table clean
 
 install: $(STAMP)
 
@@ -34,6 +34,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+# The paper's results table: 10 seeds x every case, runs kept for `gradnav paper-table`.
+paper-table: $(STAMP)
+	$(BIN)/python benchmarks/paper_table.py --seeds 10 --jobs 2 --save reports/paper-table \
+		--json reports/paper-table.json
 
 clean:
 	rm -rf $(VENV) build *.egg-info reports

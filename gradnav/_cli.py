@@ -22,7 +22,7 @@ def build_parser(prog: str, package: str, commands: Sequence[str], doc: str):
     """Build a parser whose subcommands are the modules ``package.<name>``."""
     from gradnav import __version__
 
-    parser = argparse.ArgumentParser(prog=prog, description=doc)
+    parser = argparse.ArgumentParser(prog=prog, description=doc.replace("``", ""))
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in commands:

@@ -6,7 +6,7 @@ import sys
 
 from gradnav._cli import build_parser, dispatch
 
-COMMANDS: tuple[str, ...] = ("listen", "estimate", "paper_table")
+COMMANDS: tuple[str, ...] = ("listen", "estimate", "paper_table", "dbc")
 
 
 def main(argv: list[str] | None = None) -> int:

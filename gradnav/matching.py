@@ -27,6 +27,7 @@ cofactors; (4.2) drops the ``tr(T) tr(dT)`` term (second order, as tr T* -> 0).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,10 +40,45 @@ from .tensor import cofactors, invariants, skew, sym, tensor_estimate
 DW0_SCALE = 1e-7
 K_SCALE = 1e-10
 DEFAULT_MAX_CONDITION = 1e6
+STAGE_RETRIES = (1.0, 2.0, 0.5, 4.0)
+"""Factors on the continuation's stage times, tried in turn (:func:`solve_lsq`)."""
 
 
 class IllConditionedError(ValueError):
     """The matching system cannot determine the unknowns; the message says why."""
+
+
+class ConvergenceError(IllConditionedError):
+    """The solver stopped in a local minimum: the fit is far worse than the noise allows."""
+
+
+MAX_NOISE_RATIO = 10.0
+"""Refuse a fit whose trace residual is this many times its own white-noise level..."""
+
+MIN_REL_RESIDUAL = 1e-4
+"""...and larger than this fraction of |T_J| (~0.4 E): smaller residuals are accepted
+whatever their ratio (noise-free data, where a slightly wrong model dominates the white
+floor). The local minima met in the §7 scenario sit at ~3e-2 |T_J|."""
+
+
+def white_noise_rms(x: NDArray) -> float:
+    """RMS of the white part of an evenly spaced series, from its 6th differences.
+
+    For white noise of variance s^2 the 6th difference has variance C(12, 6) s^2 = 924 s^2;
+    a smooth part (period P >> the spacing dt) is damped by (2 pi dt / P)^6, so even at
+    the paper's 0.12 s epochs a 1 rad/s swing leaves ~3e-6 of its amplitude.
+
+    Parameters
+    ----------
+    x : ndarray, shape (k,)
+        k > 6.
+
+    Returns
+    -------
+    float
+    """
+    d = np.diff(np.asarray(x, dtype=float), 6)
+    return float(np.sqrt(np.mean(d * d) / 924.0))
 
 
 @dataclass
@@ -226,6 +262,11 @@ class MatchResult:
         ``"lsq"`` or ``"paper"``.
     history : list of ndarray
         theta after each segment (piecewise) or the single solution.
+    steps : list of (float, ndarray)
+        (segment end time s, theta) after every refinement (piecewise only).
+    noise_ratio : float
+        RMS of the trace residual e1 over its white-noise level
+        (:func:`fit_quality`): ~1 at the solution, hundreds in a local minimum.
     """
 
     theta: NDArray[np.float64]
@@ -235,6 +276,8 @@ class MatchResult:
     n_equations: int
     method: str
     history: list[NDArray[np.float64]] = field(default_factory=list)
+    steps: list[tuple[float, NDArray[np.float64]]] = field(default_factory=list)
+    noise_ratio: float = float("nan")
 
 
 def _refuse_if_ill(cond: float, max_condition: float, n_eq: int, n_unk: int) -> None:
@@ -248,21 +291,10 @@ def _refuse_if_ill(cond: float, max_condition: float, n_eq: int, n_unk: int) -> 
             "record, more motion, or fewer unknowns")
 
 
-def solve_lsq(
-    problem: Problem, ep: Epochs, max_condition: float = DEFAULT_MAX_CONDITION,
-    theta0: NDArray | None = None,
-) -> MatchResult:
-    """One-shot nonlinear least squares (Levenberg–Marquardt) over all epochs.
-
-    Raises
-    ------
-    IllConditionedError
-        If the scaled Jacobian's condition number exceeds ``max_condition``.
-    """
+def _lm(problem: Problem, ep: Epochs, x0: NDArray) -> tuple[NDArray, NDArray]:
+    """Levenberg–Marquardt in scaled unknowns from ``x0``: (x, scaled Jacobian at x)."""
     sc = problem.scale
     n_unk = problem.n_unknowns
-    _refuse_if_ill(1.0, max_condition, 3 * len(ep), n_unk)
-    x0 = np.zeros(n_unk) if theta0 is None else np.asarray(theta0) / sc
 
     def fun(x):
         return problem.residuals(ep, x * sc).ravel()
@@ -272,12 +304,114 @@ def solve_lsq(
 
     sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
                         max_nfev=200 * n_unk)
-    theta = sol.x * sc
-    j = jac(sol.x)
+    return sol.x, jac(sol.x)
+
+
+def fit_quality(problem: Problem, ep: Epochs, theta: NDArray) -> tuple[float, float]:
+    """How well theta fits: (RMS of the trace residual e1, its white-noise level), s^-2.
+
+    e1 = tr T_c is Laplace's equation: no anomaly or extra unknown enters it, and at the
+    solution it is the readings' white noise (plus the slow random walk that omega*
+    integrates, which the 6th differences remove). A local minimum of the matching cost
+    leaves a residual that is smooth in time and hundreds of times that level (the §7
+    scenario with biases: 1e-7 s^-2 against 2.5e-10 s^-2).
+
+    Parameters
+    ----------
+    problem : Problem
+        The matching problem.
+    ep : Epochs
+        Evenly spaced.
+    theta : ndarray
+        The unknowns.
+
+    Returns
+    -------
+    (float, float)
+        ``rms(e1)`` and :func:`white_noise_rms` of e1 (NaN with fewer than 8 epochs).
+    """
+    e1 = problem.residuals(ep, theta)[:, 0]
+    rms = float(np.sqrt(np.mean(e1 * e1)))
+    return rms, (white_noise_rms(e1) if len(e1) > 7 else float("nan"))
+
+
+def _converged(problem: Problem, ep: Epochs, theta: NDArray) -> tuple[bool, float, str]:
+    rms, white = fit_quality(problem, ep, theta)
+    ratio = rms / white if white > 0 else float("inf")
+    bad = bool(np.isfinite(white) and ratio > MAX_NOISE_RATIO
+               and rms > MIN_REL_RESIDUAL * problem.norm)
+    why = (f"the matching stopped in a local minimum: the trace residual (rms {rms:.3g} s^-2) "
+           f"is {ratio:.3g}x its white-noise level {white:.3g} s^-2; the initial errors are "
+           "too large for this record's first segment (try other segments_s)")
+    return not bad, ratio, why
+
+
+def solve_lsq(
+    problem: Problem, ep: Epochs, max_condition: float = DEFAULT_MAX_CONDITION,
+    theta0: NDArray | None = None, stages: Sequence[float] | None = None,
+    stage_step: int = 1,
+) -> MatchResult:
+    """Nonlinear least squares (Levenberg–Marquardt) over all epochs.
+
+    Parameters
+    ----------
+    problem : Problem
+        The matching problem.
+    ep : Epochs
+        In time order.
+    max_condition : float
+        Refuse the estimate above this condition number of the scaled Jacobian.
+    theta0 : ndarray, optional
+        Initial guess (zero if omitted).
+    stages : sequence of float, optional
+        Continuation in time: before the fit over all epochs, fit the epochs up to
+        ``ep.t[0] + stages[k]`` for each k in turn, each from the previous solution
+        (stages past the record's end are skipped; a stage's own conditioning is not
+        checked, only the final fit's). The residuals grow with the error of omega*,
+        which grows with time (linearly for constant biases: after 150 s a bias
+        difference of 1e-6 m/s^2 has turned into a rate error of 1.5e-4 s^-1, whose
+        ``2 omega d_omega`` term is ~30 |T|), so over the whole record the cost has
+        local minima that a start from zero can fall into; over a short first stage
+        it has not, and each later stage starts inside the basin.
+    stage_step : int
+        Use every ``stage_step``-th epoch in the stages (the final fit uses all).
+
+    Raises
+    ------
+    IllConditionedError
+        If the scaled Jacobian's condition number exceeds ``max_condition``.
+    ConvergenceError
+        If every schedule ends in a local minimum (:func:`fit_quality`).
+    """
+    sc = problem.scale
+    n_unk = problem.n_unknowns
+    _refuse_if_ill(1.0, max_condition, 3 * len(ep), n_unk)
+    x_start = np.zeros(n_unk) if theta0 is None else np.asarray(theta0) / sc
+    if stage_step < 1:
+        raise ValueError(f"stage_step must be a positive integer, got {stage_step}")
+    # The continuation's basin is not monotonic in the stage lengths: should the fit
+    # stop in a local minimum (fit_quality), the schedule is retried stretched/shrunk.
+    schedules = [()] if not stages else [np.asarray(stages, float) * k for k in STAGE_RETRIES]
+    for sched in schedules:
+        x0 = x_start
+        for end in sched:
+            if len(ep) == 0 or ep.t[0] + end >= ep.t[-1]:
+                break
+            idx = np.flatnonzero(ep.t <= ep.t[0] + end + 1e-9)[::stage_step]
+            if 3 * len(idx) > 2 * n_unk:
+                x0, _ = _lm(problem, ep.select(idx), x0)
+        x, j = _lm(problem, ep, x0)
+        theta = x * sc
+        ok, ratio, why = _converged(problem, ep, theta)
+        if ok:
+            break
     cond = condition_number(j)
     _refuse_if_ill(cond, max_condition, 3 * len(ep), n_unk)
+    if not ok:
+        raise ConvergenceError(why)
     rms = np.sqrt(np.mean(problem.residuals(ep, theta) ** 2, axis=0))
-    return MatchResult(theta, problem.labels, cond, rms, 3 * len(ep), "lsq", [theta])
+    return MatchResult(theta, problem.labels, cond, rms, 3 * len(ep), "lsq", [theta],
+                       noise_ratio=ratio)
 
 
 class PiecewiseSolver:
@@ -325,6 +459,8 @@ class PiecewiseSolver:
         self.theta = np.zeros(problem.n_unknowns)
         self.history: list[NDArray] = []
         self.refinements: list[int] = []
+        #: (segment end time, theta) after every refinement: the convergence record.
+        self.steps: list[tuple[float, NDArray]] = []
         self._segment = 0
         self._pending: list[Epochs] = []
         self.condition = float("nan")
@@ -388,6 +524,7 @@ class PiecewiseSolver:
                     break
                 z = z / 2
             theta, ata, atb, cost = trial, ata_t, atb_t, cost_t
+            self.steps.append((float(ep.t[-1]), theta.copy()))
             if np.max(np.abs(z)) < 1e-7:
                 break
         self.theta = theta
@@ -398,17 +535,30 @@ class PiecewiseSolver:
     def finish(self, ep_last: Epochs | None = None) -> MatchResult:
         """Solve what is pending and return the estimate.
 
+        Parameters
+        ----------
+        ep_last : Epochs, optional
+            Evenly spaced epochs to report the residuals on and to check the fit with
+            (:func:`fit_quality`).
+
         Raises
         ------
         IllConditionedError
             If no segment could be solved or the last one was ill-conditioned.
+        ConvergenceError
+            If the fit on ``ep_last`` is a local minimum, not the solution.
         """
         self._solve()
         n_unk = self.problem.n_unknowns
         if not self.history:
             _refuse_if_ill(float("inf"), self.max_condition, self.n_equations, n_unk)
         _refuse_if_ill(self.condition, self.max_condition, self.n_equations, n_unk)
-        rms = (np.sqrt(np.mean(self.problem.residuals(ep_last, self.theta) ** 2, axis=0))
-               if ep_last is not None else np.full(3, np.nan))
+        rms, ratio = np.full(3, np.nan), float("nan")
+        if ep_last is not None:
+            rms = np.sqrt(np.mean(self.problem.residuals(ep_last, self.theta) ** 2, axis=0))
+            ok, ratio, why = _converged(self.problem, ep_last, self.theta)
+            if not ok:
+                raise ConvergenceError(why)
         return MatchResult(self.theta.copy(), self.problem.labels, self.condition, rms,
-                           self.n_equations, "paper", list(self.history))
+                           self.n_equations, "paper", list(self.history), list(self.steps),
+                           noise_ratio=ratio)

@@ -252,3 +252,21 @@ def load(path: str | Path) -> NavConfig:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
     return from_dict(data, str(p))
+
+
+def phases_for(duration_s: float) -> dict[str, Any]:
+    """``[estimate]`` phase settings for a record of ``duration_s`` seconds.
+
+    The paper's phases (estimation to 125 s with segments ending at 10, 40 and 125 s,
+    then 15 s of attitude averaging) need 140 s; a shorter record gets the same
+    proportions (estimation 80 %, averaging 15 % of the record), and a longer one the
+    paper's own. Empty for records of 140 s or more (the defaults apply).
+    """
+    if duration_s >= 140.0:
+        return {}
+    est = 0.8 * duration_s
+    return {
+        "estimation_s": est,
+        "averaging_s": 0.15 * duration_s,
+        "segments_s": [est * s / DEFAULT_SEGMENTS[-1] for s in DEFAULT_SEGMENTS],
+    }

@@ -84,6 +84,10 @@ class MethodResult:
         Times of the single-epoch attitudes (paper method), s.
     epoch_mat_je : ndarray, shape (k, 3, 3)
         Single-epoch C(t_i) = V'W on the chosen branch.
+    epoch_cstar : ndarray, shape (k, 3, 3)
+        C*_i = F(t_i)' C(t_i) Psi(t_i)', each an estimate of C(t_ref).
+    epoch_eigenvalues : ndarray, shape (k, 3)
+        Ascending eigenvalues of the corrected T_E* at the epochs, s^-2.
     """
 
     name: str
@@ -95,6 +99,8 @@ class MethodResult:
     branch: BranchDecision
     epoch_t: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
     epoch_mat_je: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3, 3)))
+    epoch_cstar: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3, 3)))
+    epoch_eigenvalues: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3)))
 
     @property
     def delta_omega0(self) -> NDArray[np.float64]:
@@ -158,6 +164,36 @@ class NavResult:
                 e["single_epoch_azimuth_rms_arcmin"] = float(np.sqrt(np.mean(
                     azimuth_error_arcmin(m.epoch_mat_je, mat_true[idx]) ** 2)))
             out[name] = e
+        return out
+
+    def history(self) -> dict[str, NDArray]:
+        """Time histories of the estimate, for plots (``gradnav estimate --history``).
+
+        Returns
+        -------
+        dict of ndarray
+            Per method ``M`` (``paper``, ``whole_record``): ``M.t_ref`` () s and
+            ``M.mat_je_ref`` (3, 3), the attitude C* at ``t_ref``; for the paper method
+            also ``M.epoch_t`` (k,) s, ``M.epoch_mat_je`` (k, 3, 3) single-epoch C(t_i),
+            ``M.epoch_cstar`` (k, 3, 3) the C*_i that are averaged,
+            ``M.epoch_eigenvalues`` (k, 3) s^-2 of T_E*, ``M.steps_t`` (s,) s and
+            ``M.steps_theta`` (s, n) the unknowns after each refinement; and
+            ``labels`` (n,) the names of the unknowns.
+        """
+        out: dict[str, NDArray] = {}
+        for name, m in self.methods.items():
+            out[f"{name}.t_ref"] = np.float64(m.t_ref)
+            out[f"{name}.mat_je_ref"] = m.mat_je_ref
+            out[f"{name}.theta"] = m.match.theta
+            if len(m.epoch_t):
+                out[f"{name}.epoch_t"] = m.epoch_t
+                out[f"{name}.epoch_mat_je"] = m.epoch_mat_je
+                out[f"{name}.epoch_cstar"] = m.epoch_cstar
+                out[f"{name}.epoch_eigenvalues"] = m.epoch_eigenvalues
+            if m.match.steps:
+                out[f"{name}.steps_t"] = np.array([t for t, _ in m.match.steps])
+                out[f"{name}.steps_theta"] = np.array([th for _, th in m.match.steps])
+            out["labels"] = np.array(m.match.labels)
         return out
 
     def to_dict(self, truth: dict | None = None) -> dict:
@@ -250,6 +286,11 @@ class Navigator:
                                  f"shape {self.fixed_theta.shape}")
 
     # -- input -------------------------------------------------------------------------
+    @property
+    def latest_theta(self) -> NDArray[np.float64] | None:
+        """The paper solver's unknowns after its last solved segment, or None yet."""
+        return self._paper.theta.copy() if self._paper.history else None
+
     @property
     def n_samples(self) -> int:
         """Samples accepted so far."""
@@ -415,7 +456,8 @@ class Navigator:
         epoch_c = np.take_along_axis(cand_t, pick[:, br.index][:, None, None, None], axis=1)[:, 0]
         coef = self.model.report(match.theta[3:3 + self.model.n_params])
         return MethodResult("paper", match, coef, f_end @ c_star @ psi[-1], float(t[0]), c_star,
-                            br, t[rel], epoch_c)
+                            br, t[rel], epoch_c, aligned[:, br.index],
+                            np.linalg.eigvalsh(t_c))
 
     def _whole_record(self, f: NDArray, y: NDArray) -> MethodResult:
         n = len(f)
@@ -423,7 +465,8 @@ class Navigator:
         if self.fixed_theta is not None:
             match = self._fixed(ep_all)
         else:
-            match = solve_lsq(self.problem, ep_all, self.cfg.max_condition)
+            match = solve_lsq(self.problem, ep_all, self.cfg.max_condition,
+                              stages=self.cfg.segments_s, stage_step=self.epoch_every)
         dw0, c, _ = self.problem.split(match.theta)
         n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
         psi = self._psi(n_c, w_c)
@@ -447,3 +490,36 @@ def estimate(config: NavConfig, t: ArrayLike, specific_force: ArrayLike,
     nav = Navigator(config, methods)
     nav.push_many(t, specific_force)
     return nav.result()
+
+
+def feed_events(nav: Navigator, events, counters: dict) -> None:
+    """Feed a receiver's events (samples, gaps, idle ``None``) to a navigator.
+
+    A gap, or a sample flagged invalid or saturated, closes the record (see the module
+    docstring); samples after it are counted in ``counters["samples_after_gap"]``.
+
+    Parameters
+    ----------
+    nav : Navigator
+        The navigator to feed.
+    events : iterable of Sample, Gap or None
+        From :meth:`gradnav.receiver.Receiver.iter` or
+        :meth:`gradnav.receiver.BusReader.events`.
+    counters : dict
+        Updated in place.
+    """
+    from .receiver import Gap
+
+    counters.setdefault("samples_after_gap", 0)
+    for ev in events:
+        if ev is None:
+            continue
+        if isinstance(ev, Gap):
+            nav.push_gap(f"{ev.count} samples lost at index {ev.first_index}")
+            continue
+        if np.any(ev.status):
+            nav.push_gap(f"invalid or saturated sample {ev.index}")
+        try:
+            nav.push(ev.t, ev.specific_force)
+        except GapError:
+            counters["samples_after_gap"] += 1

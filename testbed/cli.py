@@ -6,7 +6,7 @@ import sys
 
 from gradnav._cli import build_parser, dispatch
 
-COMMANDS: tuple[str, ...] = ("field", "simulate", "run")
+COMMANDS: tuple[str, ...] = ("field", "simulate", "run", "hil")
 
 
 def main(argv: list[str] | None = None) -> int:

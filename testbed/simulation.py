@@ -25,6 +25,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from gradnav import frames
+from gradnav.navconfig import phases_for
 from testbed import errors, scenario
 from testbed.field import Field, make_field, random_anomaly
 from testbed.truth import EarthFixedMotion, SineMotion, mat_ij, prescribed_trajectory
@@ -351,7 +352,7 @@ def simulate(
         "field": field_nav,
         "sensors": {"arms_m": (rho + arm_error).tolist(), "sample_step_s": float(h)},
         "prior": {"t0_s": float(t[0]), "omega0": (omega[0] + d_omega0).tolist()},
-        "estimate": {"error_model": p["error_model"]},
+        "estimate": {"error_model": p["error_model"], **phases_for(float(t[-1] - t[0]))},
     }
     from gradnav import __version__
 

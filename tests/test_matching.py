@@ -5,7 +5,13 @@ import pytest
 from synth import paper_record
 
 from gradnav.errormodels import ErrorModel
-from gradnav.matching import IllConditionedError, PiecewiseSolver, Problem, solve_lsq
+from gradnav.matching import (
+    ConvergenceError,
+    IllConditionedError,
+    PiecewiseSolver,
+    Problem,
+    solve_lsq,
+)
 from gradnav.navigator import Navigator
 
 
@@ -74,7 +80,10 @@ def test_piecewise_complete_converges_and_literal_42_stalls_far_away(short):
     np.testing.assert_allclose(res.theta[3:], truth[3:], atol=1e-9)
     literal = PiecewiseSolver(prob, [6.0, 12.0], complete=False, max_refinements=10)
     literal.add(ep)
-    assert np.abs(literal.finish(ep).theta[3:] - truth[3:]).max() > 1e-4
+    # the stalled estimate is far off, and finish() refuses it rather than report it
+    with pytest.raises(ConvergenceError, match="local minimum"):
+        literal.finish(ep)
+    assert np.abs(literal.theta[3:] - truth[3:]).max() > 1e-4
     # ... but from near the solution the paper's own equations converge too
     near = PiecewiseSolver(prob, [6.0, 12.0], complete=False)
     near.theta = truth * (1 + 1e-3)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +37,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--truth", type=Path, metavar="DIR", help="a run directory with truth.npz")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the results here")
     p.add_argument("--duration", type=float, metavar="S", help="on a bus, stop after S s")
+    p.add_argument("--idle", type=float, metavar="S",
+                   help="on a bus, stop S s after the last frame (counted from the first)")
+    p.add_argument("--history", type=Path, metavar="FILE.npz",
+                   help="write the time histories (epochs, refinements) for plots")
     p.add_argument("--extra-unknowns", action="store_true",
                    help="add the two unknowns that absorb an unknown anomaly")
     p.add_argument("--methods", default="paper,whole_record",
@@ -54,29 +59,11 @@ def _source(args: argparse.Namespace) -> str:
     return given[0]
 
 
-def _feed_events(nav, events, health: dict) -> None:
-    from gradnav.navigator import GapError
-    from gradnav.receiver import Gap
-
-    for ev in events:
-        if ev is None:
-            continue
-        if isinstance(ev, Gap):
-            nav.push_gap(f"{ev.count} samples lost at index {ev.first_index}")
-            continue
-        if np.any(ev.status):
-            nav.push_gap(f"invalid or saturated sample {ev.index}")
-        try:
-            nav.push(ev.t, ev.specific_force)
-        except GapError:
-            health["samples_after_gap"] += 1
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``gradnav estimate``; 0 on success, 2 on bad input (via UserError)."""
     from gradnav.matching import IllConditionedError
     from gradnav.navconfig import ConfigError, load
-    from gradnav.navigator import Navigator
+    from gradnav.navigator import Navigator, feed_events
 
     source = _source(args)
     try:
@@ -101,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
             if source == "log":
                 from gradnav.receiver import log_frames
 
-                _feed_events(nav, rx.iter(log_frames(args.log)), health)
+                feed_events(nav, rx.iter(log_frames(args.log)), health)
             else:
                 _run_bus(args, rx, nav, health)
             health.update(rx.stats.to_dict())
@@ -120,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
     _print(out)
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
+    if args.history is not None:
+        np.savez(args.history, **res.history())
     return 0
 
 
@@ -127,6 +116,7 @@ def _run_bus(args, rx, nav, health) -> None:
     import can
     import can.cli
 
+    from gradnav.navigator import feed_events
     from gradnav.receiver import BusReader
 
     try:
@@ -135,7 +125,10 @@ def _run_bus(args, rx, nav, health) -> None:
         raise UserError(f"cannot open CAN bus: {exc.__cause__ or exc}") from None
     try:
         with BusReader(bus, rx) as reader:
-            _feed_events(nav, reader.events(duration=args.duration), health)
+            # A line a supervising process can wait for: frames from now on are received.
+            print(f"gradnav estimate: listening on {bus.channel_info}", file=sys.stderr,
+                  flush=True)
+            feed_events(nav, reader.events(duration=args.duration, idle=args.idle), health)
     finally:
         bus.shutdown()
 

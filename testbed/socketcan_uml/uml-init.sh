@@ -37,9 +37,14 @@ mount -t devpts devpts /dev/pts -o gid=5,mode=620,ptmxmode=666 || fail "guest: c
 mount -t tmpfs tmpfs /dev/shm -o mode=1777 || fail "guest: cannot mount /dev/shm"
 mount -t tmpfs tmpfs /run -o mode=755 || fail "guest: cannot mount /run"
 [ -d /sys/fs/cgroup ] && mount -t cgroup2 cgroup2 /sys/fs/cgroup 2>/dev/null
-# Make the UML modules visible at /lib/modules/$KVER so modprobe works in the guest.
-mount -t tmpfs tmpfs /usr/lib/modules -o mode=755 2>/dev/null \
-    && ln -s "$MODDIR" "/usr/lib/modules/$KVER"
+# Make the UML modules visible at /lib/modules/$KVER so modprobe works in the guest
+# (/lib is a link to /usr/lib on merged-/usr systems, its own folder on others).
+# Container images may have neither: the empty mount point is then made on the host's
+# root (this guest's hostfs), the one trace the guest leaves there.
+MODROOT=$(readlink -f /lib/modules)
+mkdir -p "$MODROOT" 2>/dev/null
+mount -t tmpfs tmpfs "$MODROOT" -o mode=755 2>/dev/null \
+    && ln -s "$MODDIR" "$MODROOT/$KVER"
 
 # CAN modules, in dependency order (modules.dep): can <- can-raw, can-bcm; can-dev <- vcan
 for m in net/can/can net/can/can-raw net/can/can-bcm net/can/can-gw \

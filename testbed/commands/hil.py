@@ -1,0 +1,69 @@
+"""``testbed hil``: scenario → simulation → CAN bus → navigator → report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_parser(sub) -> None:
+    """Register the subcommand."""
+    import can.cli
+
+    p = sub.add_parser(
+        "hil",
+        help="run a scenario end to end over a CAN bus and report the navigator's errors",
+        description="Simulate SCENARIO, stream it on a CAN bus (python-can's in-process "
+        "virtual bus by default; -i socketcan -c vcan0 for a real one, with the estimator "
+        "in its own process), estimate, and print each estimate beside its truth and the "
+        "paper's figure.",
+    )
+    p.add_argument("scenario", type=Path, metavar="SCENARIO.xml")
+    can.cli.add_bus_arguments(p)
+    p.add_argument("--duration", type=float, metavar="S",
+                   help="simulated time, s (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="world seed (0)")
+    p.add_argument("--report", type=Path, metavar="DIR",
+                   help="write report.json, the traffic log and the plots here")
+    p.add_argument("--quiet", action="store_true", help="no live progress")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the HIL loop; print the table; write the report."""
+    import tempfile
+
+    from rich.console import Console
+
+    from gradnav._cli import UserError
+    from testbed.hil import print_table, run_hil, write_plots
+
+    interface = getattr(args, "interface", None) or "virtual"
+    channel = getattr(args, "channel", None)
+    if interface != "virtual" and channel is None:
+        raise UserError(f"-c CHANNEL is required with -i {interface}")
+    if args.duration is not None and args.duration <= 0:
+        raise UserError(f"--duration {args.duration}: must be positive")
+    import sys
+
+    # Rich assumes 80 columns when not on a terminal: the table needs ~125.
+    console = Console(width=None if sys.stdout.isatty() else 130)
+    out = args.report if args.report is not None else Path(tempfile.mkdtemp(prefix="hil-"))
+    bitrate = getattr(args, "bitrate", None) or 1_000_000
+    data_bitrate = getattr(args, "data_bitrate", None) or 5_000_000
+    run_ = run_hil(args.scenario, interface=interface, channel=channel,
+                   fd=bool(getattr(args, "fd", False)), duration=args.duration,
+                   seed=args.seed, directory=out, console=None if args.quiet else console,
+                   bitrate=bitrate, data_bitrate=data_bitrate)
+    console.print()
+    print_table(run_, console)
+    if args.report is not None:
+        plots = write_plots(run_)
+        report = {**run_.estimate, "run": run_.meta,
+                  "files": {"traffic": "traffic.log", "plots": [p.name for p in plots],
+                            "run": "run/"}}
+        (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+        console.print(f"report written to {out}/ (report.json, traffic.log, "
+                      f"{', '.join(p.name for p in plots)})")
+    return 0

@@ -1,0 +1,216 @@
+"""Plots of a hardware-in-the-loop run, as PNG files a reader can read at 100 %.
+
+Each function takes plain arrays (so the plots can be redrawn from ``report.json`` and
+the run files) and writes one titled figure with labelled, unit-bearing axes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+EOTVOS = 1e-9
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, no display
+    import matplotlib.pyplot as plt
+
+    plt.rcParams.update({"font.size": 10, "axes.grid": True, "grid.alpha": 0.3,
+                         "figure.dpi": 100, "savefig.dpi": 110})
+    return plt
+
+
+def attitude_errors(path: Path, *, epoch_t: ArrayLike, single_vertical: ArrayLike,
+                    single_azimuth: ArrayLike, averaged_t: ArrayLike,
+                    averaged_vertical: ArrayLike, averaged_azimuth: ArrayLike,
+                    whole_record: tuple[float, float] | None = None,
+                    title: str = "") -> Path:
+    """Vertical (arcsec) and azimuth (arcmin) errors against time, single and averaged.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    epoch_t : array_like, shape (k,)
+        Epoch times, s.
+    single_vertical, single_azimuth : array_like, shape (k,)
+        Errors of each single-epoch C(t_i): arcsec, arcmin (signed azimuth).
+    averaged_t, averaged_vertical, averaged_azimuth : array_like, shape (m,)
+        Errors of the running average of C*_i, against the end of the averaging.
+    whole_record : (float, float), optional
+        Vertical (arcsec) and azimuth (arcmin) errors of the whole-record estimate.
+    title : str
+        Figure title (a default otherwise).
+    """
+    plt = _plt()
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+    panels = ((ax1, single_vertical, averaged_vertical, "vertical error [arcsec]"),
+              (ax2, single_azimuth, averaged_azimuth, "|azimuth error| [arcmin]"))
+    for k, (ax, single, averaged, label) in enumerate(panels):
+        ax.semilogy(epoch_t, np.abs(single), ".", ms=4, color="0.55",
+                    label="single epoch C(t_i)")
+        ax.semilogy(averaged_t, np.abs(averaged), "-", color="C0", lw=2,
+                    label="running average of C* (paper)")
+        if whole_record is not None:
+            ax.axhline(abs(whole_record[k]), color="C3", ls="--",
+                       label=f"whole record: {abs(whole_record[k]):.2f}")
+        ax.set_ylabel(label)
+        ax.legend(loc="upper right", fontsize=9)
+    ax2.set_xlabel("time [s] (averaging from t*)")
+    fig.suptitle(title or "Attitude error against the truth")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def convergence(path: Path, *, t: ArrayLike, delta_omega0_error: ArrayLike,
+                coefficient_error: ArrayLike, coefficient_label: str,
+                coefficient_unit: str, segment_ends: ArrayLike | None = None,
+                paper: tuple[float, float] | None = None, title: str = "") -> Path:
+    """|Error| of Delta omega0 and of the coefficients after each refinement.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    t : array_like, shape (k,)
+        Refinement number (1..k).
+    delta_omega0_error : array_like, shape (k, 3)
+        s^-1.
+    coefficient_error : array_like, shape (k, m)
+        In ``coefficient_unit``.
+    coefficient_label, coefficient_unit : str
+        Symbol and unit of the coefficients (``"ρ"``, ``"m"``).
+    segment_ends : array_like, shape (k,), optional
+        End time of the data segment each refinement used, s: segments are shaded
+        and labelled.
+    paper : (float, float), optional
+        The paper's figures for both, drawn as reference lines.
+    title : str
+        Figure title (a default otherwise).
+    """
+    plt = _plt()
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    d = np.abs(np.asarray(delta_omega0_error, float))
+    c = np.abs(np.asarray(coefficient_error, float))
+    for i, axis in enumerate("xyz"):
+        ax1.semilogy(t, d[:, i], "o-", ms=4, label=f"{axis}")
+    for j in range(c.shape[1]):
+        ax2.semilogy(t, c[:, j], "o-", ms=4, label=f"{coefficient_label}{j + 1}"
+                     if c.shape[1] <= 3 else None)
+    if paper is not None:
+        ax1.axhline(paper[0], color="k", ls=":", label="paper")
+        ax2.axhline(paper[1], color="k", ls=":", label="paper")
+    ax1.set_title("initial-rate error |Δω0|")
+    ax1.set_ylabel("|Δω0 error| [s⁻¹]")
+    ax2.set_title(f"coefficient error |{coefficient_label}|")
+    ax2.set_ylabel(f"|error| [{coefficient_unit}]")
+    if segment_ends is not None:
+        ends = np.asarray(segment_ends, float)
+        tt = np.asarray(t, float)
+        for k, end in enumerate(np.unique(ends)):
+            sel = tt[ends == end]
+            for ax in (ax1, ax2):
+                if k % 2:
+                    ax.axvspan(sel[0] - 0.5, sel[-1] + 0.5, color="0.9", zorder=0)
+                ax.annotate(f"data to\n{end:.0f} s", (sel.mean(), 0.02),
+                            xycoords=("data", "axes fraction"), ha="center", va="bottom",
+                            fontsize=8, color="0.3")
+    from matplotlib.ticker import MaxNLocator
+
+    for ax in (ax1, ax2):
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_xlabel("refinement (data up to the segment end shown)")
+        ax.legend(fontsize=9)
+    fig.suptitle(title or "Convergence of the invariant matching")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def eigen_gaps(path: Path, *, t: ArrayLike, eigenvalues: ArrayLike,
+               reference: ArrayLike | None = None, title: str = "") -> Path:
+    """Gaps between the ordered eigenvalues of T_E*, in eotvos, against time.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    t : array_like, shape (k,)
+        s.
+    eigenvalues : array_like, shape (k, 3)
+        Ascending eigenvalues of T_E*, s^-2.
+    reference : array_like, shape (3,), optional
+        Eigenvalues of the navigator's T_J, s^-2.
+    title : str
+        Figure title (a default otherwise).
+    """
+    plt = _plt()
+    lam = np.asarray(eigenvalues, float) / EOTVOS
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax1.plot(t, lam[:, 1] - lam[:, 0], ".", ms=2, color="C0", label="T_E* samples")
+    ax2.plot(t, lam[:, 2] - lam[:, 1], ".", ms=2, color="C1", label="T_E* samples")
+    if reference is not None:
+        ref = np.sort(np.asarray(reference, float)) / EOTVOS
+        ax1.axhline(ref[1] - ref[0], color="k", ls="--", label="T_J")
+        ax2.axhline(ref[2] - ref[1], color="k", ls="--", label="T_J")
+    ax1.set_ylabel("λ2 − λ1 [E]")
+    ax1.set_title("horizontal gap: what azimuth is observed through")
+    ax2.set_ylabel("λ3 − λ2 [E]")
+    for ax in (ax1, ax2):
+        ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+    ax2.set_xlabel("time [s]")
+    for ax in (ax1, ax2):
+        ax.legend(fontsize=9, loc="upper right")
+    fig.suptitle(title or "Eigenvalue gaps of the estimated tensor T_E*")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def bus_health(path: Path, *, t: ArrayLike, bus_load: ArrayLike, sample_rate: ArrayLike,
+               missing: ArrayLike, rejected: ArrayLike, title: str = "") -> Path:
+    """Bus load, sample rate and the receiver's loss counters against time.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    t : array_like, shape (k,)
+        Time of each snapshot, s (sample time).
+    bus_load : array_like, shape (k,)
+        Fraction of the bus busy, 0..1.
+    sample_rate : array_like, shape (k,)
+        Samples per second of sample time.
+    missing, rejected : array_like, shape (k,)
+        Cumulative missing samples and rejected frames.
+    title : str
+        Figure title (a default otherwise).
+    """
+    plt = _plt()
+    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    load = 100 * np.asarray(bus_load, float)
+    ax1.plot(t, load, color="C0")
+    ax1.set_ylabel("bus load [%]")
+    ax1.set_ylim(0, max(5.0, 1.3 * float(np.nanmax(load, initial=0.0))))
+    ax2.plot(t, sample_rate, color="C2")
+    ax2.set_ylabel("sample rate [Hz]")
+    ax3.step(t, missing, where="post", color="C3", lw=2, label="missing samples")
+    ax3.step(t, rejected, where="post", color="C1", ls="--", label="rejected frames")
+    ax3.set_ylabel("count (cumulative)")
+    ax3.set_xlabel("sample time [s]")
+    ax3.legend(fontsize=9)
+    ax3.set_ylim(bottom=-0.5, top=max(5.0, 1.2 * float(np.max([*missing, *rejected, 0]))))
+    fig.suptitle(title or "CAN bus load and sample health")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path

@@ -1,0 +1,83 @@
+"""``testbed hil``: scenario to report over a CAN bus, checked against the truth.
+
+The report's numbers are checked with an independent reading of the truth files
+(scipy's Rotation for the attitude error), not with the estimator's own error code.
+"""
+
+import hashlib
+import json
+
+import numpy as np
+import pytest
+from _support import ROOT, run_cli
+from scipy.spatial.transform import Rotation
+
+PAPER = ROOT / "models" / "paper1993.xml"
+PLOTS = ("attitude_error.png", "convergence.png", "eigen_gaps.png", "bus_health.png")
+
+
+def check_report(d, duration: float, interface: str, seed: int) -> dict:
+    report = json.loads((d / "report.json").read_text())
+    truth = np.load(d / "run" / "truth.npz")
+    n = int(round(duration / 0.01)) + 1
+    assert report["n_samples"] == n
+    # Run metadata.
+    meta = report["run"]
+    assert meta["seed"] == seed and meta["interface"] == interface
+    assert meta["scenario_sha256"] == hashlib.sha256(PAPER.read_bytes()).hexdigest()
+    assert meta["versions"]["mujoco"] and meta["versions"]["gradnav"]
+    assert meta["wall_time_s"] > 0
+    # Every frame arrived and was used: 13 classic frames per sample.
+    h = report["health"]
+    assert h["received"] == h["used"] == 13 * n and h["missing_samples"] == 0
+    # The attitude at the end of the record, against the truth: the error rotation's
+    # tilt (angle of the up axis) and its turn about up.
+    c_est = np.array(report["mat_je"])
+    c_true = truth["mat_je"][n - 1]
+    d_c = c_est @ c_true.T
+    up = d_c @ [0, 0, 1.0]
+    vertical = np.degrees(np.arccos(np.clip(up[2], -1, 1))) * 3600
+    azimuth = abs(np.degrees(Rotation.from_matrix(d_c).as_euler("ZYX")[0])) * 60
+    # Whole-record method on a 30 s record: noise limit ~sqrt(150/30) x 1.2' = 2.7'.
+    assert vertical < 2.0 and azimuth < 10.0, (vertical, azimuth)
+    assert report["errors"]["whole_record"]["vertical_arcsec"] == pytest.approx(vertical,
+                                                                               abs=0.01)
+    assert abs(report["errors"]["whole_record"]["azimuth_arcmin"]) == pytest.approx(
+        azimuth, abs=0.01)
+    assert np.abs(np.array(report["delta_omega0"]) - truth["delta_omega0"]).max() < 1e-9
+    assert np.abs(np.array(report["rho"]) - truth["rho"]).max() < 1e-7
+    # The paper's method at its orders of magnitude.
+    paper = report["errors"]["paper"]
+    assert np.abs(paper["delta_omega0"]).max() < 1e-9 and np.abs(paper["rho_m"]).max() < 1e-7
+    assert paper["vertical_arcsec"] < 10
+    # The report's files.
+    for name in PLOTS:
+        assert (d / name).stat().st_size > 20_000, name
+    assert (d / "traffic.log").stat().st_size > 0
+    return report
+
+
+def test_hil_on_the_virtual_bus(tmp_path):
+    out = tmp_path / "report"
+    proc = run_cli("testbed", "hil", str(PAPER), "--duration", "30", "--seed", "3",
+                   "--report", str(out), "--quiet")
+    check_report(out, 30.0, "virtual", 3)
+    # The closing table names each quantity with the paper's figure beside it.
+    for needle in ("Δω0 x [s⁻¹]", "ρ1 [m]", "~1e-10 s^-1", "units of arcmin", "report written"):
+        assert needle in proc.stdout, needle
+    # The traffic log is a candump log the receiver reads back whole.
+    listen = run_cli("gradnav", "listen", "--log", str(out / "traffic.log"), "--quiet",
+                     "--json", str(tmp_path / "rx.json"))
+    assert listen.returncode == 0
+    assert json.loads((tmp_path / "rx.json").read_text())["stats"]["samples"] == 3001
+
+
+@pytest.mark.socketcan
+@pytest.mark.slow
+def test_hil_on_socketcan_in_separate_processes(vcan, tmp_path):
+    out = tmp_path / "report"
+    run_cli("testbed", "hil", str(PAPER), "-i", "socketcan", "-c", vcan, "--duration", "30",
+            "--seed", "3", "--report", str(out), "--quiet")
+    report = check_report(out, 30.0, "socketcan", 3)
+    # Real-time pace: the run took at least the simulated time.
+    assert report["run"]["stream"]["elapsed_s"] >= 30.0
