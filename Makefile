@@ -22,7 +22,6 @@ $(STAMP): $(SOURCES)
 
 demo: $(STAMP)
 	$(BIN)/testbed hil models/paper1993.xml --report $(REPORT)
-	@echo "report written to $(REPORT)/"
 
 # pytest runs from its own entry point (not `python -m`) so that the package under
 # test is the installed one, not the source tree.

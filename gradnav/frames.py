@@ -80,6 +80,11 @@ FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 # --------------------------------------------------------------------------- CRCs
 
 
+#: Default bit rates, bit/s: classic CAN (and the FD arbitration phase), FD data phase.
+BITRATE = 1_000_000
+DATA_BITRATE = 5_000_000
+
+
 def _table(width: int, poly: int) -> tuple[int, ...]:
     top, mask = 1 << (width - 1), (1 << width) - 1
     out = []
@@ -838,8 +843,8 @@ def frame_bits(length: int, *, fd: bool, extended: bool = False, brs: bool = Tru
     return nominal + data_phase, 0
 
 
-def frame_time(length: int, *, fd: bool, bitrate: float = 1_000_000,
-               data_bitrate: float | None = 5_000_000, extended: bool = False,
+def frame_time(length: int, *, fd: bool, bitrate: float = BITRATE,
+               data_bitrate: float | None = DATA_BITRATE, extended: bool = False,
                brs: bool = True, stuffing: Stuffing = "worst") -> float:
     """Time one frame occupies the bus, s (see :func:`frame_bits`)."""
     if bitrate <= 0 or (data_bitrate is not None and data_bitrate <= 0):
@@ -854,8 +859,8 @@ def frames_per_second(sample_rate_hz: float, fd: bool = False) -> float:
     return sample_rate_hz * default_codec().frames_per_sample(fd)
 
 
-def bus_load(sample_rate_hz: float, fd: bool = False, bitrate: float = 1_000_000,
-             data_bitrate: float | None = 5_000_000, stuffing: Stuffing = "worst") -> float:
+def bus_load(sample_rate_hz: float, fd: bool = False, bitrate: float = BITRATE,
+             data_bitrate: float | None = DATA_BITRATE, stuffing: Stuffing = "worst") -> float:
     """Fraction of the bus time the data path uses.
 
     Parameters
@@ -887,8 +892,8 @@ def bus_load(sample_rate_hz: float, fd: bool = False, bitrate: float = 1_000_000
     return sample_rate_hz * per_sample
 
 
-def message_time(msg: can.Message, bitrate: float = 1_000_000,
-                 data_bitrate: float | None = 5_000_000) -> float:
+def message_time(msg: can.Message, bitrate: float = BITRATE,
+                 data_bitrate: float | None = DATA_BITRATE) -> float:
     """Worst-case bus time of any received frame, s (0 for malformed lengths)."""
     n = len(msg.data) if msg.data is not None else 0
     return _message_time(n, bool(msg.is_fd), bool(msg.bitrate_switch),

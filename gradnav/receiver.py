@@ -45,6 +45,7 @@ from os import PathLike
 import can
 import numpy as np
 
+from gradnav import frames
 from gradnav.frames import (
     E2EChecker,
     E2EStatus,
@@ -274,7 +275,7 @@ class Receiver:
 
     def __init__(self, *, fd: bool = False, sample_step: float = 0.01, window: int = 2,
                  max_jump: int = 100, silence_periods: float = 10.0,
-                 bitrate: float = 1_000_000, data_bitrate: float | None = 5_000_000,
+                 bitrate: float = frames.BITRATE, data_bitrate: float | None = frames.DATA_BITRATE,
                  codec: FrameCodec | None = None) -> None:
         self.codec = codec if codec is not None else default_codec()
         self.fd = bool(fd)

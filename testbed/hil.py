@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from gradnav import frames
 from gradnav.attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
 from gradnav.orientation import average_rotations
 
@@ -131,8 +132,8 @@ def run_hil(
     seed: int = 0,
     directory: str | Path | None = None,
     console=None,
-    bitrate: float = 1_000_000,
-    data_bitrate: float = 5_000_000,
+    bitrate: float = frames.BITRATE,
+    data_bitrate: float = frames.DATA_BITRATE,
 ) -> HilRun:
     """Simulate, stream, receive, estimate; return the run read back from its files.
 

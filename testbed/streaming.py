@@ -30,6 +30,7 @@ import can.cli
 import can.util
 import numpy as np
 
+from gradnav import frames
 from gradnav.frames import FrameCodec, bus_load, default_codec, frame_time
 
 __all__ = [
@@ -208,8 +209,8 @@ def stream(
     pace: Pace = "max",
     log: str | PathLike[str] | None = None,
     progress: Callable[[int, int | None], None] | None = None,
-    bitrate: float = 1_000_000,
-    data_bitrate: float | None = 5_000_000,
+    bitrate: float = frames.BITRATE,
+    data_bitrate: float | None = frames.DATA_BITRATE,
     send_timeout: float = 0.1,
     max_retry_s: float = 5.0,
     codec: FrameCodec | None = None,

@@ -23,10 +23,8 @@ from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 
+from gradnav import frames
 from gradnav.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
-
-DEFAULT_BITRATE = 1_000_000
-DEFAULT_DATA_BITRATE = 5_000_000
 
 
 def _error(msg: str) -> None:
@@ -150,8 +148,8 @@ def run(args: argparse.Namespace) -> int:
         _error(f"--duration {args.duration}: must be positive")
         return 2
     fd = bool(getattr(args, "fd", False))
-    bitrate = getattr(args, "bitrate", None) or DEFAULT_BITRATE
-    data_bitrate = getattr(args, "data_bitrate", None) or DEFAULT_DATA_BITRATE
+    bitrate = getattr(args, "bitrate", None) or frames.BITRATE
+    data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
     try:
         rx = Receiver(fd=fd, sample_step=args.sample_step, window=args.window,
                       silence_periods=args.silence_periods, bitrate=bitrate,

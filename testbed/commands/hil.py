@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
+    from gradnav import frames
     from gradnav._cli import UserError
     from testbed.hil import print_table, run_hil, write_plots
 
@@ -50,8 +51,8 @@ def run(args: argparse.Namespace) -> int:
     # Rich assumes 80 columns when not on a terminal: the table needs ~125.
     console = Console(width=None if sys.stdout.isatty() else 130)
     out = args.report if args.report is not None else Path(tempfile.mkdtemp(prefix="hil-"))
-    bitrate = getattr(args, "bitrate", None) or 1_000_000
-    data_bitrate = getattr(args, "data_bitrate", None) or 5_000_000
+    bitrate = getattr(args, "bitrate", None) or frames.BITRATE
+    data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
     run_ = run_hil(args.scenario, interface=interface, channel=channel,
                    fd=bool(getattr(args, "fd", False)), duration=args.duration,
                    seed=args.seed, directory=out, console=None if args.quiet else console,

@@ -18,6 +18,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from gradnav import frames
 from gradnav.frames import bus_load, frames_per_second
 from testbed.streaming import (
     LOG_SUFFIXES,
@@ -27,9 +28,6 @@ from testbed.streaming import (
     resolve_interface,
     stream,
 )
-
-DEFAULT_BITRATE = 1_000_000
-DEFAULT_DATA_BITRATE = 5_000_000
 
 
 def _error(msg: str) -> None:
@@ -60,10 +58,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def _simulate(args: argparse.Namespace) -> object:
-    try:
-        from testbed.simulation import simulate
-    except ImportError as exc:
-        raise RuntimeError(f"testbed.simulation is not available: {exc}") from exc
+    from testbed.simulation import simulate
+
     return simulate(args.scenario, duration=args.duration, seed=args.seed, progress=True)
 
 
@@ -79,8 +75,8 @@ def run(args: argparse.Namespace) -> int:
         _error(f"--duration {args.duration}: must be positive")
         return 2
     fd = bool(getattr(args, "fd", False))
-    bitrate = getattr(args, "bitrate", None) or DEFAULT_BITRATE
-    data_bitrate = getattr(args, "data_bitrate", None) or DEFAULT_DATA_BITRATE
+    bitrate = getattr(args, "bitrate", None) or frames.BITRATE
+    data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
     interface = resolve_interface(args)
     if interface is None:
         _error("no CAN interface: give -i/-c, set CAN_INTERFACE/CAN_CHANNEL "
