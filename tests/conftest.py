@@ -3,6 +3,7 @@
 import os
 from pathlib import Path
 
+import can
 import pytest
 from _support import MODELS, run_cli
 
@@ -35,3 +36,24 @@ def ideal_runs(tmp_path_factory) -> dict[str, Path]:
                 "--out", str(d))
         out[model.stem] = d
     return out
+
+
+@pytest.fixture(autouse=True)
+def no_bus_left_open(monkeypatch):
+    """Fail any test that leaves a python-can bus of this process open (python-can's
+    own suite does the same): an open bus leaks a socket or a virtual channel."""
+    opened: list[can.BusABC] = []  # strong references: a dropped bus is still a leak
+    init = can.BusABC.__init__
+
+    def tracking_init(self, *args, **kwargs):
+        opened.append(self)
+        init(self, *args, **kwargs)
+
+    monkeypatch.setattr(can.BusABC, "__init__", tracking_init)
+    yield
+    left = [f"{type(b).__name__}({b.channel_info})" for b in opened
+            if not getattr(b, "_is_shutdown", True)]
+    for b in opened:
+        if not getattr(b, "_is_shutdown", True):
+            b.shutdown()
+    assert not left, f"test left CAN buses open: {', '.join(left)}"
