@@ -42,10 +42,18 @@ from scipy.spatial.transform import Rotation
 from .attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
 from .errormodels import ErrorModel, corrected
 from .kinematics import integrate_attitude
-from .matching import Epochs, MatchResult, PiecewiseSolver, Problem, solve_lsq
+from .matching import (
+    Epochs,
+    IllConditionedError,
+    MatchResult,
+    PiecewiseSolver,
+    Problem,
+    solve_lsq,
+)
 from .navconfig import NavConfig
 from .orientation import (
     BranchDecision,
+    BranchError,
     average_rotations,
     branches,
     earth_increment,
@@ -122,6 +130,9 @@ class NavResult:
         The navigator's counters (samples, gaps).
     primary : str
         Which method fills the top-level fields of :meth:`to_dict`.
+    refused : dict of str
+        Methods that refused to estimate, with the reason (ill-conditioned system,
+        wrong minimum); the others are still reported.
     t0, h : float
         First sample time and sample step, s.
     """
@@ -133,6 +144,7 @@ class NavResult:
     primary: str = "whole_record"
     t0: float = 0.0
     h: float = 0.01
+    refused: dict[str, str] = field(default_factory=dict)
 
     def errors(self, truth: dict) -> dict[str, dict]:
         """Errors of each method against the world's truth (``truth.npz`` as a dict).
@@ -213,6 +225,7 @@ class NavResult:
             "branch_detail": p.branch.detail,
             "condition_number": p.match.condition_number,
             "method": self.primary,
+            "refused": dict(self.refused),
             "health": self.health,
             "methods": {},
         }
@@ -380,8 +393,9 @@ class Navigator:
         ------
         ValueError
             If the record is too short for the configured phases.
-        IllConditionedError
-            If the matching system is ill-conditioned (with the reason).
+        IllConditionedError, BranchError
+            If every method refused (the reason of the first); a method that refuses
+            while another estimates is listed in :attr:`NavResult.refused`.
         """
         s = half_width(self.cfg.quadrature_order)
         if self._n < 2 * s + 1:
@@ -389,14 +403,24 @@ class Navigator:
         f, y = self._arrays()
         n = len(f)
         out: dict[str, MethodResult] = {}
-        if "paper" in self.methods:
-            out["paper"] = self._paper_method(f, y)
-        if "whole_record" in self.methods:
-            out["whole_record"] = self._whole_record(f, y)
+        refused: dict[str, str] = {}
+        first_error: ValueError | None = None
+        runners = {"paper": self._paper_method, "whole_record": self._whole_record}
+        for name in self.methods:
+            # One method's refusal (its system ill-conditioned or in a wrong minimum, or
+            # its branch undecided) must not throw away another's estimate; only when all
+            # refuse is it an error.
+            try:
+                out[name] = runners[name](f, y)
+            except (IllConditionedError, BranchError) as exc:
+                refused[name] = str(exc).splitlines()[0]
+                first_error = first_error or exc
+        if not out:
+            raise first_error
         health = {"samples": n, "gaps": self.gaps, "closed_by_gap": self._gap}
-        return NavResult(self.cfg.t0_s + (n - 1) * self.h, n, out, health,
-                         "whole_record" if "whole_record" in out else "paper",
-                         self.cfg.t0_s, self.h)
+        primary = next(m for m in ("whole_record", "paper") if m in out)
+        return NavResult(self.cfg.t0_s + (n - 1) * self.h, n, out, health, primary,
+                         self.cfg.t0_s, self.h, refused)
 
     def _fixed(self, ep: Epochs) -> MatchResult:
         rms = np.sqrt(np.mean(self.problem.residuals(ep, self.fixed_theta) ** 2, axis=0))

@@ -108,6 +108,10 @@ def average_rotations(c: ArrayLike) -> NDArray[np.float64]:
     return orthonormalize(c.mean(axis=0))
 
 
+class BranchError(ValueError):
+    """The data do not decide the attitude branch (and no hint was given)."""
+
+
 @dataclass(frozen=True)
 class BranchDecision:
     """Which branch was chosen, and why.
@@ -194,7 +198,7 @@ def resolve_branch(
                               up, rms)
     upright = np.flatnonzero(up > 0)
     if len(upright) != 2:
-        raise ValueError(
+        raise BranchError(
             f"cannot resolve the attitude branch: {len(upright)} of 4 branches have the mean "
             "specific force pointing up (expected 2); give a hint"
         )
@@ -207,7 +211,7 @@ def resolve_branch(
     b0, b1 = sorted(upright, key=lambda b: rms[b])
     ratio = rms[b1] / max(rms[b0], 1e-300)
     if ratio < min_ratio:
-        raise ValueError(
+        raise BranchError(
             f"cannot resolve the attitude branch: fixed-point residuals {rms[b0]:.3g} and "
             f"{rms[b1]:.3g} m/s^2 differ by only {ratio:.3g}x (< {min_ratio}); give a hint"
         )

@@ -417,6 +417,8 @@ def print_table(run: HilRun, console) -> None:
         for row in results_rows(run, method):
             tab.add_row(*(Text(cell) for cell in row))  # "[m]" is not markup
         console.print(tab)
+    for method, why in run.estimate.get("refused", {}).items():
+        console.print(Text(f"{method} method refused: {why}"))
     h = run.estimate["health"]
     console.print(Text(f"bus: {h.get('received', 0)} frames received, {h.get('used', 0)} used, "
                   f"{h.get('missing_samples', 0)} samples missing; condition number "

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from _support import ROOT
 from synth import paper_record
 
 from gradnav.navconfig import from_dict
@@ -92,3 +93,20 @@ def test_short_or_bad_input():
         nav.push_many(rec.t[:2], rec.specific_force[:2, :3])
     with pytest.raises(ValueError, match="methods must be among"):
         Navigator(rec.config, methods=("kalman",))
+
+
+def test_one_refusing_method_does_not_discard_the_other():
+    # Biases of 1e-5 m/s^2 put the paper scheme's first segment in a wrong minimum
+    # (it refuses, saying so); the whole-record fit still converges and is reported.
+    from testbed.simulation import simulate
+
+    run = simulate(ROOT / "models" / "paper1993.xml", seed=1,
+                   overrides={"arm_error_m": [0, 0, 0], "bias_max": 1e-5,
+                              "error_model": "biases"})
+    res = estimate(from_dict(run.nav), run.t, run.specific_force)
+    assert list(res.methods) == ["whole_record"]
+    assert "local minimum" in res.refused["paper"]
+    err = res.errors(run.truth)["whole_record"]
+    assert np.abs(err["delta_omega0"]).max() < 1e-9
+    d = res.to_dict(run.truth)
+    assert d["method"] == "whole_record" and "paper" in d["refused"]

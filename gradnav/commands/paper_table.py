@@ -78,12 +78,15 @@ def evaluate(case: Case, t, specific_force, truth: dict, nav: dict) -> dict:
     nav_obj.push_many(t, specific_force)
     try:
         res = nav_obj.result()
-    except ValueError as exc:  # refused (ill-conditioned, branch undecided): a failed row
+    except ValueError as exc:  # every method refused: failed rows
         nan = {"dw0": np.nan, "coef": np.nan, "vertical_arcsec": np.nan,
                "azimuth_arcmin": np.nan, "single_azimuth_arcmin": np.nan,
                "condition_number": np.nan, "refused": str(exc)}
         return {"paper": dict(nan), "whole_record": dict(nan)}
-    out = {}
+    out = {name: {"dw0": np.nan, "coef": np.nan, "vertical_arcsec": np.nan,
+                  "azimuth_arcmin": np.nan, "single_azimuth_arcmin": np.nan,
+                  "condition_number": np.nan, "refused": why}
+           for name, why in res.refused.items()}
     for name, e in res.errors(truth).items():
         coef = e.get("rho_m", e.get("bias"))
         out[name] = {
