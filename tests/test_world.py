@@ -105,8 +105,10 @@ def test_plugin_matches_mujoco_accelerometer_without_gradient():
     assert worst < 1e-12
 
 
-def test_import_mujoco_alone_registers_the_plugin():
-    # A fresh interpreter: `import mujoco` then load any of our files, no other step.
+@pytest.mark.parametrize("cwd", ["/", str(ROOT)], ids=["elsewhere", "in-the-checkout"])
+def test_import_mujoco_alone_registers_the_plugin(cwd):
+    # A fresh interpreter: `import mujoco` then load any of our files, no other step;
+    # also from the checkout, where `testbed` on sys.path is the unbuilt source tree.
     code = (
         "import mujoco, sys\n"
         "for f in sys.argv[1:]:\n"
@@ -117,7 +119,7 @@ def test_import_mujoco_alone_registers_the_plugin():
         "print('ok', len(sys.argv) - 1)\n"
     )
     proc = subprocess.run([sys.executable, "-c", code, *map(str, MODELS)],
-                          capture_output=True, text=True, cwd="/", timeout=120)
+                          capture_output=True, text=True, cwd=cwd, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == f"ok {len(MODELS)}"
 

@@ -47,18 +47,31 @@ def check_version(running: str) -> None:
 def load() -> str:
     """Register the plugin with MuJoCo once; return the library path.
 
+    With the package installed, ``import mujoco`` has registered it already (the
+    start-up hook, from the installed ``testbed/plugin/``); this then only reports the
+    hook's outcome. Without the hook (a source tree with its own build) it loads
+    :data:`LIBRARY` itself.
+
     Raises
     ------
     PluginError
         If the plugin is missing or was built for a different MuJoCo version.
     """
     global _loaded
+    import sys
+
     import mujoco
 
     if _loaded is None:
-        check_version(mujoco.__version__)
-        # dlopen of an already loaded path returns the same handle without running
-        # the registration again, so this is safe after the start-up hook too.
-        mujoco.mj_loadPluginLibrary(str(LIBRARY))
-        _loaded = str(LIBRARY)
+        hook = sys.modules.get("_gradnav_mujoco_hook")
+        if hook is not None and hook.LOADED:
+            _loaded = hook.LOADED
+        elif hook is not None and hook.ERROR and not LIBRARY.exists():
+            raise PluginError(hook.ERROR)
+        else:
+            check_version(mujoco.__version__)
+            # dlopen of an already loaded path returns the same handle without running
+            # the registration again.
+            mujoco.mj_loadPluginLibrary(str(LIBRARY))
+            _loaded = str(LIBRARY)
     return _loaded

@@ -2,14 +2,42 @@
 
 Installed (by setup.py) as the top-level module ``_gradnav_mujoco_hook`` with a
 one-line ``.pth`` file, so it runs in every interpreter; it therefore imports nothing
-heavy, not even ``testbed``, and does nothing until ``mujoco`` itself is imported. A version
-mismatch becomes a warning here (``import mujoco`` must keep working) and an error
-from :func:`testbed.plugin.load`.
+heavy, not even ``testbed``, and does nothing until ``mujoco`` itself is imported. It
+finds the plugin beside itself (``testbed/plugin/`` of the same site-packages), so it
+works whatever ``sys.path`` says later, a source checkout in the working directory
+included. A version mismatch becomes a warning here (``import mujoco`` must keep
+working) and an error from :func:`testbed.plugin.load`.
 """
 
 import importlib.abc
 import importlib.machinery
+import re
 import sys
+from pathlib import Path
+
+_PLUGIN_DIR = Path(__file__).resolve().parent / "testbed" / "plugin"
+#: Path of the registered plugin library, once registered.
+LOADED = None
+#: Why it was not registered (one line), if it was not.
+ERROR = None
+
+
+def _register(mujoco) -> None:
+    global LOADED, ERROR
+    lib = _PLUGIN_DIR / "libgradfield.so"
+    try:
+        built = re.search(r'MUJOCO_VERSION = "([^"]+)"',
+                          (_PLUGIN_DIR / "_build.py").read_text())[1]
+    except (OSError, TypeError):
+        ERROR = f"gradfield plugin is not built ({lib} missing): reinstall gradnav"
+        return
+    if built != mujoco.__version__:
+        ERROR = (f"gradfield plugin was built against MuJoCo {built} but MuJoCo "
+                 f"{mujoco.__version__} is running: reinstall gradnav "
+                 f"(`pip install --force-reinstall .`) or install mujoco=={built}")
+        return
+    mujoco.mj_loadPluginLibrary(str(lib))
+    LOADED = str(lib)
 
 
 class _AfterMujoco(importlib.abc.MetaPathFinder):
@@ -25,13 +53,14 @@ class _AfterMujoco(importlib.abc.MetaPathFinder):
         def exec_then_register(module):
             exec_module(module)
             try:
-                from testbed import plugin
-
-                plugin.load()
+                _register(module)
             except Exception as exc:  # never break `import mujoco` itself
+                global ERROR
+                ERROR = f"cannot register the gradfield plugin: {exc}"
+            if ERROR is not None:
                 import warnings
 
-                warnings.warn(f"gradnav: {exc}", RuntimeWarning, stacklevel=2)
+                warnings.warn(f"gradnav: {ERROR}", RuntimeWarning, stacklevel=2)
 
         spec.loader.exec_module = exec_then_register
         return spec
