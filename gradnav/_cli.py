@@ -45,3 +45,45 @@ def dispatch(
     except KeyboardInterrupt:
         print(f"{parser.prog} {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def bus_config(args: argparse.Namespace) -> dict | None:
+    """The bus python-can would open for ``-i/-c`` in ``args``, or None.
+
+    Command line first, then the ``CAN_INTERFACE``/``CAN_CHANNEL`` environment, then
+    python-can's configuration file, as python-can's own tools resolve them; None when
+    none of them names an interface.
+    """
+    import can
+
+    given = {k: getattr(args, k) for k in ("interface", "channel")
+             if getattr(args, k, None) is not None}
+    try:
+        cfg = can.util.load_config(config=given)
+    except (can.CanInterfaceNotImplementedError, KeyError, ValueError):
+        return None
+    return cfg if cfg.get("interface") else None
+
+
+def positive_float(text: str) -> float:
+    """Parse a finite number > 0 (an argparse type)."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def seed(text: str) -> int:
+    """Parse a random seed, a whole number >= 0 (an argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value

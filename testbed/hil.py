@@ -313,10 +313,13 @@ def _separate_processes(sim, out: Path, interface: str, channel: str, fd: bool, 
                 ready.set()
 
     threading.Thread(target=pump, daemon=True).start()
-    if not ready.wait(60):
-        est.kill()
-        raise RuntimeError(f"gradnav estimate did not start on {interface} {channel}: "
-                           + "".join(err_lines)[-500:].strip())
+    deadline = time.monotonic() + 60
+    while not ready.wait(0.1):
+        if est.poll() is not None or time.monotonic() > deadline:
+            est.kill()
+            why = "".join(err_lines).strip().splitlines()
+            raise RuntimeError(f"gradnav estimate did not start on {interface} {channel}: "
+                               + (why[-1] if why else "no output"))
 
     # The capture: a third socket on the bus, as candump would be.
     cap_bus = can.Bus(interface=interface, channel=channel, fd=fd)

@@ -31,6 +31,8 @@ from testbed.field import Field, make_field, random_anomaly
 from testbed.truth import EarthFixedMotion, SineMotion, mat_ij, prescribed_trajectory
 
 ARCSEC = np.pi / (180 * 3600)
+#: Samples one run may hold (readings and truth are ~250 bytes a sample): ~5 GB.
+MAX_SAMPLES = 20_000_000
 
 
 def _fmt(values) -> str:
@@ -48,7 +50,7 @@ def plugin_config(fld: Field, origin=(0.0, 0.0, 0.0)) -> dict[str, str]:
     }
 
 
-def scenario_field(sc: scenario.Scenario, seed: int, ideal: bool = False) -> Field:
+def scenario_field(sc: scenario.Scenario, seed: int) -> Field:
     """The world's field for a scenario and seed (U drawn when ``anomaly_max`` > 0)."""
     p = sc.params
     if p["anomaly_max"] > 0:
@@ -79,12 +81,51 @@ def compile_model(sc: scenario.Scenario, fld: Field):
     model = sc.spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
+    _check_geometry(sc, model)
     origin = data.xanchor[0].copy()
     if np.any(origin != 0):
         inst.config = {**inst.config, **plugin_config(fld, origin)}
         model = sc.spec.compile()
         data = mujoco.MjData(model)
     return model, data
+
+
+def _check_geometry(sc: scenario.Scenario, model) -> None:
+    """Refuse geometry the truth does not describe.
+
+    The truth takes the body frame as E (so the body may not be turned in its parent),
+    the site axes as the newtonmeter axes (misalignment is an error model, not a site
+    rotation) and the arms along the body axes, M_i = M0 + rho_i e_i.
+    """
+    import mujoco
+
+    def fail(elem: str, why: str) -> scenario.ScenarioError:
+        return scenario.ScenarioError(f"{sc.path}: {elem}: {why}")
+
+    body = model.jnt_bodyid[0]
+    if not np.allclose(model.body_quat[body], [1, 0, 0, 0], atol=1e-12):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
+        raise fail(f'<body name="{name}">', "must not be rotated (quat/euler/axisangle): "
+                   "its frame is the body frame E; set the initial attitude with "
+                   "gradnav/initial_euler_seq")
+    ids = _sites(model)
+    for site, i in zip(scenario.SITES, ids, strict=True):
+        if model.site_bodyid[i] != body:
+            raise fail(f'<site name="{site}">', "must sit on the body with the ball joint")
+        if not np.allclose(model.site_quat[i], [1, 0, 0, 0], atol=1e-12):
+            raise fail(f'<site name="{site}">', "must not be rotated: its axes are the "
+                       "body axes (use gradnav/misalignment_std_rad for misalignment)")
+    pos = model.site_pos[ids]
+    for k in (1, 2, 3):
+        arm = pos[k] - pos[0]
+        off = np.delete(arm, k - 1)
+        if arm[k - 1] <= 0 or np.abs(off).max() > 1e-9 * abs(arm[k - 1]):
+            raise fail(f'<site name="nm{k}">', f"must sit on the body's {'xyz'[k - 1]} axis "
+                       f"through nm0, in its positive direction (arm {arm.tolist()})")
+    if sc["motion"] == "dynamics" and model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
+        # With Euler or implicit integrators MuJoCo treats damping implicitly, so the
+        # trajectory is not the integral of the qacc the sensors see.
+        raise fail("<option integrator>", 'must be "RK4" for motion "dynamics"')
 
 
 def initial_attitude(sc: scenario.Scenario) -> NDArray[np.float64]:
@@ -203,18 +244,28 @@ def _dynamics(sc, model, data, fld, t, progress):
     omega = np.empty((n, 3))
     omega_dot = np.empty((n, 3))
     quat = np.empty((n, 4))
-    for i in range(n):
-        for _ in range(per if i else 0):
-            data.qfrc_applied[:3] = amp * np.sin(freq * data.time)
-            mujoco.mj_step(model, data)
-        data.qfrc_applied[:3] = amp * np.sin(freq * data.time)
-        mujoco.mj_forward(model, data)
-        out[i] = _sensor_rows(model, data)
-        omega[i] = data.qvel[:3]
-        omega_dot[i] = data.qacc[:3]
-        quat[i] = data.qpos[:4]
-        if progress and i % 500 == 0:
-            progress(i, n)
+    def wave_torque(m, d) -> None:
+        # Evaluated by MuJoCo at every RK4 stage's own time: a torque held over each step
+        # would lag the one the readings see, and omega would drift from int(omega_dot).
+        d.qfrc_applied[:3] = amp * np.sin(freq * d.time)
+
+    torqued = bool(np.any(amp))
+    if torqued:
+        mujoco.set_mjcb_control(wave_torque)
+    try:
+        for i in range(n):
+            for _ in range(per if i else 0):
+                mujoco.mj_step(model, data)
+            mujoco.mj_forward(model, data)
+            out[i] = _sensor_rows(model, data)
+            omega[i] = data.qvel[:3]
+            omega_dot[i] = data.qacc[:3]
+            quat[i] = data.qpos[:4]
+            if progress and i % 500 == 0:
+                progress(i, n)
+    finally:
+        if torqued:
+            mujoco.set_mjcb_control(None)
     mat_ie = Rotation.from_quat(quat, scalar_first=True).as_matrix()
     t_actual = t[0] + np.arange(n) * per * model.opt.timestep
     mat_je = np.einsum("nji,njk->nik", mat_ij(fld.earth_rate, t_actual), mat_ie)
@@ -257,15 +308,21 @@ def simulate(
     sc = scenario.load(path, overrides)
     p = sc.params
     duration = p["duration"] if duration is None else duration
-    if duration is None or duration <= 0:
+    if duration is None or not np.isfinite(duration) or duration <= 0:
         raise scenario.ScenarioError(
             f"{path}: <numeric name=\"gradnav/duration\">: missing or not positive "
             "(give --duration)"
         )
     h = p["sample_step"]
     n = int(round(duration / h)) + 1
+    if n > MAX_SAMPLES:
+        raise scenario.ScenarioError(
+            f"{path}: duration {duration:g} s is {n} samples at {h} s, more than the "
+            f"{MAX_SAMPLES} one run holds in memory")
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
     t = np.arange(n) * h
-    fld = scenario_field(sc, seed, ideal)
+    fld = scenario_field(sc, seed)
     model, data = compile_model(sc, fld)
 
     bar = None

@@ -128,11 +128,10 @@ def resolve_interface(namespace: argparse.Namespace) -> str | None:
     Command line first, then the ``CAN_INTERFACE``/``CAN_CHANNEL`` environment, then
     python-can's config file; None if none names an interface.
     """
-    given = {k: getattr(namespace, k) for k in ("interface", "channel") if k in namespace}
-    try:
-        return str(can.util.load_config(config=given)["interface"])
-    except (can.CanInterfaceNotImplementedError, KeyError):
-        return None
+    from gradnav._cli import bus_config
+
+    cfg = bus_config(namespace)
+    return None if cfg is None else str(cfg["interface"])
 
 
 def default_pace(interface: str | None) -> Pace:

@@ -15,6 +15,7 @@ The README's ``console`` blocks hold ``$ `` command lines. By the block's tag:
     dry-run (``make -n``) and ``demo`` must be the HIL run of the paper's scenario.
 """
 
+import json
 import os
 import re
 import subprocess
@@ -88,3 +89,12 @@ def test_readme_vcan_commands(vcan, tmp_path):
     assert vcan == "vcan0"  # the README speaks of vcan0
     for cmds in blocks("vcan"):
         run_block(cmds, tmp_path)
+    # What the blocks promise: the HIL report, the navigator's estimate, and each
+    # player's replay received whole (5 s at 100 Hz).
+    assert (tmp_path / "hil-vcan" / "report.json").is_file()
+    est = json.loads((tmp_path / "estimate.json").read_text())
+    assert est["n_samples"] == 2001 and "errors" in est
+    for name in ("by-canplayer.json", "by-python-can.json"):
+        st = json.loads((tmp_path / name).read_text())["stats"]
+        assert st["samples"] == 501 and st["missing_samples"] == 0, name
+        assert st["received"] == st["used"], name

@@ -184,6 +184,13 @@ def test_outputs_follow_the_contract(tmp_path):
         (('<site name="nm1" pos', '<site nme="nm1" pos'), "unrecognized attribute: 'nme'"),
         (('<numeric name="gradnav/duration" data="150"/>',
           '<numeric name="gradnav/durations" data="150"/>'), "gradnav/durations"),
+        (('<body name="hull">', '<body name="hull" euler="0 0 0.3">'), 'body name="hull"'),
+        (('<site name="nm1" pos="1 0 -0.3" size="0.03"/>',
+          '<site name="nm1" pos="0.9 0.3 -0.3" size="0.03"/>'), 'site name="nm1"'),
+        (('<site name="nm2" pos="0 1 -0.3" size="0.03"/>',
+          '<site name="nm2" pos="0 1 -0.3" size="0.03" euler="0.1 0 0"/>'), 'site name="nm2"'),
+        (('<text name="gradnav/motion" data="sine"/>',
+          '<text name="gradnav/motion" data="dynamics"/>'), "option integrator"),
     ],
 )
 def test_bad_scenario_is_one_line_naming_the_element(tmp_path, edit, needle):
@@ -197,3 +204,36 @@ def test_bad_scenario_is_one_line_naming_the_element(tmp_path, edit, needle):
     line = proc.stderr.strip()
     assert "\n" not in line and "Traceback" not in line
     assert str(bad) in line and needle in line
+
+
+DYNAMICS = [m for m in MODELS if 'data="dynamics"' in m.read_text()]
+
+
+@pytest.mark.parametrize("model", DYNAMICS, ids=lambda p: p.stem)
+def test_dynamics_truth_is_one_trajectory(model):
+    # The (3.1) check compares quantities of the same instant; this one ties the
+    # instants together: omega must be the integral of omega_dot (a torque evaluated
+    # off the integrator's stage times breaks it), and the attitude the integral of
+    # omega, each against an independent integrator (scipy's).
+    from scipy.integrate import cumulative_simpson, solve_ivp
+    from scipy.interpolate import CubicSpline
+    from scipy.spatial.transform import Rotation
+
+    run = simulate(model, duration=30.0, seed=1, ideal=True)
+    tr = run.truth
+    t, w = tr["t"], tr["omega"]
+    integral = cumulative_simpson(tr["omega_dot"], x=t, axis=0, initial=0)
+    assert np.abs(w - w[0] - integral).max() < 2e-8  # Simpson's own error ~5e-9
+
+    u_j = scenario_field(scenario.load(model), 1).earth_rate
+    m_ie = np.einsum("nij,njk->nik", mat_ij(u_j, t), tr["mat_je"])
+    rate = CubicSpline(t, w)
+
+    def rhs(tt, y):
+        return (y.reshape(3, 3) @ phi(rate(tt))).ravel()
+
+    sol = solve_ivp(rhs, (t[0], t[-1]), m_ie[0].ravel(), t_eval=t[::50], method="DOP853",
+                    rtol=1e-12, atol=1e-13)
+    got = sol.y.T.reshape(-1, 3, 3)
+    err = Rotation.from_matrix(np.swapaxes(got, 1, 2) @ m_ie[::50]).magnitude()
+    assert err.max() < 2e-6  # spline interpolation of omega: ~4e-7 rad in 30 s

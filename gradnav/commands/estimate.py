@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gradnav._cli import UserError
+from gradnav._cli import UserError, positive_float
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -36,8 +36,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--nav", type=Path, required=True, metavar="FILE", help="nav.toml")
     p.add_argument("--truth", type=Path, metavar="DIR", help="a run directory with truth.npz")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the results here")
-    p.add_argument("--duration", type=float, metavar="S", help="on a bus, stop after S s")
-    p.add_argument("--idle", type=float, metavar="S",
+    p.add_argument("--duration", type=positive_float, metavar="S", help="on a bus, stop after S s")
+    p.add_argument("--idle", type=positive_float, metavar="S",
                    help="on a bus, stop S s after the last frame (counted from the first)")
     p.add_argument("--history", type=Path, metavar="FILE.npz",
                    help="write the time histories (epochs, refinements) for plots")
@@ -50,7 +50,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def _source(args: argparse.Namespace) -> str:
+    from gradnav._cli import bus_config
+
     bus = getattr(args, "interface", None) is not None or getattr(args, "channel", None) is not None
+    if not bus and args.log is None and args.readings is None:
+        bus = bus_config(args) is not None  # CAN_INTERFACE/CAN_CHANNEL or can.ini
     given = [name for name, on in (("bus", bus), ("log", args.log is not None),
                                    ("readings", args.readings is not None)) if on]
     if len(given) != 1:
@@ -66,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
     from gradnav.navigator import Navigator, feed_events
 
     source = _source(args)
+    # The truth first: a bad --truth must fail before minutes of estimation, not after.
+    truth = _load_npz(args.truth / "truth.npz", TRUTH_KEYS) if args.truth is not None else None
     try:
         cfg = load(args.nav)
         if args.extra_unknowns:
@@ -76,11 +82,8 @@ def run(args: argparse.Namespace) -> int:
     health: dict = {"samples_after_gap": 0}
     try:
         if source == "readings":
-            path = args.readings / "readings.npz"
-            if not path.is_file():
-                raise UserError(f"{path}: no such file")
-            with np.load(path) as z:
-                nav.push_many(z["t"], z["specific_force"])
+            z = _load_npz(args.readings / "readings.npz", ("t", "specific_force"))
+            nav.push_many(z["t"], z["specific_force"])
         else:
             from gradnav.receiver import Receiver
 
@@ -96,13 +99,9 @@ def run(args: argparse.Namespace) -> int:
     except (IllConditionedError, ValueError) as exc:
         raise UserError(str(exc).splitlines()[0]) from None
     res.health.update(health)
-    truth = None
-    if args.truth is not None:
-        tp = args.truth / "truth.npz"
-        if not tp.is_file():
-            raise UserError(f"{tp}: no such file")
-        with np.load(tp) as z:
-            truth = {k: z[k] for k in z.files}
+    if truth is not None and len(truth["mat_je"]) < res.n_samples:
+        raise UserError(f"{args.truth / 'truth.npz'}: mat_je: {len(truth['mat_je'])} samples, "
+                        f"fewer than the {res.n_samples} estimated: not this record's truth")
     out = res.to_dict(truth)
     _print(out)
     if args.json is not None:
@@ -110,6 +109,23 @@ def run(args: argparse.Namespace) -> int:
     if args.history is not None:
         np.savez(args.history, **res.history())
     return 0
+
+
+TRUTH_KEYS = ("mat_je", "delta_omega0", "rho", "bias")
+
+
+def _load_npz(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Arrays ``keys`` of an ``.npz`` file; one clear line on anything wrong."""
+    if not path.is_file():
+        raise UserError(f"{path}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            missing = [k for k in keys if k not in z.files]
+            if missing:
+                raise UserError(f"{path}: missing {', '.join(missing)}")
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:  # not an npz, or pickled objects
+        raise UserError(f"{path}: not a readable .npz file ({exc})") from None
 
 
 def _run_bus(args, rx, nav, health) -> None:

@@ -24,6 +24,7 @@ from rich.live import Live
 from rich.table import Table
 
 from gradnav import frames
+from gradnav._cli import positive_float
 from gradnav.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
 
 
@@ -43,7 +44,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--log", type=Path, metavar="FILE",
                    help="read a log file (.log candump, .asc, .blf, ...) instead of a bus")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the final counters here")
-    p.add_argument("--duration", type=float, metavar="S",
+    p.add_argument("--duration", type=positive_float, metavar="S",
                    help="stop after S seconds (wall clock on a bus, frame time in a log)")
     p.add_argument("--sample-step", type=float, default=0.01, metavar="H",
                    help="sample period h, s (default 0.01)")
@@ -53,7 +54,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="samples of reordering tolerated before a sample is lost (default 2)")
     p.add_argument("--samples", type=Path, metavar="FILE.npz",
                    help="save the received samples (index, t, specific_force, status) and gaps")
-    p.add_argument("--idle", type=float, metavar="S",
+    p.add_argument("--idle", type=positive_float, metavar="S",
                    help="on a bus, stop S seconds after the last frame (counted from the first)")
     p.add_argument("--quiet", action="store_true", help="no live table, only the final one")
     p.set_defaults(func=run)

@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from gradnav._cli import positive_float, seed
+
 
 def add_parser(sub) -> None:
     """Register the subcommand."""
@@ -21,9 +23,9 @@ def add_parser(sub) -> None:
     )
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml")
     can.cli.add_bus_arguments(p)
-    p.add_argument("--duration", type=float, metavar="S",
+    p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated time, s (default: the scenario's)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="world seed (0)")
+    p.add_argument("--seed", type=seed, default=0, metavar="N", help="world seed (0)")
     p.add_argument("--report", type=Path, metavar="DIR",
                    help="write report.json, the traffic log and the plots here")
     p.add_argument("--quiet", action="store_true", help="no live progress")
@@ -37,11 +39,13 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from gradnav import frames
-    from gradnav._cli import UserError
+    from gradnav._cli import UserError, bus_config
     from testbed.hil import print_table, run_hil, write_plots
+    from testbed.scenario import ScenarioError
 
-    interface = getattr(args, "interface", None) or "virtual"
-    channel = getattr(args, "channel", None)
+    cfg = bus_config(args)
+    interface = cfg["interface"] if cfg else "virtual"
+    channel = cfg.get("channel") if cfg else getattr(args, "channel", None)
     if interface != "virtual" and channel is None:
         raise UserError(f"-c CHANNEL is required with -i {interface}")
     if args.duration is not None and args.duration <= 0:
@@ -53,10 +57,18 @@ def run(args: argparse.Namespace) -> int:
     out = args.report if args.report is not None else Path(tempfile.mkdtemp(prefix="hil-"))
     bitrate = getattr(args, "bitrate", None) or frames.BITRATE
     data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
-    run_ = run_hil(args.scenario, interface=interface, channel=channel,
-                   fd=bool(getattr(args, "fd", False)), duration=args.duration,
-                   seed=args.seed, directory=out, console=None if args.quiet else console,
-                   bitrate=bitrate, data_bitrate=data_bitrate)
+    try:
+        run_ = run_hil(args.scenario, interface=interface, channel=channel,
+                       fd=bool(getattr(args, "fd", False)), duration=args.duration,
+                       seed=args.seed, directory=out,
+                       console=None if args.quiet else console, bitrate=bitrate,
+                       data_bitrate=data_bitrate)
+    except (ValueError, RuntimeError) as exc:
+        # The navigator's refusals (record too short, ill-conditioned, branch undecided)
+        # and a failed estimator process are the user's to act on, not tracebacks.
+        if isinstance(exc, ScenarioError):
+            raise
+        raise UserError(str(exc).strip().splitlines()[0]) from None
     console.print()
     print_table(run_, console)
     if args.report is not None:

@@ -19,6 +19,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from gradnav import frames
+from gradnav._cli import positive_float, seed
 from gradnav.frames import bus_load, frames_per_second
 from testbed.streaming import (
     LOG_SUFFIXES,
@@ -44,9 +45,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml", help="MJCF scenario")
     can.cli.add_bus_arguments(p)
-    p.add_argument("--duration", type=float, metavar="S",
+    p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated seconds (default: the scenario's)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="error-model seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, metavar="N", help="error-model seed (default 0)")
     p.add_argument("--pace", type=parse_pace, default=None, metavar="realtime|max|xN",
                    help="sending pace (default: realtime on socketcan, max otherwise)")
     p.add_argument("--log", type=Path, metavar="FILE",

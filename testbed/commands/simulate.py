@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from gradnav._cli import positive_float, seed
+
 
 def add_parser(sub) -> None:
     """Register the subcommand."""
@@ -14,9 +16,9 @@ def add_parser(sub) -> None:
         "and DIR/nav.toml (what the navigator is told).",
     )
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml")
-    p.add_argument("--duration", type=float, metavar="S",
+    p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated time, s (default: the scenario's)")
-    p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (0)")
+    p.add_argument("--seed", type=seed, default=0, metavar="N", help="random seed (0)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR")
     p.add_argument("--ideal", action="store_true",
                    help="turn every sensor error, the noise and the bus rounding off")
