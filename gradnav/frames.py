@@ -217,6 +217,12 @@ class E2EChecker:
     a forward jump the checker follows the new counter at once. A step that is
     backwards by less than M/2 (a reordered old frame) is WRONG_SEQUENCE and does not
     move the reference counter.
+
+    The counter alone cannot tell a jump of more than M/2 forward from a step
+    backwards, nor a jump of a multiple of M from a repeat. A receiver that knows the
+    sample index of a frame (from its SYNC) should set the reference with
+    :meth:`resync` after each frame, so that a long outage costs one WRONG_SEQUENCE
+    (or, where the counter aliases, one OK or REPEATED) instead of a stale reference.
     """
 
     __slots__ = ("last", "lost", "max_delta", "modulus")
@@ -243,6 +249,18 @@ class E2EChecker:
             self.last = counter
         return E2EStatus.WRONG_SEQUENCE
 
+    def resync(self, counter: int | None) -> None:
+        """Set the reference counter (None: back to INITIAL), e.g. from a sample index.
+
+        Parameters
+        ----------
+        counter : int or None
+            Counter of the newest frame of this Data ID, ``0 .. modulus - 1``.
+        """
+        if counter is not None and not 0 <= counter < self.modulus:
+            raise ValueError(f"counter: must be in 0..{self.modulus - 1}, got {counter}")
+        self.last = counter
+
 
 # --------------------------------------------------------------------------- rejects
 
@@ -266,6 +284,7 @@ class Reason(enum.Enum):
     LATE = "late"  # SYNC of a sample already handed out or declared lost
     NO_SYNC = "no_sync"  # reading whose counter matches no open sample
     IMPLAUSIBLE_INDEX = "implausible_index"  # unconfirmed SYNC index jump
+    AMBIGUOUS = "ambiguous"  # reading whose counter is an open sample's and a held jump's
     INCOMPLETE = "incomplete"  # valid frame of a sample declared lost
 
 

@@ -19,7 +19,8 @@ Rules (see :mod:`gradnav.frames` for the frames):
   latency behind a loss (none when nothing is lost).
 * A SYNC jumping more than ``max_jump`` samples ahead is held as implausible (a CRC-8
   collision on a corrupted frame would otherwise end the stream) until the next SYNC
-  confirms it.
+  confirms it. While it is held, a reading with its counter is rejected
+  (``ambiguous``) rather than joined to an open sample with the same counter.
 * Every frame is accounted for: ``received == used + rejected + pending``, each
   rejection counted by :class:`~gradnav.frames.Reason`; after :meth:`Receiver.flush`
   nothing is pending.
@@ -131,8 +132,20 @@ class Gap:
 class ChannelStats:
     """Health counters of one newtonmeter (or of the SYNC frames).
 
+    ``duplicates``, ``out_of_order`` and ``counter_jumps`` classify each decoded frame
+    by its sample index against the newest earlier frame of the same Data ID: the same
+    index again (or a slot already filled) is a duplicate, an older index is out of
+    order, a step of more than one sample is a jump. The index is the SYNC's: the
+    matching open sample, the recently closed one a late frame names, or the held
+    SYNC of an unconfirmed jump; only for a reading whose SYNC never arrived is it
+    the nearest index with the frame's counter (a 4-bit counter cannot tell more).
+    A frame that overtook an older one thus counts as a jump, the older one as out
+    of order; an implausible SYNC index is not classified.
+
     ``missing_samples`` counts lost samples in which this channel's frames were
-    missing; ``e2e`` counts the E2E check status of every frame with a valid length.
+    missing; ``e2e`` counts the AUTOSAR E2E check status of every frame with a valid
+    length, from its counter alone (after a jump of a multiple of M it says OK or
+    REPEATED: the counter cannot see it).
     """
 
     frames: int = 0
@@ -161,6 +174,8 @@ class ReceiverStats:
     Times (``first_timestamp``, ``last_timestamp``) are the frames' own timestamps
     (kernel or log time), used only for rates, bus load and silence.
     ``bus_time_s`` sums the worst-case wire time of every received frame.
+    ``first_index`` and ``last_index`` are the indices of the first and the last
+    sample handed out (None before one is); lost samples never set them.
     """
 
     received: int = 0
@@ -298,6 +313,7 @@ class Receiver:
             for lay in self.codec.layouts.values()
         }
         self._open: dict[int, _Open] = {}
+        self._seq: dict[str, int] = {}  # Data ID (message name) -> newest sample index
         self._by_counter: dict[int, int] = {}  # counter -> open index
         self._next: int | None = None  # next index to hand out
         self._newest: int | None = None  # largest accepted SYNC index
@@ -321,21 +337,17 @@ class Receiver:
         lay = frame.layout
         ch = self._channel(lay)
         ch.frames += 1
-        status = self._checkers[lay.name].check(frame.counter)
-        backwards = status is E2EStatus.WRONG_SEQUENCE and self._is_backwards(lay, frame.counter)
-        ch.e2e[status.value] += 1
-        if status is E2EStatus.REPEATED:
-            ch.duplicates += 1
-            st.duplicates += 1
-        elif backwards:
-            ch.out_of_order += 1
-            st.out_of_order += 1
-        elif status in (E2EStatus.OK_SOME_LOST, E2EStatus.WRONG_SEQUENCE):
-            ch.counter_jumps += 1
-            st.counter_jumps += 1
+        # AUTOSAR's per-frame status from the counter alone; the health counters come
+        # from the sample index (see ChannelStats), which also resyncs the checker.
+        ch.e2e[self._checkers[lay.name].check(frame.counter).value] += 1
         if isinstance(frame, Sync):
-            return self._on_sync(frame, ch, status)
-        return self._on_reading(frame, ch, status)
+            out = self._on_sync(frame, ch)
+        else:
+            out = self._on_reading(frame, ch)
+        newest = self._seq.get(lay.name)
+        if newest is not None:  # the index knows what the counter cannot (jumps > M/2)
+            self._checkers[lay.name].resync(newest % lay.modulus)
+        return out
 
     def flush(self) -> list[Sample | Gap]:
         """End of input: declare every open sample lost and return what remains."""
@@ -376,9 +388,48 @@ class Receiver:
             return self.stats.sync
         return self.stats.newtonmeters[lay.newtonmeter]
 
-    def _is_backwards(self, lay: Layout, counter: int) -> bool:
-        last = self._checkers[lay.name].last
-        return last is not None and (last - counter) % lay.modulus <= lay.modulus // 2
+    def _sequence(self, lay: Layout, index: int | None, ch: ChannelStats,
+                  repeat: bool = False) -> bool:
+        """Classify a frame of sample ``index`` against its Data ID; True if a duplicate."""
+        st = self.stats
+        last = self._seq.get(lay.name)
+        if repeat or (index is not None and index == last):
+            ch.duplicates += 1
+            st.duplicates += 1
+            return True
+        if index is None or last is None:  # first frame of this Data ID (or unplaceable)
+            if index is not None:
+                self._seq[lay.name] = index
+            return False
+        if index < last:
+            ch.out_of_order += 1
+            st.out_of_order += 1
+        else:
+            if index > last + 1:
+                ch.counter_jumps += 1
+                st.counter_jumps += 1
+            self._seq[lay.name] = index
+        return False
+
+    def _index_without_sync(self, lay: Layout, counter: int) -> tuple[int | None, bool]:
+        """Sample index of a reading no open sample matches, and whether it is late.
+
+        Late: the counter names a sample closed within the window. Else the held SYNC
+        of an unconfirmed jump, if the counter matches it; else the index nearest the
+        Data ID's newest (or the newest SYNC) with this counter, within M/2.
+        """
+        m = self._modulus
+        if self._next is not None:
+            for d in range(self.window + 1):
+                if (self._next - 1 - d) % m == counter:
+                    return self._next - 1 - d, True
+        if self._candidate is not None and self._candidate % m == counter:
+            return self._candidate, False
+        ref = self._seq.get(lay.name, self._newest)
+        if ref is None:
+            return None, False
+        step = (counter - ref) % m
+        return ref + (step if step <= m // 2 else step - m), False
 
     def _reject(self, reason: Reason, n: int = 1) -> None:
         self.stats.rejected[reason.value] += n
@@ -396,51 +447,53 @@ class Receiver:
         elif err.reason is Reason.WRONG_LENGTH:
             ch.wrong_length += 1
 
-    def _on_sync(self, frame: Sync, ch: ChannelStats, status: E2EStatus) -> list[Sample | Gap]:
-        k = frame.index
+    def _on_sync(self, frame: Sync, ch: ChannelStats) -> list[Sample | Gap]:
+        k, lay = frame.index, frame.layout
         if self._next is None:
             self._next = k
-            self.stats.first_index = k
         elif k < self._next or k in self._open:
-            self._reject(Reason.DUPLICATE if status is E2EStatus.REPEATED or k in self._open
-                         else Reason.LATE)
+            dup = self._sequence(lay, k, ch, repeat=k in self._open)
+            self._reject(Reason.DUPLICATE if dup else Reason.LATE)
             return []
         elif self._newest is not None and k > self._newest + self.max_jump:
             confirmed = self._candidate is not None and 0 < k - self._candidate <= self.window + 1
             if not confirmed:
-                self._candidate = k
+                self._candidate = k  # not classified: it may be a CRC collision
                 self._reject(Reason.IMPLAUSIBLE_INDEX)
                 return []
         self._candidate = None
-        if self._newest is not None and k < self._newest:
-            ch.out_of_order += 1  # a SYNC overtaken by a newer one, still in time
-            self.stats.out_of_order += 1
+        self._sequence(lay, k, ch)
+        if self._newest is None or k > self._newest:
+            self._newest = k
+        # Close what the new SYNC puts out of the window before opening k: an open
+        # sample with k's counter (after an outage of a multiple of M) must not take
+        # k's readings or, when it closes, k's counter entry.
+        out = self._advance(horizon=self._newest - self.window)
         self._open[k] = _Open(k)
         self._by_counter[k % self._modulus] = k
         self.stats.pending += 1
         ch.used += 1
-        if self._newest is None or k > self._newest:
-            self._newest = k
-        return self._advance(horizon=self._newest - self.window)
+        return out
 
-    def _on_reading(self, frame: Reading, ch: ChannelStats,
-                    status: E2EStatus) -> list[Sample | Gap]:
+    def _on_reading(self, frame: Reading, ch: ChannelStats) -> list[Sample | Gap]:
+        lay = frame.layout
         k = self._by_counter.get(frame.counter)
-        slot = self._slot[frame.layout.name]
+        slot = self._slot[lay.name]
         if k is None:
             # LATE only where the counter names a just-closed sample; beyond that a
             # 4-bit counter cannot tell a late frame from one whose SYNC was lost.
-            recent = self._next is not None and any(
-                (self._next - 1 - d) % self._modulus == frame.counter
-                for d in range(self.window + 1))
-            self._reject(Reason.DUPLICATE if status is E2EStatus.REPEATED
-                         else Reason.LATE if recent else Reason.NO_SYNC)
+            index, late = self._index_without_sync(lay, frame.counter)
+            dup = self._sequence(lay, index, ch)
+            self._reject(Reason.DUPLICATE if dup else Reason.LATE if late else Reason.NO_SYNC)
+            return []
+        if self._candidate is not None and self._candidate % self._modulus == frame.counter:
+            # The held SYNC of a jump has this counter too: after an outage the frame is
+            # the jump's, and joining k would hand out k with another sample's reading.
+            # Not classified: which sample it belongs to is unknown.
+            self._reject(Reason.AMBIGUOUS)
             return []
         op = self._open[k]
-        if slot in op.filled:
-            if status is not E2EStatus.REPEATED:  # same slot, not caught as a repeat
-                ch.duplicates += 1
-                self.stats.duplicates += 1
+        if self._sequence(lay, k, ch, repeat=slot in op.filled):
             self._reject(Reason.DUPLICATE)
             return []
         nm = frame.layout.newtonmeter
@@ -459,8 +512,9 @@ class Receiver:
 
     def _close(self, k: int) -> _Open | None:
         op = self._open.pop(k, None)
+        if op is not None and self._by_counter.get(k % self._modulus) == k:
+            self._by_counter.pop(k % self._modulus)
         if op is not None:
-            self._by_counter.pop(k % self._modulus, None)
             self.stats.pending -= op.frames
         return op
 

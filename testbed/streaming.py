@@ -6,9 +6,10 @@ The only module of :mod:`testbed` that opens a ``can.Bus``. Frames come from
 * pacing at the sample rate by absolute deadlines (``t0 + n h / speed``), so a late
   sample is caught up and the schedule never drifts;
 * ENOBUFS (python-can's SocketCAN ``send`` raises at once when the interface queue is
-  full) and "transmit buffer full" are retried with exponential backoff and counted;
-  a frame is never dropped silently: if the bus does not drain within
-  ``max_retry_s`` the stream fails with an error;
+  full) and "transmit buffer full" (raised after ``send`` blocked ``send_timeout``) are
+  retried with exponential backoff and counted; a frame is never dropped silently: if
+  the bus does not drain within ``max_retry_s`` of wall time, blocked sends included,
+  the stream fails with an error;
 * an optional log through python-can's writers chosen by extension (``.log`` candump,
   ``.asc``, ``.blf``), stamped with the nominal sample schedule so that
   ``python -m can.player``, ``canplayer`` and ``cantools decode`` replay and decode it.
@@ -63,9 +64,11 @@ class StreamStats:
     frames_retried : int
         Frames that needed at least one retry.
     longest_retry_s : float
-        Longest time one frame waited for the bus, s.
+        Longest wall time from a retried frame's first send attempt to its accepted
+        one, s (blocked sends and backoff sleeps).
     late_samples : int
-        Samples whose sending started more than one period after their deadline.
+        Samples whose sending started more than one paced period (``h / speed``:
+        h in real time, h/N at xN) after their deadline, i.e. behind by a sample.
     max_lateness_s : float
         Largest delay of a sample's start behind its deadline, s (paced modes).
     elapsed_s : float
@@ -176,14 +179,19 @@ def _is_tx_full(exc: BaseException) -> bool:
 
 def _send(bus: can.BusABC, msg: can.Message, stats: StreamStats, send_timeout: float,
           max_retry_s: float) -> None:
-    delay, waited, retried = 50e-6, 0.0, False
+    # Wall time from the first attempt: a SocketCAN send() blocks up to its timeout
+    # before it raises "Transmit buffer full", so counting only the backoff sleeps
+    # would overrun max_retry_s by (retries x send_timeout).
+    delay, retried, start = 50e-6, False, time.monotonic()
+    timeout = min(send_timeout, max(max_retry_s, 1e-4))
     while True:
         try:
-            bus.send(msg, timeout=send_timeout)
+            bus.send(msg, timeout=timeout)
             break
         except (can.CanOperationError, OSError) as exc:
             if not _is_tx_full(exc):
                 raise
+            waited = time.monotonic() - start
             if waited >= max_retry_s:
                 raise can.CanOperationError(
                     f"frame 0x{msg.arbitration_id:X}: transmit queue full for {waited:.2f} s "
@@ -191,12 +199,13 @@ def _send(bus: can.BusABC, msg: can.Message, stats: StreamStats, send_timeout: f
                 ) from exc
             stats.enobufs_retries += 1
             retried = True
-            time.sleep(delay)
-            waited += delay
+            time.sleep(min(delay, max_retry_s - waited))
             delay = min(2 * delay, 5e-3)
+            # a blocking retry must not run past the deadline either
+            timeout = min(send_timeout, max(max_retry_s - (time.monotonic() - start), 1e-4))
     if retried:
         stats.frames_retried += 1
-        stats.longest_retry_s = max(stats.longest_retry_s, waited)
+        stats.longest_retry_s = max(stats.longest_retry_s, time.monotonic() - start)
 
 
 def stream(
@@ -228,7 +237,8 @@ def stream(
     sample_step : float
         h, s.
     pace : "realtime", "max" or float
-        ``realtime``: one sample per h; a float N: N times faster; ``max``: as fast
+        ``realtime``: one sample per h; a float N: N times faster (a sample is late
+        once it starts more than ``h / N`` behind its deadline); ``max``: as fast
         as the bus takes frames.
     log : path-like, optional
         Also write every sent frame to this file (``.log``, ``.asc`` or ``.blf``).
@@ -239,7 +249,8 @@ def stream(
     send_timeout : float
         Passed to ``bus.send``, s.
     max_retry_s : float
-        Give up on a frame (raise) after the bus refused it this long, s.
+        Give up on a frame (raise) once the bus has refused it for this long, s of
+        wall time from its first send attempt, time blocked in ``bus.send`` included.
     codec : FrameCodec, optional
         Defaults to the packaged DBC.
 
@@ -303,13 +314,13 @@ def stream(
                     time.sleep(wait)
                 lateness = time.monotonic() - deadline
                 stats.max_lateness_s = max(stats.max_lateness_s, lateness)
-                if lateness > sample_step:
+                if lateness > sample_step / speed:  # behind by a whole (paced) period
                     stats.late_samples += 1
             try:
-                frames = codec.encode_sample(k, sf, fd=fd, channel=channel)
+                batch = codec.encode_sample(k, sf, fd=fd, channel=channel)
             except ValueError as exc:
                 raise ValueError(f"samples[{n}] (index {k}): {exc}") from None
-            for msg, dt in zip(frames, offsets, strict=True):
+            for msg, dt in zip(batch, offsets, strict=True):
                 msg.timestamp = wall0 + t_nominal + dt
                 _send(bus, msg, stats, send_timeout, max_retry_s)
                 stats.frames += 1

@@ -120,7 +120,13 @@ def test_reordered_samples_come_out_in_order():
     blocks[12], blocks[13] = blocks[13], blocks[12]
     samples, gaps, rx = run(flat(blocks))
     assert [s.index for s in samples] == list(range(N)) and gaps == []
-    assert rx.stats.out_of_order >= 1
+    st_ = rx.stats
+    # Each of the 13 frames of sample 13 steps 11 -> 13 on its Data ID (a jump, as
+    # the E2E check sees it then); each of the 13 of sample 12 then goes backwards.
+    assert st_.out_of_order == 13 and st_.counter_jumps == 13 and st_.duplicates == 0
+    assert st_.sync.out_of_order == 1
+    assert [c.out_of_order for c in st_.newtonmeters] == [3, 3, 3, 3]
+    assert st_.sync.e2e == {"initial": 1, "ok": N - 3, "ok_some_lost": 1, "wrong_sequence": 1}
     check_against_truth(samples, x)
 
 
@@ -195,6 +201,9 @@ def test_implausible_sync_jump_is_held_and_confirmed_jump_is_a_gap():
     samples, gaps, rx = run(flat(blocks))
     assert len(samples) == N and gaps == []
     assert rx.stats.rejected == {"implausible_index": 1}
+    # an unconfirmed index is not classified and leaves the E2E reference alone
+    assert (rx.stats.counter_jumps, rx.stats.out_of_order, rx.stats.duplicates) == (0, 0, 0)
+    assert rx.stats.sync.e2e == {"initial": 1, "ok": N - 1, "wrong_sequence": 1}
     # a real outage: the stream resumes 1000 samples later (confirmed by the next SYNC)
     y = truth(10, seed=1)
     after = stream_frames(y, k0=N + 1000)
@@ -204,6 +213,119 @@ def test_implausible_sync_jump_is_held_and_confirmed_jump_is_a_gap():
     assert gaps == [Gap(N, 1001, N * H)]
     assert len(samples) == N + 9
     assert rx.stats.rejected == {"implausible_index": 1, "no_sync": 12}
+    # one jump per Data ID: the readings of the held SYNC's sample are placed by it
+    assert rx.stats.counter_jumps == 13 and rx.stats.out_of_order == 0
+
+
+def p01_status(step: int, modulus: int, max_delta: int = 3) -> str:
+    """AUTOSAR E2E status of a counter step of ``step`` frames (oracle)."""
+    delta = step % modulus
+    return ("repeated" if delta == 0 else "ok" if delta == 1
+            else "ok_some_lost" if delta <= max_delta else "wrong_sequence")
+
+
+@pytest.mark.parametrize("fd, lost", [(False, 4), (False, 10), (False, 14), (False, 15),
+                                      (False, 29), (True, 4), (True, 10), (True, 255),
+                                      (True, 300)],
+                         ids=lambda v: str(v).lower())
+def test_outage_gives_exact_health_counts(fd, lost):
+    """Samples 0..9, then sample 10 cut short (left open), ``lost`` samples of silence,
+    then 20 samples. ``lost`` = M - 1 (14, 255) and 2M - 1 (29) make the first sample
+    after the outage share sample 10's counter while 10 is still open. ``max_jump``
+    admits every jump here (held jumps: the next test)."""
+    x = truth(11 + 20, seed=3)
+    k_after = 11 + lost
+    blocks = stream_frames(x[:11], fd) + stream_frames(x[11:], fd, k0=k_after)
+    per = len(blocks[0])
+    part = 1 + 2  # SYNC and the first two reading frames of sample 10
+    partial = blocks[10][:part]
+    blocks[10] = partial
+    samples, gaps, rx = run(flat(blocks), fd=fd, max_jump=1000)
+    st_ = rx.stats
+    assert [s.index for s in samples] == [*range(10), *range(k_after, k_after + 20)]
+    assert gaps == [Gap(10, lost + 1, 10 * H)]
+    check_against_truth(samples[:10], x[:10])
+    check_against_truth(samples[10:], x[11:], k0=k_after)
+    assert st_.received == 30 * per + part and st_.used == 30 * per
+    assert st_.rejected == {"incomplete": part}
+    assert st_.missing_samples == lost + 1 and st_.gaps == 1
+    assert (st_.first_index, st_.last_index) == (0, k_after + 19)
+    # Nothing was duplicated or reordered; every Data ID jumped exactly once.
+    assert st_.duplicates == 0 and st_.out_of_order == 0
+    assert st_.counter_jumps == per and st_.sync.counter_jumps == 1
+    assert [c.counter_jumps for c in st_.newtonmeters] == [per // 4] * 4
+    assert st_.sync.missing_samples == lost
+    # AUTOSAR statuses from the counter alone: one for the jump, then OK again
+    modulus = 15 if not fd else 256
+    _, readings = F.default_codec().profiles[fd]
+    got_10 = {m.arbitration_id for m in partial}
+    for ch, lays in [(st_.sync, [F.default_codec().profiles[fd][0]]),
+                     *[(st_.newtonmeters[nm], [lay for lay in readings if lay.newtonmeter == nm])
+                       for nm in range(4)]]:
+        want: dict[str, int] = {}
+        for lay in lays:
+            before = 11 if lay.message.frame_id in got_10 else 10
+            for key, n in [("initial", 1), ("ok", before - 1 + 19),
+                           (p01_status(k_after - (before - 1), modulus), 1)]:
+                want[key] = want.get(key, 0) + n
+        assert ch.e2e == want
+
+
+@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
+def test_open_sample_with_the_counter_of_a_new_one_does_not_swallow_it(fd):
+    """Only the SYNC of sample 0, then samples M and M + 1 (reviewer's repro)."""
+    m = 15 if not fd else 256
+    x = truth(2)
+    blocks = stream_frames(x, fd, k0=m)
+    head = F.encode_sample(0, np.zeros((4, 3)), fd=fd)[0]
+    samples, gaps, rx = run([head, *flat(blocks)], fd=fd, max_jump=1000)
+    assert [s.index for s in samples] == [m, m + 1] and gaps == [Gap(0, m, 0.0)]
+    check_against_truth(samples, x, k0=m)
+    assert rx.stats.rejected == {"incomplete": 1}
+    assert (rx.stats.counter_jumps, rx.stats.out_of_order, rx.stats.duplicates) == (1, 0, 0)
+
+
+@pytest.mark.parametrize("fd, lost", [(False, 104), (True, 255)], ids=["classic", "fd"])
+def test_held_jump_with_an_open_sample_s_counter_never_mixes_samples(fd, lost):
+    """Sample 10 open (SYNC and one reading), then an outage beyond ``max_jump`` whose
+    first sample shares 10's counter: its SYNC is held, and its readings must not
+    complete sample 10."""
+    x = truth(11 + 10, seed=4)
+    k_after = 11 + lost
+    blocks = stream_frames(x[:11], fd) + stream_frames(x[11:], fd, k0=k_after)
+    per = len(blocks[0])
+    blocks[10] = blocks[10][:2]
+    samples, gaps, rx = run(flat(blocks), fd=fd)
+    # sample 10 incomplete, sample k_after lost with its held SYNC
+    assert [s.index for s in samples] == [*range(10), *range(k_after + 1, k_after + 10)]
+    assert gaps == [Gap(10, lost + 2, 10 * H)]
+    check_against_truth(samples[:10], x[:10])
+    check_against_truth(samples[10:], x[12:], k0=k_after + 1)
+    assert rx.stats.rejected == {"incomplete": 2, "implausible_index": 1, "ambiguous": per - 1}
+    assert rx.stats.counter_jumps == per and rx.stats.out_of_order == 0
+    assert rx.stats.duplicates == 0
+
+
+def test_first_index_is_the_first_sample_handed_out():
+    x = truth()
+    blocks = stream_frames(x)
+    del blocks[0][5]  # sample 0 is lost: its SYNC must not set first_index
+    samples, gaps, rx = run(flat(blocks))
+    assert gaps == [Gap(0, 1, 0.0)] and samples[0].index == 1
+    assert (rx.stats.first_index, rx.stats.last_index) == (1, N - 1)
+
+
+def test_late_frame_of_a_lost_sync_is_placed_backwards_not_ahead():
+    """A reading 3 samples late (no SYNC left to match) is out of order once, and the
+    frames after it stay in order: the counter places it 3 back, not 12 ahead."""
+    x = truth()
+    blocks = stream_frames(x)
+    blocks[33].append(blocks[30].pop(5))
+    samples, gaps, rx = run(flat(blocks))
+    assert gaps == [Gap(30, 1, 30 * H)] and rx.stats.rejected == {"incomplete": 12,
+                                                                   "no_sync": 1}
+    assert rx.stats.out_of_order == 1 and rx.stats.duplicates == 0
+    assert rx.stats.counter_jumps == 1  # the slot's frame of sample 31 after 29
 
 
 def test_wrong_profile_is_rejected():

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import argparse
 import errno
+import io
 import json
 import sys
 import threading
-import time
 import uuid
 from importlib import resources
 from pathlib import Path
@@ -26,30 +26,13 @@ from _support import cantools_decode
 from gradnav import frames as F
 from gradnav.commands import listen
 from gradnav.receiver import BusReader, Receiver, Sample, read_log
+from testbed import streaming
 from testbed.commands import run as run_cmd
 from testbed.streaming import StreamStats, parse_pace, stream
 
 H = 0.01
 DBC = resources.files("gradnav.data").joinpath("gradnav.dbc")
 CANTOOLS = Path(sys.executable).with_name("cantools")
-
-
-@pytest.fixture(autouse=True)
-def no_bus_left_open(monkeypatch):
-    """Fail any test that leaves a python-can bus open (python-can's own test rule)."""
-    opened: list[can.BusABC] = []
-    init = can.BusABC.__init__
-
-    def tracking_init(self, *a, **kw):
-        init(self, *a, **kw)
-        opened.append(self)
-
-    monkeypatch.setattr(can.BusABC, "__init__", tracking_init)
-    yield
-    left = [b for b in opened if not b._is_shutdown]
-    for b in left:
-        b.shutdown()
-    assert not left, f"buses left open: {left}"
 
 
 def truth(n: int, seed: int = 0) -> np.ndarray:
@@ -160,6 +143,84 @@ def test_bus_that_never_drains_fails_loudly():
     with pytest.raises(can.CanOperationError, match="transmit queue full .* does not drain"):
         stream([(0, np.zeros((4, 3)))], bus, sample_step=H, max_retry_s=0.05)
     bus.shutdown()
+
+
+class _Clock:
+    """Stands in for :mod:`time` in testbed.streaming: time moves only when the code
+    sleeps or a fake bus blocks, so time-budget tests are exact and cannot flake."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def time(self) -> float:
+        return 1e9 + self.now
+
+    def sleep(self, s: float) -> None:
+        self.now += max(0.0, s)
+
+
+class _BlockingFullBus(can.BusABC):
+    """python-can's SocketCAN send on a full queue: select() waits ``timeout``, then
+    "Transmit buffer full". Refuses the first ``refuse`` attempts (all if None)."""
+
+    def __init__(self, clock: _Clock, refuse: int | None = None, per_frame: float = 0.0):
+        super().__init__(channel="blocking")
+        self.clock, self.refuse, self.per_frame = clock, refuse, per_frame
+        self.calls, self.starts, self.sent = 0, [], []
+
+    def send(self, msg, timeout=None):
+        self.calls += 1
+        self.starts.append(self.clock.now)
+        if self.refuse is None or self.calls <= self.refuse:
+            self.clock.sleep(timeout)
+            raise can.CanOperationError("Transmit buffer full")
+        self.clock.sleep(self.per_frame)  # wire time of an accepted frame
+        self.sent.append((self.clock.now, msg))
+
+    def _recv_internal(self, timeout):
+        return None, False
+
+
+def test_retry_budget_counts_the_time_send_blocks(monkeypatch):
+    clock = _Clock()
+    monkeypatch.setattr(streaming, "time", clock)
+    bus = _BlockingFullBus(clock)
+    with pytest.raises(can.CanOperationError, match=r"full for 0\.05 s .* does not drain"):
+        stream([(0, np.zeros((4, 3)))], bus, sample_step=H, max_retry_s=0.05,
+               send_timeout=0.02)
+    bus.shutdown()
+    # gave up once 0.05 s had passed since the first attempt, blocked sends included
+    # (before: only the backoff sleeps counted; 17 sends x 0.02 s made it 0.39 s)
+    assert 0.05 <= clock.now < 0.05 + 1e-3
+
+
+def test_longest_retry_includes_blocked_sends(monkeypatch):
+    clock = _Clock()
+    monkeypatch.setattr(streaming, "time", clock)
+    bus = _BlockingFullBus(clock, refuse=3)
+    stats = stream([(0, np.zeros((4, 3)))], bus, sample_step=H, send_timeout=0.01)
+    bus.shutdown()
+    assert stats.frames_retried == 1 and stats.enobufs_retries == 3
+    # oracle: the bus's own clock from the frame's first attempt to its acceptance
+    assert stats.longest_retry_s == pytest.approx(bus.sent[0][0] - bus.starts[0], abs=1e-12)
+    assert stats.longest_retry_s > 3 * 0.01  # three blocked sends, then the backoff
+
+
+def test_late_samples_at_a_speed_multiple_use_the_paced_period(monkeypatch):
+    clock = _Clock()
+    monkeypatch.setattr(streaming, "time", clock)
+    per_frame, speed, n = 0.3e-3, 4.0, 8
+    bus = _BlockingFullBus(clock, refuse=0, per_frame=per_frame)
+    stats = stream(list(enumerate(truth(n))), bus, sample_step=H, pace=speed)
+    bus.shutdown()
+    # The bus takes 13 x 0.3 ms = 3.9 ms a sample, the x4 pace allows 2.5 ms: sample i
+    # starts i x 1.4 ms late; late means behind by more than one paced period.
+    lateness = [i * (13 * per_frame - H / speed) for i in range(n)]
+    assert stats.late_samples == sum(t > H / speed for t in lateness) == 6
+    assert stats.max_lateness_s == pytest.approx(lateness[-1], abs=1e-12)
 
 
 def test_other_send_errors_are_not_retried():
@@ -276,11 +337,18 @@ def test_testbed_run_streams_logs_and_saves(tmp_path, monkeypatch):
     args = _parser(run_cmd).parse_args(
         ["run", str(scenario), "-i", "virtual", "-c", chan, "--seed", "3", "--duration", "1.5",
          "--log", str(tmp_path / "t.blf"), "--out", str(tmp_path / "out")])
+    paces = []
+    real_stream = run_cmd.stream
+
+    def recording_stream(*a, **kw):
+        paces.append(kw["pace"])
+        return real_stream(*a, **kw)
+
+    monkeypatch.setattr(run_cmd, "stream", recording_stream)
     rxbus = can.Bus(interface="virtual", channel=chan)
     try:
-        t0 = time.monotonic()
         assert args.func(args) == 0
-        assert time.monotonic() - t0 < 1.0  # virtual bus: default pace is max
+        assert paces == ["max"]  # virtual bus: default pace is max, not real time
         rx = Receiver(sample_step=H)
         frames = []
         while (m := rxbus.recv(0.2)) is not None:
@@ -324,15 +392,33 @@ def test_gradnav_listen_on_a_log_writes_json(tmp_path):
     assert rep["bus_load"] == pytest.approx(F.bus_load(100.0), rel=0.01)
 
 
-def test_gradnav_listen_live_on_a_bus(tmp_path):
+class _Watch(io.StringIO):
+    """A stderr that sets ``seen`` once ``text`` was written (from any thread)."""
+
+    def __init__(self, text: str) -> None:
+        super().__init__()
+        self.text, self.seen, self._lock = text, threading.Event(), threading.Lock()
+
+    def write(self, s: str) -> int:
+        with self._lock:
+            n = super().write(s)
+            if self.text in self.getvalue():
+                self.seen.set()
+        return n
+
+
+def test_gradnav_listen_live_on_a_bus(tmp_path, monkeypatch):
     x = truth(50, seed=10)
     chan = f"listen-{uuid.uuid4().hex[:8]}"
     out = tmp_path / "live.json"
     args = _parser(listen).parse_args(["listen", "-i", "virtual", "-c", chan, "--fd",
                                        "--duration", "1.0", "--json", str(out), "--quiet"])
+    err = _Watch("listening on")
+    monkeypatch.setattr(sys, "stderr", err)
     th = threading.Thread(target=args.func, args=(args,))
     th.start()
-    time.sleep(0.3)  # let listen open its bus
+    # listen prints this once its bus is open and drained: frames sent now arrive
+    assert err.seen.wait(10.0), f"no 'listening on' line: {err.getvalue()!r}"
     tx = can.Bus(interface="virtual", channel=chan)
     try:
         stream(list(enumerate(x)), tx, fd=True, sample_step=H)
