@@ -5,7 +5,7 @@ One :class:`Navigator` serves offline records and online streams through the sam
 the online quadrature of omega* and the error model's r_j, and the paper's piecewise
 solver as its epochs (every 0.12 s) become known; :meth:`Navigator.result` runs the rest.
 
-Two estimates are made of every record:
+Three estimates are made of every record:
 
 ``paper``
     the paper's scheme (§4–§6): equations (4.2) every ``epoch_step_s`` over the
@@ -19,6 +19,10 @@ Two estimates are made of every record:
     tensors themselves are averaged in the frames of t0: ``mean Psi_i T_E,i Psi_i'`` and
     ``mean F_i' T_J F_i`` differ exactly by C*, whose V'W is taken once (no per-sample
     eigenvectors, so no bias from their nonlinearity, and every sample counts).
+``smoothed`` (beyond the paper, :mod:`gradnav.smoother`)
+    from the whole-record fit, one MAP estimate of Delta omega0, c, the attitude C*
+    and the random walk of omega* together, matching the whole tensor at every
+    sample, weighted by its noise covariance (newtonmeter 0 enters every difference).
 
 Gaps
 ----
@@ -48,6 +52,7 @@ from .matching import (
     MatchResult,
     PiecewiseSolver,
     Problem,
+    fit_quality,
     solve_lsq,
 )
 from .navconfig import NavConfig
@@ -60,9 +65,10 @@ from .orientation import (
     resolve_branch,
 )
 from .quadrature import OnlineIntegrator, half_width
+from .smoother import smooth
 from .tensor import check_readings, differences, tensor_estimate, vee
 
-METHODS = ("paper", "whole_record")
+METHODS = ("paper", "whole_record", "smoothed")
 
 
 class GapError(RuntimeError):
@@ -76,7 +82,7 @@ class MethodResult:
     Attributes
     ----------
     name : str
-        ``"paper"`` or ``"whole_record"``.
+        ``"paper"``, ``"whole_record"`` or ``"smoothed"``.
     match : MatchResult
         Delta omega0, coefficients, condition number.
     coefficients : dict
@@ -259,7 +265,7 @@ class Navigator:
     config : NavConfig
         What the navigator is told (``nav.toml``).
     methods : sequence of str
-        Which of ``"paper"``, ``"whole_record"`` :meth:`result` computes.
+        Which of ``"paper"``, ``"whole_record"``, ``"smoothed"`` :meth:`result` computes.
     fixed_theta : array_like, optional
         Skip the matching and use these unknowns (Delta omega0, c[, k2, k3]); zeros
         give the *uncompensated* navigator of the paper's sensitivity cases.
@@ -405,7 +411,8 @@ class Navigator:
         out: dict[str, MethodResult] = {}
         refused: dict[str, str] = {}
         first_error: ValueError | None = None
-        runners = {"paper": self._paper_method, "whole_record": self._whole_record}
+        runners = {"paper": self._paper_method, "whole_record": self._whole_record,
+                   "smoothed": lambda f, y: self._smoothed(f, y, out.get("whole_record"))}
         for name in self.methods:
             # One method's refusal (its system ill-conditioned or in a wrong minimum, or
             # its branch undecided) must not throw away another's estimate; only when all
@@ -418,7 +425,9 @@ class Navigator:
         if not out:
             raise first_error
         health = {"samples": n, "gaps": self.gaps, "closed_by_gap": self._gap}
-        primary = next(m for m in ("whole_record", "paper") if m in out)
+        # smoothed first: over seeds 0-9 of the 150 s scenario it beat whole_record on
+        # every seed, in azimuth and vertical alike (tests/test_smoother.py)
+        primary = next(m for m in ("smoothed", "whole_record", "paper") if m in out)
         return NavResult(self.cfg.t0_s + (n - 1) * self.h, n, out, health, primary,
                          self.cfg.t0_s, self.h, refused)
 
@@ -506,6 +515,36 @@ class Navigator:
         return MethodResult("whole_record", match,
                             self.model.report(c), f_mat[-1] @ c_star @ psi[-1], float(t[0]),
                             c_star, br)
+
+    def _smoothed(self, f: NDArray, y: NDArray, start: MethodResult | None) -> MethodResult:
+        # Starts from the whole-record fit and its branch (computed here if not asked for).
+        start = start if start is not None else self._whole_record(f, y)
+        n = len(f)
+        ep_all = self._epochs(np.arange(n), f, y)
+        dw0, c, _ = self.problem.split(start.match.theta)
+        n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
+        psi = self._psi(n_c, w_c)
+        f_mat = earth_increment(ep_all.t, ep_all.t[0], self.cfg.earth_rate)
+        sm = smooth(self.problem, ep_all, start.match.theta, start.mat_je_ref, psi,
+                    np.swapaxes(f_mat, -1, -2) @ self.cfg.t_j @ f_mat,
+                    self.cfg.quadrature_order, fixed_theta=self.fixed_theta is not None)
+        dw0, c, _ = self.problem.split(sm.theta)
+        n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
+        psi_end = self._psi(n_c, w_c)[-1]  # the walk's share of Psi is < 0.003" (smoother)
+        ep_w = Epochs(ep_all.t, ep_all.n_star, ep_all.omega_star - sm.walk, ep_all.q, ep_all.r)
+        nc = 3 + self.model.n_params
+        sd = np.sqrt(np.diag(sm.cov)[:nc])
+        cond = float("nan")  # of the constants' normal matrix (their unit-diagonal cov)
+        if np.all(sd > 0):
+            ev = np.linalg.eigvalsh(sm.cov[:nc, :nc] / np.outer(sd, sd))
+            cond = float(np.sqrt(ev[-1] / ev[0]))
+        rms = np.sqrt(np.mean(self.problem.residuals(ep_w, sm.theta) ** 2, axis=0))
+        e1_rms, e1_white = fit_quality(self.problem, ep_w, sm.theta)
+        match = MatchResult(sm.theta, self.problem.labels, cond, rms, 6 * n, "smoothed",
+                            [start.match.theta, sm.theta], noise_ratio=e1_rms / e1_white)
+        return MethodResult("smoothed", match, self.model.report(c),
+                            f_mat[-1] @ sm.mat_ref @ psi_end, float(ep_all.t[0]), sm.mat_ref,
+                            start.branch)
 
 
 def estimate(config: NavConfig, t: ArrayLike, specific_force: ArrayLike,

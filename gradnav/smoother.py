@@ -1,29 +1,48 @@
-"""Smoothing of the rate error over the whole record (beyond the paper).
+"""Whole-record smoothing: rate random walk, coefficients and attitude together.
 
-omega* is the integral of the measured angular acceleration, the skew part of N, so
-its error is not only the constants Delta omega0 and ``sum_j r_j c_j`` of (3.3) but
-also a random walk W(t): the integral of the readings' white noise (about
-``h sigma sqrt(n)`` ~ 1.2e-10 s^-1 per axis after 150 s for sigma = 1e-10 m/s^2 and 1 m
-arms). In T_E* it enters as ``Phi(omega)Phi(W) + Phi(W)Phi(omega)`` ~ ``2 |omega| |W|``
-~ 0.1 E, slowly varying, so it does not average out in the invariant residuals; the
-least-squares fit of (4.2) that treats every residual as white then leaks it into
-Delta omega0 and c. Here the model is the complete one,
+omega* is the integral of the measured angular acceleration (the skew part of N), so
+besides the constants of (3.3) its error holds a random walk W(t), the integral of the
+readings' white noise (~ h sigma sqrt(n) ~ 1.2e-10 s^-1 per axis after 150 s for
+sigma = 1e-10 m/s^2 and 1 m arms). The model here is the complete one,
 
     omega* = omega + Delta omega0 + sum_j r_j c_j + W,    W(t0) = 0,
     W(t_(k+1)) - W(t_k) ~ N(0, Q),
 
-with Q known from the reading noise and the arms, and the invariant residuals
-(e1, e2, e3) of :class:`gradnav.matching.Problem` at every sample as measurements.
-The maximum-a-posteriori estimate of (theta, W(t_1..t_n)) is a sparse nonlinear least
-squares problem, solved by Gauss–Newton; each step is the linear problem that a
-Rauch–Tung–Striebel smoother over the augmented state (W, theta) solves, here solved
-directly: its normal matrix is block tridiagonal in W (banded Cholesky) bordered by the
-few constant unknowns (Schur complement), O(n) in time and memory.
+and the measurement is the whole tensor at every sample, not only its invariants:
 
-Noise levels, from the data: the reading noise sigma from the white part of the Laplace
-residual e1 (``var e1 = 2 sigma^2 sum 1/rho_i^2``; the random walk is smooth and the
-6th differences of :func:`gradnav.matching.white_noise_rms` remove it), the
-measurement variance of each scaled equation the same way.
+    T_E*(t_k) = Psi_k' C*' F_k' T_J F_k C* Psi_k + dT(Delta omega0, c, W_k) + noise,
+
+with C* (the attitude at t0) a third group of unknowns. The noise of T_E* is
+``-sym(dN)``, six components fed by twelve readings; newtonmeter 0 enters every
+difference, so they are correlated, with a covariance that is *constant in body axes*
+(:func:`tensor_noise_covariance`). Weighting by it is where the gain is: the trace
+(Laplace) and the known eigenvalues of T_J make part of every sample's noise
+observable, and generalized least squares removes it from the attitude. The averaged
+tensor's V'W (the ``whole_record`` method) weighs all six components alike and so
+cannot (SPEC §4's 1.2' / 0.09" figures are that estimator's sample-noise floor).
+
+The maximum-a-posteriori estimate of (Delta omega0, c, C*, W(t_1..t_n)) is a sparse
+nonlinear least-squares problem, solved by Gauss–Newton from the whole-record fit; each
+step is the linear problem that a Rauch–Tung–Striebel smoother over the augmented state
+(W, constants) solves, here solved directly (:func:`solve_linear`): the normal matrix is
+block tridiagonal in W (banded Cholesky) bordered by the constants (Schur complement),
+O(n) in time and memory. Q comes from the reading noise and the arms
+(:func:`rate_noise_covariance`, :func:`walk_step_factor`); the reading noise from the
+white part of the Laplace residual (``var e1 = 2 sigma^2 sum 1/rho_i^2``).
+
+Measured on the §7 scenario (150 s, seeds 0-9; median / worst; errors at the record's
+end): whole record 0.37" / 0.73" vertical, 1.57' / 3.45' azimuth; smoothed 0.09" /
+0.18", 0.22' / 0.40' (better on every seed), rho 2.2e-9 -> 4e-10 m, Delta omega0
+2.3e-10 -> 4e-11 s^-1 (worst). The gain is the weighting, not the walk: the same
+weighted fit without the walk gives the same attitude, and with the true rates and
+coefficients the averaged V'W still errs by 1.3' RMS while the weighted fit gives 0.24'.
+It grows with the record's length faster than sqrt(T) (true rates and coefficients,
+seeds 0-11: 40 s 2.5' -> 1.7', 80 s 1.9' -> 0.7', 150 s 1.4' -> 0.27' RMS), so on a
+40 s record the attitude is not reliably better (rho and Delta omega0 still are).
+
+Neglected, and why: the walk's effect on Psi (``|int W dt|`` < 2e-8 rad over 150 s,
+0.003"); the correlation between a sample's tensor noise and that sample's share of the
+walk's step (one step of ~1e4).
 """
 
 from __future__ import annotations
@@ -33,13 +52,18 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import cho_factor, cho_solve, solveh_banded
+from scipy.spatial.transform import Rotation
 
 from .matching import Epochs, Problem, white_noise_rms
 from .quadrature import half_width, partial_weights
-from .tensor import check_arms
+from .tensor import check_arms, skew, sym
 
 W_SCALE = 1e-10
 """Typical size of the random-walk rate error, s^-1; the solver works in units of it."""
+ATT_SCALE = 1e-6
+"""Typical size of the attitude correction, rad."""
+TRIU = np.triu_indices(3)
+"""The six independent components of a symmetric tensor: xx, xy, xz, yy, yz, zz."""
 
 
 @dataclass
@@ -122,13 +146,16 @@ def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
     sol = solveh_banded(ab, rhs)
     ainv_g, ainv_b = sol[:, 0], sol[:, 1:]
     bf = b.reshape(nw, p)
-    schur = c - bf.T @ ainv_b
-    schur = 0.5 * (schur + schur.T)
-    fac = cho_factor(schur)
-    theta = cho_solve(fac, g_t - bf.T @ ainv_g)
+    if p:
+        schur = c - bf.T @ ainv_b
+        fac = cho_factor(0.5 * (schur + schur.T))
+        theta = cho_solve(fac, g_t - bf.T @ ainv_g)
+        cov = cho_solve(fac, np.eye(p))
+    else:  # the walk alone (constants held)
+        theta, cov = np.empty(0), np.empty((0, 0))
     w = np.zeros((n, 3))
     w[1:] = (ainv_g - ainv_b @ theta).reshape(n - 1, 3)
-    return LinearSolution(w, theta, cho_solve(fac, np.eye(p)))
+    return LinearSolution(w, theta, cov)
 
 
 def rate_noise_covariance(arms: ArrayLike, sigma: float) -> NDArray[np.float64]:
@@ -167,132 +194,156 @@ def walk_step_factor(order: int) -> float:
     return float((np.sum(w[1:-1] ** 2) + (w[0] + w[-1]) ** 2) / (2 * s))
 
 
+
+
+def tensor_noise_covariance(arms: ArrayLike, sigma: float) -> NDArray[np.float64]:
+    """Covariance of the six components of ``-sym(N)`` from white reading noise.
+
+    Parameters
+    ----------
+    arms : array_like, shape (3,)
+        The effective arms (what the readings' differences are divided by), m.
+    sigma : float
+        Reading noise per component, m/s^2.
+
+    Returns
+    -------
+    ndarray, shape (6, 6)
+        s^-4, components in :data:`TRIU` order; body axes, constant in time.
+    """
+    rho = check_arms(arms)
+    g = np.zeros((6, 12))
+    for k in range(4):
+        for ax in range(3):
+            d = np.zeros((3, 3))  # dD for a unit error of newtonmeter k, axis ax
+            if k:
+                d[ax, k - 1] = 1.0
+            else:
+                d[ax, :] = -1.0
+            g[:, 3 * k + ax] = -sym(d / rho)[TRIU]
+    return sigma**2 * g @ g.T
+
+
+def effective_arms(problem: Problem, c: NDArray) -> NDArray[np.float64]:
+    """What the readings' differences are divided by in the corrected N, m (3,).
+
+    Arm model: ``N_c = D (1/rho* + d)``; bias model: ``N_c = D / rho* - B``.
+    """
+    arms = problem.model.arms
+    return 1.0 / (1.0 / arms + c) if problem.model.name == "arm_lengths" else arms.copy()
+
+
 @dataclass
 class SmoothResult:
-    """Whole-record smoothing estimate.
+    """Whole-record smoothing estimate (:func:`smooth`).
 
     Attributes
     ----------
     theta : ndarray, shape (p,)
-        Delta omega0 (s^-1), c[, k2, k3], as :class:`gradnav.matching.Problem` orders them.
+        Delta omega0 (s^-1), c[, k2, k3] in :class:`gradnav.matching.Problem` order
+        (k2, k3 are not in the tensor model and keep their starting values).
     walk : ndarray, shape (n, 3)
-        W(t): the rate error of omega* beyond Delta omega0 + sum r_j c_j, s^-1; the
-        smoothed rate is ``omega* - Delta omega0 - sum r_j c_j - W``.
-    theta_cov : ndarray, shape (p, p)
-        Covariance of theta at the solution (with the estimated noise levels).
+        W(t), s^-1: the smoothed rate is ``omega* - Delta omega0 - sum r_j c_j - W``.
+    mat_ref : ndarray, shape (3, 3)
+        C* = C(t0), mat_je.
+    cov : ndarray, shape (3 + m + 3, 3 + m + 3)
+        Covariance of (Delta omega0, c, attitude) at the solution; the attitude part is
+        the rotation vector of ``C*_true' C*`` (body axes at t0), rad.
     reading_noise : float
-        sigma used for the walk's step covariance, m/s^2.
-    equation_sigma : ndarray, shape (3,)
-        White-noise level of each scaled residual equation, s^-2.
-    rms : ndarray, shape (3,)
-        RMS of the scaled residuals at the solution, s^-2.
+        sigma used, m/s^2.
+    rms : float
+        RMS of the whitened tensor residuals (~1 when the noise model fits).
     iterations : int
         Gauss–Newton steps taken.
-    condition_number : float
-        Of the constants' Schur complement with unit diagonal (square root of its
-        eigenvalue ratio, comparable to a Jacobian's condition number).
     """
 
     theta: NDArray[np.float64]
     walk: NDArray[np.float64]
-    theta_cov: NDArray[np.float64]
+    mat_ref: NDArray[np.float64]
+    cov: NDArray[np.float64]
     reading_noise: float
-    equation_sigma: NDArray[np.float64]
-    rms: NDArray[np.float64]
+    rms: float
     iterations: int
-    condition_number: float
 
 
-def _with_walk(ep: Epochs, walk: NDArray) -> Epochs:
-    # T_c is formed from omega* - dw0 - r c; the walk is removed the same way.
-    return Epochs(ep.t, ep.n_star, ep.omega_star - walk, ep.q, ep.r)
-
-
-def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, order: int,
+def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
+           psi: ArrayLike, t_j_ref: ArrayLike, order: int,
            reading_noise: float | None = None, fixed_theta: bool = False,
            max_iterations: int = 8, tol: float = 1e-6) -> SmoothResult:
-    """Joint MAP estimate of the constants and the rate's random walk (Gauss–Newton).
+    """MAP estimate of the constants, the attitude C* and the rate walk (Gauss–Newton).
 
     Parameters
     ----------
     problem : Problem
-        The matching problem (error model, T_J, extra unknowns).
+        The matching problem (error model, extra unknowns).
     ep : Epochs
         Every sample of the record, evenly spaced, in time order.
     theta0 : array_like, shape (p,)
         Starting constants (the whole-record least-squares fit); W starts at zero.
+    mat_ref0 : array_like, shape (3, 3)
+        Starting C* on the chosen branch (the averaged tensors' V'W).
+    psi : array_like, shape (n, 3, 3)
+        Body attitude increments Psi(t_k, t0).
+    t_j_ref : array_like, shape (n, 3, 3)
+        ``F_k' T_J F_k``: the J tensor at t_k in the J axes of t0, s^-2.
     order : int
         Quadrature order of omega* (6 or 8), for the walk's step variance.
     reading_noise : float, optional
         sigma of the readings, m/s^2; estimated from the Laplace residual if omitted.
     fixed_theta : bool
-        Hold the constants at ``theta0`` and smooth only the walk.
+        Hold Delta omega0 and c at ``theta0``; estimate only C* and the walk.
     max_iterations : int
         Gauss–Newton steps at most.
     tol : float
-        Stop when no scaled unknown (theta / its scale, W / 1e-10 s^-1) changes by more.
+        Stop when no scaled unknown (theta / its scale, W / 1e-10 s^-1, attitude /
+        1e-6 rad) changes by more.
 
     Returns
     -------
     SmoothResult
     """
     theta = np.array(theta0, dtype=float)
-    n, p = len(ep), problem.n_unknowns
+    psi = np.asarray(psi, dtype=float)
+    t_j_ref = np.asarray(t_j_ref, dtype=float)
+    n, m = len(ep), problem.model.n_params
+    nc = 3 + m  # Delta omega0 and c: the constants in the tensor model
     h = float(ep.t[1] - ep.t[0])
-    sc = problem.scale
-    walk = np.zeros((n, 3))
-    res = problem.residuals(ep, theta)
-    sig_e = np.array([white_noise_rms(res[:, i]) for i in range(3)])
+    free = np.empty(0, dtype=int) if fixed_theta else np.arange(nc)
+    sc = np.concatenate([problem.scale[free], np.full(3, ATT_SCALE)])
     if reading_noise is None:
-        inv2 = np.sum(1.0 / problem.model.arms**2)
-        reading_noise = sig_e[0] / np.sqrt(2.0 * inv2)
-    # Q in units of W_SCALE^2 per step.
-    q = rate_noise_covariance(problem.model.arms, reading_noise) * (
-        h * h * walk_step_factor(order)) / W_SCALE**2
-    q_inv = np.linalg.inv(q)
-    k = 0
-    for k in range(1, max_iterations + 1):
-        epw = _with_walk(ep, walk)
-        res = problem.residuals(epw, theta)
-        jac = problem.jacobian(epw, theta)  # (n, 3, p); dW enters like d(Delta omega0)
-        jw = jac[:, :, :3] * (W_SCALE / sig_e[None, :, None])
-        jt = jac * (sc / sig_e[None, :, None])
-        r = -res / sig_e
-        step_prior = -np.diff(walk, axis=0) / W_SCALE
-        if fixed_theta:
-            jt = np.zeros((n, 3, 0))
-        lin = _solve_fixed(jw, r, q_inv, step_prior) if fixed_theta else solve_linear(
-            jw, jt, r, q_inv, step_prior)
+        e1 = problem.residuals(ep, theta)[:, 0]
+        inv = 1.0 / effective_arms(problem, problem.split(theta)[1])
+        reading_noise = white_noise_rms(e1) / np.sqrt(2.0 * np.sum(inv**2))
+    pt = np.swapaxes(psi, -1, -2)
+    mat = np.array(mat_ref0, dtype=float)
+    walk = np.zeros((n, 3))
+    gens = skew(np.eye(3))
+    iterations = 0
+    for iterations in range(1, max_iterations + 1):  # noqa: B007 (reported)
+        arms = effective_arms(problem, problem.split(theta)[1])
+        # Whitening: L L' = R^-1, rows L' r; constant over the record (body axes).
+        lw = np.linalg.cholesky(np.linalg.inv(tensor_noise_covariance(arms, reading_noise)))
+        q = rate_noise_covariance(arms, reading_noise) * h * h * walk_step_factor(order)
+        q_inv = np.linalg.inv(q / W_SCALE**2)
+        epw = Epochs(ep.t, ep.n_star, ep.omega_star - walk, ep.q, ep.r)
+        t_c, _, w_c = problem.tensor(epw, theta)
+        dt = problem.tensor_jacobian(epw, w_c)  # (n, 3 + m, 3, 3); W enters like dw0
+        s_ref = mat.T @ t_j_ref @ mat
+        r = (t_c - pt @ s_ref @ psi)[:, TRIU[0], TRIU[1]]
+        # C* = C0 exp(Phi(delta)): d(C*' S C*) = S Phi(delta) - Phi(delta) S.
+        d_att = -(pt[:, None] @ (s_ref[:, None] @ gens - gens @ s_ref[:, None]) @ psi[:, None])
+        jt = np.concatenate([dt[:, free], d_att], axis=1)[:, :, TRIU[0], TRIU[1]]
+        jt = np.einsum("ab,kpb->kap", lw.T, jt * sc[None, :, None])
+        jw = np.einsum("ab,kpb->kap", lw.T, dt[:, :3, TRIU[0], TRIU[1]] * W_SCALE)
+        lin = solve_linear(jw, jt, -r @ lw, q_inv, -np.diff(walk, axis=0) / W_SCALE)
         walk = walk + lin.w * W_SCALE
-        if not fixed_theta:
-            theta = theta + lin.theta * sc
-        dz = max(np.max(np.abs(lin.w)), np.max(np.abs(lin.theta), initial=0.0))
-        if dz < tol:
+        theta[free] += lin.theta[:-3] * sc[:-3]
+        mat = mat @ Rotation.from_rotvec(lin.theta[-3:] * ATT_SCALE).as_matrix()
+        if max(np.max(np.abs(lin.w)), np.max(np.abs(lin.theta))) < tol:
             break
-    epw = _with_walk(ep, walk)
-    res = problem.residuals(epw, theta)
-    jac = problem.jacobian(epw, theta)
-    if fixed_theta:
-        cov, cond = np.zeros((p, p)), float("nan")
-    else:
-        lin = solve_linear(jac[:, :, :3] * (W_SCALE / sig_e[None, :, None]),
-                           jac * (sc / sig_e[None, :, None]), np.zeros((n, 3)), q_inv)
-        cov = lin.theta_cov * np.outer(sc, sc)
-        d = np.sqrt(np.diag(lin.theta_cov))
-        ev = np.linalg.eigvalsh(lin.theta_cov / np.outer(d, d))
-        cond = float(np.sqrt(ev[-1] / ev[0]))
-    return SmoothResult(theta, walk, cov, float(reading_noise), sig_e,
-                        np.sqrt(np.mean(res**2, axis=0)), k, cond)
-
-
-def _solve_fixed(jw: NDArray, r: NDArray, q_inv: NDArray, m: NDArray) -> LinearSolution:
-    """:func:`solve_linear` without constants (a zero-column theta)."""
-    n = len(jw)
-    # One dummy constant with a unit prior row keeps the Schur step regular; it is 0.
-    jt = np.zeros((n, jw.shape[1], 1))
-    jt[0, 0, 0] = 1.0
-    r = r.copy()
-    sol = solve_linear(jw, jt, r - 0.0, q_inv, m)
-    # The dummy absorbs r[0, 0]; with it free, row (0, 0) is dropped, which only touches
-    # w_0 = 0 through Jw_0 (never an unknown): so the walk is exact.
-    return LinearSolution(sol.w, np.empty(0), np.empty((0, 0)))
+    # At convergence the last step is ~0: its normal matrix is the solution's.
+    rms = float(np.sqrt(np.mean((r @ lw) ** 2)))
+    cov = np.zeros((nc + 3, nc + 3))
+    idx = np.concatenate([free, nc + np.arange(3)])
+    cov[np.ix_(idx, idx)] = lin.theta_cov * np.outer(sc, sc)
+    return SmoothResult(theta, walk, mat, cov, float(reading_noise), rms, iterations)

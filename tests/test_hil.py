@@ -38,12 +38,12 @@ def check_report(d, duration: float, interface: str, seed: int) -> dict:
     up = d_c @ [0, 0, 1.0]
     vertical = np.degrees(np.arccos(np.clip(up[2], -1, 1))) * 3600
     azimuth = abs(np.degrees(Rotation.from_matrix(d_c).as_euler("ZYX")[0])) * 60
-    # Whole-record method on a 30 s record: noise limit ~sqrt(150/30) x 1.2' = 2.7'.
+    # The primary method (whole record or smoothed) on a 30 s record: the whole record's
+    # noise limit is ~sqrt(150/30) x 1.2' = 2.7'.
     assert vertical < 2.0 and azimuth < 10.0, (vertical, azimuth)
-    assert report["errors"]["whole_record"]["vertical_arcsec"] == pytest.approx(vertical,
-                                                                               abs=0.01)
-    assert abs(report["errors"]["whole_record"]["azimuth_arcmin"]) == pytest.approx(
-        azimuth, abs=0.01)
+    primary = report["errors"][report["method"]]
+    assert primary["vertical_arcsec"] == pytest.approx(vertical, abs=0.01)
+    assert abs(primary["azimuth_arcmin"]) == pytest.approx(azimuth, abs=0.01)
     assert np.abs(np.array(report["delta_omega0"]) - truth["delta_omega0"]).max() < 1e-9
     assert np.abs(np.array(report["rho"]) - truth["rho"]).max() < 1e-7
     # The paper's method at its orders of magnitude.

@@ -35,7 +35,7 @@ def test_shortened_paper_scenario_through_the_world(world):
                 "branch_rule", "condition_number", "health", "errors"):
         assert key in d
     assert d["branch_rule"] == "up+fixed-point" and d["condition_number"] < 1e3
-    assert set(d["errors"]) == {"paper", "whole_record"}
+    assert set(d["errors"]) == {"paper", "whole_record", "smoothed"}
 
 
 def test_uncompensated_arm_errors_ruin_the_attitude(world):
@@ -104,9 +104,9 @@ def test_one_refusing_method_does_not_discard_the_other():
                    overrides={"arm_error_m": [0, 0, 0], "bias_max": 1e-5,
                               "error_model": "biases"})
     res = estimate(from_dict(run.nav), run.t, run.specific_force)
-    assert list(res.methods) == ["whole_record"]
+    assert list(res.methods) == ["whole_record", "smoothed"]
     assert "local minimum" in res.refused["paper"]
     err = res.errors(run.truth)["whole_record"]
     assert np.abs(err["delta_omega0"]).max() < 1e-9
     d = res.to_dict(run.truth)
-    assert d["method"] == "whole_record" and "paper" in d["refused"]
+    assert d["method"] == "smoothed" and "paper" in d["refused"]

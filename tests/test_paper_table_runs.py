@@ -50,7 +50,7 @@ def test_paper_table_rereads_saved_runs(saved, capsys):
     for case in CASES:
         assert len(got[case]) == 2
         for g, w in zip(got[case], want[case], strict=True):
-            assert set(g) == {"paper", "whole_record"}
+            assert set(g) == {"paper", "whole_record", "smoothed"}
             for method in g:
                 assert "refused" not in g[method], g[method]
                 for key, v in w[method].items():

@@ -43,8 +43,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="write the time histories (epochs, refinements) for plots")
     p.add_argument("--extra-unknowns", action="store_true",
                    help="add the two unknowns that absorb an unknown anomaly")
-    p.add_argument("--methods", default="paper,whole_record",
-                   help="comma-separated: paper, whole_record (default both)")
+    p.add_argument("--methods", default="paper,whole_record,smoothed",
+                   help="comma-separated: paper, whole_record, smoothed (default all)")
     p.set_defaults(func=run)
     return p
 
