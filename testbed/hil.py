@@ -409,7 +409,8 @@ def print_table(run: HilRun, console) -> None:
     from rich.text import Text
 
     for method, title in (("paper", "paper's method (§4–§6)"),
-                          ("whole_record", "whole record (beyond the paper)")):
+                          ("whole_record", "whole record (V'W of averaged tensors)"),
+                          ("smoothed", "smoothed (weighted tensor fit)")):
         if method not in run.estimate["methods"]:
             continue
         tab = Table(title=f"{title}: {Path(run.meta['scenario']).name}, seed "
@@ -481,10 +482,9 @@ def write_plots(run: HilRun) -> list[Path]:
         avg = np.array([average_rotations(cstar[: k + 1]) for k in range(len(cstar))])
         avg_v = vertical_error_arcsec(avg, mat_true[i_ref])
         avg_a = azimuth_error_arcmin(avg, mat_true[i_ref])
-        whole = None
-        if "whole_record" in e["errors"]:
-            w = e["errors"]["whole_record"]
-            whole = (w["vertical_arcsec"], w["azimuth_arcmin"])
+        whole = {name: (e["errors"][name]["vertical_arcsec"],
+                        e["errors"][name]["azimuth_arcmin"])
+                 for name in ("whole_record", "smoothed") if name in e["errors"]}
         paths.append(report.attitude_errors(
             d / "attitude_error.png", epoch_t=et, single_vertical=single_v,
             single_azimuth=single_a, averaged_t=et, averaged_vertical=avg_v,

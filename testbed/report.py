@@ -28,7 +28,7 @@ def _plt():
 def attitude_errors(path: Path, *, epoch_t: ArrayLike, single_vertical: ArrayLike,
                     single_azimuth: ArrayLike, averaged_t: ArrayLike,
                     averaged_vertical: ArrayLike, averaged_azimuth: ArrayLike,
-                    whole_record: tuple[float, float] | None = None,
+                    whole_record: dict[str, tuple[float, float]] | None = None,
                     title: str = "") -> Path:
     """Vertical (arcsec) and azimuth (arcmin) errors against time, single and averaged.
 
@@ -42,8 +42,9 @@ def attitude_errors(path: Path, *, epoch_t: ArrayLike, single_vertical: ArrayLik
         Errors of each single-epoch C(t_i): arcsec, arcmin (signed azimuth).
     averaged_t, averaged_vertical, averaged_azimuth : array_like, shape (m,)
         Errors of the running average of C*_i, against the end of the averaging.
-    whole_record : (float, float), optional
-        Vertical (arcsec) and azimuth (arcmin) errors of the whole-record estimate.
+    whole_record : dict of (float, float), optional
+        Per whole-record method, its vertical (arcsec) and azimuth (arcmin) errors,
+        drawn as horizontal lines.
     title : str
         Figure title (a default otherwise).
     """
@@ -56,9 +57,9 @@ def attitude_errors(path: Path, *, epoch_t: ArrayLike, single_vertical: ArrayLik
                     label="single epoch C(t_i)")
         ax.semilogy(averaged_t, np.abs(averaged), "-", color="C0", lw=2,
                     label="running average of C* (paper)")
-        if whole_record is not None:
-            ax.axhline(abs(whole_record[k]), color="C3", ls="--",
-                       label=f"whole record: {abs(whole_record[k]):.2f}")
+        for j, (name, errs) in enumerate((whole_record or {}).items()):
+            ax.axhline(abs(errs[k]), color=("C3", "C2", "C4")[j % 3], ls="--",
+                       label=f"{name.replace('_', ' ')}: {abs(errs[k]):.2f}")
         ax.set_ylabel(label)
         ax.legend(loc="upper right", fontsize=9)
     ax2.set_xlabel("time [s] (averaging from t*)")
