@@ -47,6 +47,7 @@ from .attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_ar
 from .errormodels import ErrorModel, corrected
 from .kinematics import integrate_attitude
 from .matching import (
+    ConvergenceError,
     Epochs,
     IllConditionedError,
     MatchResult,
@@ -525,9 +526,15 @@ class Navigator:
         n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
         psi = self._psi(n_c, w_c)
         f_mat = earth_increment(ep_all.t, ep_all.t[0], self.cfg.earth_rate)
-        sm = smooth(self.problem, ep_all, start.match.theta, start.mat_je_ref, psi,
-                    np.swapaxes(f_mat, -1, -2) @ self.cfg.t_j @ f_mat,
-                    self.cfg.quadrature_order, fixed_theta=self.fixed_theta is not None)
+        try:
+            sm = smooth(self.problem, ep_all, start.match.theta, start.mat_je_ref, psi,
+                        np.swapaxes(f_mat, -1, -2) @ self.cfg.t_j @ f_mat,
+                        self.cfg.quadrature_order, fixed_theta=self.fixed_theta is not None)
+        except np.linalg.LinAlgError as exc:  # a singular block: refuse this method only
+            raise IllConditionedError(f"smoothed fit: singular system ({exc})") from None
+        if not sm.converged:
+            raise ConvergenceError(f"smoothed fit did not converge in {sm.iterations} "
+                                   "Gauss-Newton steps")
         dw0, c, _ = self.problem.split(sm.theta)
         n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
         psi_end = self._psi(n_c, w_c)[-1]  # the walk's share of Psi is < 0.003" (smoother)

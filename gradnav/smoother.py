@@ -15,11 +15,16 @@ and the measurement is the whole tensor at every sample, not only its invariants
 with C* (the attitude at t0) a third group of unknowns. The noise of T_E* is
 ``-sym(dN)``, six components fed by twelve readings; newtonmeter 0 enters every
 difference, so they are correlated, with a covariance that is *constant in body axes*
-(:func:`tensor_noise_covariance`). Weighting by it is where the gain is: the trace
-(Laplace) and the known eigenvalues of T_J make part of every sample's noise
-observable, and generalized least squares removes it from the attitude. The averaged
-tensor's V'W (the ``whole_record`` method) weighs all six components alike and so
-cannot (SPEC §4's 1.2' / 0.09" figures are that estimator's sample-noise floor).
+(:func:`tensor_noise_covariance`), and the fit is weighted by it.
+
+Where the gain over the ``whole_record`` method comes from: that method averages the
+tensors in the frame of t0 and takes one V'W, which keeps only the mean tensor. This fit
+keeps every sample's tensor with its own Earth-rotation increment F_k: over 150 s the
+vertical turns ~37' in the body, and the direction in which T_J's principal axes drift
+tells north, as a gyrocompass's does. A Cramér–Rao bound on the §7 trajectory (seed 0,
+everything else known) gives 0.25' of azimuth with per-sample F_k against 1.18' with the
+tensor frozen at t0; the weighting itself buys ~20 % (0.31' unweighted). SPEC §4's
+1.2' / 0.09" are the floor of the averaged estimator, not of the data.
 
 The maximum-a-posteriori estimate of (Delta omega0, c, C*, W(t_1..t_n)) is a sparse
 nonlinear least-squares problem, solved by Gauss–Newton from the whole-record fit; each
@@ -33,9 +38,9 @@ white part of the Laplace residual (``var e1 = 2 sigma^2 sum 1/rho_i^2``).
 Measured on the §7 scenario (150 s, seeds 0-9; median / worst; errors at the record's
 end): whole record 0.37" / 0.73" vertical, 1.57' / 3.45' azimuth; smoothed 0.09" /
 0.18", 0.22' / 0.40' (better on every seed), rho 2.2e-9 -> 4e-10 m, Delta omega0
-2.3e-10 -> 4e-11 s^-1 (worst). The gain is the weighting, not the walk: the same
-weighted fit without the walk gives the same attitude, and with the true rates and
-coefficients the averaged V'W still errs by 1.3' RMS while the weighted fit gives 0.24'.
+2.3e-10 -> 4e-11 s^-1 (worst). The walk adds no attitude accuracy (the same fit without
+it gives the same attitude) but makes the reported uncertainties honest; with the true
+rates and coefficients the averaged V'W still errs by 1.3' RMS and this fit by 0.24'.
 It grows with the record's length faster than sqrt(T) (true rates and coefficients,
 seeds 0-11: 40 s 2.5' -> 1.7', 80 s 1.9' -> 0.7', 150 s 1.4' -> 0.27' RMS), so on a
 40 s record the attitude is not reliably better (rho and Delta omega0 still are).
@@ -255,6 +260,9 @@ class SmoothResult:
         RMS of the whitened tensor residuals (~1 when the noise model fits).
     iterations : int
         Gauss–Newton steps taken.
+    converged : bool
+        Whether the last Gauss–Newton step was below the tolerance (the covariance is
+        the solution's only then).
     """
 
     theta: NDArray[np.float64]
@@ -264,12 +272,13 @@ class SmoothResult:
     reading_noise: float
     rms: float
     iterations: int
+    converged: bool = True
 
 
 def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
            psi: ArrayLike, t_j_ref: ArrayLike, order: int,
            reading_noise: float | None = None, fixed_theta: bool = False,
-           max_iterations: int = 8, tol: float = 1e-6) -> SmoothResult:
+           max_iterations: int = 20, tol: float = 1e-3) -> SmoothResult:
     """MAP estimate of the constants, the attitude C* and the rate walk (Gauss–Newton).
 
     Parameters
@@ -295,8 +304,11 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     max_iterations : int
         Gauss–Newton steps at most.
     tol : float
-        Stop when no scaled unknown (theta / its scale, W / 1e-10 s^-1, attitude /
-        1e-6 rad) changes by more.
+        Converged when no constant (Delta omega0, c, attitude) moves by more than ``tol``
+        of its own posterior standard deviation, and no walk value by more than ``tol``
+        of 1e-10 s^-1 (its scale), in a step. Relative to the uncertainty, because an
+        absolute floor would sit below rounding for the best-determined unknowns (the
+        attitude flutters at ~1e-11 rad on a 40 s record).
 
     Returns
     -------
@@ -319,6 +331,7 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     walk = np.zeros((n, 3))
     gens = skew(np.eye(3))
     iterations = 0
+    converged = False
     for iterations in range(1, max_iterations + 1):  # noqa: B007 (reported)
         arms = effective_arms(problem, problem.split(theta)[1])
         # Whitening: L L' = R^-1, rows L' r; constant over the record (body axes).
@@ -339,11 +352,14 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
         walk = walk + lin.w * W_SCALE
         theta[free] += lin.theta[:-3] * sc[:-3]
         mat = mat @ Rotation.from_rotvec(lin.theta[-3:] * ATT_SCALE).as_matrix()
-        if max(np.max(np.abs(lin.w)), np.max(np.abs(lin.theta))) < tol:
+        sd = np.sqrt(np.maximum(np.diag(lin.theta_cov), 0.0))
+        if np.max(np.abs(lin.w)) < tol and np.all(np.abs(lin.theta) <= tol * sd):
+            converged = True
             break
     # At convergence the last step is ~0: its normal matrix is the solution's.
     rms = float(np.sqrt(np.mean((r @ lw) ** 2)))
     cov = np.zeros((nc + 3, nc + 3))
     idx = np.concatenate([free, nc + np.arange(3)])
     cov[np.ix_(idx, idx)] = lin.theta_cov * np.outer(sc, sc)
-    return SmoothResult(theta, walk, mat, cov, float(reading_noise), rms, iterations)
+    return SmoothResult(theta, walk, mat, cov, float(reading_noise), rms, iterations,
+                        converged)
