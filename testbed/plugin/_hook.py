@@ -9,13 +9,12 @@ included. A version mismatch becomes a warning here (``import mujoco`` must keep
 working) and an error from :func:`testbed.plugin.load`.
 """
 
-import importlib.abc
 import importlib.machinery
-import re
+import os
 import sys
-from pathlib import Path
 
-_PLUGIN_DIR = Path(__file__).resolve().parent / "testbed" / "plugin"
+# os.path, not pathlib: this runs at every interpreter start-up.
+_PLUGIN_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "testbed", "plugin")
 #: Path of the registered plugin library, once registered.
 LOADED = None
 #: Why it was not registered (one line), if it was not.
@@ -23,11 +22,13 @@ ERROR = None
 
 
 def _register(mujoco) -> None:
+    import re
+
     global LOADED, ERROR
-    lib = _PLUGIN_DIR / "libgradfield.so"
+    lib = os.path.join(_PLUGIN_DIR, "libgradfield.so")
     try:
-        built = re.search(r'MUJOCO_VERSION = "([^"]+)"',
-                          (_PLUGIN_DIR / "_build.py").read_text())[1]
+        with open(os.path.join(_PLUGIN_DIR, "_build.py")) as fh:
+            built = re.search(r'MUJOCO_VERSION = "([^"]+)"', fh.read())[1]
     except (OSError, TypeError):
         ERROR = f"gradfield plugin is not built ({lib} missing): reinstall gradnav"
         return
@@ -36,11 +37,11 @@ def _register(mujoco) -> None:
                  f"{mujoco.__version__} is running: reinstall gradnav "
                  f"(`pip install --force-reinstall .`) or install mujoco=={built}")
         return
-    mujoco.mj_loadPluginLibrary(str(lib))
-    LOADED = str(lib)
+    mujoco.mj_loadPluginLibrary(lib)
+    LOADED = lib
 
 
-class _AfterMujoco(importlib.abc.MetaPathFinder):
+class _AfterMujoco:  # a meta-path finder (importlib.abc would cost ~10 ms at start-up)
     def find_spec(self, name, path=None, target=None):
         if name != "mujoco":
             return None
