@@ -25,6 +25,15 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: Path, title: str) -> Path:
+    """Title, lay out, write and close a figure; return its path."""
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def attitude_errors(path: Path, *, epoch_t: ArrayLike, single_vertical: ArrayLike,
                     single_azimuth: ArrayLike, averaged_t: ArrayLike,
                     averaged_vertical: ArrayLike, averaged_azimuth: ArrayLike,
@@ -63,11 +72,7 @@ def attitude_errors(path: Path, *, epoch_t: ArrayLike, single_vertical: ArrayLik
         ax.set_ylabel(label)
         ax.legend(loc="upper right", fontsize=9)
     ax2.set_xlabel("time [s] (averaging from t*)")
-    fig.suptitle(title or "Attitude error against the truth")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title or "Attitude error against the truth")
 
 
 def convergence(path: Path, *, t: ArrayLike, delta_omega0_error: ArrayLike,
@@ -129,11 +134,7 @@ def convergence(path: Path, *, t: ArrayLike, delta_omega0_error: ArrayLike,
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("refinement (data up to the segment end shown)")
         ax.legend(fontsize=9)
-    fig.suptitle(title or "Convergence of the invariant matching")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title or "Convergence of the invariant matching")
 
 
 def eigen_gaps(path: Path, *, t: ArrayLike, eigenvalues: ArrayLike,
@@ -170,11 +171,7 @@ def eigen_gaps(path: Path, *, t: ArrayLike, eigenvalues: ArrayLike,
     ax2.set_xlabel("time [s]")
     for ax in (ax1, ax2):
         ax.legend(fontsize=9, loc="upper right")
-    fig.suptitle(title or "Eigenvalue gaps of the estimated tensor T_E*")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title or "Eigenvalue gaps of the estimated tensor T_E*")
 
 
 def bus_health(path: Path, *, t: ArrayLike, bus_load: ArrayLike, sample_rate: ArrayLike,
@@ -210,8 +207,4 @@ def bus_health(path: Path, *, t: ArrayLike, bus_load: ArrayLike, sample_rate: Ar
     ax3.set_xlabel("sample time [s]")
     ax3.legend(fontsize=9)
     ax3.set_ylim(bottom=-0.5, top=max(5.0, 1.2 * float(np.max([*missing, *rejected, 0]))))
-    fig.suptitle(title or "CAN bus load and sample health")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title or "CAN bus load and sample health")
