@@ -30,6 +30,14 @@ def build_parser(prog: str, package: str, commands: Sequence[str], doc: str):
     return parser
 
 
+def error_line(prog: str, msg: str) -> None:
+    """Print a one-line error as ``prog: msg`` on stderr.
+
+    Plain ``print``, not rich: rich would wrap the line and read ``[..]`` as markup.
+    """
+    print(f"{prog}: {msg}", file=sys.stderr)
+
+
 def dispatch(
     parser: argparse.ArgumentParser,
     argv: Sequence[str] | None,

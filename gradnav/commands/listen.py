@@ -24,13 +24,12 @@ from rich.live import Live
 from rich.table import Table
 
 from gradnav import frames
-from gradnav._cli import positive_float
+from gradnav._cli import error_line, positive_float
 from gradnav.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
 
 
 def _error(msg: str) -> None:
-    """Print a one-line error (plain text: rich would wrap it and read [..] as markup)."""
-    print(f"gradnav listen: {msg}", file=sys.stderr)
+    error_line("gradnav listen", msg)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -8,7 +8,6 @@ file), so a python-can user needs nothing new.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import can
@@ -19,7 +18,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from gradnav import frames
-from gradnav._cli import positive_float, seed
+from gradnav._cli import error_line, positive_float, seed
 from gradnav.frames import bus_load, frames_per_second
 from testbed.streaming import (
     LOG_SUFFIXES,
@@ -32,8 +31,7 @@ from testbed.streaming import (
 
 
 def _error(msg: str) -> None:
-    """Print a one-line error (plain text: rich would wrap it and read [..] as markup)."""
-    print(f"testbed run: {msg}", file=sys.stderr)
+    error_line("testbed run", msg)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
