@@ -13,9 +13,10 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from gradnav.exceptions import InputError
 
-class UserError(Exception):
-    """An error in the user's input: printed as one line, no traceback."""
+#: Bad input from a command line: one line, exit status 2.
+UserError = InputError
 
 
 def build_parser(prog: str, package: str, commands: Sequence[str], doc: str):

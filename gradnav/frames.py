@@ -45,6 +45,8 @@ import cantools
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .exceptions import FrameError
+
 __all__ = [
     "AXES",
     "E2EChecker",
@@ -286,24 +288,6 @@ class Reason(enum.Enum):
     IMPLAUSIBLE_INDEX = "implausible_index"  # unconfirmed SYNC index jump
     AMBIGUOUS = "ambiguous"  # reading whose counter is an open sample's and a held jump's
     INCOMPLETE = "incomplete"  # valid frame of a sample declared lost
-
-
-class FrameError(ValueError):
-    """A frame that cannot be used; ``reason`` says why.
-
-    Parameters
-    ----------
-    reason : Reason
-        Machine-readable cause.
-    detail : str
-        One line for humans.
-    layout : Layout or None
-        The DBC message the frame ID named, if any.
-    """
-
-    def __init__(self, reason: Reason, detail: str, layout: Layout | None = None) -> None:
-        super().__init__(f"{reason.value}: {detail}")
-        self.reason, self.layout = reason, layout
 
 
 # --------------------------------------------------------------------------- layout

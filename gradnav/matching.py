@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
 from .errormodels import ErrorModel, corrected, p_matrices
+from .exceptions import ConvergenceError, IllConditionedError
 from .tensor import cofactors, invariants, skew, sym, tensor_estimate
 
 DW0_SCALE = 1e-7
@@ -42,14 +43,6 @@ K_SCALE = 1e-10
 DEFAULT_MAX_CONDITION = 1e6
 STAGE_RETRIES = (1.0, 2.0, 0.5, 4.0)
 """Factors on the continuation's stage times, tried in turn (:func:`solve_lsq`)."""
-
-
-class IllConditionedError(ValueError):
-    """The matching system cannot determine the unknowns; the message says why."""
-
-
-class ConvergenceError(IllConditionedError):
-    """The solver stopped in a local minimum: the fit is far worse than the noise allows."""
 
 
 MAX_NOISE_RATIO = 10.0

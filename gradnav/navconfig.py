@@ -30,14 +30,11 @@ from numpy.typing import NDArray
 
 from .earth import ELLIPSOIDS, earth_rate_j, normal_tensor_71
 from .errormodels import MODELS as ERROR_MODELS
+from .exceptions import ConfigError
 from .kinematics import VARIANTS
 
 FIELD_MODELS = ("paper",)
 DEFAULT_SEGMENTS = (10.0, 40.0, 125.0)
-
-
-class ConfigError(ValueError):
-    """A bad navigator configuration; the message names the file and the field."""
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ from scipy.spatial.transform import Rotation
 
 from .attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
 from .errormodels import ErrorModel, corrected
+from .exceptions import GapError
 from .kinematics import integrate_attitude
 from .matching import (
     ConvergenceError,
@@ -70,10 +71,6 @@ from .smoother import smooth
 from .tensor import check_readings, differences, tensor_estimate, vee
 
 METHODS = ("paper", "whole_record", "smoothed")
-
-
-class GapError(RuntimeError):
-    """A sample was pushed after a gap closed the record."""
 
 
 @dataclass

@@ -19,6 +19,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
+from .exceptions import BranchError
+
 BRANCH_SIGNS = np.array([np.diag(d) for d in ([1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1])],
                         dtype=float)
 """S for the four branches: identity, then 180 degrees about principal axis 1, 2, 3."""
@@ -106,10 +108,6 @@ def average_rotations(c: ArrayLike) -> NDArray[np.float64]:
     if c.ndim != 3 or c.shape[0] == 0:
         raise ValueError(f"need a non-empty stack (n, 3, 3) of rotations, got {c.shape}")
     return orthonormalize(c.mean(axis=0))
-
-
-class BranchError(ValueError):
-    """The data do not decide the attitude branch (and no hint was given)."""
 
 
 @dataclass(frozen=True)

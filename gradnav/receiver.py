@@ -47,6 +47,7 @@ import can
 import numpy as np
 
 from gradnav import frames
+from gradnav.exceptions import LogError
 from gradnav.frames import (
     E2EChecker,
     E2EStatus,
@@ -588,10 +589,6 @@ class Receiver:
         op.values.flags.writeable = False
         op.status.flags.writeable = False
         return Sample(op.index, op.index * self.h, op.values, op.status)
-
-
-class LogError(ValueError):
-    """A log file cannot be read; the message names the file, the frame and why."""
 
 
 def log_frames(path: str | PathLike[str]) -> Iterator[can.Message]:

@@ -54,12 +54,10 @@ from typing import Any
 
 import numpy as np
 
+from gradnav.exceptions import ScenarioError
+
 PREFIX = "gradnav/"
 SITES = ("nm0", "nm1", "nm2", "nm3")
-
-
-class ScenarioError(ValueError):
-    """A scenario file is malformed; the message names the file and the element."""
 
 
 # name: (kind, number of values or None for "any", default)

@@ -9,14 +9,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from gradnav.exceptions import PluginError
+
 PLUGIN_NAME = "gradnav.gradfield"
 LIBRARY = Path(__file__).with_name("libgradfield.so")
 
 _loaded: str | None = None
-
-
-class PluginError(RuntimeError):
-    """The plugin is missing or was built for another MuJoCo."""
 
 
 def built_for() -> str | None:
