@@ -4,17 +4,15 @@ from __future__ import annotations
 
 import sys
 
-from gradnav._cli import build_parser, dispatch
+from gradnav.cliutil import build_parser, dispatch
 
 COMMANDS: tuple[str, ...] = ("listen", "estimate", "paper_table", "dbc")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``gradnav`` console script."""
-    from gradnav.receiver import LogError
-
     parser = build_parser("gradnav", "gradnav.commands", COMMANDS, __doc__.splitlines()[0])
-    return dispatch(parser, argv, (LogError,))
+    return dispatch(parser, argv)
 
 
 if __name__ == "__main__":

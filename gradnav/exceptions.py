@@ -3,7 +3,8 @@
 :class:`GradnavError` is the root of every exception the two packages raise on purpose.
 Under it, :class:`InputError` is *bad input*: something the user can fix (a file, a field,
 an option, a record too short or too poor for a method). The command lines print it as one
-line naming the file, field and reason, and exit with status 2. Anything else, a
+line naming the file, field and reason, and exit with status 2 (so does an
+installation the user must repair, such as an unbuilt plugin). Anything else, a
 :class:`GradnavError` that is not an :class:`InputError` or any other exception, is a bug:
 it keeps its traceback and exits with status 1.
 
@@ -101,5 +102,8 @@ class GapError(GradnavError, RuntimeError):
     """A sample was pushed after a gap closed the record."""
 
 
-class PluginError(GradnavError, RuntimeError):
-    """The gradfield MuJoCo plugin cannot be found, built or loaded."""
+class PluginError(InputError):
+    """The gradfield MuJoCo plugin is not built or was built for another MuJoCo.
+
+    The user's to fix (the message says how: reinstall), so it is one line, exit 2.
+    """

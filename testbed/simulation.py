@@ -14,9 +14,7 @@ Two ways to move the body, both read by the same plugin sensors:
 from __future__ import annotations
 
 import hashlib
-import json
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from gradnav import frames
 from gradnav.navconfig import phases_for
+from gradnav.record import RunRecord
 from testbed import errors, scenario
 from testbed.field import Field, make_field, random_anomaly
 from testbed.truth import EarthFixedMotion, SineMotion, mat_ij, prescribed_trajectory
@@ -136,59 +135,6 @@ def initial_attitude(sc: scenario.Scenario) -> NDArray[np.float64]:
     return Rotation.from_euler(seq, sc["initial_euler_deg"], degrees=True).as_matrix()
 
 
-@dataclass
-class Run:
-    """The outcome of one simulated run.
-
-    Attributes
-    ----------
-    t : ndarray, shape (n,)
-        Sample times, s.
-    specific_force : ndarray, shape (n, 4, 3)
-        Readings after the error models, m/s^2, each in its newtonmeter's axes, on the
-        bus word's grid (``raw * lsb``, LSB 1e-12 m/s^2) unless ideal.
-    saturated : ndarray of bool, shape (n, 4, 3)
-        Components clipped by the range.
-    sample_step : float
-        s.
-    truth : dict
-        The contents of ``truth.npz``.
-    nav : dict
-        The contents of ``nav.toml``: what the navigator is told.
-    meta : dict
-        Scenario path and hash, seed, versions.
-    """
-
-    t: NDArray[np.float64]
-    specific_force: NDArray[np.float64]
-    saturated: NDArray[np.bool_]
-    sample_step: float
-    truth: dict[str, Any]
-    nav: dict[str, Any]
-    meta: dict[str, Any]
-
-    def save(self, out_dir: str | Path) -> Path:
-        """Write ``readings.npz``, ``truth.npz`` and ``nav.toml`` into ``out_dir``."""
-        import tomli_w
-
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        np.savez(
-            out / "readings.npz",
-            t=self.t,
-            specific_force=self.specific_force,
-            saturated=self.saturated,
-        )
-        np.savez(out / "truth.npz", **self.truth)
-        (out / "nav.toml").write_text(
-            "# What the navigator is told (never the truth): written by testbed simulate\n"
-            f"# scenario {self.meta['scenario']} sha256 {self.meta['scenario_sha256'][:16]}"
-            f" seed {self.meta['seed']}\n" + tomli_w.dumps(self.nav)
-        )
-        (out / "run.json").write_text(json.dumps(self.meta, indent=2) + "\n")
-        return out
-
-
 def _sites(model) -> list[int]:
     import mujoco
 
@@ -279,7 +225,7 @@ def simulate(
     ideal: bool = False,
     progress: bool | Callable[[int, int], None] = False,
     overrides: dict[str, Any] | None = None,
-) -> Run:
+) -> RunRecord:
     """Simulate a scenario and return readings, truth and what the navigator is told.
 
     Parameters
@@ -300,7 +246,7 @@ def simulate(
 
     Returns
     -------
-    Run
+    RunRecord
     """
     import mujoco
 
@@ -422,4 +368,4 @@ def simulate(
         "overrides": {k: np.asarray(v).tolist() for k, v in (overrides or {}).items()},
         "versions": {"gradnav": __version__, "mujoco": mujoco.__version__},
     }
-    return Run(t, readings, saturated, h, truth, nav, meta)
+    return RunRecord(t, readings, saturated, h, truth, nav, meta)

@@ -131,7 +131,7 @@ def resolve_interface(namespace: argparse.Namespace) -> str | None:
     Command line first, then the ``CAN_INTERFACE``/``CAN_CHANNEL`` environment, then
     python-can's config file; None if none names an interface.
     """
-    from gradnav._cli import bus_config
+    from gradnav.cliutil import bus_config
 
     cfg = bus_config(namespace)
     return None if cfg is None else str(cfg["interface"])

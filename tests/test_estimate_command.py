@@ -5,7 +5,7 @@ import pytest
 import tomli_w
 from synth import paper_record
 
-from gradnav._cli import build_parser, dispatch
+from gradnav.cliutil import build_parser, dispatch
 
 
 def cli(argv):

@@ -61,15 +61,19 @@ def test_hil_on_the_virtual_bus(tmp_path):
     out = tmp_path / "report"
     proc = run_cli("testbed", "hil", str(PAPER), "--duration", "30", "--seed", "3",
                    "--report", str(out), "--quiet")
-    check_report(out, 30.0, "virtual", 3)
+    report = check_report(out, 30.0, "virtual", 3)
     # The closing table names each quantity with the paper's figure beside it.
     for needle in ("Δω0 x [s⁻¹]", "ρ1 [m]", "~1e-10 s^-1", "units of arcmin", "report written"):
         assert needle in proc.stdout, needle
-    # The traffic log is a candump log the receiver reads back whole.
-    listen = run_cli("gradnav", "listen", "--log", str(out / "traffic.log"), "--quiet",
-                     "--json", str(tmp_path / "rx.json"))
-    assert listen.returncode == 0
-    assert json.loads((tmp_path / "rx.json").read_text())["stats"]["samples"] == 3001
+    # The traffic log is a candump log that a second, independent receiver reads back
+    # whole: the same frames and samples the navigator's own receiver counted live.
+    run_cli("gradnav", "listen", "--log", str(out / "traffic.log"), "--quiet",
+            "--json", str(tmp_path / "rx.json"))
+    replay = json.loads((tmp_path / "rx.json").read_text())["stats"]
+    live = report["health"]
+    assert replay["samples"] == 3001 and replay["missing_samples"] == 0
+    assert replay["received"] == replay["used"] == live["received"] == 13 * 3001
+    assert replay["first_index"] == 0 and replay["last_index"] == 3000
 
 
 @pytest.mark.socketcan

@@ -20,17 +20,17 @@ from pathlib import Path
 
 import numpy as np
 
-from gradnav._cli import UserError, positive_float
+from gradnav.cliutil import add_bus_arguments, bus_config, bus_given, open_bus, positive_float
+from gradnav.exceptions import InputError
+from gradnav.record import check_output_file, read_readings, read_truth
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the ``estimate`` subcommand to ``subparsers``."""
-    import can.cli
-
     p = subparsers.add_parser(
         "estimate", help="estimate attitude, rate error and sensor errors from a record",
         description=__doc__.split("\n\n")[0] if __doc__ else None)
-    can.cli.add_bus_arguments(p)
+    add_bus_arguments(p)
     p.add_argument("--log", type=Path, metavar="FILE", help="a CAN log file (.log, .asc, .blf)")
     p.add_argument("--readings", type=Path, metavar="DIR", help="a run directory with readings.npz")
     p.add_argument("--nav", type=Path, required=True, metavar="FILE", help="nav.toml")
@@ -50,58 +50,53 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def _source(args: argparse.Namespace) -> str:
-    from gradnav._cli import bus_config
-
-    bus = getattr(args, "interface", None) is not None or getattr(args, "channel", None) is not None
+    bus = bus_given(args)
     if not bus and args.log is None and args.readings is None:
         bus = bus_config(args) is not None  # CAN_INTERFACE/CAN_CHANNEL or can.ini
     given = [name for name, on in (("bus", bus), ("log", args.log is not None),
                                    ("readings", args.readings is not None)) if on]
     if len(given) != 1:
-        raise UserError("give exactly one of -i/-c (a bus), --log FILE or --readings DIR"
+        raise InputError("give exactly one of -i/-c (a bus), --log FILE or --readings DIR"
                         + (f" (got {', '.join(given)})" if given else ""))
     return given[0]
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``gradnav estimate``; 0 on success, 2 on bad input (via UserError)."""
-    from gradnav.matching import IllConditionedError
-    from gradnav.navconfig import ConfigError, load
+    """Run ``gradnav estimate``; 0 on success (bad input raises InputError: exit 2)."""
+    from gradnav.navconfig import load
     from gradnav.navigator import Navigator, feed_events
+    from gradnav.record import READINGS, TRUTH
 
     source = _source(args)
-    # The truth first: a bad --truth must fail before minutes of estimation, not after.
-    truth = _load_npz(args.truth / "truth.npz", TRUTH_KEYS) if args.truth is not None else None
-    try:
-        cfg = load(args.nav)
-        if args.extra_unknowns:
-            cfg = cfg.replace(extra_unknowns=True)
-        nav = Navigator(cfg, tuple(m.strip() for m in args.methods.split(",") if m.strip()))
-    except (ConfigError, ValueError) as exc:
-        raise UserError(str(exc)) from None
+    # Inputs and output paths first: a bad one must fail before minutes of estimation.
+    for out in (args.json, args.history):
+        if out is not None:
+            check_output_file(out)
+    truth = read_truth(args.truth / TRUTH) if args.truth is not None else None
+    cfg = load(args.nav)
+    if args.extra_unknowns:
+        cfg = cfg.replace(extra_unknowns=True)
+    nav = Navigator(cfg, tuple(m.strip() for m in args.methods.split(",") if m.strip()))
+    readings = read_readings(args.readings / READINGS) if source == "readings" else None
     health: dict = {"samples_after_gap": 0}
-    try:
-        if source == "readings":
-            z = _load_npz(args.readings / "readings.npz", ("t", "specific_force"))
-            nav.push_many(z["t"], z["specific_force"])
+    if readings is not None:
+        nav.push_many(*readings)
+    else:
+        from gradnav.receiver import Receiver
+
+        rx = Receiver(fd=bool(getattr(args, "fd", False)), sample_step=cfg.sample_step_s)
+        if source == "log":
+            from gradnav.receiver import log_frames
+
+            feed_events(nav, rx.iter(log_frames(args.log)), health)
         else:
-            from gradnav.receiver import Receiver
-
-            rx = Receiver(fd=bool(getattr(args, "fd", False)), sample_step=cfg.sample_step_s)
-            if source == "log":
-                from gradnav.receiver import log_frames
-
-                feed_events(nav, rx.iter(log_frames(args.log)), health)
-            else:
-                _run_bus(args, rx, nav, health)
-            health.update(rx.stats.to_dict())
-        res = nav.result()
-    except (IllConditionedError, ValueError) as exc:
-        raise UserError(str(exc).splitlines()[0]) from None
+            _run_bus(args, rx, nav, health)
+        health.update(rx.stats.to_dict())
+    res = nav.result()
     res.health.update(health)
     if truth is not None and len(truth["mat_je"]) < res.n_samples:
-        raise UserError(f"{args.truth / 'truth.npz'}: mat_je: {len(truth['mat_je'])} samples, "
-                        f"fewer than the {res.n_samples} estimated: not this record's truth")
+        raise InputError(f"{args.truth / TRUTH}: mat_je: {len(truth['mat_je'])} samples, "
+                         f"fewer than the {res.n_samples} estimated: not this record's truth")
     out = res.to_dict(truth)
     _print(out)
     if args.json is not None:
@@ -111,34 +106,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-TRUTH_KEYS = ("mat_je", "delta_omega0", "rho", "bias")
-
-
-def _load_npz(path: Path, keys: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """Arrays ``keys`` of an ``.npz`` file; one clear line on anything wrong."""
-    if not path.is_file():
-        raise UserError(f"{path}: no such file")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in keys if k not in z.files]
-            if missing:
-                raise UserError(f"{path}: missing {', '.join(missing)}")
-            return {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:  # not an npz, or pickled objects
-        raise UserError(f"{path}: not a readable .npz file ({exc})") from None
-
-
 def _run_bus(args, rx, nav, health) -> None:
-    import can
-    import can.cli
-
     from gradnav.navigator import feed_events
     from gradnav.receiver import BusReader
 
-    try:
-        bus = can.cli.create_bus_from_namespace(args)
-    except argparse.ArgumentError as exc:
-        raise UserError(f"cannot open CAN bus: {exc.__cause__ or exc}") from None
+    bus = open_bus(args)
     try:
         with BusReader(bus, rx) as reader:
             # A line a supervising process can wait for: frames from now on are received.

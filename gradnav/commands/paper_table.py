@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gradnav._cli import UserError
+from gradnav.exceptions import InputError
 
 
 @dataclass(frozen=True)
@@ -148,17 +148,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def load_run(d: Path) -> tuple:
     """(t, specific_force, truth, nav) of a saved run directory."""
-    import tomllib
+    from gradnav.record import RunRecord
 
-    try:
-        with np.load(d / "readings.npz") as z:
-            t, f = z["t"], z["specific_force"]
-        with np.load(d / "truth.npz") as z:
-            truth = {k: z[k] for k in z.files}
-        nav = tomllib.loads((d / "nav.toml").read_text())
-    except (OSError, KeyError, ValueError) as exc:
-        raise UserError(f"{d}: not a complete run ({exc})") from None
-    return t, f, truth, nav
+    rec = RunRecord.from_dir(d)
+    return rec.t, rec.specific_force, rec.truth, rec.nav
 
 
 def run(args: argparse.Namespace) -> int:
@@ -166,14 +159,14 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     if not args.runs.is_dir():
-        raise UserError(f"--runs {args.runs}: no such directory")
+        raise InputError(f"--runs {args.runs}: no such directory")
     results: dict[str, list[dict]] = {}
     for case in CASES:
         cdir = args.runs / case.name
         seeds = sorted(cdir.glob("seed-*")) if cdir.is_dir() else []
         results[case.name] = [evaluate(case, *load_run(d)) for d in seeds]
     if not any(results.values()):
-        raise UserError(f"--runs {args.runs}: no runs found (expected <case>/seed-<n>/)")
+        raise InputError(f"--runs {args.runs}: no runs found (expected <case>/seed-<n>/)")
     Console(width=220).print(table(results))
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=1) + "\n")

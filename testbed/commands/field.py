@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import numpy as np
@@ -9,9 +10,9 @@ import numpy as np
 from gradnav.earth import ELLIPSOIDS
 
 
-def add_parser(sub) -> None:
-    """Register the subcommand."""
-    p = sub.add_parser(
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
         "field",
         help="print the normal gravity-gradient tensor T_J (ENU, s^-2) as JSON",
         description="Print the normal gravitational gradient tensor T_J in ENU axes.",
@@ -26,17 +27,18 @@ def add_parser(sub) -> None:
     p.add_argument("--mjcf", action="store_true",
                    help="print the gradfield plugin <config> lines instead of JSON")
     p.set_defaults(func=run)
+    return p
 
 
 def run(args) -> int:
     """Print T_J (or the plugin configuration)."""
-    from gradnav._cli import UserError
+    from gradnav.exceptions import InputError
     from testbed.field import make_field
 
     if not -90 <= args.latitude <= 90:
-        raise UserError(f"--latitude: must be within [-90, 90] degrees, got {args.latitude}")
+        raise InputError(f"--latitude: must be within [-90, 90] degrees, got {args.latitude}")
     if not np.isfinite(args.height):
-        raise UserError("--height: must be finite")
+        raise InputError("--height: must be finite")
     fld = make_field(np.radians(args.latitude), args.height, args.model, args.ellipsoid)
     if args.mjcf:
         from testbed.simulation import plugin_config

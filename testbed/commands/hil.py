@@ -9,11 +9,11 @@ from pathlib import Path
 from gradnav._cli import positive_float, seed
 
 
-def add_parser(sub) -> None:
-    """Register the subcommand."""
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the subcommand to ``subparsers``."""
     import can.cli
 
-    p = sub.add_parser(
+    p = subparsers.add_parser(
         "hil",
         help="run a scenario end to end over a CAN bus and report the navigator's errors",
         description="Simulate SCENARIO, stream it on a CAN bus (python-can's in-process "
@@ -30,16 +30,17 @@ def add_parser(sub) -> None:
                    help="write report.json, the traffic log and the plots here")
     p.add_argument("--quiet", action="store_true", help="no live progress")
     p.set_defaults(func=run)
+    return p
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the HIL loop; print the table; write the report."""
     import tempfile
 
+    from gradnav._cli import UserError, bus_config
     from rich.console import Console
 
     from gradnav import frames
-    from gradnav._cli import UserError, bus_config
     from testbed.hil import print_table, run_hil, write_plots
     from testbed.scenario import ScenarioError
 

@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
-from gradnav._cli import positive_float, seed
+from gradnav.cliutil import positive_float, seed
 
 
-def add_parser(sub) -> None:
-    """Register the subcommand."""
-    p = sub.add_parser(
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
         "simulate",
         help="simulate a scenario; write readings.npz, truth.npz and nav.toml",
         description="Simulate an MJCF scenario and write DIR/readings.npz, DIR/truth.npz "
@@ -24,12 +25,15 @@ def add_parser(sub) -> None:
                    help="turn every sensor error, the noise and the bus rounding off")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+    return p
 
 
 def run(args) -> int:
     """Simulate and save."""
+    from gradnav.record import check_output_dir
     from testbed.simulation import simulate
 
+    check_output_dir(args.out)  # before the simulation, not after it
     r = simulate(args.scenario, args.duration, args.seed, args.ideal, not args.quiet)
     out = r.save(args.out)
     print(f"{len(r.t)} samples ({r.t[-1]:.2f} s at {r.sample_step} s) written to {out}/")
