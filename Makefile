@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 # Reinstall whenever a packaged source changes: tests run against the installed
-# package (plugin, start-up hook and package data included), as a user would.
+# package (plugin, entry points and package data included), as a user would.
 SOURCES := $(shell git ls-files 'gradnav/*' 'testbed/*' pyproject.toml setup.py 2>/dev/null)
 STAMP  := $(VENV)/.installed
 REPORT ?= reports/demo-$(shell date +%Y%m%d-%H%M%S)

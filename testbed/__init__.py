@@ -9,4 +9,5 @@ The frame, unit and sign conventions are those of :mod:`gradnav` (see its packag
 docstring): E body, J ENU, I inertial (MuJoCo's world, equal to J at t = 0),
 ``mat_je`` maps body to ENU coordinates, quaternions scalar first.
 """
-# Kept free of imports: the plugin's start-up hook imports this package.
+# Kept free of imports: `import mujoco` imports this package (the `mujoco.plugins`
+# entry point is testbed.plugin:register).
