@@ -16,14 +16,10 @@ name                              kind   meaning (default)
 ``anomaly_known``                 text   ``yes``: nav.toml carries U (a map); ``no``
 ``deflection_arcsec``             num    deflection of the vertical xi, eta (0 0)
 ``gravity_disturbance``           num    added to normal gravity, m/s^2 (0)
-``motion``                        text   ``sine``, ``earth_fixed`` or ``dynamics``
-``omega_amplitude``               num    alpha, s^-1 (sine)
-``omega_frequency``               num    nu, s^-1 (sine)
+``motion``                        text   a motion law of :data:`testbed.motions.MOTIONS`:
+                                         ``sine``, ``earth_fixed``, ``dynamics`` built in
 ``initial_euler_seq``             text   scipy sequence of the initial C, e.g. ``ZY``
 ``initial_euler_deg``             num    its angles, degrees
-``initial_omega``                 num    initial joint rate for dynamics, s^-1 (0 0 0)
-``torque_amplitude``              num    wave torque on the body, N m, body axes (0)
-``torque_frequency``              num    its angular frequencies, rad/s
 ``sample_step``                   num    s (0.01)
 ``duration``                      num    s
 ``arm_error_m``                   num    the navigator is told rho* = rho + this (0)
@@ -38,6 +34,12 @@ name                              kind   meaning (default)
                                          ``biases``
 ================================  =====  ==============================================
 
+Each motion law adds the parameters it reads (:attr:`testbed.motions.MotionLaw.PARAMS`):
+``sine`` its ``omega_amplitude`` and ``omega_frequency``, ``dynamics`` its
+``initial_omega``, ``torque_amplitude`` and ``torque_frequency`` (see
+:mod:`testbed.motions`). A parameter of another registered law is ignored, as the
+parameters of the other laws always were (so a scenario can switch laws by an override).
+
 The plugin's own numeric configuration (``tensor``, ``gravity``, ``earth_rate``,
 ``origin``) is derived from this block whenever the testbed loads a scenario. The values
 written in the files are the normal field at the position, what ``testbed field --mjcf``
@@ -50,11 +52,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gradnav.exceptions import ScenarioError
+from gradnav.earth import ELLIPSOIDS
+from gradnav.exceptions import InputError, ScenarioError
+
+if TYPE_CHECKING:
+    from testbed.motions import MotionLaw
 
 PREFIX = "gradnav/"
 SITES = ("nm0", "nm1", "nm2", "nm3")
@@ -72,13 +78,8 @@ _SCHEMA: dict[str, tuple[str, int | None, Any]] = {
     "deflection_arcsec": ("num", 2, [0.0, 0.0]),
     "gravity_disturbance": ("num", 1, 0.0),
     "motion": ("text", None, None),
-    "omega_amplitude": ("num", 3, [0.0] * 3),
-    "omega_frequency": ("num", 3, [0.0] * 3),
     "initial_euler_seq": ("text", None, ""),
     "initial_euler_deg": ("num", None, []),
-    "initial_omega": ("num", 3, [0.0] * 3),
-    "torque_amplitude": ("num", 3, [0.0] * 3),
-    "torque_frequency": ("num", 3, [0.0] * 3),
     "sample_step": ("num", 1, 0.01),
     "duration": ("num", 1, None),
     "arm_error_m": ("num", 3, [0.0] * 3),
@@ -93,9 +94,8 @@ _SCHEMA: dict[str, tuple[str, int | None, Any]] = {
 }
 _CHOICES = {
     "field_model": ("paper", "ellipsoid"),
-    "ellipsoid": ("GRS80", "WGS84"),
+    "ellipsoid": ELLIPSOIDS,
     "anomaly_known": ("yes", "no"),
-    "motion": ("sine", "earth_fixed", "dynamics"),
     "error_model": ("arm_lengths", "biases"),
 }
 _NONNEGATIVE = (
@@ -136,6 +136,45 @@ def _fail(path: Path, what: str, why: str) -> ScenarioError:
     return ScenarioError(f"{path}: {what}: {why}")
 
 
+def _motion_schema(path: Path, raw: dict[str, Any], overrides: dict[str, Any]
+                   ) -> tuple[type[MotionLaw], dict[str, tuple[str, int | None, Any]]]:
+    """The scenario's motion law and the schema it reads: the table above plus its own."""
+    from testbed.motions import MOTIONS
+
+    if "motion" in overrides:
+        elem, name = "override 'motion'", overrides["motion"]
+    else:
+        elem = f'<text name="{PREFIX}motion">'
+        if "motion" not in raw:
+            raise _fail(path, elem, "required but missing")
+        kind, name = raw["motion"]
+        if kind != "text":
+            raise _fail(path, elem, "must be a <text>")
+    try:
+        law = MOTIONS.get(name)
+    except InputError as exc:  # unknown (lists the registered laws) or unloadable
+        raise _fail(path, elem, str(exc)) from None
+    clash = sorted(set(law.PARAMS) & set(_SCHEMA))
+    if clash:
+        raise _fail(path, elem, f"motion law {name!r} redeclares the scenario parameter(s) "
+                    f"{', '.join(clash)}")
+    return law, {**_SCHEMA, **law.PARAMS}
+
+
+def _declared_by_another_law(key: str, law: type[MotionLaw]) -> bool:
+    """Whether a registered motion law other than ``law`` reads parameter ``key``."""
+    from testbed.motions import MOTIONS
+
+    for name in MOTIONS.names():
+        try:
+            other = MOTIONS.get(name)
+        except InputError:  # a broken third-party law: it declares nothing here
+            continue
+        if other is not law and key in other.PARAMS:
+            return True
+    return False
+
+
 def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     """Load and validate a scenario file.
 
@@ -172,20 +211,23 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     for t in spec.texts:
         if t.name.startswith(PREFIX):
             raw[t.name[len(PREFIX):]] = ("text", t.data.strip())
+    law, schema = _motion_schema(path, raw, overrides or {})
     for key, value in (overrides or {}).items():
-        if key not in _SCHEMA:
+        if key not in schema:
             raise _fail(path, f"override {key!r}", "unknown parameter")
-        kind = _SCHEMA[key][0]
+        kind = schema[key][0]
         raw[key] = (kind, value if kind == "text" else list(np.ravel(value)))
 
     params: dict[str, Any] = {}
-    for key in raw:
-        if key not in _SCHEMA:
-            raise _fail(path, f"<custom> {PREFIX}{key}", "unknown parameter")
-    for key, (kind, count, default) in _SCHEMA.items():
+    for key in list(raw):
+        if key not in schema:
+            if not _declared_by_another_law(key, law):
+                raise _fail(path, f"<custom> {PREFIX}{key}", "unknown parameter")
+            del raw[key]
+    for key, (kind, count, default) in schema.items():
         elem = f"<{'numeric' if kind == 'num' else 'text'} name=\"{PREFIX}{key}\">"
         if key not in raw:
-            if default is None and not (key in ("duration",) or key == "motion"):
+            if default is None and key != "duration":
                 raise _fail(path, elem, "required but missing")
             value = default
         else:
@@ -205,8 +247,6 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
                 raise _fail(path, elem, "must not be negative")
             value = float(arr[0]) if count == 1 else arr
         params[key] = value
-    if params["motion"] is None:
-        raise _fail(path, f'<text name="{PREFIX}motion">', "required but missing")
     lo, hi = params["omega0_error_range"]
     if lo > hi:
         raise _fail(path, f'<numeric name="{PREFIX}omega0_error_range">', "lo must not exceed hi")

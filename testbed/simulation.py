@@ -1,14 +1,9 @@
 """Run a scenario: MuJoCo motion, gradfield readings, error models, truth and nav files.
 
-Two ways to move the body, both read by the same plugin sensors:
-
-* prescribed motion (``sine``, ``earth_fixed``): the truth attitude is integrated to
-  ~1e-13 (:mod:`testbed.truth`) and replayed sample by sample through ``mj_inverse``,
-  which computes the plugin sensors at the given position, velocity and acceleration;
-* real dynamics (``dynamics``): ``mj_step`` integrates the body under MuJoCo's gravity
-  (``option/gravity``, constant: the 37' turn of the vertical over 150 s is ignored by
-  the dynamics but not by the sensors), joint damping and a wave torque, and the state
-  is sampled every ``sample_step``.
+The scenario's motion law (:mod:`testbed.motions`, by its ``gradnav/motion`` name) moves
+the body and reads the plugin sensors: a prescribed law replays its integrated truth
+through ``mj_inverse``, ``dynamics`` steps the body with ``mj_step``. This module then
+applies the sensor error models and writes what the navigator is told.
 """
 
 from __future__ import annotations
@@ -25,12 +20,11 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from gradnav import frames
+from gradnav.attitude import ARCSEC
 from gradnav.navconfig import phases_for
-from testbed import errors, scenario
+from testbed import motions, scenario, sensor_models
 from testbed.field import Field, make_field, random_anomaly
-from testbed.truth import EarthFixedMotion, SineMotion, mat_ij, prescribed_trajectory
 
-ARCSEC = np.pi / (180 * 3600)
 #: Samples one run may hold (readings and truth are ~250 bytes a sample): ~5 GB.
 MAX_SAMPLES = 20_000_000
 
@@ -54,7 +48,8 @@ def scenario_field(sc: scenario.Scenario, seed: int) -> Field:
     """The world's field for a scenario and seed (U drawn when ``anomaly_max`` > 0)."""
     p = sc.params
     if p["anomaly_max"] > 0:
-        anomaly = random_anomaly(p["anomaly_max"], errors.rng(seed, errors.STREAM_ANOMALY))
+        draws = sensor_models.rng(seed, sensor_models.STREAM_ANOMALY)
+        anomaly = random_anomaly(p["anomaly_max"], draws)
     else:
         anomaly = p["anomaly"]
     try:
@@ -122,10 +117,6 @@ def _check_geometry(sc: scenario.Scenario, model) -> None:
         if arm[k - 1] <= 0 or np.abs(off).max() > 1e-9 * abs(arm[k - 1]):
             raise fail(f'<site name="nm{k}">', f"must sit on the body's {'xyz'[k - 1]} axis "
                        f"through nm0, in its positive direction (arm {arm.tolist()})")
-    if sc["motion"] == "dynamics" and model.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
-        # With Euler or implicit integrators MuJoCo treats damping implicitly, so the
-        # trajectory is not the integral of the qacc the sensors see.
-        raise fail("<option integrator>", 'must be "RK4" for motion "dynamics"')
 
 
 def initial_attitude(sc: scenario.Scenario) -> NDArray[np.float64]:
@@ -195,83 +186,6 @@ def _sites(model) -> list[int]:
     return [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in scenario.SITES]
 
 
-def _sensor_rows(model, data) -> NDArray[np.float64]:
-    return np.stack([data.sensor(s).data for s in scenario.SITES])
-
-
-def _prescribed(sc, model, data, fld, t, progress):
-    import mujoco
-
-    p = sc.params
-    c0 = initial_attitude(sc)
-    if p["motion"] == "sine":
-        motion = SineMotion(np.asarray(p["omega_amplitude"]), np.asarray(p["omega_frequency"]))
-    else:  # earth_fixed: omega = C' u_J keeps C constant
-        motion = EarthFixedMotion(c0.T @ fld.earth_rate)
-    traj = prescribed_trajectory(motion, c0, fld.earth_rate, t)
-    out = np.empty((len(t), 4, 3))
-    for i in range(len(t)):
-        data.time = t[i]
-        data.qpos[:4] = traj.quat_ie[i]
-        data.qvel[:3] = traj.omega[i]
-        data.qacc[:3] = traj.omega_dot[i]
-        mujoco.mj_inverse(model, data)
-        out[i] = _sensor_rows(model, data)
-        if progress and i % 500 == 0:
-            progress(i, len(t))
-    return out, traj.omega, traj.omega_dot, traj.mat_je
-
-
-def _dynamics(sc, model, data, fld, t, progress):
-    import mujoco
-
-    p = sc.params
-    h = p["sample_step"]
-    per = h / model.opt.timestep
-    if abs(per - round(per)) > 1e-9 or round(per) < 1:
-        raise scenario.ScenarioError(
-            f"{sc.path}: <numeric name=\"gradnav/sample_step\">: must be a whole multiple "
-            f"of option/timestep {model.opt.timestep}"
-        )
-    per = round(per)
-    c0 = initial_attitude(sc)
-    # I = J at t = 0, so the initial world attitude is C(0).
-    data.qpos[:4] = Rotation.from_matrix(c0).as_quat(scalar_first=True)
-    data.qvel[:3] = p["initial_omega"]
-    amp, freq = np.asarray(p["torque_amplitude"]), np.asarray(p["torque_frequency"])
-    n = len(t)
-    out = np.empty((n, 4, 3))
-    omega = np.empty((n, 3))
-    omega_dot = np.empty((n, 3))
-    quat = np.empty((n, 4))
-    def wave_torque(m, d) -> None:
-        # Evaluated by MuJoCo at every RK4 stage's own time: a torque held over each step
-        # would lag the one the readings see, and omega would drift from int(omega_dot).
-        d.qfrc_applied[:3] = amp * np.sin(freq * d.time)
-
-    torqued = bool(np.any(amp))
-    if torqued:
-        mujoco.set_mjcb_control(wave_torque)
-    try:
-        for i in range(n):
-            for _ in range(per if i else 0):
-                mujoco.mj_step(model, data)
-            mujoco.mj_forward(model, data)
-            out[i] = _sensor_rows(model, data)
-            omega[i] = data.qvel[:3]
-            omega_dot[i] = data.qacc[:3]
-            quat[i] = data.qpos[:4]
-            if progress and i % 500 == 0:
-                progress(i, n)
-    finally:
-        if torqued:
-            mujoco.set_mjcb_control(None)
-    mat_ie = Rotation.from_quat(quat, scalar_first=True).as_matrix()
-    t_actual = t[0] + np.arange(n) * per * model.opt.timestep
-    mat_je = np.einsum("nji,njk->nik", mat_ij(fld.earth_rate, t_actual), mat_ie)
-    return out, omega, omega_dot, mat_je
-
-
 def simulate(
     scenario_path: str | Path,
     duration: float | None = None,
@@ -336,21 +250,22 @@ def simulate(
         def progress(i, total):  # noqa: F811
             bar.update(task, completed=i)
 
+    law = motions.MOTIONS.get(p["motion"])(p)
+    world = motions.World(path, model, data, fld.earth_rate, initial_attitude(sc), t,
+                          scenario.SITES, progress or None)
     try:
-        if p["motion"] == "dynamics":
-            ideal_f, omega, omega_dot, mat_je = _dynamics(sc, model, data, fld, t, progress)
-        else:
-            ideal_f, omega, omega_dot, mat_je = _prescribed(sc, model, data, fld, t, progress)
+        ideal_f, traj = law.simulate(world)
     finally:
         if bar is not None:
             bar.stop()
+    omega, omega_dot, mat_je = traj.omega, traj.omega_dot, traj.mat_je
 
     if ideal:
-        errs = errors.SensorErrors.none()
+        errs = sensor_models.SensorErrors.none()
         arm_error = np.zeros(3)
         d_omega0 = np.zeros(3)
     else:
-        errs = errors.SensorErrors.draw(
+        errs = sensor_models.SensorErrors.draw(
             seed,
             bias_max=p["bias_max"],
             scale_factor_std=p["scale_factor_std"],
@@ -361,7 +276,7 @@ def simulate(
         )
         arm_error = np.asarray(p["arm_error_m"], float)
         lo, hi = p["omega0_error_range"]
-        g = errors.rng(seed, errors.STREAM_OMEGA0)
+        g = sensor_models.rng(seed, sensor_models.STREAM_OMEGA0)
         d_omega0 = g.uniform(lo, hi, 3) * g.choice([-1.0, 1.0], 3)
     readings, saturated = errs.apply(ideal_f, seed)
     if not ideal:

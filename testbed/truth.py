@@ -65,8 +65,8 @@ class SineMotion(Motion):
 
 
 @dataclass(frozen=True)
-class EarthFixedMotion(Motion):
-    """The body held fixed on the Earth: omega = C' u_J, constant."""
+class ConstantMotion(Motion):
+    """A constant absolute rate, body axes (the Earth-fixed body: omega = C' u_J)."""
 
     omega_body: NDArray[np.float64]
 

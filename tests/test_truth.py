@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from testbed.truth import EarthFixedMotion, SineMotion, integrate_attitude, mat_ij
+from testbed.truth import ConstantMotion, SineMotion, integrate_attitude, mat_ij
 
 PAPER = SineMotion(np.array([0.3, 0.03, 0.015]), np.array([1.0, 0.31, 0.31]))
 
@@ -32,7 +32,7 @@ def test_default_steps_agree_with_finer_over_the_paper_run():
 def test_constant_rate_is_an_exact_rotation():
     w = np.array([1e-3, -2e-3, 4e-4])
     t = np.arange(1001) * 0.01
-    q = integrate_attitude(EarthFixedMotion(w), np.array([1.0, 0, 0, 0]), t)
+    q = integrate_attitude(ConstantMotion(w), np.array([1.0, 0, 0, 0]), t)
     exact = Rotation.from_rotvec(np.outer(t, w)).as_quat(scalar_first=True)
     np.testing.assert_allclose(q, exact, atol=1e-14)
 
