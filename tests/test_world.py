@@ -1,8 +1,10 @@
 """The simulated world: plugin readings satisfy (3.1), Earth-fixed bodies, outputs."""
 
+import os
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -145,6 +147,42 @@ def test_version_mismatch_names_both_versions():
         plugin.check_version("9.9.9")
     msg = str(info.value)
     assert "9.9.9" in msg and mujoco.__version__ in msg and "\n" not in msg
+
+
+def test_plugin_built_for_another_mujoco_warns_at_import_and_refuses_to_load(tmp_path):
+    # A testbed/plugin whose build says 9.9.9, first on sys.path: the entry point that
+    # `import mujoco` calls must not break the import, and load() must say why, once.
+    import shutil
+
+    installed = Path(plugin.__file__).parent
+    assert plugin.LIBRARY.exists(), "the installed package has no plugin"
+    pkg = tmp_path / "testbed" / "plugin"
+    pkg.mkdir(parents=True)
+    (tmp_path / "testbed" / "__init__.py").write_text("")
+    shutil.copy(installed / "__init__.py", pkg)
+    shutil.copy(plugin.LIBRARY, pkg)
+    (pkg / "_build.py").write_text('MUJOCO_VERSION = "9.9.9"\n')
+    code = (
+        "import warnings\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        "    import mujoco\n"
+        "print('warned', [str(w.message) for w in caught if '9.9.9' in str(w.message)])\n"
+        "from testbed import plugin\n"
+        "assert plugin.__file__.startswith(sys.argv[1]), plugin.__file__\n"
+        "try:\n"
+        "    plugin.load()\n"
+        "except plugin.PluginError as exc:\n"
+        "    print('refused', exc)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", "import sys\n" + code, str(tmp_path)],
+                          capture_output=True, text=True, cwd="/", timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(tmp_path)})
+    assert proc.returncode == 0, proc.stderr
+    warned, refused = proc.stdout.splitlines()
+    assert warned.startswith("warned ['") and "9.9.9" in warned
+    assert refused.startswith("refused ") and "9.9.9" in refused
+    assert f"MuJoCo {mujoco.__version__} is running" in refused
 
 
 def test_outputs_follow_the_contract(tmp_path):

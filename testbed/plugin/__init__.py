@@ -77,7 +77,7 @@ def check_version(running: str) -> Path:
         raise PluginError(
             f"gradfield plugin ({library}) was built against MuJoCo {built} but MuJoCo "
             f"{running} is running: reinstall gradnav (`pip install --force-reinstall .`) "
-            f"or install mujoco=={built}"
+            f"or install mujoco=={built} mujoco-core=={built}"
         )
     return library
 
