@@ -4,6 +4,7 @@ The same model (models/pendulum.xml: RK4, 2 ms) is stepped twice in this run: on
 its four gradfield sensors, once with them replaced by four built-in ``accelerometer``
 sensors on the same sites. Prints both rates and their ratio (plugin / built-in). The
 rates are wall-clock and vary with the machine's load; the ratio is what to compare.
+The goal is >= 0.95; MuJoCo 4.1.0 on the 2-core development machine gave 0.970.
 """
 
 from __future__ import annotations

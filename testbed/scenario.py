@@ -16,8 +16,7 @@ name                              kind   meaning (default)
 ``anomaly_known``                 text   ``yes``: nav.toml carries U (a map); ``no``
 ``deflection_arcsec``             num    deflection of the vertical xi, eta (0 0)
 ``gravity_disturbance``           num    added to normal gravity, m/s^2 (0)
-``motion``                        text   a motion law of :data:`testbed.motions.MOTIONS`:
-                                         ``sine``, ``earth_fixed``, ``dynamics`` built in
+``motion``                        text   a motion law of :data:`testbed.motions.MOTIONS`
 ``initial_euler_seq``             text   scipy sequence of the initial C, e.g. ``ZY``
 ``initial_euler_deg``             num    its angles, degrees
 ``sample_step``                   num    s (0.01)
@@ -34,11 +33,9 @@ name                              kind   meaning (default)
                                          ``biases``
 ================================  =====  ==============================================
 
-Each motion law adds the parameters it reads (:attr:`testbed.motions.MotionLaw.PARAMS`):
-``sine`` its ``omega_amplitude`` and ``omega_frequency``, ``dynamics`` its
-``initial_omega``, ``torque_amplitude`` and ``torque_frequency`` (see
-:mod:`testbed.motions`). A parameter of another registered law is ignored, as the
-parameters of the other laws always were (so a scenario can switch laws by an override).
+Each motion law adds the parameters it reads (:attr:`testbed.motions.MotionLaw.PARAMS`;
+the built-in laws and theirs are listed in :mod:`testbed.motions`). A parameter of
+another registered law is ignored, so that a scenario can switch laws by an override.
 
 The plugin's own numeric configuration (``tensor``, ``gravity``, ``earth_rate``,
 ``origin``) is derived from this block whenever the testbed loads a scenario. The values
