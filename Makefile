@@ -17,7 +17,13 @@ install: $(STAMP)
 $(STAMP): $(SOURCES)
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
+	@# A stale build/ would package files of an older tree (setuptools reuses it).
+	rm -rf build
 	$(BIN)/python -m pip install --quiet ".[test]"
+	@# Upgrading a venv from the monolithic mujoco 3.x deletes mujoco-core's files.
+	@$(BIN)/python -c "import mujoco" 2>/dev/null || $(BIN)/python -m pip install --quiet \
+		--force-reinstall --no-deps $$($(BIN)/python -m pip list --format=freeze | \
+		grep -E '^mujoco(-core|-studio)?==')
 	@touch $@
 
 demo: $(STAMP)
