@@ -45,7 +45,7 @@ from scipy.spatial.transform import Rotation
 
 from .attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
 from .errormodels import ErrorModel, corrected
-from .exceptions import GapError
+from .exceptions import EstimationRefused, GapError
 from .kinematics import integrate_attitude
 from .matching import (
     ConvergenceError,
@@ -60,7 +60,6 @@ from .matching import (
 from .navconfig import NavConfig
 from .orientation import (
     BranchDecision,
-    BranchError,
     average_rotations,
     branches,
     earth_increment,
@@ -403,12 +402,12 @@ class Navigator:
         """
         s = half_width(self.cfg.quadrature_order)
         if self._n < 2 * s + 1:
-            raise ValueError(f"only {self._n} samples: too few to estimate anything")
+            raise EstimationRefused(f"only {self._n} samples: too few to estimate anything")
         f, y = self._arrays()
         n = len(f)
         out: dict[str, MethodResult] = {}
         refused: dict[str, str] = {}
-        first_error: ValueError | None = None
+        first_error: EstimationRefused | None = None
         runners = {"paper": self._paper_method, "whole_record": self._whole_record,
                    "smoothed": lambda f, y: self._smoothed(f, y, out.get("whole_record"))}
         for name in self.methods:
@@ -417,7 +416,7 @@ class Navigator:
             # refuse is it an error.
             try:
                 out[name] = runners[name](f, y)
-            except (IllConditionedError, BranchError) as exc:
+            except EstimationRefused as exc:
                 refused[name] = str(exc).splitlines()[0]
                 first_error = first_error or exc
         if not out:
@@ -464,7 +463,7 @@ class Navigator:
         i_star = (min(est_end, n - 1) // step) * step
         n_avg = int(round(self.cfg.averaging_s / self.h))
         if i_star + 2 * s_k >= n:
-            raise ValueError(f"the record ends at sample {n - 1}, before the attitude phase "
+            raise EstimationRefused(f"the record ends at sample {n - 1}, before the attitude phase "
                              f"after t* (sample {i_star}): shorten estimation_s")
         ep, n_c, w_c = self._corrected(f, y, match.theta, i_star)
         psi = self._psi(n_c, w_c)

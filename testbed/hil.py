@@ -31,6 +31,7 @@ import numpy as np
 
 from gradnav import frames
 from gradnav.attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
+from gradnav.exceptions import BusError, GradnavError, InputError
 from gradnav.orientation import average_rotations
 
 #: What the paper reports for its §7 scenario (SPEC §4): text per quantity.
@@ -134,6 +135,8 @@ def run_hil(
     console=None,
     bitrate: float = frames.BITRATE,
     data_bitrate: float = frames.DATA_BITRATE,
+    overrides: dict[str, Any] | None = None,
+    traffic_log: bool = True,
 ) -> HilRun:
     """Simulate, stream, receive, estimate; return the run read back from its files.
 
@@ -157,6 +160,11 @@ def run_hil(
         Shows progress when given.
     bitrate, data_bitrate : float
         Bit rates for the bus-load figures, bit/s.
+    overrides : dict, optional
+        Scenario parameters replacing the file's (as ``testbed campaign --vary``).
+    traffic_log : bool
+        Record the traffic as ``traffic.log`` (the health plots need it; a campaign
+        does not). On SocketCAN it is always recorded.
 
     Returns
     -------
@@ -169,15 +177,15 @@ def run_hil(
     scenario = Path(scenario)
     out = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="hil-"))
     out.mkdir(parents=True, exist_ok=True)
-    sim = simulate(scenario, duration, seed, progress=console is not None)
+    sim = simulate(scenario, duration, seed, progress=console is not None, overrides=overrides)
     sim.save(out / "run")
     interface = interface or "virtual"
     if interface == "virtual":
         stats = _virtual(sim, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}", fd,
-                         console, bitrate, data_bitrate)
+                         console, bitrate, data_bitrate, traffic_log)
     else:
         if channel is None:
-            raise ValueError(f"-c CHANNEL is required with -i {interface}")
+            raise BusError(f"-c CHANNEL is required with -i {interface}")
         stats = _separate_processes(sim, out, interface, channel, fd, console, bitrate,
                                     data_bitrate)
     import mujoco
@@ -186,6 +194,7 @@ def run_hil(
         "scenario": str(scenario),
         "scenario_sha256": hashlib.sha256(scenario.read_bytes()).hexdigest(),
         "seed": seed,
+        "overrides": sim.meta.get("overrides", {}),
         "duration_s": float(sim.t[-1]),
         "interface": interface,
         "channel": channel,
@@ -210,7 +219,8 @@ def load_run(directory: str | Path) -> HilRun:
                   json.loads((d / "meta.json").read_text()), d)
 
 
-def _virtual(sim, out: Path, channel: str, fd: bool, console, bitrate, data_bitrate) -> dict:
+def _virtual(sim, out: Path, channel: str, fd: bool, console, bitrate, data_bitrate,
+             traffic_log: bool = True) -> dict:
     """Streamer thread and navigator in this process, on python-can's virtual bus."""
     import can
 
@@ -232,7 +242,8 @@ def _virtual(sim, out: Path, channel: str, fd: bool, console, bitrate, data_bitr
         try:
             result["stats"] = stream(enumerate(sim.specific_force), tx_bus, fd=fd,
                                      sample_step=sim.sample_step, pace="max",
-                                     log=out / "traffic.log", bitrate=bitrate,
+                                     log=out / "traffic.log" if traffic_log else None,
+                                     bitrate=bitrate,
                                      data_bitrate=data_bitrate)
         except Exception as exc:  # handed to the main thread, which raises it
             result["error"] = exc
@@ -318,8 +329,8 @@ def _separate_processes(sim, out: Path, interface: str, channel: str, fd: bool, 
         if est.poll() is not None or time.monotonic() > deadline:
             est.kill()
             why = "".join(err_lines).strip().splitlines()
-            raise RuntimeError(f"gradnav estimate did not start on {interface} {channel}: "
-                               + (why[-1] if why else "no output"))
+            raise BusError(f"gradnav estimate did not start on {interface} {channel}: "
+                           + (why[-1] if why else "no output"))
 
     # The capture: a third socket on the bus, as candump would be.
     cap_bus = can.Bus(interface=interface, channel=channel, fd=fd)
@@ -349,15 +360,18 @@ def _separate_processes(sim, out: Path, interface: str, channel: str, fd: bool, 
                 stdout, _ = est.communicate(timeout=600)
             except subprocess.TimeoutExpired:
                 est.kill()
-                raise RuntimeError("gradnav estimate did not finish within 600 s") from None
+                raise GradnavError("gradnav estimate did not finish within 600 s") from None
     finally:
         notifier.stop()
         logger.stop()
         cap_bus.shutdown()
         tx_bus.shutdown()
-    if est.returncode != 0:
-        raise RuntimeError(f"gradnav estimate failed ({est.returncode}): "
-                           + "".join(err_lines)[-800:].strip())
+    if est.returncode == 2:  # its input was refused: one line, the user's to act on
+        why = "".join(err_lines).strip().splitlines()
+        raise InputError(why[-1] if why else "gradnav estimate refused its input")
+    if est.returncode != 0:  # a crash: keep its traceback for whoever debugs it
+        raise GradnavError(f"gradnav estimate failed ({est.returncode}):\n"
+                           + "".join(err_lines)[-3000:].strip())
     return _stream_dict(st)
 
 

@@ -39,9 +39,7 @@ __all__ = [
     "Pace",
     "StreamStats",
     "default_pace",
-    "open_bus",
     "parse_pace",
-    "resolve_interface",
     "stream",
 ]
 
@@ -125,45 +123,9 @@ def parse_pace(text: str) -> Pace:
     )
 
 
-def resolve_interface(namespace: argparse.Namespace) -> str | None:
-    """Return the interface python-can will use for these bus arguments.
-
-    Command line first, then the ``CAN_INTERFACE``/``CAN_CHANNEL`` environment, then
-    python-can's config file; None if none names an interface.
-    """
-    from gradnav.cliutil import bus_config
-
-    cfg = bus_config(namespace)
-    return None if cfg is None else str(cfg["interface"])
-
-
 def default_pace(interface: str | None) -> Pace:
     """``realtime`` on SocketCAN (real hardware paces at the sample rate), else ``max``."""
     return "realtime" if interface == "socketcan" else "max"
-
-
-def open_bus(namespace: argparse.Namespace, **kwargs: object) -> can.BusABC:
-    """Open the bus named by python-can's standard bus arguments.
-
-    Parameters
-    ----------
-    namespace : argparse.Namespace
-        Parsed by a parser that got ``can.cli.add_bus_arguments``.
-    **kwargs
-        Extra ``can.Bus`` options.
-
-    Raises
-    ------
-    can.CanError
-        One line naming interface, channel and the cause.
-    """
-    try:
-        return can.cli.create_bus_from_namespace(namespace, **kwargs)
-    except argparse.ArgumentError as exc:
-        cause = exc.__cause__ if exc.__cause__ is not None else exc
-        where = ", ".join(f"{k}={getattr(namespace, k)!r}" for k in ("interface", "channel")
-                          if k in namespace) or "from config/environment"
-        raise can.CanInitializationError(f"cannot open CAN bus ({where}): {cause}") from cause
 
 
 def _is_tx_full(exc: BaseException) -> bool:

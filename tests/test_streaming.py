@@ -24,6 +24,7 @@ import pytest
 from _support import cantools_decode
 
 from gradnav import frames as F
+from gradnav.cliutil import build_parser, dispatch
 from gradnav.commands import listen
 from gradnav.receiver import BusReader, Receiver, Sample, read_log
 from testbed import streaming
@@ -362,9 +363,10 @@ def test_testbed_run_streams_logs_and_saves(tmp_path, monkeypatch):
 
 
 def test_testbed_run_bad_input_is_named(tmp_path, capsys):
-    args = _parser(run_cmd).parse_args(["run", str(tmp_path / "nope.xml"), "-i", "virtual"])
-    assert args.func(args) == 2
-    assert "nope.xml: no such scenario file" in capsys.readouterr().err
+    parser = build_parser("testbed", "testbed.commands", ("run",), "test")
+    assert dispatch(parser, ["run", str(tmp_path / "nope.xml"), "-i", "virtual"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith("nope.xml: no such scenario file"), err
 
 
 def test_gradnav_listen_on_a_log_writes_json(tmp_path):
@@ -433,6 +435,7 @@ def test_gradnav_listen_live_on_a_bus(tmp_path, monkeypatch):
 def test_gradnav_listen_rejects_bus_and_log_together(tmp_path, capsys):
     log = tmp_path / "t.log"
     log.write_text("")
-    args = _parser(listen).parse_args(["listen", "--log", str(log), "-i", "virtual"])
-    assert args.func(args) == 2
-    assert "either -i/-c (a bus) or --log FILE" in capsys.readouterr().err
+    parser = build_parser("gradnav", "gradnav.commands", ("listen",), "test")
+    assert dispatch(parser, ["listen", "--log", str(log), "-i", "virtual"]) == 2
+    err = capsys.readouterr().err
+    assert err == "gradnav listen: error: give either -i/-c (a bus) or --log FILE, not both\n"

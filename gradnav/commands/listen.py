@@ -24,12 +24,10 @@ from rich.live import Live
 from rich.table import Table
 
 from gradnav import frames
-from gradnav._cli import error_line, positive_float
+from gradnav.cliutil import add_bus_arguments, bus_given, open_bus, positive_float
+from gradnav.exceptions import BusError, InputError
 from gradnav.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
-
-
-def _error(msg: str) -> None:
-    error_line("gradnav listen", msg)
+from gradnav.record import check_output_file
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -39,7 +37,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="show sample rate, bus load and health counters of the newtonmeter frames",
         description=__doc__.split("\n\n")[0] if __doc__ else None,
     )
-    can.cli.add_bus_arguments(p)
+    add_bus_arguments(p)
     p.add_argument("--log", type=Path, metavar="FILE",
                    help="read a log file (.log candump, .asc, .blf, ...) instead of a bus")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the final counters here")
@@ -137,16 +135,14 @@ def _report(source: str, rx: Receiver, bitrate: float, data_bitrate: float) -> d
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``gradnav listen``; return the exit status (0 ok, 1 bus failure, 2 bad input)."""
-    if args.log is not None and ("interface" in args or "channel" in args):
-        _error("give either -i/-c (a bus) or --log FILE, not both")
-        return 2
+    """Run ``gradnav listen``; 0 (bad input and bus failures raise: exit 2)."""
+    if args.log is not None and bus_given(args):
+        raise InputError("give either -i/-c (a bus) or --log FILE, not both")
     if args.log is not None and not args.log.is_file():
-        _error(f"--log {args.log}: no such file")
-        return 2
-    if args.duration is not None and not args.duration > 0:
-        _error(f"--duration {args.duration}: must be positive")
-        return 2
+        raise InputError(f"--log {args.log}: no such file")
+    for out in (args.json, args.samples):
+        if out is not None:
+            check_output_file(out)
     fd = bool(getattr(args, "fd", False))
     bitrate = getattr(args, "bitrate", None) or frames.BITRATE
     data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
@@ -154,13 +150,14 @@ def run(args: argparse.Namespace) -> int:
         rx = Receiver(fd=fd, sample_step=args.sample_step, window=args.window,
                       silence_periods=args.silence_periods, bitrate=bitrate,
                       data_bitrate=data_bitrate)
-    except ValueError as exc:
-        _error(f"{exc}")
-        return 2
+    except ValueError as exc:  # --sample-step, --window, --silence-periods out of range
+        raise InputError(str(exc)) from None
+    # The bus before the live table: a bus that does not open is one line, not a table
+    # of zeros.
+    bus = open_bus(args) if args.log is None else None
     console = Console()
     rates = _Rates()
-    status = 0
-    source = str(args.log) if args.log is not None else "bus"
+    source = str(args.log) if args.log is not None else str(bus.channel_info)
 
     def view(now: float | None) -> Group:
         silent = rx.silent_for(now) if now is not None else 0.0
@@ -196,10 +193,12 @@ def run(args: argparse.Namespace) -> int:
                 keep(rx.feed(msg))
                 draw(rx.stats.last_timestamp)
         else:
-            status = _listen_bus(args, rx, draw, keep)
+            _listen_bus(args, bus, rx, draw, keep)
     except KeyboardInterrupt:
         pass
     finally:
+        if bus is not None:
+            bus.shutdown()
         keep(rx.flush())
         if live is not None:
             live.update(view(None), refresh=True)
@@ -211,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
         args.json.write_text(json.dumps(report, indent=2) + "\n")
     if args.samples is not None:
         save_samples(args.samples, samples, gaps)
-    return status
+    return 0
 
 
 def save_samples(path: Path, samples: list[Sample], gaps: list[Gap]) -> None:
@@ -230,29 +229,18 @@ def save_samples(path: Path, samples: list[Sample], gaps: list[Gap]) -> None:
     )
 
 
-def _listen_bus(args: argparse.Namespace, rx: Receiver,
-                draw: Callable[[float | None], None], keep: Callable) -> int:
+def _listen_bus(args: argparse.Namespace, bus: can.BusABC, rx: Receiver,
+                draw: Callable[[float | None], None], keep: Callable) -> None:
+    reader = BusReader(bus, rx).start()
+    # A line a supervising process (or person) can wait for: frames sent from now on are
+    # received.
+    print(f"gradnav listen: listening on {bus.channel_info}", file=sys.stderr, flush=True)
     try:
-        bus = can.cli.create_bus_from_namespace(args)
-    except argparse.ArgumentError as exc:
-        cause = exc.__cause__ if exc.__cause__ is not None else exc
-        _error(f"cannot open CAN bus: {cause}")
-        return 1
-    try:
-        reader = BusReader(bus, rx).start()
-        # A line a supervising process (or person) can wait for: frames sent from now
-        # on are received.
-        print(f"gradnav listen: listening on {bus.channel_info}", file=sys.stderr, flush=True)
-        try:
-            for ev in reader.events(duration=args.duration, idle=args.idle):
-                if ev is not None:
-                    keep((ev,))
-                draw(time.time())
-        except can.CanError as exc:
-            _error(f"{exc}")
-            return 1
-        finally:
-            reader.stop()  # the notifier must stop before the bus shuts down
+        for ev in reader.events(duration=args.duration, idle=args.idle):
+            if ev is not None:
+                keep((ev,))
+            draw(time.time())
+    except can.CanError as exc:
+        raise BusError(f"{bus.channel_info}: {exc}") from exc
     finally:
-        bus.shutdown()
-    return 0
+        reader.stop()  # the notifier must stop before the bus shuts down

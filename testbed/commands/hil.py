@@ -6,13 +6,13 @@ import argparse
 import json
 from pathlib import Path
 
-from gradnav._cli import positive_float, seed
+from gradnav.cliutil import add_bus_arguments, bus_config, positive_float, seed
+from gradnav.exceptions import BusError
+from gradnav.record import check_output_dir
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the subcommand to ``subparsers``."""
-    import can.cli
-
     p = subparsers.add_parser(
         "hil",
         help="run a scenario end to end over a CAN bus and report the navigator's errors",
@@ -22,7 +22,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "paper's figure.",
     )
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml")
-    can.cli.add_bus_arguments(p)
+    add_bus_arguments(p)
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated time, s (default: the scenario's)")
     p.add_argument("--seed", type=seed, default=0, metavar="N", help="world seed (0)")
@@ -35,41 +35,31 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Run the HIL loop; print the table; write the report."""
+    import sys
     import tempfile
 
-    from gradnav._cli import UserError, bus_config
     from rich.console import Console
 
     from gradnav import frames
     from testbed.hil import print_table, run_hil, write_plots
-    from testbed.scenario import ScenarioError
 
     cfg = bus_config(args)
     interface = cfg["interface"] if cfg else "virtual"
     channel = cfg.get("channel") if cfg else getattr(args, "channel", None)
     if interface != "virtual" and channel is None:
-        raise UserError(f"-c CHANNEL is required with -i {interface}")
-    if args.duration is not None and args.duration <= 0:
-        raise UserError(f"--duration {args.duration}: must be positive")
-    import sys
+        raise BusError(f"-c CHANNEL is required with -i {interface}")
+    if args.report is not None:
+        check_output_dir(args.report)
 
     # Rich assumes 80 columns when not on a terminal: the table needs ~125.
     console = Console(width=None if sys.stdout.isatty() else 130)
     out = args.report if args.report is not None else Path(tempfile.mkdtemp(prefix="hil-"))
     bitrate = getattr(args, "bitrate", None) or frames.BITRATE
     data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
-    try:
-        run_ = run_hil(args.scenario, interface=interface, channel=channel,
-                       fd=bool(getattr(args, "fd", False)), duration=args.duration,
-                       seed=args.seed, directory=out,
-                       console=None if args.quiet else console, bitrate=bitrate,
-                       data_bitrate=data_bitrate)
-    except (ValueError, RuntimeError) as exc:
-        # The navigator's refusals (record too short, ill-conditioned, branch undecided)
-        # and a failed estimator process are the user's to act on, not tracebacks.
-        if isinstance(exc, ScenarioError):
-            raise
-        raise UserError(str(exc).strip().splitlines()[0]) from None
+    run_ = run_hil(args.scenario, interface=interface, channel=channel,
+                   fd=bool(getattr(args, "fd", False)), duration=args.duration,
+                   seed=args.seed, directory=out, console=None if args.quiet else console,
+                   bitrate=bitrate, data_bitrate=data_bitrate)
     console.print()
     print_table(run_, console)
     if args.report is not None:

@@ -18,20 +18,11 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from gradnav import frames
-from gradnav._cli import error_line, positive_float, seed
+from gradnav.cliutil import add_bus_arguments, bus_config, open_bus, positive_float, seed
+from gradnav.exceptions import BusError, InputError, ScenarioError
 from gradnav.frames import bus_load, frames_per_second
-from testbed.streaming import (
-    LOG_SUFFIXES,
-    default_pace,
-    open_bus,
-    parse_pace,
-    resolve_interface,
-    stream,
-)
-
-
-def _error(msg: str) -> None:
-    error_line("testbed run", msg)
+from gradnav.record import check_output_dir, check_output_file
+from testbed.streaming import LOG_SUFFIXES, default_pace, parse_pace, stream
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -42,7 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description=__doc__.split("\n\n")[0] if __doc__ else None,
     )
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml", help="MJCF scenario")
-    can.cli.add_bus_arguments(p)
+    add_bus_arguments(p)
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated seconds (default: the scenario's)")
     p.add_argument("--seed", type=seed, default=0, metavar="N", help="error-model seed (default 0)")
@@ -63,24 +54,24 @@ def _simulate(args: argparse.Namespace) -> object:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``testbed run``; return the exit status (0 ok, 1 bus failure, 2 bad input)."""
+    """Run ``testbed run``; 0 (bad input and bus failures raise: exit 2)."""
     if not args.scenario.is_file():
-        _error(f"{args.scenario}: no such scenario file")
-        return 2
-    if args.log is not None and args.log.suffix.lower() not in LOG_SUFFIXES:
-        _error(f"--log {args.log}: extension must be one of {', '.join(LOG_SUFFIXES)}")
-        return 2
-    if args.duration is not None and not args.duration > 0:
-        _error(f"--duration {args.duration}: must be positive")
-        return 2
+        raise ScenarioError(f"{args.scenario}: no such scenario file")
+    if args.log is not None:
+        if args.log.suffix.lower() not in LOG_SUFFIXES:
+            raise InputError(f"--log {args.log}: extension must be one of "
+                             f"{', '.join(LOG_SUFFIXES)}")
+        check_output_file(args.log)
+    if args.out is not None:
+        check_output_dir(args.out)
     fd = bool(getattr(args, "fd", False))
     bitrate = getattr(args, "bitrate", None) or frames.BITRATE
     data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
-    interface = resolve_interface(args)
-    if interface is None:
-        _error("no CAN interface: give -i/-c, set CAN_INTERFACE/CAN_CHANNEL "
-               "or write python-can's config file")
-        return 2
+    cfg = bus_config(args)
+    if cfg is None:
+        raise BusError("no CAN interface: give -i/-c, set CAN_INTERFACE/CAN_CHANNEL "
+                       "or write python-can's config file")
+    interface = str(cfg["interface"])
     pace = args.pace if args.pace is not None else default_pace(interface)
 
     sim = _simulate(args)
@@ -88,9 +79,6 @@ def run(args: argparse.Namespace) -> int:
         sim.save(args.out)
     sf = np.asarray(sim.specific_force, dtype=np.float64)
     h = float(sim.sample_step)
-    if sf.ndim != 3 or sf.shape[1:] != (4, 3):
-        _error(f"simulator returned specific_force of shape {sf.shape}, expected (n, 4, 3)")
-        return 2
     k0 = round(float(np.asarray(sim.t)[0]) / h) if len(sf) else 0
     samples = [(k0 + i, sf[i]) for i in range(len(sf))]
 
@@ -117,8 +105,7 @@ def run(args: argparse.Namespace) -> int:
             stats = stream(samples, bus, fd=fd, sample_step=h, pace=pace, log=args.log,
                            progress=tick, bitrate=bitrate, data_bitrate=data_bitrate)
     except can.CanError as exc:
-        _error(f"{exc}")
-        return 1
+        raise BusError(f"{interface} {getattr(args, 'channel', '')}: {exc}") from exc
     finally:
         if bus is not None:
             bus.shutdown()
