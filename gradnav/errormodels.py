@@ -15,6 +15,10 @@ constant biases
     *differences* enter N; a common bias of all four newtonmeters is unobservable
     here, and the reported ``bias`` (4, 3) has ``b_0 = 0`` by convention.
 
+Each model is an :class:`ErrorModel` subclass registered in the entry-point group
+``gradnav.error_models`` (:data:`ERROR_MODELS`); ``nav.toml``'s ``[estimate] error_model``
+names one, and a user's package adds its own without editing gradnav.
+
 Derived consequences (tests/test_errormodels.py checks them against the exact map):
 
 - (3.2)–(3.3): ``omega* = omega + Delta omega0 + sum_j r_j c_j`` with
@@ -27,52 +31,64 @@ Derived consequences (tests/test_errormodels.py checks them against the exact ma
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .registry import Registry
 from .tensor import check_arms, skew, sym, vee
 
-MODELS = ("arm_lengths", "biases")
 
-
-@dataclass(frozen=True)
 class ErrorModel:
-    """An error model ``N* = N + sum_j Q_j c_j``.
+    """An error model ``N* = N + sum_j Q_j c_j``: the protocol every model implements.
+
+    A model is a class registered in the entry-point group ``gradnav.error_models``
+    (:data:`ERROR_MODELS`) under its :attr:`name`; the navigator makes one instance per
+    configuration, ``Model(arms)``, and never asks which model it has. A subclass sets
+    the class attributes and implements :meth:`q_matrices`, :meth:`truth`,
+    :meth:`report` and :meth:`errors`; the rest has defaults.
+
+    Parameters
+    ----------
+    arms : array_like, shape (3,)
+        rho*, the arm lengths the estimator is told, m.
 
     Attributes
     ----------
     name : str
-        ``"arm_lengths"`` or ``"biases"``.
+        The registered name (``[estimate] error_model`` of ``nav.toml``).
+    n_params : int
+        Number of coefficients c_j.
+    scale : float
+        Typical size of a coefficient, used to scale the unknowns (unit of c).
+    symbol, unit : str
+        Symbol and unit of the physical errors of :meth:`coefficient_errors`, for plots.
+    paper_figure : str or None
+        Key of the paper's accuracy figure for these coefficients (``testbed.hil``), or
+        None when the paper gives none.
     arms : ndarray, shape (3,)
-        rho*, the arm lengths the estimator is told, m.
+        rho*, m.
     """
 
-    name: str
-    arms: NDArray[np.float64]
+    name: ClassVar[str]
+    n_params: ClassVar[int]
+    scale: ClassVar[float]
+    symbol: ClassVar[str] = "c"
+    unit: ClassVar[str] = ""
+    paper_figure: ClassVar[str | None] = None
 
-    def __post_init__(self) -> None:
-        if self.name not in MODELS:
-            raise ValueError(f"error model must be one of {', '.join(MODELS)}, got {self.name!r}")
-        object.__setattr__(self, "arms", check_arms(self.arms))
+    def __init__(self, arms: ArrayLike) -> None:
+        self.arms = check_arms(arms)
 
-    @property
-    def n_params(self) -> int:
-        """Number of coefficients c_j."""
-        return 3 if self.name == "arm_lengths" else 9
-
-    @property
-    def scale(self) -> float:
-        """Typical size of a coefficient, used to scale the unknowns (m^-1 or s^-2)."""
-        return 1e-3 if self.name == "arm_lengths" else 1e-6
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(arms={self.arms.tolist()})"
 
     @property
     def labels(self) -> list[str]:
-        """Names of the coefficients, for reports."""
-        if self.name == "arm_lengths":
-            return [f"d{i + 1}" for i in range(3)]
-        return [f"beta{i + 1}{'xyz'[m]}" for i in range(3) for m in range(3)]
+        """Names of the coefficients, for reports (default ``c1 .. cm``)."""
+        return [f"c{j + 1}" for j in range(self.n_params)]
 
     def q_matrices(self, d: ArrayLike) -> NDArray[np.float64]:
         """Q_j(t) from the raw differences.
@@ -85,63 +101,211 @@ class ErrorModel:
         Returns
         -------
         ndarray, shape (n, m, 3, 3)
-            Q_j in s^-2 per unit c_j (arm model: m/s^2 per m^-1).
+            Q_j in s^-2 per unit c_j.
         """
-        d = np.asarray(d, dtype=float)
-        q = np.zeros((d.shape[0], self.n_params, 3, 3))
-        if self.name == "arm_lengths":
-            for i in range(3):
-                q[:, i, :, i] = -d[:, :, i]
-        else:
-            for i in range(3):
-                for m in range(3):
-                    q[:, 3 * i + m, m, i] = 1.0
-        return q
+        raise NotImplementedError
 
     def q_skew_rates(self, d: ArrayLike) -> NDArray[np.float64]:
         """vee(Q_j), whose integral is r_j = vee(R_j) of (3.3); shape (n, m, 3)."""
         return vee(self.q_matrices(d))
 
-    def truth(self, rho: ArrayLike | None = None, bias: ArrayLike | None = None) -> NDArray:
-        """The true coefficients c from the world's truth (for errors and tests).
-
-        Parameters
-        ----------
-        rho : array_like, shape (3,), optional
-            True arms, m (arm model).
-        bias : array_like, shape (4, 3), optional
-            True constant biases, m/s^2 (bias model).
+    def truth(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
+        """The true coefficients c from the world's truth (``truth.npz`` as a mapping).
 
         Returns
         -------
         ndarray, shape (m,)
-        """
-        if self.name == "arm_lengths":
-            if rho is None:
-                raise ValueError("the arm-length model needs the true arms rho")
-            return 1.0 / check_arms(rho) - 1.0 / self.arms
-        if bias is None:
-            raise ValueError("the bias model needs the true biases (4, 3)")
-        b = np.asarray(bias, dtype=float)
-        if b.shape != (4, 3):
-            raise ValueError(f"bias must have shape (4, 3), got {b.shape}")
-        return ((b[1:] - b[0]) / self.arms[:, None]).ravel()
 
-    def report(self, c: ArrayLike) -> dict[str, NDArray]:
-        """Physical values of the coefficients.
+        Raises
+        ------
+        ValueError
+            If the truth lacks what the model needs, or has the wrong shape.
+        """
+        raise NotImplementedError
+
+    def report(self, c: ArrayLike) -> dict[str, NDArray[np.float64]]:
+        """Physical values of the coefficients c (m,), keyed as in the JSON results."""
+        raise NotImplementedError
+
+    def errors(self, c: ArrayLike, truth: Mapping[str, ArrayLike]) -> dict[str, NDArray]:
+        """Errors of the physical values of c against the truth, keyed for the JSON."""
+        raise NotImplementedError
+
+    def coefficient_errors(self, c: ArrayLike, truth: Mapping[str, ArrayLike]) -> NDArray:
+        """The observable physical errors of c, flat (k,), in :attr:`unit`.
+
+        Default: every value of :meth:`errors`, flattened.
+        """
+        return np.concatenate([np.ravel(v) for v in self.errors(c, truth).values()])
+
+    def effective_arms(self, c: ArrayLike) -> NDArray[np.float64]:
+        """What the readings' differences are divided by in the corrected N, m (3,).
+
+        Default rho*: a model that corrects N additively leaves the division as it is.
+        """
+        return self.arms.copy()
+
+    def lines(self, report: Mapping[str, ArrayLike]) -> list[str]:
+        """Lines of text for a :meth:`report` (``gradnav estimate``'s printout)."""
+        return [f"{k} " + " ".join(f"{v:.4e}" for v in np.ravel(a)) for k, a in report.items()]
+
+    def rows(self, estimate: Mapping, truth: Mapping, errors: Mapping) -> list[tuple]:
+        """Table rows for a method's JSON results (``testbed hil``'s closing table).
+
+        Parameters
+        ----------
+        estimate : mapping
+            One method's entry of the ``methods`` table of ``gradnav estimate --json``.
+        truth : mapping
+            ``truth.npz``.
+        errors : mapping
+            That method's entry of ``errors``.
 
         Returns
         -------
-        dict
-            ``{"rho": (3,) m}`` for arm lengths (``rho = 1 / (1/rho* + d)``), or
-            ``{"bias": (4, 3) m/s^2}`` with ``b_0 = 0`` for biases.
+        list of (quantity, estimate, truth, error, figure key or None)
+            Texts; the figure key names the paper's figure on the row.
         """
-        c = np.asarray(c, dtype=float)
-        if self.name == "arm_lengths":
-            return {"rho": 1.0 / (1.0 / self.arms + c)}
+        # Default: one row per error value; the keys come from the model, the values
+        # from the JSON (the coefficients themselves are not in it).
+        keys = self.errors(np.zeros(self.n_params), truth)
+        return [(f"{k}[{i}]", "", "", f"{e:.1e}", None)
+                for k in keys for i, e in enumerate(np.ravel(errors[k]))]
+
+
+class ArmLengths(ErrorModel):
+    """Arm-length errors (paper §7): c_i = d_i = 1/rho_i - 1/rho_i*.
+
+    The estimator divides a_i - a_0 by rho_i* instead of rho_i; ``N = D diag(1/rho*) +
+    D diag(d)`` exactly, so ``Q_i = -D e_i e_i'``.
+    """
+
+    name = "arm_lengths"
+    n_params = 3
+    scale = 1e-3  # m^-1
+    symbol, unit, paper_figure = "ρ", "m", "rho"
+
+    @property
+    def labels(self) -> list[str]:
+        """``d1 .. d3``."""
+        return [f"d{i + 1}" for i in range(3)]
+
+    def q_matrices(self, d: ArrayLike) -> NDArray[np.float64]:
+        """Q_i = -D e_i e_i' (column i of D, negated), shape (n, 3, 3, 3), m/s^2 per m^-1."""
+        d = np.asarray(d, dtype=float)
+        q = np.zeros((d.shape[0], 3, 3, 3))
+        for i in range(3):
+            q[:, i, :, i] = -d[:, :, i]
+        return q
+
+    def truth(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
+        """``1/rho - 1/rho*`` from the true arms ``truth["rho"]`` (3,) m."""
+        if truth.get("rho") is None:
+            raise ValueError("the arm-length model needs the true arms rho")
+        return 1.0 / check_arms(truth["rho"]) - 1.0 / self.arms
+
+    def report(self, c: ArrayLike) -> dict[str, NDArray[np.float64]]:
+        """``{"rho": (3,) m}``, ``rho = 1 / (1/rho* + d)``."""
+        return {"rho": self.effective_arms(c)}
+
+    def errors(self, c: ArrayLike, truth: Mapping[str, ArrayLike]) -> dict[str, NDArray]:
+        """``{"rho_m": (3,) m}``."""
+        return {"rho_m": self.report(c)["rho"] - np.asarray(truth["rho"], dtype=float)}
+
+    def effective_arms(self, c: ArrayLike) -> NDArray[np.float64]:
+        """``N_c = D (1/rho* + d)``: the arms ``1 / (1/rho* + d)``, m."""
+        return 1.0 / (1.0 / self.arms + np.asarray(c, dtype=float))
+
+    def lines(self, report: Mapping[str, ArrayLike]) -> list[str]:
+        """``rho`` to 0.1 nm."""
+        return ["rho " + " ".join(f"{v:.10f}" for v in report["rho"]) + " m"]
+
+    def rows(self, estimate: Mapping, truth: Mapping, errors: Mapping) -> list[tuple]:
+        """rho_i: estimate, truth and error."""
+        return [(f"ρ{i + 1} [m]", f"{estimate['rho'][i]:.10f}", f"{truth['rho'][i]:.10f}",
+                 f"{errors['rho_m'][i]:.1e}", self.paper_figure if i == 0 else None)
+                for i in range(3)]
+
+
+class Biases(ErrorModel):
+    """Constant biases a_k = a_k(true) + b_k: ``N* = N + B``, ``B[:, i] = (b_{i+1} - b_0)/rho_i*``.
+
+    ``Q_(3i+m) = e_m e_i'``. Only the bias *differences* enter N; a common bias of all
+    four newtonmeters is unobservable, and the reported ``bias`` (4, 3) has ``b_0 = 0``.
+    """
+
+    name = "biases"
+    n_params = 9
+    scale = 1e-6  # s^-2
+    symbol, unit, paper_figure = "b", "m/s²", "bias"
+
+    @property
+    def labels(self) -> list[str]:
+        """``beta1x .. beta3z``."""
+        return [f"beta{i + 1}{'xyz'[m]}" for i in range(3) for m in range(3)]
+
+    def q_matrices(self, d: ArrayLike) -> NDArray[np.float64]:
+        """Q_(3i+m) = e_m e_i', shape (n, 9, 3, 3), s^-2 per s^-2."""
+        d = np.asarray(d, dtype=float)
+        q = np.zeros((d.shape[0], 9, 3, 3))
+        for i in range(3):
+            for m in range(3):
+                q[:, 3 * i + m, m, i] = 1.0
+        return q
+
+    def _true_bias(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
+        if truth.get("bias") is None:
+            raise ValueError("the bias model needs the true biases (4, 3)")
+        b = np.asarray(truth["bias"], dtype=float)
+        if b.shape != (4, 3):
+            raise ValueError(f"bias must have shape (4, 3), got {b.shape}")
+        return b - b[0]
+
+    def truth(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
+        """``(b_{i+1} - b_0) / rho_i*`` from ``truth["bias"]`` (4, 3) m/s^2, flat (9,)."""
+        return (self._true_bias(truth)[1:] / self.arms[:, None]).ravel()
+
+    def report(self, c: ArrayLike) -> dict[str, NDArray[np.float64]]:
+        """``{"bias": (4, 3) m/s^2}`` with ``b_0 = 0``."""
         b = np.zeros((4, 3))
-        b[1:] = c.reshape(3, 3) * self.arms[:, None]
+        b[1:] = np.asarray(c, dtype=float).reshape(3, 3) * self.arms[:, None]
         return {"bias": b}
+
+    def errors(self, c: ArrayLike, truth: Mapping[str, ArrayLike]) -> dict[str, NDArray]:
+        """``{"bias": (4, 3) m/s^2}`` against the true differences to newtonmeter 0."""
+        return {"bias": self.report(c)["bias"] - self._true_bias(truth)}
+
+    def coefficient_errors(self, c: ArrayLike, truth: Mapping[str, ArrayLike]) -> NDArray:
+        """Newtonmeters 1-3 (newtonmeter 0's row is 0 by convention), flat (9,)."""
+        return self.errors(c, truth)["bias"][1:].ravel()
+
+    def lines(self, report: Mapping[str, ArrayLike]) -> list[str]:
+        """``|b_k - b_0|`` of newtonmeters 1-3."""
+        b = np.asarray(report["bias"])
+        return ["|b_k - b_0| " + " ".join(f"{v:.4e}" for v in np.linalg.norm(b[1:], axis=1))
+                + " m/s^2"]
+
+    def rows(self, estimate: Mapping, truth: Mapping, errors: Mapping) -> list[tuple]:
+        """|b_i - b_0|: estimate, truth and the largest component error."""
+        b_true = self._true_bias(truth)
+        return [(f"|b{i} − b0| [m/s²]", f"{np.linalg.norm(estimate['bias'][i]):.4e}",
+                 f"{np.linalg.norm(b_true[i]):.4e}", f"{np.abs(errors['bias'][i]).max():.1e}",
+                 self.paper_figure if i == 1 else None) for i in range(1, 4)]
+
+
+ERROR_MODELS: Registry[type[ErrorModel]] = Registry("gradnav.error_models", "error model")
+"""The error models, by name: :class:`ErrorModel` subclasses (entry points)."""
+
+
+def error_model(name: str, arms: ArrayLike) -> ErrorModel:
+    """The registered error model ``name`` for the told arms rho* (3,) m.
+
+    Raises
+    ------
+    UnknownNameError
+        If no model is registered as ``name`` (the message lists the registered ones).
+    """
+    return ERROR_MODELS.get(name)(arms)
 
 
 def corrected(

@@ -1,27 +1,20 @@
 """The navigator's configuration: what it is told (``nav.toml``), never the truth.
 
-Sections and fields (``[estimate]`` entries other than ``error_model`` are optional and
-default to the paper's §7 choices)::
+Every field of :class:`NavConfig` is declared once, with its ``nav.toml`` table and key,
+its default and its check (:func:`_entry`); reading (:meth:`NavConfig.from_dict`,
+:meth:`NavConfig.from_toml`), writing (:meth:`NavConfig.to_dict`,
+:meth:`NavConfig.to_toml`) and :meth:`NavConfig.replace` all follow that one table. An
+unknown table or key is an error, as is a missing field without a default. The layout,
+with the defaults (``[estimate]`` entries default to the paper's §7 choices):
 
-    [position]  latitude_deg, height_m, ellipsoid ("GRS80" | "WGS84")
-    [field]     model ("paper": formula (7.1)), U (3x3, s^-2, only when known: a map)
-    [sensors]   arms_m (rho*, 3 values, m), sample_step_s
-    [prior]     t0_s, omega0 (omega*(t0), 3 values, s^-1, body axes)
-    [estimate]  error_model ("arm_lengths" | "biases"), extra_unknowns (false),
-                invariants_use_anomaly (true: match against T_J° + U when U is given),
-                quadrature_order (6 | 8), kinematics_order (6 | 8),
-                kinematics_variant ("panov" | "taylor" | "increments"),
-                epoch_step_s (0.12), estimation_s (125), averaging_s (15),
-                segments_s (end times of the paper scheme's segments, s after t0),
-                max_condition (1e6), complete_linearization (true: the piecewise
-                scheme keeps the tr(T*) tr(dT) term that (4.2) drops),
-                hint_mat_je (3x3, optional branch hint)
 """
 
 from __future__ import annotations
 
+import json
 import tomllib
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .earth import ELLIPSOIDS, earth_rate_j, normal_tensor_71
-from .errormodels import MODELS as ERROR_MODELS
+from .errormodels import ERROR_MODELS
 from .exceptions import ConfigError
 from .kinematics import VARIANTS
 
@@ -37,32 +30,142 @@ FIELD_MODELS = ("paper",)
 DEFAULT_SEGMENTS = (10.0, 40.0, 125.0)
 
 
-@dataclass(frozen=True)
-class NavConfig:
-    """Everything the navigator is told. See the module docstring for the fields."""
+class _Bad(Exception):
+    """A check's complaint; :meth:`NavConfig.from_dict` adds the file, table and key."""
 
-    latitude_deg: float
-    height_m: float
-    arms_m: NDArray[np.float64]
-    sample_step_s: float
-    omega0: NDArray[np.float64]
-    t0_s: float = 0.0
-    ellipsoid: str = "GRS80"
-    field_model: str = "paper"
-    U: NDArray[np.float64] | None = None
-    error_model: str = "arm_lengths"
-    extra_unknowns: bool = False
-    invariants_use_anomaly: bool = True
-    quadrature_order: int = 6
-    kinematics_order: int = 6
-    kinematics_variant: str = "panov"
-    epoch_step_s: float = 0.12
-    estimation_s: float = 125.0
-    averaging_s: float = 15.0
-    segments_s: tuple[float, ...] = DEFAULT_SEGMENTS
-    max_condition: float = 1e6
-    complete_linearization: bool = True
-    hint_mat_je: NDArray[np.float64] | None = None
+
+Check = Callable[[Any], Any]
+
+
+def _number(positive: bool = False, within: tuple[float, float] | None = None) -> Check:
+    def check(v: Any) -> float:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+            raise _Bad(f"must be a finite number, got {v!r}")
+        if positive and v <= 0:
+            raise _Bad(f"must be positive, got {v!r}")
+        if within is not None and not within[0] < v < within[1]:
+            raise _Bad(f"must be in ({within[0]:g}, {within[1]:g}), got {v}")
+        return float(v)
+    return check
+
+
+def _array(shape: tuple[int, ...], extra: Check | None = None) -> Check:
+    def check(v: Any) -> NDArray[np.float64]:
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise _Bad(f"must be numbers, got {v!r}") from None
+        if a.shape != shape or not np.all(np.isfinite(a)):
+            raise _Bad(f"must be finite numbers of shape {shape}, got shape {a.shape}")
+        return extra(a) if extra is not None else a
+    return check
+
+
+def _choice(options: tuple | Callable[[], list]) -> Check:
+    def check(v: Any) -> Any:
+        known = options() if callable(options) else options
+        if isinstance(v, bool) or v not in known:
+            raise _Bad(f"must be one of {', '.join(map(repr, known))}, got {v!r}")
+        return known[list(known).index(v)]  # 6.0 -> 6
+    return check
+
+
+def _flag(v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise _Bad(f"must be true or false, got {v!r}")
+    return v
+
+
+def _positive_arms(a: NDArray) -> NDArray:
+    if np.any(a <= 0):
+        raise _Bad(f"must be positive lengths, got {a.tolist()}")
+    return a
+
+
+def _anomaly(u: NDArray) -> NDArray:
+    scale = max(np.abs(u).max(), 1e-300)
+    if np.abs(u - u.T).max() > 1e-9 * scale or abs(np.trace(u)) > 1e-9 * scale:
+        raise _Bad("the anomaly must be symmetric with trace 0")
+    return u
+
+
+def _rotation(m: NDArray) -> NDArray:
+    if np.abs(m.T @ m - np.eye(3)).max() > 1e-3:
+        raise _Bad("must be a rotation matrix")
+    return m
+
+
+def _times(v: Any) -> tuple[float, ...]:
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise _Bad(f"must be a list of times, got {v!r}") from None
+    if a.ndim != 1 or len(a) == 0 or np.any(np.diff(a) <= 0) or a[0] <= 0:
+        raise _Bad(f"must be increasing positive times, got {v!r}")
+    return tuple(float(x) for x in a)
+
+
+def _registered_model(v: Any) -> str:
+    if not isinstance(v, str) or v not in ERROR_MODELS:
+        raise _Bad(f"unknown error model {v!r}: registered are "
+                   + ", ".join(ERROR_MODELS.names()))
+    return v
+
+
+def _entry(section: str, check: Check, doc: str, default: Any = MISSING,
+           key: str | None = None) -> Any:
+    """A field of :class:`NavConfig` read from ``[section] key`` (default: its name).
+
+    A field whose default is None is optional and written only when set.
+    """
+    meta = {"section": section, "key": key, "check": check, "doc": doc}
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True, kw_only=True)
+class NavConfig:
+    """Everything the navigator is told: one attribute per ``nav.toml`` entry (module doc).
+
+    Build it with :meth:`from_toml` or :meth:`from_dict` (validated); the constructor
+    takes the fields as keywords and checks nothing.
+    """
+
+    latitude_deg: float = _entry("position", _number(within=(-90.0, 90.0)), "deg")
+    height_m: float = _entry("position", _number(), "m")
+    ellipsoid: str = _entry("position", _choice(ELLIPSOIDS), " | ".join(ELLIPSOIDS), "GRS80")
+    field_model: str = _entry("field", _choice(FIELD_MODELS), '"paper": formula (7.1)',
+                              "paper", key="model")
+    U: NDArray[np.float64] | None = _entry(
+        "field", _array((3, 3), _anomaly), "3x3, s^-2, only when known: a map", None)
+    arms_m: NDArray[np.float64] = _entry("sensors", _array((3,), _positive_arms),
+                                         "rho*, 3 values, m")
+    sample_step_s: float = _entry("sensors", _number(positive=True), "s")
+    t0_s: float = _entry("prior", _number(), "s", 0.0)
+    omega0: NDArray[np.float64] = _entry("prior", _array((3,)),
+                                         "omega*(t0), 3 values, s^-1, body axes")
+    error_model: str = _entry("estimate", _registered_model,
+                              "a registered error model (gradnav.error_models)",
+                              "arm_lengths")
+    extra_unknowns: bool = _entry("estimate", _flag, "k2, k3 absorb an unknown anomaly",
+                                  False)
+    invariants_use_anomaly: bool = _entry(
+        "estimate", _flag, "match against T_J° + U when U is given", True)
+    quadrature_order: int = _entry("estimate", _choice((6, 8)), "6 | 8", 6)
+    kinematics_order: int = _entry("estimate", _choice((6, 8)), "6 | 8", 6)
+    kinematics_variant: str = _entry("estimate", _choice(VARIANTS), " | ".join(VARIANTS),
+                                     "panov")
+    epoch_step_s: float = _entry("estimate", _number(positive=True), "s", 0.12)
+    estimation_s: float = _entry("estimate", _number(positive=True), "s", 125.0)
+    averaging_s: float = _entry("estimate", _number(positive=True), "s", 15.0)
+    segments_s: tuple[float, ...] = _entry(
+        "estimate", _times, "end times of the paper scheme's segments, s after t0",
+        DEFAULT_SEGMENTS)
+    max_condition: float = _entry("estimate", _number(positive=True), "", 1e6)
+    complete_linearization: bool = _entry(
+        "estimate", _flag, "the piecewise scheme keeps the tr(T*) tr(dT) term (4.2) drops",
+        True)
+    hint_mat_je: NDArray[np.float64] | None = _entry(
+        "estimate", _array((3, 3), _rotation), "3x3, optional branch hint", None)
     source: str = field(default="<config>", compare=False)
 
     @property
@@ -90,165 +193,141 @@ class NavConfig:
         """u_J, rad/s."""
         return earth_rate_j(self.latitude, self.ellipsoid)
 
-    def replace(self, **changes: Any) -> NavConfig:
-        """A copy with some fields changed (validated again)."""
-        from dataclasses import asdict
+    # -- reading and writing -------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: dict, source: str = "<config>") -> NavConfig:
+        """Build and validate a config from TOML-shaped tables (``{"position": {...}}``).
 
-        d = {k: v for k, v in asdict(self).items()}
-        d.update(changes)
-        return from_dict(_to_sections(d), self.source)
+        Raises
+        ------
+        ConfigError
+            Naming ``source`` and the offending ``[table] key``: an unknown table or key,
+            a missing entry without a default, or an invalid value.
+        """
+        layout = _layout()
+        if not isinstance(data, dict):
+            raise ConfigError(f"{source}: must be a table of tables")
+        for name, sec in data.items():
+            if name not in layout:
+                raise ConfigError(f"{source}: [{name}]: unknown table (known: "
+                                  f"{', '.join(layout)})")
+            if not isinstance(sec, dict):
+                raise ConfigError(f"{source}: [{name}]: must be a table")
+            for key in sec:
+                if key not in layout[name]:
+                    raise ConfigError(f"{source}: [{name}] {key}: unknown key")
+        values: dict[str, Any] = {}
+        for name, entries in layout.items():
+            sec = data.get(name, {})
+            for key, f in entries.items():
+                where = f"{source}: [{name}] {key}"
+                if key not in sec:
+                    if f.default is MISSING:
+                        raise ConfigError(f"{where}: missing")
+                    values[f.name] = f.default
+                    continue
+                try:
+                    values[f.name] = f.metadata["check"](sec[key])
+                except _Bad as exc:
+                    raise ConfigError(f"{where}: {exc}") from None
+        return cls(**values, source=source)
 
+    @classmethod
+    def from_toml(cls, src: str | Path, source: str | None = None) -> NavConfig:
+        """Read ``nav.toml``: a :class:`~pathlib.Path` is a file, a ``str`` its text.
 
-def _to_sections(d: dict) -> dict:
-    est = {k: d[k] for k in (
-        "error_model", "extra_unknowns", "invariants_use_anomaly", "quadrature_order",
-        "kinematics_order", "kinematics_variant", "epoch_step_s", "estimation_s",
-        "averaging_s", "segments_s", "max_condition", "complete_linearization")}
-    if d.get("hint_mat_je") is not None:
-        est["hint_mat_je"] = np.asarray(d["hint_mat_je"]).tolist()
-    fld: dict[str, Any] = {"model": d["field_model"]}
-    if d.get("U") is not None:
-        fld["U"] = np.asarray(d["U"]).tolist()
-    return {
-        "position": {"latitude_deg": d["latitude_deg"], "height_m": d["height_m"],
-                     "ellipsoid": d["ellipsoid"]},
-        "field": fld,
-        "sensors": {"arms_m": list(np.asarray(d["arms_m"], float)),
-                    "sample_step_s": d["sample_step_s"]},
-        "prior": {"t0_s": d["t0_s"], "omega0": list(np.asarray(d["omega0"], float))},
-        "estimate": est,
-    }
+        Parameters
+        ----------
+        src : Path or str
+            The file, or the TOML text itself.
+        source : str, optional
+            What messages name (default: the path, or ``<toml>`` for text).
 
-
-class _Reader:
-    def __init__(self, data: dict, source: str) -> None:
-        self.data, self.source = data, source
-
-    def fail(self, where: str, msg: str) -> ConfigError:
-        return ConfigError(f"{self.source}: {where}: {msg}")
-
-    def get(self, section: str, key: str, default: Any = ...) -> Any:
-        sec = self.data.get(section, {})
-        if not isinstance(sec, dict):
-            raise self.fail(f"[{section}]", "must be a table")
-        if key not in sec:
-            if default is ...:
-                raise self.fail(f"[{section}] {key}", "missing")
-            return default
-        return sec[key]
-
-    def number(self, section: str, key: str, default: Any = ..., positive: bool = False):
-        v = self.get(section, key, default)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
-            raise self.fail(f"[{section}] {key}", f"must be a finite number, got {v!r}")
-        if positive and v <= 0:
-            raise self.fail(f"[{section}] {key}", f"must be positive, got {v!r}")
-        return float(v)
-
-    def array(self, section: str, key: str, shape: tuple, default: Any = ...):
-        v = self.get(section, key, default)
-        if v is None:
-            return None
+        Raises
+        ------
+        ConfigError
+            If the file is missing, not TOML, or an entry is unknown, missing or invalid.
+        """
+        if isinstance(src, Path):
+            source = source or str(src)
+            try:
+                text = src.read_text()
+            except OSError as exc:
+                raise ConfigError(f"{source}: cannot read: {exc.strerror or exc}") from None
+        else:
+            text, source = src, source or "<toml>"
         try:
-            a = np.asarray(v, dtype=float)
-        except (TypeError, ValueError):
-            raise self.fail(f"[{section}] {key}", f"must be numbers, got {v!r}") from None
-        if a.shape != shape or not np.all(np.isfinite(a)):
-            raise self.fail(f"[{section}] {key}", f"must be finite numbers of shape {shape}, "
-                                                  f"got shape {a.shape}")
-        return a
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{source}: not valid TOML: {exc}") from None
+        return cls.from_dict(data, source)
 
-    def choice(self, section: str, key: str, options: tuple, default: Any = ...):
-        v = self.get(section, key, default)
-        if v not in options:
-            raise self.fail(f"[{section}] {key}",
-                            f"must be one of {', '.join(map(repr, options))}, got {v!r}")
-        return v
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """The TOML-shaped tables with every entry, read back equal by :meth:`from_dict`.
 
-    def flag(self, section: str, key: str, default: bool) -> bool:
-        v = self.get(section, key, default)
-        if not isinstance(v, bool):
-            raise self.fail(f"[{section}] {key}", f"must be true or false, got {v!r}")
-        return v
+        Plain lists and floats; unset optional entries (None) are left out.
+        """
+        return _sections({f.name: getattr(self, f.name) for f in fields(self)})
+
+    def to_toml(self) -> str:
+        """The ``nav.toml`` text of :meth:`to_dict`."""
+        import tomli_w
+
+        return tomli_w.dumps(self.to_dict())
+
+    def replace(self, **changes: Any) -> NavConfig:
+        """A copy with some fields changed (validated again).
+
+        Raises
+        ------
+        TypeError
+            For a name that is not a field.
+        ConfigError
+            For an invalid value.
+        """
+        names = {f.name for f in fields(self)}
+        bad = sorted(set(changes) - names)
+        if bad:
+            raise TypeError(f"NavConfig has no field {', '.join(bad)}")
+        values = {f.name: getattr(self, f.name) for f in fields(self)} | changes
+        return NavConfig.from_dict(_sections(values), self.source)
+
+
+def _layout() -> dict[str, dict[str, Any]]:
+    """``{table: {key: dataclass field}}`` in declaration order."""
+    out: dict[str, dict[str, Any]] = {}
+    for f in fields(NavConfig):
+        if "section" in f.metadata:
+            out.setdefault(f.metadata["section"], {})[f.metadata["key"] or f.name] = f
+    return out
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, np.ndarray | tuple | list):
+        return np.asarray(v).tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _sections(values: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    for name, entries in _layout().items():
+        sec = out.setdefault(name, {})
+        for key, f in entries.items():
+            if values.get(f.name) is not None:
+                sec[key] = _plain(values[f.name])
+    return out
 
 
 def from_dict(data: dict, source: str = "<config>") -> NavConfig:
-    """Build and validate a :class:`NavConfig` from TOML-shaped sections.
-
-    Raises
-    ------
-    ConfigError
-        Naming ``source`` and the offending ``[section] field``.
-    """
-    r = _Reader(data, source)
-    lat = r.number("position", "latitude_deg")
-    if not -90 < lat < 90:
-        raise r.fail("[position] latitude_deg", f"must be in (-90, 90), got {lat}")
-    arms = r.array("sensors", "arms_m", (3,))
-    if np.any(arms <= 0):
-        raise r.fail("[sensors] arms_m", f"must be positive lengths, got {arms.tolist()}")
-    u = r.array("field", "U", (3, 3), None)
-    if u is not None:
-        scale = max(np.abs(u).max(), 1e-300)
-        if np.abs(u - u.T).max() > 1e-9 * scale or abs(np.trace(u)) > 1e-9 * scale:
-            raise r.fail("[field] U", "the anomaly must be symmetric with trace 0")
-    order_q = int(r.choice("estimate", "quadrature_order", (6, 8), 6))
-    order_k = int(r.choice("estimate", "kinematics_order", (6, 8), 6))
-    segs = r.get("estimate", "segments_s", list(DEFAULT_SEGMENTS))
-    try:
-        segs_a = np.asarray(segs, dtype=float)
-    except (TypeError, ValueError):
-        raise r.fail("[estimate] segments_s", f"must be a list of times, got {segs!r}") from None
-    if segs_a.ndim != 1 or len(segs_a) == 0 or np.any(np.diff(segs_a) <= 0) or segs_a[0] <= 0:
-        raise r.fail("[estimate] segments_s", f"must be increasing positive times, got {segs!r}")
-    hint = r.array("estimate", "hint_mat_je", (3, 3), None)
-    if hint is not None and np.abs(hint.T @ hint - np.eye(3)).max() > 1e-3:
-        raise r.fail("[estimate] hint_mat_je", "must be a rotation matrix")
-    return NavConfig(
-        latitude_deg=lat,
-        height_m=r.number("position", "height_m"),
-        ellipsoid=r.choice("position", "ellipsoid", ELLIPSOIDS, "GRS80"),
-        field_model=r.choice("field", "model", FIELD_MODELS, "paper"),
-        U=u,
-        arms_m=arms,
-        sample_step_s=r.number("sensors", "sample_step_s", positive=True),
-        t0_s=r.number("prior", "t0_s", 0.0),
-        omega0=r.array("prior", "omega0", (3,)),
-        error_model=r.choice("estimate", "error_model", ERROR_MODELS, "arm_lengths"),
-        extra_unknowns=r.flag("estimate", "extra_unknowns", False),
-        invariants_use_anomaly=r.flag("estimate", "invariants_use_anomaly", True),
-        quadrature_order=order_q,
-        kinematics_order=order_k,
-        kinematics_variant=r.choice("estimate", "kinematics_variant", VARIANTS, "panov"),
-        epoch_step_s=r.number("estimate", "epoch_step_s", 0.12, positive=True),
-        estimation_s=r.number("estimate", "estimation_s", 125.0, positive=True),
-        averaging_s=r.number("estimate", "averaging_s", 15.0, positive=True),
-        segments_s=tuple(float(x) for x in segs_a),
-        max_condition=r.number("estimate", "max_condition", 1e6, positive=True),
-        complete_linearization=r.flag("estimate", "complete_linearization", True),
-        hint_mat_je=hint,
-        source=source,
-    )
+    """:meth:`NavConfig.from_dict`."""
+    return NavConfig.from_dict(data, source)
 
 
 def load(path: str | Path) -> NavConfig:
-    """Read ``nav.toml``.
-
-    Raises
-    ------
-    ConfigError
-        If the file is missing, not TOML, or a field is missing or invalid.
-    """
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-    return from_dict(data, str(p))
+    """Read the file ``nav.toml`` (:meth:`NavConfig.from_toml` of a path)."""
+    return NavConfig.from_toml(Path(path))
 
 
 def phases_for(duration_s: float) -> dict[str, Any]:
@@ -267,3 +346,18 @@ def phases_for(duration_s: float) -> dict[str, Any]:
         "averaging_s": 0.15 * duration_s,
         "segments_s": [est * s / DEFAULT_SEGMENTS[-1] for s in DEFAULT_SEGMENTS],
     }
+
+
+def _layout_doc() -> str:
+    lines = []
+    for name, entries in _layout().items():
+        lines.append(f"    [{name}]")
+        for key, f in entries.items():
+            d = "" if f.default is MISSING or f.default is None else (
+                f" = {json.dumps(_plain(f.default))}")
+            doc = f.metadata["doc"]
+            lines.append(f"        {key}{d}" + (f"  ({doc})" if doc else ""))
+    return "::\n\n" + "\n".join(lines) + "\n"
+
+
+__doc__ = (__doc__ or "") + _layout_doc()

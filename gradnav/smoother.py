@@ -59,7 +59,10 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import cho_factor, cho_solve, solveh_banded
 from scipy.spatial.transform import Rotation
 
-from .matching import Epochs, Problem, white_noise_rms
+from .errormodels import corrected
+from .exceptions import ConvergenceError, IllConditionedError
+from .matching import Epochs, MatchResult, Problem, fit_quality, white_noise_rms
+from .methods import Method, MethodContext, MethodResult
 from .quadrature import half_width, partial_weights
 from .tensor import check_arms, skew, sym
 
@@ -232,10 +235,10 @@ def tensor_noise_covariance(arms: ArrayLike, sigma: float) -> NDArray[np.float64
 def effective_arms(problem: Problem, c: NDArray) -> NDArray[np.float64]:
     """What the readings' differences are divided by in the corrected N, m (3,).
 
-    Arm model: ``N_c = D (1/rho* + d)``; bias model: ``N_c = D / rho* - B``.
+    The error model's :meth:`~gradnav.errormodels.ErrorModel.effective_arms`: the arm
+    model's ``N_c = D (1/rho* + d)`` rescales, the bias model's ``N_c = D / rho* - B`` does not.
     """
-    arms = problem.model.arms
-    return 1.0 / (1.0 / arms + c) if problem.model.name == "arm_lengths" else arms.copy()
+    return problem.model.effective_arms(c)
 
 
 @dataclass
@@ -363,3 +366,56 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     cov[np.ix_(idx, idx)] = lin.theta_cov * np.outer(sc, sc)
     return SmoothResult(theta, walk, mat, cov, float(reading_noise), rms, iterations,
                         converged)
+
+
+class Smoothed(Method):
+    """The ``smoothed`` estimation method: :func:`smooth` from the whole-record fit.
+
+    Starts from the ``whole_record`` result (its unknowns, C* and branch) and matches the
+    whole tensor at every sample, weighted by its noise covariance (newtonmeter 0
+    enters every difference). Refuses when the fit is singular or does not converge.
+    """
+
+    name = "smoothed"
+    title = "smoothed (weighted tensor fit)"
+    # over seeds 0-9 of the 150 s scenario it beat whole_record on every seed, in
+    # azimuth and vertical alike (tests/test_smoother.py): the primary when it estimates
+    rank = 30
+    requires = ("whole_record",)
+    default = True
+
+    def estimate(self, context: MethodContext) -> MethodResult:
+        """The MAP estimate of Delta omega0, c, C* and the walk of omega*."""
+        cx, problem = context, self.problem
+        start = cx.results["whole_record"]
+        ep_all = cx.epochs(np.arange(cx.n))
+        dw0, c, _ = problem.split(start.match.theta)
+        n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
+        psi = cx.psi(n_c, w_c)
+        f_mat = cx.earth(ep_all.t)
+        try:
+            sm = smooth(problem, ep_all, start.match.theta, start.mat_je_ref, psi,
+                        np.swapaxes(f_mat, -1, -2) @ self.cfg.t_j @ f_mat,
+                        self.cfg.quadrature_order, fixed_theta=cx.fixed_theta is not None)
+        except np.linalg.LinAlgError as exc:  # a singular block: refuse this method only
+            raise IllConditionedError(f"smoothed fit: singular system ({exc})") from None
+        if not sm.converged:
+            raise ConvergenceError(f"smoothed fit did not converge in {sm.iterations} "
+                                   "Gauss-Newton steps")
+        dw0, c, _ = problem.split(sm.theta)
+        n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
+        psi_end = cx.psi(n_c, w_c)[-1]  # the walk's share of Psi is < 0.003" (module doc)
+        ep_w = Epochs(ep_all.t, ep_all.n_star, ep_all.omega_star - sm.walk, ep_all.q, ep_all.r)
+        nc = 3 + problem.model.n_params
+        sd = np.sqrt(np.diag(sm.cov)[:nc])
+        cond = float("nan")  # of the constants' normal matrix (their unit-diagonal cov)
+        if np.all(sd > 0):
+            ev = np.linalg.eigvalsh(sm.cov[:nc, :nc] / np.outer(sd, sd))
+            cond = float(np.sqrt(ev[-1] / ev[0]))
+        rms = np.sqrt(np.mean(problem.residuals(ep_w, sm.theta) ** 2, axis=0))
+        e1_rms, e1_white = fit_quality(problem, ep_w, sm.theta)
+        match = MatchResult(sm.theta, problem.labels, cond, rms, 6 * cx.n, "smoothed",
+                            [start.match.theta, sm.theta], noise_ratio=e1_rms / e1_white)
+        return MethodResult(self.name, match, problem.model.report(c),
+                            f_mat[-1] @ sm.mat_ref @ psi_end, float(ep_all.t[0]), sm.mat_ref,
+                            start.branch)

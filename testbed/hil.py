@@ -42,6 +42,8 @@ PAPER_FIGURES: dict[str, str] = {
     "azimuth": "units of arcmin",
     "single_azimuth": "units of degrees",
 }
+_PAPER_ACCURACY: dict[str, float] = {"rho": 1e-8}
+"""The coefficients' figures of PAPER_FIGURES as numbers, for the convergence plot."""
 PAPER_SCENARIO = "paper1993"
 ARCSEC = np.pi / 648000
 
@@ -378,16 +380,11 @@ def results_rows(run: HilRun, method: str) -> list[tuple[str, str, str, str, str
     for i, axis in enumerate("xyz"):
         rows.append((f"Δω0 {axis} [s⁻¹]", f"{dw[i]:.4e}", f"{dw_true[i]:.4e}",
                      f"{err['delta_omega0'][i]:.1e}", fig("delta_omega0") if i == 0 else ""))
-    if "rho" in m:
-        for i in range(3):
-            rows.append((f"ρ{i + 1} [m]", f"{m['rho'][i]:.10f}", f"{tr['rho'][i]:.10f}",
-                         f"{err['rho_m'][i]:.1e}", fig("rho") if i == 0 else ""))
-    else:
-        b_true = tr["bias"] - tr["bias"][0]
-        for i in range(1, 4):
-            rows.append((f"|b{i} − b0| [m/s²]", f"{np.linalg.norm(m['bias'][i]):.4e}",
-                         f"{np.linalg.norm(b_true[i]):.4e}",
-                         f"{np.abs(err['bias'][i]).max():.1e}", fig("bias") if i == 1 else ""))
+    from gradnav.errormodels import error_model
+
+    model = error_model(e["error_model"], _rho_star(run.directory))
+    rows += [(q, est, true, error, fig(key) if key else "")
+             for q, est, true, error, key in model.rows(m, tr, err)]
     true_euler = euler_from_mat_je(tr["mat_je"][n - 1])
     rows.append(("roll [deg]", f"{m['roll_deg']:.6f}", f"{true_euler[2]:.6f}", "", ""))
     rows.append(("pitch [deg]", f"{m['pitch_deg']:.6f}", f"{true_euler[1]:.6f}", "", ""))
@@ -408,11 +405,10 @@ def print_table(run: HilRun, console) -> None:
     from rich.table import Table
     from rich.text import Text
 
-    for method, title in (("paper", "paper's method (§4–§6)"),
-                          ("whole_record", "whole record (V'W of averaged tensors)"),
-                          ("smoothed", "smoothed (weighted tensor fit)")):
-        if method not in run.estimate["methods"]:
-            continue
+    from gradnav.methods import METHODS
+
+    for method in run.estimate["methods"]:
+        title = METHODS.get(method).title or method
         tab = Table(title=f"{title}: {Path(run.meta['scenario']).name}, seed "
                     f"{run.meta['seed']}, {run.meta['duration_s']:.0f} s")
         for col in ("quantity", "estimate", "truth", "error", "paper"):
@@ -484,7 +480,7 @@ def write_plots(run: HilRun) -> list[Path]:
         avg_a = azimuth_error_arcmin(avg, mat_true[i_ref])
         whole = {name: (e["errors"][name]["vertical_arcsec"],
                         e["errors"][name]["azimuth_arcmin"])
-                 for name in ("whole_record", "smoothed") if name in e["errors"]}
+                 for name in e["errors"] if f"{name}.epoch_t" not in h}
         paths.append(report.attitude_errors(
             d / "attitude_error.png", epoch_t=et, single_vertical=single_v,
             single_azimuth=single_a, averaged_t=et, averaged_vertical=avg_v,
@@ -500,18 +496,13 @@ def write_plots(run: HilRun) -> list[Path]:
     if "paper.steps_t" in h:
         theta = h["paper.steps_theta"]
         dw_err = theta[:, :3] - tr["delta_omega0"]
-        from gradnav.errormodels import ErrorModel
+        from gradnav.errormodels import error_model
 
-        name_model = "arm_lengths" if "rho" in e["methods"]["paper"] else "biases"
-        model = ErrorModel(name_model, _rho_star(d))
-        coef = np.array([model.report(th[3:3 + model.n_params])[
-            "rho" if name_model == "arm_lengths" else "bias"] for th in theta])
-        if name_model == "arm_lengths":
-            c_err, c_label, c_unit, paper_c = coef - tr["rho"], "ρ", "m", 1e-8
-        else:  # only the differences to newtonmeter 0 are observable
-            b = tr["bias"] - tr["bias"][0]
-            c_err = (coef - b)[:, 1:].reshape(len(theta), -1)
-            c_label, c_unit, paper_c = "b", "m/s²", None
+        model = error_model(e["error_model"], _rho_star(d))
+        c_err = np.array([model.coefficient_errors(th[3:3 + model.n_params], tr)
+                          for th in theta])
+        c_label, c_unit = model.symbol, model.unit
+        paper_c = _PAPER_ACCURACY.get(model.paper_figure)
         # one point per refinement; x is the refinement's position in the sequence,
         # labelled by its segment's end time
         paths.append(report.convergence(

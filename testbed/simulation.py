@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from gradnav import frames
-from gradnav.navconfig import phases_for
+from gradnav.navconfig import NavConfig, phases_for
 from testbed import errors, scenario
 from testbed.field import Field, make_field, random_anomaly
 from testbed.truth import EarthFixedMotion, SineMotion, mat_ij, prescribed_trajectory
@@ -397,20 +397,13 @@ def simulate(
         "earth_rate": np.float64(np.linalg.norm(fld.earth_rate)),
         "noise_std": np.float64(errs.noise_std),
     }
-    field_nav: dict[str, Any] = {"model": "paper"}
-    if p["anomaly_known"] == "yes":
-        field_nav["U"] = fld.U.tolist()
-    nav = {
-        "position": {
-            "latitude_deg": float(p["latitude_deg"]),
-            "height_m": float(p["height_m"]),
-            "ellipsoid": p["ellipsoid"],
-        },
-        "field": field_nav,
-        "sensors": {"arms_m": (rho + arm_error).tolist(), "sample_step_s": float(h)},
-        "prior": {"t0_s": float(t[0]), "omega0": (omega[0] + d_omega0).tolist()},
-        "estimate": {"error_model": p["error_model"], **phases_for(float(t[-1] - t[0]))},
-    }
+    nav = NavConfig(
+        latitude_deg=float(p["latitude_deg"]), height_m=float(p["height_m"]),
+        ellipsoid=p["ellipsoid"], U=fld.U if p["anomaly_known"] == "yes" else None,
+        arms_m=rho + arm_error, sample_step_s=float(h), t0_s=float(t[0]),
+        omega0=omega[0] + d_omega0, error_model=p["error_model"],
+        **phases_for(float(t[-1] - t[0])),
+    ).to_dict()
     from gradnav import __version__
 
     meta = {

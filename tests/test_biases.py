@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from synth import paper_record
 
-from gradnav.errormodels import ErrorModel
+from gradnav.errormodels import error_model
 from gradnav.matching import ConvergenceError, solve_lsq
 from gradnav.navigator import Navigator
 
@@ -26,7 +26,7 @@ SHORT = {"error_model": "biases", "segments_s": (10.0, 20.0, 40.0), "estimation_
 def record(seed: int, bias_max: float):
     b = np.random.default_rng(seed).uniform(-1, 1, (4, 3)) * bias_max
     rec = paper_record(40.0, seed=seed, arm_error=0.0, bias=b, **SHORT)
-    c = ErrorModel("biases", rec.config.arms_m).truth(bias=b)
+    c = error_model("biases", rec.config.arms_m).truth({"bias": b})
     return rec, np.r_[rec.truth["delta_omega0"], c]
 
 

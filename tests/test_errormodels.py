@@ -4,7 +4,16 @@ import numpy as np
 import pytest
 from synth import paper_record
 
-from gradnav.errormodels import ErrorModel, corrected, delta_t_linear, p_matrices
+from gradnav.errormodels import (
+    ERROR_MODELS,
+    ArmLengths,
+    Biases,
+    corrected,
+    delta_t_linear,
+    error_model,
+    p_matrices,
+)
+from gradnav.exceptions import UnknownNameError
 from gradnav.quadrature import integrate
 from gradnav.tensor import differences, skew, sym, tensor_estimate, vee
 
@@ -27,8 +36,8 @@ def measured(rec, model, dw0, c_true):
 
 
 def test_arm_model_is_exact(rec):
-    model = ErrorModel("arm_lengths", rec.config.arms_m)
-    c = model.truth(rec.truth["rho"])
+    model = error_model("arm_lengths", rec.config.arms_m)
+    c = model.truth(rec.truth)
     n_star, w_star, q, r = measured(rec, model, rec.truth["delta_omega0"], c)
     n_c, w_c = corrected(n_star, w_star, q, r, rec.truth["delta_omega0"], c)
     t_e = np.swapaxes(rec.truth["mat_je"], 1, 2) @ rec.truth["T_J"] @ rec.truth["mat_je"]
@@ -39,8 +48,8 @@ def test_arm_model_is_exact(rec):
 
 def test_35_is_the_linear_part_of_the_exact_error(rec):
     """dT_exact - dT_(3.5) == -X^2 exactly, X = Phi(dw0) + sum R_j c_j (quadratic remainder)."""
-    model = ErrorModel("arm_lengths", rec.config.arms_m)
-    c = model.truth(rec.truth["rho"])
+    model = error_model("arm_lengths", rec.config.arms_m)
+    c = model.truth(rec.truth)
     dw0 = rec.truth["delta_omega0"]
     n_star, w_star, q, r = measured(rec, model, dw0, c)
     n_c, w_c = corrected(n_star, w_star, q, r, dw0, c)
@@ -60,7 +69,7 @@ def test_35_is_the_linear_part_of_the_exact_error(rec):
 
 
 def test_35_matches_finite_differences(rec):
-    model = ErrorModel("arm_lengths", rec.config.arms_m)
+    model = error_model("arm_lengths", rec.config.arms_m)
     n_star, w_star, q, r = measured(rec, model, np.zeros(3), np.zeros(3))
     rng = np.random.default_rng(0)
     dw0, c = rng.normal(size=3) * 1e-7, rng.normal(size=3) * 1e-3
@@ -75,7 +84,7 @@ def test_35_matches_finite_differences(rec):
 
 def test_72_matches_paper_formula(rec):
     """The paper's (7.2) for dT11, dT12 is our P_j for the arm model (with rho* = 1)."""
-    model = ErrorModel("arm_lengths", np.ones(3))
+    model = error_model("arm_lengths", np.ones(3))
     h = rec.config.sample_step_s
     d = differences(rec.specific_force)
     n = d  # rho* = 1
@@ -97,8 +106,8 @@ def test_bias_model_is_exact_and_reports_differences():
     rng = np.random.default_rng(1)
     bias = rng.normal(size=(4, 3)) * 1e-6
     rec = paper_record(4.0, seed=2, noise=0.0, arm_error=0.0, bias=bias)
-    model = ErrorModel("biases", rec.config.arms_m)
-    c = model.truth(bias=bias)
+    model = error_model("biases", rec.config.arms_m)
+    c = model.truth({"bias": bias})
     n_star, w_star, q, r = measured(rec, model, np.zeros(3), c)
     rec0 = paper_record(4.0, seed=2, noise=0.0, arm_error=0.0)
     np.testing.assert_allclose(n_star - np.einsum("nmij,m->nij", q, c),
@@ -107,7 +116,38 @@ def test_bias_model_is_exact_and_reports_differences():
 
 
 def test_bad_model():
-    with pytest.raises(ValueError, match="error model must be one of"):
-        ErrorModel("scale", np.ones(3))
+    with pytest.raises(UnknownNameError,
+                       match=r"^unknown error model 'scale': registered are .*arm_lengths"):
+        error_model("scale", np.ones(3))
     with pytest.raises(ValueError, match="needs the true arms"):
-        ErrorModel("arm_lengths", np.ones(3)).truth()
+        error_model("arm_lengths", np.ones(3)).truth({})
+
+
+def test_builtins_come_from_entry_points():
+    assert {"arm_lengths", "biases"} <= set(ERROR_MODELS.names())
+    assert ERROR_MODELS.get("arm_lengths") is ArmLengths and ERROR_MODELS.get("biases") is Biases
+
+
+def test_errors_against_the_truth_in_physical_units():
+    """Errors of estimated coefficients, by hand: arm lengths in m, biases as differences."""
+    arms = np.array([1.001, 0.999, 1.002])
+    rho_true = np.array([1.0, 1.0, 1.0])
+    arm = error_model("arm_lengths", arms)
+    rho_est = rho_true + np.array([2e-9, -3e-9, 0.0])
+    c = 1.0 / rho_est - 1.0 / arms
+    np.testing.assert_allclose(arm.errors(c, {"rho": rho_true})["rho_m"], rho_est - rho_true,
+                               rtol=0, atol=1e-15)
+    np.testing.assert_allclose(arm.coefficient_errors(c, {"rho": rho_true}),
+                               rho_est - rho_true, rtol=0, atol=1e-15)
+    b_true = np.arange(12.0).reshape(4, 3) * 1e-7
+    bias = error_model("biases", arms)
+    b_est = b_true - b_true[0]
+    b_est[2, 1] += 5e-9
+    c = ((b_est[1:]) / arms[:, None]).ravel()
+    err = bias.errors(c, {"bias": b_true})["bias"]
+    expected = np.zeros((4, 3))
+    expected[2, 1] = 5e-9
+    np.testing.assert_allclose(err, expected, rtol=0, atol=1e-20)
+    assert bias.coefficient_errors(c, {"bias": b_true}).shape == (9,)
+    np.testing.assert_allclose(bias.effective_arms(c), arms)
+    np.testing.assert_allclose(arm.effective_arms(1.0 / rho_true - 1.0 / arms), rho_true)

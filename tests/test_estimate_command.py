@@ -1,4 +1,5 @@
 import json
+import re
 
 import numpy as np
 import pytest
@@ -51,7 +52,17 @@ def test_estimate_errors_are_one_line(run_dir, capsys):
     assert cli(["estimate", "--nav", str(run_dir / "nav.toml")]) == 2
     assert "exactly one of" in capsys.readouterr().err
     bad = run_dir / "bad.toml"
-    bad.write_text((run_dir / "nav.toml").read_text().replace("sample_step_s", "step"))
+    text = (run_dir / "nav.toml").read_text()
+    bad.write_text(re.sub(r"(?m)^sample_step_s = .*$", "", text))
     assert cli(["estimate", "--readings", str(run_dir), "--nav", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert "[sensors] sample_step_s: missing" in err and "\n" not in err
+    bad.write_text(text.replace("sample_step_s", "step"))
+    assert cli(["estimate", "--readings", str(run_dir), "--nav", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith(f"{bad}: [sensors] step: unknown key") and "\n" not in err
+    assert cli(["estimate", "--readings", str(run_dir), "--nav", str(run_dir / "nav.toml"),
+                "--methods", "whole_record,kalman"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unknown estimation method 'kalman': registered are" in err and "\n" not in err
+    assert "whole_record" in err

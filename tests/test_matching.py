@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from synth import paper_record
 
-from gradnav.errormodels import ErrorModel
+from gradnav.errormodels import error_model
 from gradnav.matching import (
     ConvergenceError,
     IllConditionedError,
@@ -20,9 +20,9 @@ def setup(rec, extra=False, every=3, t_j=None):
     nav.push_many(rec.t, rec.specific_force)
     f, y = nav._arrays()
     ep = nav._epochs(np.arange(0, len(f), every), f, y)
-    model = ErrorModel("arm_lengths", rec.config.arms_m)
+    model = error_model("arm_lengths", rec.config.arms_m)
     prob = Problem(model, rec.config.t_j if t_j is None else t_j, extra)
-    truth = np.r_[rec.truth["delta_omega0"], model.truth(rec.truth["rho"])]
+    truth = np.r_[rec.truth["delta_omega0"], model.truth(rec.truth)]
     return prob, ep, truth
 
 

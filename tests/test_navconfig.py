@@ -1,7 +1,10 @@
+import tomllib
+
 import numpy as np
 import pytest
 
-from gradnav.navconfig import ConfigError, load
+from gradnav.errormodels import ERROR_MODELS
+from gradnav.navconfig import ConfigError, NavConfig, load
 
 GOOD = """
 [position]
@@ -57,3 +60,64 @@ def test_missing_and_broken_files(tmp_path):
         load(tmp_path / "none.toml")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load(write(tmp_path, "[position\n"))
+
+
+def test_toml_round_trip_keeps_every_field(tmp_path):
+    """to_toml -> from_toml gives the same config, with optional entries and all defaults."""
+    u = np.array([[1e-10, 2e-11, 0.0], [2e-11, -3e-10, 0.0], [0.0, 0.0, 2e-10]])
+    hint = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    cfg = load(write(tmp_path, GOOD)).replace(U=u, hint_mat_je=hint, quadrature_order=8,
+                                               segments_s=(2.0, 7.0), ellipsoid="WGS84")
+    text = cfg.to_toml()
+    back = NavConfig.from_toml(text)
+    assert back.to_dict() == cfg.to_dict()
+    np.testing.assert_array_equal(back.U, u)
+    np.testing.assert_array_equal(back.hint_mat_je, hint)
+    assert back.segments_s == (2.0, 7.0) and back.quadrature_order == 8
+    assert back.ellipsoid == "WGS84" and back.epoch_step_s == 0.12
+    # every entry is written: the file says what the navigator was told, defaults included
+    d = tomllib.loads(text)
+    assert d["estimate"]["max_condition"] == 1e6 and d["field"]["model"] == "paper"
+    # a config without the optional entries leaves them out, and reads back as None
+    plain = load(write(tmp_path, GOOD))
+    assert "U" not in plain.to_dict()["field"] and "hint_mat_je" not in plain.to_dict()["estimate"]
+    again = NavConfig.from_dict(plain.to_dict())
+    assert again.U is None and again.hint_mat_je is None
+    assert again.to_dict() == plain.to_dict()
+    p = tmp_path / "written.toml"
+    p.write_text(text)
+    assert load(p).to_dict() == cfg.to_dict() and load(p).source == str(p)
+
+
+@pytest.mark.parametrize("old,new,message", [
+    ("[estimate]", "[estimat]",
+     "[estimat]: unknown table (known: position, field, sensors, prior, estimate)"),
+    ('error_model = "arm_lengths"', 'error_model = "arm_lengths"\nquadrature_ordr = 8',
+     "[estimate] quadrature_ordr: unknown key"),
+    ("height_m = 5.0", "height_m = 5.0\nlatitude = 47.0", "[position] latitude: unknown key"),
+])
+def test_unknown_tables_and_keys_are_refused(tmp_path, old, new, message):
+    p = write(tmp_path, GOOD.replace(old, new))
+    with pytest.raises(ConfigError) as exc:
+        load(p)
+    assert str(exc.value) == f"{p}: {message}"
+
+
+def test_error_model_is_checked_against_the_registry(tmp_path):
+    p = write(tmp_path, GOOD.replace('"arm_lengths"', '"scales"'))
+    with pytest.raises(ConfigError) as exc:
+        load(p)
+    msg = str(exc.value)
+    assert msg.startswith(f"{p}: [estimate] error_model: unknown error model 'scales': "
+                          "registered are ")
+    assert set(ERROR_MODELS.names()) <= set(msg.split(": registered are ")[1].split(", "))
+    assert load(write(tmp_path, GOOD.replace('"arm_lengths"', '"biases"'))).error_model == "biases"
+
+
+def test_replace_validates_and_refuses_unknown_fields(tmp_path):
+    cfg = load(write(tmp_path, GOOD))
+    with pytest.raises(TypeError, match="no field quadrature_ordr"):
+        cfg.replace(quadrature_ordr=8)
+    with pytest.raises(ConfigError, match=r"\[estimate\] quadrature_order: must be one of"):
+        cfg.replace(quadrature_order=7)
+    assert cfg.replace(t0_s=3.0).t0_s == 3.0 and cfg.replace(t0_s=3.0).source == cfg.source

@@ -5,6 +5,7 @@ import pytest
 from _support import ROOT
 from synth import paper_record
 
+from gradnav.exceptions import UnknownNameError
 from gradnav.navconfig import from_dict
 from gradnav.navigator import GapError, Navigator, estimate
 
@@ -91,7 +92,8 @@ def test_short_or_bad_input():
         nav.result()
     with pytest.raises(ValueError, match=r"shape \(n, 4, 3\)"):
         nav.push_many(rec.t[:2], rec.specific_force[:2, :3])
-    with pytest.raises(ValueError, match="methods must be among"):
+    with pytest.raises(UnknownNameError, match=r"^unknown estimation method 'kalman': "
+                       r"registered are .*paper.*smoothed.*whole_record"):
         Navigator(rec.config, methods=("kalman",))
 
 

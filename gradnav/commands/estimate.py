@@ -43,8 +43,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="write the time histories (epochs, refinements) for plots")
     p.add_argument("--extra-unknowns", action="store_true",
                    help="add the two unknowns that absorb an unknown anomaly")
-    p.add_argument("--methods", default="paper,whole_record,smoothed",
-                   help="comma-separated: paper, whole_record, smoothed (default all)")
+    p.add_argument("--methods", metavar="NAME[,NAME]",
+                   help="comma-separated registered estimation methods (default: the "
+                        "built-in ones; an unknown name lists the registered ones)")
     p.set_defaults(func=run)
     return p
 
@@ -65,7 +66,7 @@ def _source(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``gradnav estimate``; 0 on success, 2 on bad input (via UserError)."""
-    from gradnav.matching import IllConditionedError
+    from gradnav.exceptions import EstimationRefused
     from gradnav.navconfig import ConfigError, load
     from gradnav.navigator import Navigator, feed_events
 
@@ -76,7 +77,9 @@ def run(args: argparse.Namespace) -> int:
         cfg = load(args.nav)
         if args.extra_unknowns:
             cfg = cfg.replace(extra_unknowns=True)
-        nav = Navigator(cfg, tuple(m.strip() for m in args.methods.split(",") if m.strip()))
+        methods = (None if args.methods is None else
+                   [m.strip() for m in args.methods.split(",") if m.strip()])
+        nav = Navigator(cfg, methods)
     except (ConfigError, ValueError) as exc:
         raise UserError(str(exc)) from None
     health: dict = {"samples_after_gap": 0}
@@ -96,14 +99,14 @@ def run(args: argparse.Namespace) -> int:
                 _run_bus(args, rx, nav, health)
             health.update(rx.stats.to_dict())
         res = nav.result()
-    except (IllConditionedError, ValueError) as exc:
+    except (EstimationRefused, ValueError) as exc:
         raise UserError(str(exc).splitlines()[0]) from None
     res.health.update(health)
     if truth is not None and len(truth["mat_je"]) < res.n_samples:
         raise UserError(f"{args.truth / 'truth.npz'}: mat_je: {len(truth['mat_je'])} samples, "
                         f"fewer than the {res.n_samples} estimated: not this record's truth")
     out = res.to_dict(truth)
-    _print(out)
+    _print(out, nav.model)
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     if args.history is not None:
@@ -149,16 +152,15 @@ def _run_bus(args, rx, nav, health) -> None:
         bus.shutdown()
 
 
-def _print(d: dict) -> None:
+def _print(d: dict, model) -> None:
     print(f"samples {d['n_samples']}, t = {d['t_s']:.2f} s, method {d['method']}, "
           f"condition number {d['condition_number']:.3g}")
     print(f"azimuth {d['azimuth_deg']:.5f} deg, pitch {d['pitch_deg']:.6f} deg, "
           f"roll {d['roll_deg']:.6f} deg (branch: {d['branch_rule']}: {d['branch_detail']})")
     print("delta_omega0 " + " ".join(f"{v:.4e}" for v in d["delta_omega0"]) + " s^-1")
-    if "rho" in d:
-        print("rho " + " ".join(f"{v:.10f}" for v in d["rho"]) + " m")
+    for line in model.lines(d):
+        print(line)
     for name, e in d.get("errors", {}).items():
-        coef = e.get("rho_m", e.get("bias"))
         print(f"errors [{name}]: vertical {e['vertical_arcsec']:.3f} arcsec, azimuth "
               f"{e['azimuth_arcmin']:.3f} arcmin, |d omega0| {np.abs(e['delta_omega0']).max():.2e}"
-              f" s^-1, |d coef| {np.abs(coef).max():.2e}")
+              f" s^-1, |d coef| {e['coefficient_max_error']:.2e}")

@@ -82,16 +82,15 @@ def evaluate(case: Case, t, specific_force, truth: dict, nav: dict) -> dict:
         nan = {"dw0": np.nan, "coef": np.nan, "vertical_arcsec": np.nan,
                "azimuth_arcmin": np.nan, "single_azimuth_arcmin": np.nan,
                "condition_number": np.nan, "refused": str(exc)}
-        return {"paper": dict(nan), "whole_record": dict(nan)}
+        return {name: dict(nan) for name in nav_obj.methods}
     out = {name: {"dw0": np.nan, "coef": np.nan, "vertical_arcsec": np.nan,
                   "azimuth_arcmin": np.nan, "single_azimuth_arcmin": np.nan,
                   "condition_number": np.nan, "refused": why}
            for name, why in res.refused.items()}
     for name, e in res.errors(truth).items():
-        coef = e.get("rho_m", e.get("bias"))
         out[name] = {
             "dw0": float(np.abs(e["delta_omega0"]).max()),
-            "coef": float(np.abs(coef).max()),
+            "coef": e["coefficient_max_error"],
             "vertical_arcsec": float(e["vertical_arcsec"]),
             "azimuth_arcmin": float(abs(e["azimuth_arcmin"])),
             "single_azimuth_arcmin": float(e.get("single_epoch_azimuth_rms_arcmin", np.nan)),

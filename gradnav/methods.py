@@ -1,0 +1,440 @@
+"""Estimation methods: the protocol, its context, the registry and two built-ins.
+
+A method turns one record (the readings, the integrated omega* and r_j, what the
+navigator is told) into a :class:`MethodResult`. Every method is a :class:`Method`
+subclass registered in the entry-point group ``gradnav.methods`` (:data:`METHODS`);
+:class:`gradnav.navigator.Navigator` makes one instance per navigator, feeds the online
+ones as epochs become known, and at :meth:`~gradnav.navigator.Navigator.result` calls
+:meth:`Method.estimate` in dependency order (:attr:`Method.requires`) with a
+:class:`MethodContext`. A method that cannot estimate raises an
+:class:`~gradnav.exceptions.EstimationRefused` (the others still report); the estimate
+with the highest :attr:`Method.rank` becomes the navigator's primary one.
+
+A user's package adds a method by declaring an entry point, without editing gradnav::
+
+    [project.entry-points."gradnav.methods"]
+    my_method = "my_package.module:MyMethod"
+
+The built-ins:
+
+``paper`` (:class:`Paper`)
+    the paper's scheme (§4–§6): equations (4.2) every ``epoch_step_s`` over the
+    estimation phase ``[t0, t0 + estimation_s]``, normal equations solved at each
+    segment end with corrections applied to omega* and the readings; then at
+    ``t* = t0 + estimation_s`` the attitude ``C(t_i) = V'W`` every epoch over
+    ``averaging_s``, reduced to ``C*_i = F' C(t_i) Psi'`` and averaged.
+``whole_record`` (:class:`WholeRecord`, beyond the paper)
+    one nonlinear least-squares fit of (4.2) at every sample of the whole record;
+    omega* re-integrated from the corrected prior with the corrected readings; then the
+    tensors themselves are averaged in the frames of t0: ``mean Psi_i T_E,i Psi_i'`` and
+    ``mean F_i' T_J F_i`` differ exactly by C*, whose V'W is taken once (no per-sample
+    eigenvectors, so no bias from their nonlinearity, and every sample counts).
+``smoothed`` (:class:`gradnav.smoother.Smoothed`, beyond the paper)
+    from the whole-record fit, one MAP estimate of Delta omega0, c, the attitude C*
+    and the random walk of omega* together.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from .errormodels import ErrorModel, corrected
+from .exceptions import InputError
+from .kinematics import integrate_attitude
+from .matching import Epochs, MatchResult, PiecewiseSolver, Problem, solve_lsq
+from .navconfig import NavConfig
+from .orientation import (
+    BranchDecision,
+    average_rotations,
+    branches,
+    earth_increment,
+    resolve_branch,
+)
+from .quadrature import half_width
+from .registry import Registry
+from .tensor import differences, tensor_estimate, vee
+
+
+@dataclass
+class MethodResult:
+    """One method's estimate.
+
+    Attributes
+    ----------
+    name : str
+        The method's registered name.
+    match : MatchResult
+        Delta omega0, coefficients, condition number.
+    coefficients : dict
+        The error model's report of c (e.g. ``{"rho": (3,)}`` m or ``{"bias": (4, 3)}``
+        m/s^2).
+    mat_je : ndarray, shape (3, 3)
+        Attitude at the last sample.
+    t_ref : float
+        Time of C*, s.
+    mat_je_ref : ndarray, shape (3, 3)
+        C* = C(t_ref).
+    branch : BranchDecision
+    epoch_t : ndarray, shape (k,)
+        Times of the single-epoch attitudes (paper method), s.
+    epoch_mat_je : ndarray, shape (k, 3, 3)
+        Single-epoch C(t_i) = V'W on the chosen branch.
+    epoch_cstar : ndarray, shape (k, 3, 3)
+        C*_i = F(t_i)' C(t_i) Psi(t_i)', each an estimate of C(t_ref).
+    epoch_eigenvalues : ndarray, shape (k, 3)
+        Ascending eigenvalues of the corrected T_E* at the epochs, s^-2.
+    """
+
+    name: str
+    match: MatchResult
+    coefficients: dict[str, NDArray]
+    mat_je: NDArray[np.float64]
+    t_ref: float
+    mat_je_ref: NDArray[np.float64]
+    branch: BranchDecision
+    epoch_t: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
+    epoch_mat_je: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3, 3)))
+    epoch_cstar: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3, 3)))
+    epoch_eigenvalues: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3)))
+
+    @property
+    def delta_omega0(self) -> NDArray[np.float64]:
+        """Estimated Delta omega0, s^-1."""
+        return self.match.theta[:3]
+
+
+def make_epochs(cfg: NavConfig, model: ErrorModel, f: NDArray, y: NDArray,
+                idx: NDArray) -> Epochs:
+    """The matching epochs at sample indices ``idx``.
+
+    Parameters
+    ----------
+    cfg : NavConfig
+        What the navigator is told.
+    model : ErrorModel
+        The error model (its Q_j).
+    f : ndarray, shape (n, 4, 3)
+        Readings, m/s^2.
+    y : ndarray, shape (n, 3 + 3 m)
+        Integrated omega* (s^-1) and r_j, per sample.
+    idx : ndarray of int, shape (k,)
+        Sample indices.
+    """
+    d = differences(f[idx])
+    m = model.n_params
+    return Epochs(cfg.t0_s + idx * cfg.sample_step_s, d / cfg.arms_m, y[idx, :3],
+                  model.q_matrices(d), y[idx, 3:].reshape(len(idx), m, 3))
+
+
+@dataclass
+class MethodContext:
+    """What a method estimates from, with the helpers the built-ins share.
+
+    Attributes
+    ----------
+    cfg : NavConfig
+        What the navigator is told.
+    problem : Problem
+        The matching problem (its ``model`` is the error model).
+    f : ndarray, shape (n, 4, 3)
+        Every reading of the record, m/s^2.
+    y : ndarray, shape (n, 3 + 3 m)
+        omega* integrated from the prior (s^-1) and the r_j (3 per coefficient), per sample.
+    fixed_theta : ndarray or None
+        When given, the unknowns to use instead of matching (``Navigator(fixed_theta=)``).
+    results : dict of MethodResult
+        The estimates made so far, among them every method in :attr:`Method.requires`.
+    """
+
+    cfg: NavConfig
+    problem: Problem
+    f: NDArray[np.float64]
+    y: NDArray[np.float64]
+    fixed_theta: NDArray[np.float64] | None = None
+    results: dict[str, MethodResult] = field(default_factory=dict)
+
+    @property
+    def model(self) -> ErrorModel:
+        """The error model."""
+        return self.problem.model
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return len(self.f)
+
+    @property
+    def h(self) -> float:
+        """Sample step, s."""
+        return self.cfg.sample_step_s
+
+    @property
+    def epoch_every(self) -> int:
+        """Samples per epoch step (``epoch_step_s / sample_step_s``)."""
+        return int(round(self.cfg.epoch_step_s / self.h))
+
+    def epochs(self, idx: NDArray) -> Epochs:
+        """The matching epochs at sample indices ``idx`` (k,)."""
+        return make_epochs(self.cfg, self.model, self.f, self.y, np.asarray(idx))
+
+    def fixed(self, ep: Epochs) -> MatchResult:
+        """A :class:`MatchResult` holding :attr:`fixed_theta` (no matching)."""
+        rms = np.sqrt(np.mean(self.problem.residuals(ep, self.fixed_theta) ** 2, axis=0))
+        return MatchResult(self.fixed_theta.copy(), self.problem.labels, float("nan"), rms,
+                           3 * len(ep), "fixed", [self.fixed_theta.copy()])
+
+    def corrected(self, theta: NDArray, start: int = 0) -> tuple[Epochs, NDArray, NDArray]:
+        """Epochs from sample ``start`` on, with N (k, 3, 3) s^-2 and omega (k, 3) s^-1.
+
+        Both corrected for the unknowns ``theta`` (exactly, :func:`corrected`).
+        """
+        ep = self.epochs(np.arange(start, self.n))
+        dw0, c, _ = self.problem.split(theta)
+        n_c, w_c = corrected(ep.n_star, ep.omega_star, ep.q, ep.r, dw0, c)
+        return ep, n_c, w_c
+
+    def psi(self, n_c: NDArray, w_c: NDArray) -> NDArray[np.float64]:
+        """Body attitude increments Psi(t_k, t_start) (k, 3, 3).
+
+        Integrated from the corrected N and omega of consecutive samples.
+        """
+        q = integrate_attitude(vee(n_c), w_c[0], self.h, self.cfg.kinematics_order,
+                               self.cfg.kinematics_variant)
+        return Rotation.from_quat(q, scalar_first=True).as_matrix()
+
+    def earth(self, t: NDArray) -> NDArray[np.float64]:
+        """Earth-rotation increments F(t_k, t_0) (k, 3, 3) since ``t[0]``."""
+        return earth_increment(t, t[0], self.cfg.earth_rate)
+
+    def branch(self, cand: NDArray, f_mat: NDArray, psi: NDArray, f0: NDArray,
+               n_c: NDArray) -> BranchDecision:
+        """Choose among four C* candidates (4, 3, 3), ``C(t_i) = F_i C* Psi_i``.
+
+        :func:`gradnav.orientation.resolve_branch`, the configured hint first.
+        """
+        prop = np.stack([f_mat, psi], axis=1)
+        return resolve_branch(cand, prop, f0, n_c, hint=self.cfg.hint_mat_je)
+
+
+class Method:
+    """An estimation method: the protocol every registered method implements.
+
+    The navigator makes one instance per navigator, ``Method(cfg, problem)``.
+
+    Attributes
+    ----------
+    name : str
+        The registered name.
+    title : str
+        One line for tables (``testbed hil``).
+    rank : int
+        Preference as the primary estimate: the highest-ranked method that estimated
+        fills the top-level fields of the results.
+    requires : tuple of str
+        Methods whose results :meth:`estimate` starts from (``context.results``);
+        computed first, and if one refuses this method refuses too.
+    default : bool
+        Computed when no methods are named (the built-ins).
+    """
+
+    name: ClassVar[str]
+    title: ClassVar[str] = ""
+    rank: ClassVar[int] = 0
+    requires: ClassVar[tuple[str, ...]] = ()
+    default: ClassVar[bool] = False
+
+    def __init__(self, cfg: NavConfig, problem: Problem) -> None:
+        self.cfg, self.problem = cfg, problem
+
+    def wants_epochs(self) -> bool:
+        """Whether :meth:`feed` still wants the epochs as they become known (online)."""
+        return False
+
+    def feed(self, epochs: Epochs) -> None:
+        """New epochs (every ``epoch_step_s``), in time order, while :meth:`wants_epochs`."""
+
+    @property
+    def latest_theta(self) -> NDArray[np.float64] | None:
+        """The unknowns estimated online so far, or None."""
+        return None
+
+    def estimate(self, context: MethodContext) -> MethodResult:
+        """Estimate from the record of ``context``.
+
+        Raises
+        ------
+        EstimationRefused
+            When this method cannot estimate from this record (the others still do).
+        """
+        raise NotImplementedError
+
+
+METHODS: Registry[type[Method]] = Registry("gradnav.methods", "estimation method")
+"""The estimation methods, by name: :class:`Method` subclasses (entry points)."""
+
+
+def default_methods() -> tuple[str, ...]:
+    """Names of the methods computed when none are named (:attr:`Method.default`).
+
+    In ascending :attr:`Method.rank`, the primary last.
+    """
+    out = []
+    for name in METHODS.names():
+        try:
+            cls = METHODS.get(name)
+        except InputError:  # a third party's broken entry is not a default one
+            continue
+        if cls.default:
+            out.append(cls)
+    return tuple(cls.name for cls in sorted(out, key=lambda cls: cls.rank))
+
+
+def resolve(names: Iterable[str]) -> list[type[Method]]:
+    """The method classes for ``names`` and what they require, in dependency order.
+
+    Raises
+    ------
+    UnknownNameError
+        For a name no method is registered as.
+    InputError
+        For no names, or methods that require each other.
+    """
+    names = list(names)
+    if not names:
+        raise InputError("no estimation method given: registered are "
+                         + ", ".join(METHODS.names()))
+    order: list[type[Method]] = []
+    visiting: list[str] = []
+
+    def visit(name: str) -> None:
+        if any(m.name == name for m in order):
+            return
+        if name in visiting:
+            raise InputError("estimation methods require each other: "
+                             + " -> ".join([*visiting, name]))
+        cls = METHODS.get(name)
+        visiting.append(name)
+        for req in cls.requires:
+            visit(req)
+        visiting.pop()
+        order.append(cls)
+
+    for name in names:
+        visit(name)
+    return order
+
+
+# -- the built-ins ------------------------------------------------------------------------
+
+
+class Paper(Method):
+    """The paper's piecewise scheme and epoch-averaged attitude (module docstring)."""
+
+    name = "paper"
+    title = "paper's method (§4–§6)"
+    rank = 10
+    default = True
+
+    def __init__(self, cfg: NavConfig, problem: Problem) -> None:
+        super().__init__(cfg, problem)
+        self._solver = PiecewiseSolver(problem, cfg.segments_s, cfg.t0_s, cfg.max_condition,
+                                       cfg.complete_linearization)
+
+    def wants_epochs(self) -> bool:
+        """Until the last segment of the estimation phase is solved."""
+        return not self._solver.done
+
+    def feed(self, epochs: Epochs) -> None:
+        """Online: the segment solver sees each epoch as it comes."""
+        self._solver.add(epochs)
+
+    @property
+    def latest_theta(self) -> NDArray[np.float64] | None:
+        """The unknowns after the last solved segment, or None yet."""
+        return self._solver.theta.copy() if self._solver.history else None
+
+    def estimate(self, context: MethodContext) -> MethodResult:
+        """Finish the piecewise solution, then average C*_i over ``averaging_s`` after t*."""
+        cx, cfg = context, self.cfg
+        n, every = cx.n, cx.epoch_every
+        est_end = int(round(cfg.estimation_s / cx.h))
+        ep_est = cx.epochs(np.arange(0, min(est_end, n - 1) + 1, every))
+        if cx.fixed_theta is not None:
+            match = cx.fixed(ep_est)
+        else:
+            match = copy.deepcopy(self._solver).finish(ep_est)
+        # t*: the last epoch of the estimation phase that is also a kinematics step end
+        s_k = half_width(cfg.kinematics_order)
+        step = np.lcm(every, 2 * s_k)
+        i_star = (min(est_end, n - 1) // step) * step
+        n_avg = int(round(cfg.averaging_s / cx.h))
+        if i_star + 2 * s_k >= n:
+            raise ValueError(f"the record ends at sample {n - 1}, before the attitude phase "
+                             f"after t* (sample {i_star}): shorten estimation_s")
+        ep, n_c, w_c = cx.corrected(match.theta, i_star)
+        psi = cx.psi(n_c, w_c)
+        t = ep.t
+        rel = np.arange(0, min(n_avg, n - 1 - i_star) + 1, every)
+        t_c = tensor_estimate(n_c[rel], w_c[rel])
+        cand_t = branches(cfg.t_j, t_c)  # (k, 4, 3, 3) C(t_i)
+        f_mat = cx.earth(t[rel])
+        ft = np.swapaxes(f_mat, -1, -2)[:, None]
+        pt = np.swapaxes(psi[rel], -1, -2)[:, None]
+        cstar = ft @ cand_t @ pt  # C*_i candidates
+        # align every epoch's (arbitrary) eigenvector signs with epoch 0's branches
+        score = np.einsum("kbij,cij->kcb", cstar, cstar[0])
+        pick = np.argmax(score, axis=2)  # (k, 4): epoch k's branch nearest ref branch c
+        aligned = np.take_along_axis(cstar, pick[:, :, None, None], axis=1)
+        cand = np.array([average_rotations(aligned[:, b]) for b in range(4)])
+        br = cx.branch(cand, f_mat, psi[rel], cx.f[i_star + rel, 0], n_c[rel])
+        c_star = cand[br.index]
+        f_end = earth_increment(t[-1:], t[0], cfg.earth_rate)[0]
+        epoch_c = np.take_along_axis(cand_t, pick[:, br.index][:, None, None, None], axis=1)[:, 0]
+        coef = cx.model.report(self.problem.split(match.theta)[1])
+        return MethodResult(self.name, match, coef, f_end @ c_star @ psi[-1], float(t[0]),
+                            c_star, br, t[rel], epoch_c, aligned[:, br.index],
+                            np.linalg.eigvalsh(t_c))
+
+
+class WholeRecord(Method):
+    """One least-squares fit of every sample, V'W of the averaged tensors (docstring)."""
+
+    name = "whole_record"
+    title = "whole record (V'W of averaged tensors)"
+    rank = 20
+    default = True
+
+    def estimate(self, context: MethodContext) -> MethodResult:
+        """Fit (4.2) at every sample in stages, then one V'W of the averaged tensors."""
+        cx, cfg = context, self.cfg
+        ep_all = cx.epochs(np.arange(cx.n))
+        if cx.fixed_theta is not None:
+            match = cx.fixed(ep_all)
+        else:
+            match = solve_lsq(self.problem, ep_all, cfg.max_condition,
+                              stages=cfg.segments_s, stage_step=cx.epoch_every)
+        dw0, c, _ = self.problem.split(match.theta)
+        n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
+        psi = cx.psi(n_c, w_c)
+        t_c = tensor_estimate(n_c, w_c)
+        f_mat = cx.earth(ep_all.t)
+        t_e_mean = np.mean(psi @ t_c @ np.swapaxes(psi, -1, -2), axis=0)
+        t_j_mean = np.mean(np.swapaxes(f_mat, -1, -2) @ cfg.t_j @ f_mat, axis=0)
+        cand = branches(t_j_mean, t_e_mean)
+        sub = np.arange(0, cx.n, cx.epoch_every)
+        br = cx.branch(cand, f_mat[sub], psi[sub], cx.f[sub, 0], n_c[sub])
+        c_star = cand[br.index]
+        return MethodResult(self.name, match, cx.model.report(c),
+                            f_mat[-1] @ c_star @ psi[-1], float(ep_all.t[0]), c_star, br)
+
+
+def primary(results: Sequence[str]) -> str:
+    """The highest-ranked of the named methods (:attr:`Method.rank`)."""
+    return max(results, key=lambda name: METHODS.get(name).rank)
