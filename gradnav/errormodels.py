@@ -146,8 +146,12 @@ class ErrorModel:
         return self.arms.copy()
 
     def lines(self, report: Mapping[str, ArrayLike]) -> list[str]:
-        """Lines of text for a :meth:`report` (``gradnav estimate``'s printout)."""
-        return [f"{k} " + " ".join(f"{v:.4e}" for v in np.ravel(a)) for k, a in report.items()]
+        """Lines of text for a :meth:`report` (``gradnav estimate``'s printout).
+
+        ``report`` may hold more than the model's entries (the whole JSON results).
+        """
+        keys = self.report(np.zeros(self.n_params))  # which entries are the model's
+        return [f"{k} " + " ".join(f"{v:.4e}" for v in np.ravel(report[k])) for k in keys]
 
     def rows(self, estimate: Mapping, truth: Mapping, errors: Mapping) -> list[tuple]:
         """Table rows for a method's JSON results (``testbed hil``'s closing table).

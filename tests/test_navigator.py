@@ -112,3 +112,47 @@ def test_one_refusing_method_does_not_discard_the_other():
     assert np.abs(err["delta_omega0"]).max() < 1e-9
     d = res.to_dict(run.truth)
     assert d["method"] == "smoothed" and "paper" in d["refused"]
+
+
+def test_methods_run_in_dependency_order_and_one_refusal_spares_the_others():
+    """A refusing method and one that starts from it are refused; the rest estimate."""
+    from gradnav.exceptions import EstimationRefused
+    from gradnav.methods import METHODS, Method
+
+    seen = []
+
+    class Refuser(Method):
+        name = "refuser"
+        rank = 99
+
+        def estimate(self, context):
+            seen.append(sorted(context.results))
+            raise EstimationRefused("refuser: never estimates\nsecond line")
+
+    class Follower(Method):
+        name = "follower"
+        rank = 98
+        requires = ("refuser",)
+
+        def estimate(self, context):
+            raise AssertionError("must not run after its requirement refused")
+
+    METHODS.register("refuser", Refuser)
+    METHODS.register("follower", Follower)
+    try:
+        rec = paper_record(12.0, seed=6, estimation_s=8.0, averaging_s=2.0,
+                           segments_s=(3.0, 8.0))
+        nav = Navigator(rec.config, methods=("follower", "whole_record"))
+        nav.push_many(rec.t, rec.specific_force)
+        res = nav.result()
+        assert seen == [[]]  # the requirement ran first, before whole_record
+        assert list(res.methods) == ["whole_record"] and res.primary == "whole_record"
+        assert res.refused == {"follower": "refuser (which it starts from) refused: "
+                                           "refuser: never estimates"}
+        only = Navigator(rec.config, methods=("refuser",))
+        only.push_many(rec.t, rec.specific_force)
+        with pytest.raises(EstimationRefused, match="never estimates"):
+            only.result()
+    finally:
+        METHODS.unregister("refuser")
+        METHODS.unregister("follower")
