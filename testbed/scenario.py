@@ -29,8 +29,8 @@ name                              kind   meaning (default)
 ``quantization``                  num    reading LSB, m/s^2 (0: none)
 ``saturation``                    num    reading range ±this, m/s^2 (0: none)
 ``omega0_error_range``            num    |delta omega0_i| uniform in [lo, hi], random sign
-``error_model``                   text   what the navigator estimates: ``arm_lengths`` or
-                                         ``biases``
+``error_model``                   text   what the navigator estimates: a registered
+                                         error model (``arm_lengths``, ``biases``, ...)
 ================================  =====  ==============================================
 
 Each motion law adds the parameters it reads (:attr:`testbed.motions.MotionLaw.PARAMS`;
@@ -54,6 +54,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gradnav.earth import ELLIPSOIDS
+from gradnav.errormodels import ERROR_MODELS
 from gradnav.exceptions import InputError, ScenarioError
 
 if TYPE_CHECKING:
@@ -93,7 +94,6 @@ _CHOICES = {
     "field_model": ("paper", "ellipsoid"),
     "ellipsoid": ELLIPSOIDS,
     "anomaly_known": ("yes", "no"),
-    "error_model": ("arm_lengths", "biases"),
 }
 _NONNEGATIVE = (
     "anomaly_max", "bias_max", "scale_factor_std", "misalignment_std_rad", "noise_std",
@@ -238,6 +238,9 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
                     raise _fail(path, elem, "values must be finite")
         if key in _CHOICES and value is not None and value not in _CHOICES[key]:
             raise _fail(path, elem, f"must be one of {', '.join(_CHOICES[key])}, got {value!r}")
+        if key == "error_model" and value not in ERROR_MODELS:
+            raise _fail(path, elem, f"unknown error model {value!r}: registered are "
+                        f"{', '.join(ERROR_MODELS.names())}")
         if kind == "num" and value is not None:
             arr = np.atleast_1d(np.asarray(value, dtype=float))
             if key in _NONNEGATIVE and np.any(arr < 0):

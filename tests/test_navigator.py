@@ -5,6 +5,7 @@ import pytest
 from _support import ROOT
 from synth import paper_record
 
+from gradnav.exceptions import InputError, UnknownNameError
 from gradnav.navconfig import from_dict
 from gradnav.navigator import GapError, Navigator, estimate
 
@@ -72,7 +73,7 @@ def test_a_gap_closes_the_record_and_a_jump_is_refused():
     rec = paper_record(12.0, seed=7, estimation_s=8.0, averaging_s=1.0, segments_s=(3.0, 8.0))
     nav = Navigator(rec.config)
     nav.push_many(rec.t[:1000], rec.specific_force[:1000])
-    with pytest.raises(ValueError, match="not the next sample time.*push_gap"):
+    with pytest.raises(InputError, match=r"sample 1000: time 10.05 s is not the next"):
         nav.push(rec.t[1005], rec.specific_force[1005])
     nav.push_gap("3 samples lost")
     with pytest.raises(GapError, match="closed by a gap"):
@@ -91,7 +92,8 @@ def test_short_or_bad_input():
         nav.result()
     with pytest.raises(ValueError, match=r"shape \(n, 4, 3\)"):
         nav.push_many(rec.t[:2], rec.specific_force[:2, :3])
-    with pytest.raises(ValueError, match="methods must be among"):
+    with pytest.raises(UnknownNameError, match=r"^unknown estimation method 'kalman': "
+                       r"registered are .*paper.*smoothed.*whole_record"):
         Navigator(rec.config, methods=("kalman",))
 
 
@@ -110,3 +112,47 @@ def test_one_refusing_method_does_not_discard_the_other():
     assert np.abs(err["delta_omega0"]).max() < 1e-9
     d = res.to_dict(run.truth)
     assert d["method"] == "smoothed" and "paper" in d["refused"]
+
+
+def test_methods_run_in_dependency_order_and_one_refusal_spares_the_others():
+    """A refusing method and one that starts from it are refused; the rest estimate."""
+    from gradnav.exceptions import EstimationRefused
+    from gradnav.methods import METHODS, Method
+
+    seen = []
+
+    class Refuser(Method):
+        name = "refuser"
+        rank = 99
+
+        def estimate(self, context):
+            seen.append(sorted(context.results))
+            raise EstimationRefused("refuser: never estimates\nsecond line")
+
+    class Follower(Method):
+        name = "follower"
+        rank = 98
+        requires = ("refuser",)
+
+        def estimate(self, context):
+            raise AssertionError("must not run after its requirement refused")
+
+    METHODS.register("refuser", Refuser)
+    METHODS.register("follower", Follower)
+    try:
+        rec = paper_record(12.0, seed=6, estimation_s=8.0, averaging_s=2.0,
+                           segments_s=(3.0, 8.0))
+        nav = Navigator(rec.config, methods=("follower", "whole_record"))
+        nav.push_many(rec.t, rec.specific_force)
+        res = nav.result()
+        assert seen == [[]]  # the requirement ran first, before whole_record
+        assert list(res.methods) == ["whole_record"] and res.primary == "whole_record"
+        assert res.refused == {"follower": "refuser (which it starts from) refused: "
+                                           "refuser: never estimates"}
+        only = Navigator(rec.config, methods=("refuser",))
+        only.push_many(rec.t, rec.specific_force)
+        with pytest.raises(EstimationRefused, match="never estimates"):
+            only.result()
+    finally:
+        METHODS.unregister("refuser")
+        METHODS.unregister("follower")
