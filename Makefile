@@ -40,9 +40,10 @@ lint: $(STAMP)
 bench: $(STAMP)
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
 
-# The paper's results table: 10 seeds x every case, runs kept for `gradnav paper-table`.
+# The paper's results table as distributions: a Dask campaign of 100 seeds per case
+# (resumable: the runs are stored under reports/paper-table/).
 paper-table: $(STAMP)
-	$(BIN)/python benchmarks/paper_table.py --seeds 10 --jobs 2 --save reports/paper-table \
+	$(BIN)/python benchmarks/paper_table.py --seeds 100 --out reports/paper-table \
 		--json reports/paper-table.json
 
 clean:

@@ -6,7 +6,7 @@ import sys
 
 from gradnav.cliutil import build_parser, dispatch
 
-COMMANDS: tuple[str, ...] = ("field", "simulate", "run", "hil")
+COMMANDS: tuple[str, ...] = ("field", "simulate", "run", "hil", "campaign", "campaign_report")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -208,3 +208,81 @@ def bus_health(path: Path, *, t: ArrayLike, bus_load: ArrayLike, sample_rate: Ar
     ax3.legend(fontsize=9)
     ax3.set_ylim(bottom=-0.5, top=max(5.0, 1.2 * float(np.max([*missing, *rejected, 0]))))
     return _save(plt, fig, path, title or "CAN bus load and sample health")
+
+
+def campaign_histograms(path: Path, *, errors: dict[str, dict[str, ArrayLike]],
+                        title: str = "") -> Path:
+    """Histograms of each method's vertical and azimuth errors over a campaign.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    errors : dict
+        ``{method: {"vertical_arcsec": (n,), "azimuth_arcmin": (n,)}}``, absolute errors.
+    title : str
+        Figure title.
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    for ax, key, label in ((axes[0], "vertical_arcsec", "vertical error [arcsec]"),
+                           (axes[1], "azimuth_arcmin", "|azimuth error| [arcmin]")):
+        vals = {m: np.abs(np.asarray(e[key], float)) for m, e in errors.items()}
+        vals = {m: v[np.isfinite(v) & (v > 0)] for m, v in vals.items()}
+        allv = np.concatenate([v for v in vals.values() if len(v)] or [np.ones(1)])
+        # log-spaced bins: the methods differ by orders of magnitude
+        bins = np.logspace(np.log10(allv.min()) - 0.05, np.log10(allv.max()) + 0.05, 30)
+        for j, (m, v) in enumerate(vals.items()):
+            if len(v):
+                ax.hist(v, bins=bins, histtype="step", lw=1.8, color=f"C{j}",
+                        label=f"{m.replace('_', ' ')} (median {np.median(v):.3g})")
+        ax.set_xscale("log")
+        ax.set_xlabel(label)
+        ax.set_ylabel("runs")
+        ax.legend(fontsize=9)
+    return _save(plt, fig, path, title or "Error distributions")
+
+
+def error_vs_parameter(path: Path, *, x: ArrayLike, parameter: str,
+                       errors: dict[str, dict[str, ArrayLike]], log: bool = False,
+                       tolerance: dict[str, float] | None = None, title: str = "") -> Path:
+    """Each method's errors against a varied parameter: every run and the median.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    x : array_like, shape (n,)
+        The parameter's value in each run.
+    parameter : str
+        Its name (the x label).
+    errors : dict
+        ``{method: {"vertical_arcsec": (n,), "azimuth_arcmin": (n,)}}``.
+    log : bool
+        Log-log axes (a dose swept over decades).
+    tolerance : dict, optional
+        ``{"vertical_arcsec": 1.0, "azimuth_arcmin": 1.0}``: horizontal lines.
+    title : str
+        Figure title.
+    """
+    plt = _plt()
+    x = np.asarray(x, float)
+    levels = np.unique(x)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    for ax, key, label in ((axes[0], "vertical_arcsec", "vertical error [arcsec]"),
+                           (axes[1], "azimuth_arcmin", "|azimuth error| [arcmin]")):
+        for j, (m, e) in enumerate(errors.items()):
+            v = np.abs(np.asarray(e[key], float))
+            ax.plot(x, v, ".", color=f"C{j}", alpha=0.35, ms=4)
+            med = [np.nanmedian(v[x == lv]) for lv in levels]
+            ax.plot(levels, med, "-o", color=f"C{j}", lw=1.8, ms=4,
+                    label=f"{m.replace('_', ' ')} (median)")
+        if tolerance and key in tolerance:
+            ax.axhline(tolerance[key], color="k", ls=":", lw=1, label="tolerance")
+        ax.set_yscale("log")
+        if log:
+            ax.set_xscale("log")
+        ax.set_xlabel(parameter)
+        ax.set_ylabel(label)
+        ax.legend(fontsize=9)
+    return _save(plt, fig, path, title or f"Error against {parameter}")

@@ -172,6 +172,25 @@ def _declared_by_another_law(key: str, law: type[MotionLaw]) -> bool:
     return False
 
 
+def value_count(name: str) -> int | None:
+    """How many numbers parameter ``name`` takes (None: any, or not a number).
+
+    Looks in the table above and in every registered motion law's parameters.
+    """
+    from testbed.motions import MOTIONS
+
+    spec = _SCHEMA.get(name)
+    if spec is None:
+        for law_name in MOTIONS.names():
+            try:
+                spec = MOTIONS.get(law_name).PARAMS.get(name)
+            except InputError:
+                continue
+            if spec is not None:
+                break
+    return spec[1] if spec is not None and spec[0] == "num" else None
+
+
 def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     """Load and validate a scenario file.
 

@@ -1,0 +1,52 @@
+"""``testbed campaign-report``: the summary of a campaign's stored runs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``campaign-report`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
+        "campaign-report", help="median, 95th percentile and worst of a campaign's errors",
+        description="Summarize the runs stored by `testbed campaign --out DIR`: median, "
+        "95th percentile and worst of every error of every method, error/sigma, "
+        "histograms and errors against each varied parameter (PNG files in DIR).")
+    p.add_argument("directory", type=Path, metavar="DIR")
+    p.add_argument("--json", type=Path, metavar="FILE", help="write the summary here")
+    p.set_defaults(func=run)
+    return p
+
+
+def report(directory: Path, console, json_path: Path | None = None) -> list[dict]:
+    """Print the summary of ``directory``, write its plots (and JSON); return the rows."""
+    from testbed import campaign
+
+    df = campaign.read_rows(directory)
+    spec = json.loads((directory / campaign.SPEC_FILE).read_text())
+    rows = campaign.summarize(df)
+    n_ok = int((df["status"] == "ok").sum())
+    campaign.format_summary(rows, console, f"{Path(spec['scenario']).name}: {n_ok} runs ok, "
+                            f"{len(df) - n_ok} failed")
+    for reason, count in df.loc[df["status"] != "ok", "error"].value_counts().items():
+        console.print(f"failed ×{count}: {reason}", markup=False)
+    plots = campaign.write_plots(df, directory, spec)
+    if plots:
+        console.print(f"plots: {', '.join(str(p) for p in plots)}")
+    if json_path is not None:
+        json_path.write_text(json.dumps({"spec": spec, "summary": rows}, indent=2) + "\n")
+    return rows
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print the summary."""
+    from rich.console import Console
+
+    from gradnav.record import check_output_file
+
+    if args.json is not None:
+        check_output_file(args.json)
+    report(args.directory, Console(width=160), args.json)
+    return 0
