@@ -10,7 +10,7 @@ SOURCES := $(shell git ls-files 'gradnav/*' 'testbed/*' pyproject.toml setup.py 
 STAMP  := $(VENV)/.installed
 REPORT ?= reports/demo-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: install demo test lint bench paper-table clean
+.PHONY: install demo test lint bench paper-table budget clean
 
 install: $(STAMP)
 
@@ -45,6 +45,11 @@ bench: $(STAMP)
 paper-table: $(STAMP)
 	$(BIN)/python benchmarks/paper_table.py --seeds 100 --out reports/paper-table \
 		--json reports/paper-table.json
+
+# The newtonmeter error budget: each error source over decades, 10 seeds per dose, and
+# the dose at which the median error reaches 1" / 1' (a Dask campaign per source).
+budget: $(STAMP)
+	$(BIN)/python benchmarks/budget.py --seeds 10 --out reports/budget --json reports/budget.json
 
 clean:
 	rm -rf $(VENV) build *.egg-info reports

@@ -286,3 +286,48 @@ def error_vs_parameter(path: Path, *, x: ArrayLike, parameter: str,
         ax.set_ylabel(label)
         ax.legend(fontsize=9)
     return _save(plt, fig, path, title or f"Error against {parameter}")
+
+
+def budget(path: Path, *, curves: dict[str, dict[str, tuple]], units: dict[str, str],
+           tolerance: dict[str, float], title: str = "") -> Path:
+    """The error budget: per source, each method's median errors against the dose.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    curves : dict
+        ``{method: {source: (doses (k,), {"vertical_arcsec": {"medians": (k,)},
+        "azimuth_arcmin": {"medians": (k,)}})}}``.
+    units : dict
+        The dose unit of each source.
+    tolerance : dict
+        ``{"vertical_arcsec": 1.0, "azimuth_arcmin": 1.0}``: the horizontal line.
+    title : str
+        Figure title.
+    """
+    plt = _plt()
+    sources = list(dict.fromkeys(s for per in curves.values() for s in per))
+    cols = min(4, max(1, len(sources)))
+    rows = -(-len(sources) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), squeeze=False)
+    for ax, src in zip(axes.flat, sources, strict=False):
+        for j, (m, per) in enumerate(curves.items()):
+            if src not in per:
+                continue
+            doses, errs = per[src]
+            ax.loglog(doses, errs["vertical_arcsec"]["medians"], "-o", color=f"C{j}", ms=3,
+                      label=f"{m.replace('_', ' ')}: vertical [″]")
+            ax.loglog(doses, errs["azimuth_arcmin"]["medians"], "--s", color=f"C{j}", ms=3,
+                      label=f"{m.replace('_', ' ')}: azimuth [′]")
+        ax.axhline(tolerance["vertical_arcsec"], color="k", ls=":", lw=1)
+        ax.set_title(src, fontsize=10)
+        ax.set_xlabel(f"dose [{units.get(src) or '1'}]")
+        ax.set_ylabel("median error")
+    for ax in list(axes.flat)[len(sources):]:
+        ax.axis("off")
+    handles, labels = next(iter(axes.flat)).get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), fontsize=9,
+               bbox_to_anchor=(0.5, 0.0))
+    fig.subplots_adjust(bottom=0.12)
+    return _save(plt, fig, path, title or "Error budget")
