@@ -55,8 +55,12 @@ def _array(shape: tuple[int, ...], extra: Check | None = None) -> Check:
             a = np.asarray(v, dtype=float)
         except (TypeError, ValueError):
             raise _Bad(f"must be numbers, got {v!r}") from None
-        if a.shape != shape or not np.all(np.isfinite(a)):
-            raise _Bad(f"must be finite numbers of shape {shape}, got shape {a.shape}")
+        if a.shape != shape:
+            raise _Bad(f"must be numbers of shape {shape}, got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            bad = np.argwhere(~np.isfinite(a))[0]
+            raise _Bad(f"must be finite numbers, got {a[tuple(bad)]} at index "
+                       f"{', '.join(map(str, bad))}")
         return extra(a) if extra is not None else a
     return check
 
@@ -251,9 +255,12 @@ class NavConfig:
         if isinstance(src, Path):
             source = source or str(src)
             try:
-                text = src.read_text()
+                text = src.read_bytes().decode("utf-8")
             except OSError as exc:
                 raise ConfigError(f"{source}: cannot read: {exc.strerror or exc}") from None
+            except UnicodeDecodeError as exc:
+                raise ConfigError(f"{source}: not a text file (byte {exc.start} is not "
+                                  "UTF-8): is it nav.toml?") from None
         else:
             text, source = src, source or "<toml>"
         try:

@@ -95,7 +95,7 @@ def read_readings(path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.flo
     bad = np.flatnonzero(~np.all(np.isfinite(f), axis=(1, 2)) | ~np.isfinite(t))
     if len(bad):
         k = int(bad[0])
-        raise RecordError(f"{path}: sample {k} (t = {t[k]!r} s) is not finite "
+        raise RecordError(f"{path}: sample {k} (t = {float(t[k]):.9g} s) is not finite "
                           f"({len(bad)} such samples)")
     return t, f
 
@@ -206,6 +206,24 @@ class RunRecord:
         h = float(t[1] - t[0]) if len(t) > 1 else float(nav.get("sensors", {}).get(
             "sample_step_s", 0.0))
         return cls(t, f, np.asarray(sat, bool), h, truth, nav, meta, d)
+
+    @property
+    def complete(self) -> bool:
+        """False for a run cut short (``run.json``'s ``complete``: an interrupted run)."""
+        return bool(self.meta.get("complete", True))
+
+    def truncated(self, n: int) -> RunRecord:
+        """The first ``n`` samples, marked incomplete (``meta["complete"] = False``).
+
+        The truth's time series (arrays whose first axis is the record's length) are cut
+        to the same samples; its constants are kept.
+        """
+        total = len(self.t)
+        truth = {k: (v[:n] if np.ndim(v) and len(v) == total else v)
+                 for k, v in self.truth.items()}
+        meta = {**self.meta, "complete": False, "samples_of_planned": [int(n), total]}
+        return RunRecord(self.t[:n], self.specific_force[:n], self.saturated[:n],
+                         self.sample_step, truth, self.nav, meta)
 
     def nav_config(self):
         """The validated :class:`gradnav.navconfig.NavConfig` of ``nav.toml``."""

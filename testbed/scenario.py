@@ -266,6 +266,9 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
                 raise _fail(path, elem, "must not be negative")
             value = float(arr[0]) if count == 1 else arr
         params[key] = value
+    if not -90.0 < params["latitude_deg"] < 90.0:
+        raise _fail(path, f'<numeric name="{PREFIX}latitude_deg">',
+                    f"must be in (-90, 90) degrees, got {params['latitude_deg']:g}")
     lo, hi = params["omega0_error_range"]
     if lo > hi:
         raise _fail(path, f'<numeric name="{PREFIX}omega0_error_range">', "lo must not exceed hi")

@@ -179,6 +179,9 @@ def simulate(
         raise scenario.ScenarioError(
             f"{path}: duration {duration:g} s is {n} samples at {h} s, more than the "
             f"{MAX_SAMPLES} one run holds in memory")
+    if n < 2:  # a record is a time series: one sample has no rate and no phases
+        raise scenario.ScenarioError(
+            f"{path}: duration {duration:g} s is shorter than one sample step ({h:g} s)")
     if seed < 0:
         raise ValueError(f"seed must be >= 0, got {seed}")
     t = np.arange(n) * h

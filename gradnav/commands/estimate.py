@@ -81,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
                [m.strip() for m in args.methods.split(",") if m.strip()])
     nav = Navigator(cfg, methods)
     readings = read_readings(args.readings / READINGS) if source == "readings" else None
+    partial = _partial(args.readings) if source == "readings" else None
     health: dict = {"samples_after_gap": 0}
     if readings is not None:
         nav.push_many(*readings)
@@ -97,6 +98,9 @@ def run(args: argparse.Namespace) -> int:
         health.update(rx.stats.to_dict())
     res = nav.result()
     res.health.update(health)
+    if partial:
+        res.health["record_complete"] = False
+        print(f"note: {args.readings} is {partial}", file=sys.stderr)
     if truth is not None and len(truth["mat_je"]) < res.n_samples:
         raise InputError(f"{args.truth / TRUTH}: mat_je: {len(truth['mat_je'])} samples, "
                          f"fewer than the {res.n_samples} estimated: not this record's truth")
@@ -107,6 +111,20 @@ def run(args: argparse.Namespace) -> int:
     if args.history is not None:
         np.savez(args.history, **res.history())
     return 0
+
+
+def _partial(directory: Path) -> str | None:
+    """Why a run directory is incomplete (its ``run.json`` says so), or None."""
+    from gradnav.record import META
+
+    try:
+        meta = json.loads((directory / META).read_text())
+    except (OSError, ValueError):  # readings without a run.json: nothing says it is partial
+        return None
+    if meta.get("complete", True):
+        return None
+    done, planned = meta.get("samples_of_planned", ["?", "?"])
+    return f"an interrupted run: {done} of {planned} samples"
 
 
 def _run_bus(args, rx, nav, health) -> None:

@@ -74,41 +74,54 @@ def run(args: argparse.Namespace) -> int:
     interface = str(cfg["interface"])
     pace = args.pace if args.pace is not None else default_pace(interface)
 
-    sim = _simulate(args)
+    # The bus first: a bus that does not open must fail before the simulation, not after.
+    bus = open_bus(args)
+    try:
+        sim = _simulate(args)
+        sf = np.asarray(sim.specific_force, dtype=np.float64)
+        h = float(sim.sample_step)
+        k0 = round(float(np.asarray(sim.t)[0]) / h) if len(sf) else 0
+        samples = [(k0 + i, sf[i]) for i in range(len(sf))]
+        console = Console()
+        console.print(
+            f"streaming {len(samples)} samples (h = {h:g} s) on {interface} "
+            f"{getattr(args, 'channel', '')}, {'CAN FD' if fd else 'classic CAN'}, pace "
+            f"{pace}: {frames_per_second(1 / h, fd):.0f} frames/s, bus load "
+            f"{100 * bus_load(1 / h, fd, bitrate, data_bitrate):.1f} % at {bitrate / 1e6:g}"
+            + (f"/{data_bitrate / 1e6:g}" if fd else "") + " Mbit/s"
+        )
+        sent = 0
+        try:
+            with Progress(TextColumn("[bold]streaming"), BarColumn(),
+                          TextColumn("{task.completed}/{task.total} samples"),
+                          TimeRemainingColumn(), console=console, transient=True) as prog:
+                task = prog.add_task("stream", total=len(samples))
+
+                def tick(done: int, total: int | None) -> None:
+                    nonlocal sent
+                    sent = done
+                    if done % 25 == 0 or done == total:
+                        prog.update(task, completed=done)
+
+                stats = stream(samples, bus, fd=fd, sample_step=h, pace=pace, log=args.log,
+                               progress=tick, bitrate=bitrate, data_bitrate=data_bitrate)
+        except KeyboardInterrupt:
+            # What went on the bus, and no more: the log is closed by stream(), the run
+            # directory holds the samples sent and says it is partial.
+            if args.out is not None:
+                sim.truncated(sent).save(args.out)
+            console.print(f"interrupted after {sent} of {len(samples)} samples"
+                          + (f": {args.out}/ holds those samples (run.json: complete false)"
+                             if args.out is not None else "")
+                          + (f"; {args.log} ends there (its last sample may be incomplete)"
+                             if args.log is not None else ""))
+            raise
+        except can.CanError as exc:
+            raise BusError(f"{interface} {getattr(args, 'channel', '')}: {exc}") from exc
+    finally:
+        bus.shutdown()
     if args.out is not None:
         sim.save(args.out)
-    sf = np.asarray(sim.specific_force, dtype=np.float64)
-    h = float(sim.sample_step)
-    k0 = round(float(np.asarray(sim.t)[0]) / h) if len(sf) else 0
-    samples = [(k0 + i, sf[i]) for i in range(len(sf))]
-
-    console = Console()
-    console.print(
-        f"streaming {len(samples)} samples (h = {h:g} s) on {interface} "
-        f"{getattr(args, 'channel', '')}, {'CAN FD' if fd else 'classic CAN'}, pace {pace}: "
-        f"{frames_per_second(1 / h, fd):.0f} frames/s, bus load "
-        f"{100 * bus_load(1 / h, fd, bitrate, data_bitrate):.1f} % at {bitrate / 1e6:g}"
-        + (f"/{data_bitrate / 1e6:g}" if fd else "") + " Mbit/s"
-    )
-    bus = None
-    try:
-        bus = open_bus(args)
-        with Progress(TextColumn("[bold]streaming"), BarColumn(),
-                      TextColumn("{task.completed}/{task.total} samples"),
-                      TimeRemainingColumn(), console=console, transient=True) as prog:
-            task = prog.add_task("stream", total=len(samples))
-
-            def tick(done: int, total: int | None) -> None:
-                if done % 25 == 0 or done == total:
-                    prog.update(task, completed=done)
-
-            stats = stream(samples, bus, fd=fd, sample_step=h, pace=pace, log=args.log,
-                           progress=tick, bitrate=bitrate, data_bitrate=data_bitrate)
-    except can.CanError as exc:
-        raise BusError(f"{interface} {getattr(args, 'channel', '')}: {exc}") from exc
-    finally:
-        if bus is not None:
-            bus.shutdown()
 
     table = Table(title="testbed run")
     table.add_column("quantity")
