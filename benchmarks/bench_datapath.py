@@ -18,24 +18,25 @@ import uuid
 import can
 import numpy as np
 
-from gradnav import frames as F
+from gradnav.bustiming import bus_load
+from gradnav.profiles import PROFILES, FrameProfile, get_profile
 from gradnav.receiver import BusReader, Receiver, Sample
 from testbed.streaming import stream
 
 REALTIME_HZ = 100.0
 
 
-def pipeline(x: np.ndarray, fd: bool) -> tuple[float, int]:
+def pipeline(x: np.ndarray, profile: FrameProfile) -> tuple[float, int]:
     chan = f"bench-{uuid.uuid4().hex[:8]}"
     tx, rxbus = can.Bus(interface="virtual", channel=chan), can.Bus(interface="virtual",
                                                                     channel=chan)
-    rx = Receiver(fd=fd)
+    rx = Receiver(profile)
     n = 0
     try:
         with BusReader(rxbus, rx, poll=0.01) as reader:
             t0 = time.perf_counter()
             sender = threading.Thread(target=stream, args=(list(enumerate(x)), tx),
-                                      kwargs={"fd": fd, "sample_step": 0.01})
+                                      kwargs={"profile": profile, "sample_step": 0.01})
             sender.start()
             for ev in reader.events(duration=120.0, idle=0.5):
                 if isinstance(ev, Sample):
@@ -82,26 +83,26 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=3000)
     n = ap.parse_args().samples
     x = np.random.default_rng(0).normal(size=(n, 4, 3)) * 9.81
-    codec = F.default_codec()
     print(f"{n} samples; real time = {REALTIME_HZ:.0f} samples/s")
-    for fd in (False, True):
-        label = "CAN FD " if fd else "classic"
-        per = codec.frames_per_sample(fd)
-        frames = [m for k in range(n) for m in codec.encode_sample(k, x[k], fd=fd)]
+    for name in PROFILES.names():
+        profile = get_profile(name)
+        label = f"{name} ({'CAN FD' if profile.fd else 'classic CAN'})"
+        per = profile.frames_per_sample
+        frames = [m for k in range(n) for m in profile.encode_sample(k, x[k])]
         t0 = time.perf_counter()
         for k in range(n):
-            codec.encode_sample(k, x[k], fd=fd)
+            profile.encode_sample(k, x[k])
         t_enc = time.perf_counter() - t0
         t0 = time.perf_counter()
         for m in frames:
-            codec.decode(m)
+            profile.decode(m)
         t_dec = time.perf_counter() - t0
-        t_pipe, nframes = pipeline(x, fd)
+        t_pipe, nframes = pipeline(x, profile)
         t_raw = raw_virtual(frames)
         need = REALTIME_HZ * per
         pipe_fps, raw_fps = nframes / t_pipe, len(frames) / t_raw
         print(f"{label}: {per} frames/sample, real time needs {need:.0f} frames/s, bus load "
-              f"{100 * F.bus_load(REALTIME_HZ, fd):.1f} % (worst-case stuffing)")
+              f"{100 * bus_load(REALTIME_HZ, profile):.1f} % (worst-case stuffing)")
         print(f"  encode only        {len(frames) / t_enc:10.0f} frames/s")
         print(f"  decode only        {len(frames) / t_dec:10.0f} frames/s")
         print(f"  full pipeline      {pipe_fps:10.0f} frames/s "

@@ -1,270 +1,75 @@
-"""CAN frames of the newtonmeter data path: the codec model, separate from any bus.
+"""CAN frames of the newtonmeter data path: the DBC model and the codec, apart from any bus.
 
-Every frame, signal, scale, counter range, E2E profile and Data ID lives in the DBC
-shipped as package data (``gradnav/data/gradnav.dbc``); this module reads them from
-there and looks messages up by name, never by frame ID.
+Every frame, signal, scale, counter range, E2E profile and Data ID lives in a DBC file
+(the packaged one is ``gradnav/data/gradnav.dbc``); this module reads them from there and
+looks messages up by name, never by a frame ID written in code. Which messages make up
+one sample period is a frame profile's choice (:mod:`gradnav.profiles`); the E2E CRCs
+and counter check are in :mod:`gradnav.e2e`, bus timing in :mod:`gradnav.bustiming`.
 
-Profiles
---------
-classic (``fd=False``)
-    Per sample k: ``SYNC`` (8 bytes: 48-bit ``SampleIndex`` = k) first, then the twelve
-    8-byte frames ``NM0_X`` .. ``NM3_Z``, one per newtonmeter axis, each a 48-bit signed
-    ``Reading`` (LSB 1e-12 m/s^2), ``Saturated`` and ``Invalid`` bits.
-    Protection: AUTOSAR E2E Profile 01: CRC-8 with the SAE J1850 polynomial 0x1D and
-    P01's start and final-XOR value 0x00, CRC in byte 0, 4-bit counter 0..14 (15 is
-    P01's invalid value) in the low nibble of byte 1, Data ID mode BOTH (low byte, then
-    high byte of the frame's 16-bit ``E2E_DataID`` enter the CRC before the data bytes).
-fd (``fd=True``)
-    Per sample k: ``SYNC_FD`` (12 bytes) first, then ``NM0_FD`` .. ``NM3_FD`` (24 bytes,
-    three readings each). Protection: AUTOSAR E2E Profile 05: CRC-16 CCITT-FALSE
-    (polynomial 0x1021, start 0xFFFF, no final XOR) over the data without its two CRC
-    bytes, then the Data ID low and high byte; CRC little-endian in bytes 0-1; 8-bit
-    counter in byte 2.
+Messages the codec understands
+------------------------------
+SYNC messages
+    Any message with a ``SampleIndex`` signal (48-bit sample index k), a ``Counter`` and
+    a ``CRC``. The packaged ``SYNC`` (classic, 8 bytes) and ``SYNC_FD`` (12 bytes).
+Reading messages
+    Messages named ``NM<k>_...`` (newtonmeter k) with a ``Counter``, a ``CRC`` and, per
+    axis A they carry, ``Reading<A>``, ``Saturated<A>``, ``Invalid<A>``; a message named
+    ``NM<k>_<A>`` may carry its one axis as plain ``Reading``, ``Saturated``, ``Invalid``.
+    The packaged classic ``NM0_X`` .. ``NM3_Z`` (8 bytes, one 48-bit signed reading, LSB
+    1e-12 m/s^2) and FD ``NM0_FD`` .. ``NM3_FD`` (24 bytes, three readings).
 
-In both profiles every frame of sample k carries the counter ``k mod M`` (M = 15 or
-256): a reading frame finds its SYNC by counter, and time comes from the SYNC index
-(``t = k h``), never from arrival time.
+Protection: AUTOSAR E2E Profile 01 on classic frames (CRC-8 0x1D, 4-bit counter 0..14)
+and Profile 05 on FD frames (CRC-16/CCITT-FALSE, 8-bit counter), with each message's
+16-bit ``E2E_DataID`` attribute (:mod:`gradnav.e2e`). Every frame of sample k carries
+the counter ``k mod M``: a reading frame finds its SYNC by counter, and time comes from
+the SYNC index (``t = k h``), never from arrival time.
 
 Quantization: the reading on the bus is ``round(x / LSB) * LSB`` (round half to even,
 as cantools does), clamped to +-(2^47 - 1) LSB with ``Saturated`` set. The 48-bit raw
 value is below 2^53, so ``raw * LSB`` and back is exact in float64.
+
+Speed: cantools reads the DBC; the per-frame work is plain integer arithmetic derived
+from each signal's start bit, length, byte order and sign (a payload is one Python
+int), so the codec never calls cantools' encode or decode per frame. ``test_codec.py``
+checks the packing against cantools for random values.
 """
 
 from __future__ import annotations
 
 import enum
-import math
 import re
-from dataclasses import dataclass
-from functools import cache, lru_cache
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import cache
 from importlib import resources
-from typing import Literal
+from os import PathLike, fspath
+from typing import Literal, NamedTuple
 
 import can
 import cantools
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .exceptions import FrameError
+from .bustiming import FD_LENGTHS
+from .e2e import crc_function
+from .exceptions import FrameError, InputError
 
 __all__ = [
     "AXES",
-    "E2EChecker",
-    "E2EStatus",
     "FrameCodec",
-    "FrameError",
+    "FrameSet",
     "Layout",
     "Reading",
     "Reason",
     "Sync",
-    "bus_load",
-    "crc8",
-    "crc16",
+    "codec_for",
     "default_codec",
-    "e2e_p01_crc",
-    "e2e_p05_crc",
-    "encode_sample",
-    "decode_frame",
-    "frame_bits",
-    "frame_time",
-    "frames_per_second",
-    "message_time",
+    "packaged_dbc",
     "quantize",
 ]
 
 AXES = "XYZ"
 N_NEWTONMETERS = 4
-
-#: Valid CAN FD payload lengths (ISO 11898-1:2015), bytes.
-FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
-
-
-# --------------------------------------------------------------------------- CRCs
-
-
-#: Default bit rates, bit/s: classic CAN (and the FD arbitration phase), FD data phase.
-BITRATE = 1_000_000
-DATA_BITRATE = 5_000_000
-
-
-def _table(width: int, poly: int) -> tuple[int, ...]:
-    top, mask = 1 << (width - 1), (1 << width) - 1
-    out = []
-    for byte in range(256):
-        reg = byte << (width - 8)
-        for _ in range(8):
-            reg = ((reg << 1) ^ poly) if reg & top else (reg << 1)
-        out.append(reg & mask)
-    return tuple(out)
-
-
-_T8 = _table(8, 0x1D)
-_T16 = _table(16, 0x1021)
-
-
-def crc8(data: bytes | bytearray, init: int = 0xFF, xorout: int = 0xFF) -> int:
-    """CRC-8 with the SAE J1850 polynomial 0x1D, MSB first (not reflected).
-
-    Parameters
-    ----------
-    data : bytes
-        Message bytes.
-    init, xorout : int
-        Start value and final XOR. The defaults (0xFF, 0xFF) are CRC-8/SAE-J1850
-        (check value 0x4B for ``b"123456789"``); E2E Profile 01 uses 0x00, 0x00.
-
-    Returns
-    -------
-    int
-        The CRC, 0..255.
-    """
-    reg = init
-    for byte in data:
-        reg = _T8[reg ^ byte]
-    return reg ^ xorout
-
-
-def crc16(data: bytes | bytearray, init: int = 0xFFFF, xorout: int = 0x0000) -> int:
-    """CRC-16 with polynomial 0x1021, MSB first: CRC-16/CCITT-FALSE by default.
-
-    Parameters
-    ----------
-    data : bytes
-        Message bytes.
-    init, xorout : int
-        Start value and final XOR (0xFFFF, 0x0000: check value 0x29B1 for
-        ``b"123456789"``, AUTOSAR's ``Crc_CalculateCRC16`` and E2E Profile 05).
-
-    Returns
-    -------
-    int
-        The CRC, 0..65535.
-    """
-    reg = init
-    for byte in data:
-        reg = ((reg << 8) & 0xFF00) ^ _T16[(reg >> 8) ^ byte]
-    return reg ^ xorout
-
-
-def e2e_p01_crc(data: bytes | bytearray, data_id: int, crc_byte: int = 0) -> int:
-    """E2E Profile 01 CRC of a frame, Data ID mode BOTH.
-
-    Parameters
-    ----------
-    data : bytes
-        The whole payload; the byte at ``crc_byte`` is skipped.
-    data_id : int
-        16-bit Data ID; its low byte, then its high byte, precede the data.
-    crc_byte : int
-        Offset of the CRC byte.
-
-    Returns
-    -------
-    int
-        CRC-8 (poly 0x1D, start 0x00, final XOR 0x00), 0..255.
-    """
-    buf = bytes((data_id & 0xFF, (data_id >> 8) & 0xFF))
-    buf += bytes(data[:crc_byte]) + bytes(data[crc_byte + 1 :])
-    return crc8(buf, 0x00, 0x00)
-
-
-def e2e_p05_crc(data: bytes | bytearray, data_id: int, crc_byte: int = 0) -> int:
-    """E2E Profile 05 CRC of a frame.
-
-    Parameters
-    ----------
-    data : bytes
-        The whole payload; the two CRC bytes at ``crc_byte`` are skipped.
-    data_id : int
-        16-bit Data ID; its low byte, then its high byte, follow the data.
-    crc_byte : int
-        Offset of the (little-endian) CRC.
-
-    Returns
-    -------
-    int
-        CRC-16/CCITT-FALSE, 0..65535.
-    """
-    buf = bytes(data[:crc_byte]) + bytes(data[crc_byte + 2 :])
-    return crc16(buf + bytes((data_id & 0xFF, (data_id >> 8) & 0xFF)))
-
-
-# --------------------------------------------------------------------------- E2E state
-
-
-class E2EStatus(enum.Enum):
-    """Per-frame check result, named after AUTOSAR's ``E2E_PxxCheckStatusType``."""
-
-    INITIAL = "initial"  # first valid frame of this Data ID
-    OK = "ok"  # counter advanced by 1
-    OK_SOME_LOST = "ok_some_lost"  # advanced by 2..MaxDeltaCounter: frames lost
-    REPEATED = "repeated"  # same counter again
-    WRONG_SEQUENCE = "wrong_sequence"  # jumped by more than MaxDeltaCounter, or backwards
-    WRONG_CRC = "wrong_crc"
-
-
-class E2EChecker:
-    """Counter check of one Data ID, as AUTOSAR's E2E_P01Check / E2E_P05Check.
-
-    Parameters
-    ----------
-    modulus : int
-        Counter range M (15 for P01, 256 for P05).
-    max_delta : int
-        ``MaxDeltaCounter``: largest counter step still reported as (some-lost) OK.
-
-    Notes
-    -----
-    Unlike AUTOSAR's state machine there is no SYNC phase (SyncCounterInit = 0): after
-    a forward jump the checker follows the new counter at once. A step that is
-    backwards by less than M/2 (a reordered old frame) is WRONG_SEQUENCE and does not
-    move the reference counter.
-
-    The counter alone cannot tell a jump of more than M/2 forward from a step
-    backwards, nor a jump of a multiple of M from a repeat. A receiver that knows the
-    sample index of a frame (from its SYNC) should set the reference with
-    :meth:`resync` after each frame, so that a long outage costs one WRONG_SEQUENCE
-    (or, where the counter aliases, one OK or REPEATED) instead of a stale reference.
-    """
-
-    __slots__ = ("last", "lost", "max_delta", "modulus")
-
-    def __init__(self, modulus: int, max_delta: int) -> None:
-        self.modulus, self.max_delta = modulus, max_delta
-        self.last: int | None = None
-        self.lost = 0  # frames lost at the last check (AUTOSAR's LostData)
-
-    def check(self, counter: int) -> E2EStatus:
-        """Classify ``counter`` against the last accepted one and update the state."""
-        self.lost = 0
-        if self.last is None:
-            self.last = counter
-            return E2EStatus.INITIAL
-        delta = (counter - self.last) % self.modulus
-        if delta == 0:
-            return E2EStatus.REPEATED
-        if delta <= self.max_delta:
-            self.lost = delta - 1
-            self.last = counter
-            return E2EStatus.OK if delta == 1 else E2EStatus.OK_SOME_LOST
-        if delta <= self.modulus // 2:  # forward jump: resynchronize
-            self.last = counter
-        return E2EStatus.WRONG_SEQUENCE
-
-    def resync(self, counter: int | None) -> None:
-        """Set the reference counter (None: back to INITIAL), e.g. from a sample index.
-
-        Parameters
-        ----------
-        counter : int or None
-            Counter of the newest frame of this Data ID, ``0 .. modulus - 1``.
-        """
-        if counter is not None and not 0 <= counter < self.modulus:
-            raise ValueError(f"counter: must be in 0..{self.modulus - 1}, got {counter}")
-        self.last = counter
-
-
-# --------------------------------------------------------------------------- rejects
 
 
 class Reason(enum.Enum):
@@ -274,13 +79,12 @@ class Reason(enum.Enum):
     REMOTE_FRAME = "remote_frame"
     UNKNOWN_ID = "unknown_id"
     WRONG_FORMAT = "wrong_format"  # FD flag or extended-ID flag differs from the DBC
-    WRONG_PROFILE = "wrong_profile"  # valid frame of the profile the receiver does not use
+    WRONG_PROFILE = "wrong_profile"  # valid frame of a profile the receiver does not use
     WRONG_LENGTH = "wrong_length"
     BAD_CRC = "bad_crc"
     BAD_COUNTER = "bad_counter"  # outside the counter range (P01's 15)
     COUNTER_MISMATCH = "counter_mismatch"  # SYNC counter != SampleIndex mod M
     OUT_OF_RANGE = "out_of_range"  # reading raw value outside the DBC range
-    MALFORMED = "malformed"  # cantools could not unpack it
     # receiver-level
     DUPLICATE = "duplicate"  # same slot of an open sample again
     LATE = "late"  # SYNC of a sample already handed out or declared lost
@@ -290,12 +94,37 @@ class Reason(enum.Enum):
     INCOMPLETE = "incomplete"  # valid frame of a sample declared lost
 
 
+# --------------------------------------------------------------------------- packing
+
+
+class _Field(NamedTuple):
+    """Where one signal sits in a payload read as one integer."""
+
+    big: bool  # Motorola: the payload read big-endian
+    shift: int  # bit index of the signal's LSB in that integer
+    mask: int  # 2^length - 1
+    sign: int  # 2^(length - 1) for a signed signal, else 0
+
+
+def _field(sig: cantools.database.Signal, length: int) -> _Field:
+    """Bit position of a cantools signal in the payload integer of ``length`` bytes."""
+    if sig.byte_order == "little_endian":
+        big, shift = False, sig.start  # start is the LSB; the payload read little-endian
+    else:
+        # start is the MSB in DBC sawtooth numbering (byte * 8 + bit, bit 7 the MSB of
+        # a byte); read big-endian, byte b's bit j is bit (length - 1 - b) * 8 + j.
+        big = True
+        shift = (length - 1 - sig.start // 8) * 8 + sig.start % 8 - sig.length + 1
+    return _Field(big, shift, (1 << sig.length) - 1, (1 << (sig.length - 1)) if sig.is_signed
+                  else 0)
+
+
 # --------------------------------------------------------------------------- layout
 
 
 @dataclass(frozen=True, eq=False)
 class Layout:
-    """One DBC message as the codec uses it (all fields read from the DBC).
+    """One DBC message as the codec uses it (every field read from the DBC).
 
     Attributes
     ----------
@@ -305,7 +134,8 @@ class Layout:
         0..3 for reading frames.
     axes : tuple of int
         Axis indices 0..2 the frame carries (one for classic, three for FD).
-    profile : {"P01", "P05"}
+    e2e_profile : {"P01", "P05"}
+        AUTOSAR E2E profile (DBC attribute ``E2E_Profile``).
     data_id : int
     max_delta : int
         ``E2E_MaxDeltaCounter``.
@@ -317,13 +147,22 @@ class Layout:
         Signal names per carried axis.
     brs : bool
         Bit-rate switch for FD frames (``CANFD_BRS``).
+    index_max : int
+        Largest ``SampleIndex`` (SYNC messages; 0 for readings).
+    fields : tuple
+        Bit positions of ``Counter``, then ``SampleIndex`` (SYNC) or ``Reading``,
+        ``Saturated``, ``Invalid`` per carried axis: the order :meth:`pack` takes and
+        :meth:`unpack` returns.
+    scales : tuple of (float, float)
+        ``(scale, offset)`` per reading signal: ``value = raw * scale + offset``, the
+        operation cantools' ``raw_to_scaled`` does.
     """
 
     message: cantools.database.Message
     kind: Literal["sync", "reading"]
     newtonmeter: int | None
     axes: tuple[int, ...]
-    profile: Literal["P01", "P05"]
+    e2e_profile: Literal["P01", "P05"]
     data_id: int
     max_delta: int
     modulus: int
@@ -332,44 +171,78 @@ class Layout:
     saturated_signals: tuple[str, ...]
     invalid_signals: tuple[str, ...]
     brs: bool
+    index_max: int
+    fields: tuple[_Field, ...] = field(repr=False)
+    scales: tuple[tuple[float, float], ...] = field(repr=False)
+    crc: Callable[[bytes | bytearray], int] = field(repr=False)
+    # copies of message attributes read on every frame (a plain attribute is faster)
+    name: str = field(init=False)
+    frame_id: int = field(init=False)
+    extended: bool = field(init=False)
+    fd: bool = field(init=False)
+    length: int = field(init=False)
+    slots: tuple[int, ...] = field(init=False, repr=False)
+    big: bool = field(init=False, repr=False)
 
-    @property
-    def name(self) -> str:
-        """DBC message name."""
-        return self.message.name
-
-    @property
-    def fd(self) -> bool:
-        """True for a CAN FD frame."""
-        return bool(self.message.is_fd)
-
-    @property
-    def length(self) -> int:
-        """Payload length, bytes."""
-        return int(self.message.length)
-
-    def crc(self, data: bytes | bytearray) -> int:
-        """E2E CRC of ``data`` (its own CRC bytes excluded)."""
-        if self.profile == "P01":
-            return e2e_p01_crc(data, self.data_id, self.crc_byte)
-        return e2e_p05_crc(data, self.data_id, self.crc_byte)
+    def __post_init__(self) -> None:
+        msg, put = self.message, object.__setattr__
+        put(self, "name", msg.name)
+        put(self, "frame_id", int(msg.frame_id))
+        put(self, "extended", bool(msg.is_extended_frame))
+        put(self, "fd", bool(msg.is_fd))
+        put(self, "length", int(msg.length))
+        # flat (newtonmeter, axis) positions k * 3 + a of the readings carried
+        put(self, "slots", tuple((self.newtonmeter or 0) * 3 + a for a in self.axes))
+        put(self, "big", any(f.big for f in self.fields))
 
     def stored_crc(self, data: bytes | bytearray) -> int:
         """CRC value carried in ``data``."""
-        if self.profile == "P01":
+        if self.e2e_profile == "P01":
             return data[self.crc_byte]
         return data[self.crc_byte] | (data[self.crc_byte + 1] << 8)
 
     def put_crc(self, data: bytearray) -> None:
-        """Write the CRC into ``data`` in place."""
+        """Write the E2E CRC into ``data`` in place."""
         crc = self.crc(data)
         data[self.crc_byte] = crc & 0xFF
-        if self.profile == "P05":
+        if self.e2e_profile == "P05":
             data[self.crc_byte + 1] = crc >> 8
 
+    def pack(self, values: Sequence[int]) -> bytearray:
+        """Payload carrying raw ``values`` (in :attr:`fields` order), CRC bytes zero.
 
-@dataclass(frozen=True, slots=True)
-class Sync:
+        Values must be in range (the caller checks); negative values of signed
+        signals are written in two's complement, as cantools does.
+        """
+        n = self.length
+        if not self.big:
+            p = 0
+            for (_, shift, mask, _), v in zip(self.fields, values, strict=True):
+                p |= (v & mask) << shift
+            return bytearray(p.to_bytes(n, "little"))
+        le = be = 0
+        for (big, shift, mask, _), v in zip(self.fields, values, strict=True):
+            if big:
+                be |= (v & mask) << shift
+            else:
+                le |= (v & mask) << shift
+        le |= int.from_bytes(be.to_bytes(n, "big"), "little")
+        return bytearray(le.to_bytes(n, "little"))
+
+    def unpack(self, data: bytes | bytearray) -> list[int]:
+        """Raw values of :attr:`fields` in a payload of the right length."""
+        le = int.from_bytes(data, "little")
+        be = int.from_bytes(data, "big") if self.big else 0
+        out = []
+        for big, shift, mask, sign in self.fields:
+            v = ((be if big else le) >> shift) & mask
+            if v & sign:
+                v -= mask + 1
+            out.append(v)
+        return out
+
+
+class Sync(NamedTuple):
     """A decoded SYNC frame: sample index k and its counter."""
 
     layout: Layout
@@ -377,8 +250,7 @@ class Sync:
     index: int
 
 
-@dataclass(frozen=True, slots=True)
-class Reading:
+class Reading(NamedTuple):
     """A decoded reading frame.
 
     Attributes
@@ -398,7 +270,45 @@ class Reading:
     invalid: tuple[bool, ...]
 
 
+@dataclass(frozen=True, eq=False)
+class FrameSet:
+    """The DBC messages of one sample period, checked (see :meth:`FrameCodec.select`).
+
+    A SYNC, then reading messages that carry newtonmeters 0..3 x axes x, y, z exactly
+    once.
+
+    Attributes
+    ----------
+    sync : Layout
+    readings : tuple of Layout
+        In sending order.
+    fd : bool
+        CAN FD messages (all of them; a set never mixes formats).
+    modulus : int
+        Counter range, the same for every message.
+    members : frozenset of Layout
+    """
+
+    sync: Layout
+    readings: tuple[Layout, ...]
+    fd: bool
+    modulus: int
+    members: frozenset[Layout] = field(repr=False)
+
+    @property
+    def layouts(self) -> tuple[Layout, ...]:
+        """SYNC first, then the readings: the frames of one sample in sending order."""
+        return (self.sync, *self.readings)
+
+    @property
+    def frames_per_sample(self) -> int:
+        """Frames per sample period, SYNC included."""
+        return 1 + len(self.readings)
+
+
 # --------------------------------------------------------------------------- codec
+
+_NO_FLAGS = (0,) * (N_NEWTONMETERS * 3)
 
 
 class FrameCodec:
@@ -406,54 +316,52 @@ class FrameCodec:
 
     Parameters
     ----------
-    dbc_path : str or None
+    dbc_path : str, path-like or None
         DBC file; None loads the package's ``gradnav/data/gradnav.dbc``.
 
     Raises
     ------
-    ValueError
-        If the DBC lacks a message or signal the data path needs, or a field is
-        inconsistent (message named, with the reason).
+    InputError
+        If the DBC cannot be read, or a message the codec recognizes lacks a signal or
+        attribute it needs or is inconsistent (file and message named, with the reason).
     """
 
-    def __init__(self, dbc_path: str | None = None) -> None:
-        if dbc_path is None:
-            ref = resources.files("gradnav.data").joinpath("gradnav.dbc")
-            self.source = str(ref)
-            text = ref.read_text(encoding="ascii")
-        else:
-            self.source = str(dbc_path)
-            with open(dbc_path, encoding="ascii") as fh:
+    def __init__(self, dbc_path: str | PathLike[str] | None = None) -> None:
+        self.source = packaged_dbc() if dbc_path is None else fspath(dbc_path)
+        try:
+            with open(self.source, encoding="ascii") as fh:
                 text = fh.read()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"{self.source}: cannot read DBC: {exc}") from None
         try:
             self.db = cantools.database.load_string(text, "dbc", strict=True)
         except Exception as exc:  # cantools raises several types for bad files
-            raise ValueError(f"{self.source}: cannot load DBC: {exc}") from exc
+            raise InputError(f"{self.source}: cannot load DBC: {exc}") from exc
+        #: The data-path messages of the DBC, by name (other traffic is left out).
         self.layouts: dict[str, Layout] = {}
         for msg in self.db.messages:
             lay = self._layout(msg)
             if lay is not None:
                 self.layouts[msg.name] = lay
-        self._by_id = {
-            (lay.message.frame_id, bool(lay.message.is_extended_frame)): lay
-            for lay in self.layouts.values()
-        }
-        self.profiles = {fd: self._profile(fd) for fd in (False, True)}
-        scales = {
-            self.layouts[n].message.get_signal_by_name(s).scale
-            for n in self.layouts
-            for s in self.layouts[n].reading_signals
-        }
+        self._std = {lay.frame_id: lay for lay in self.layouts.values() if not lay.extended}
+        self._ext = {lay.frame_id: lay for lay in self.layouts.values() if lay.extended}
+        self._sets: dict[tuple[str, tuple[str, ...]], FrameSet] = {}
+        reading = [(lay, s) for lay in self.layouts.values() for s in lay.reading_signals]
+        if not reading:
+            raise InputError(f"{self.source}: no reading messages (NM<k>_... with Reading "
+                             "signals)")
+        scales = {lay.message.get_signal_by_name(s).scale for lay, s in reading}
         if len(scales) != 1:
-            raise ValueError(f"{self.source}: reading signals differ in scale: {sorted(scales)}")
-        first = next(lay for lay in self.layouts.values() if lay.kind == "reading")
-        sig = first.message.get_signal_by_name(first.reading_signals[0])
+            raise InputError(f"{self.source}: reading signals differ in scale: "
+                             f"{sorted(scales)}")
+        first, name = reading[0]
+        sig = first.message.get_signal_by_name(name)
         #: LSB of a reading, m/s^2 (the DBC's scale factor).
         self.lsb: float = float(sig.scale)
         #: Largest raw reading magnitude, LSB (from the DBC's signal range).
         self.raw_max: int = round(sig.maximum / sig.scale)
         if sig.minimum != -sig.maximum or self.raw_max >= 2 ** (sig.length - 1):
-            raise ValueError(
+            raise InputError(
                 f"{self.source}: {first.name}.{sig.name}: range must be symmetric and fit "
                 f"{sig.length} signed bits"
             )
@@ -464,53 +372,68 @@ class FrameCodec:
         attrs = msg.dbc.attributes if msg.dbc is not None else {}
         if name in attrs:
             return attrs[name].value
-        definition = self.db.dbc.attribute_definitions.get(name)
+        definition = self.db.dbc.attribute_definitions.get(name) if self.db.dbc else None
         if definition is None:
-            raise ValueError(f"{self.source}: attribute {name!r} is not defined")
+            raise InputError(f"{self.source}: attribute {name!r} is not defined")
         return definition.default_value
 
     def _layout(self, msg: cantools.database.Message) -> Layout | None:
         where = f"{self.source}: message {msg.name}"
-        if msg.name in ("SYNC", "SYNC_FD"):
+        names = {s.name: s for s in msg.signals}
+        if "SampleIndex" in names:
             kind, nm, axes, suffixes = "sync", None, (), ()
-        elif m := re.fullmatch(r"NM(\d)_([XYZ])", msg.name):
-            kind, nm, axes, suffixes = "reading", int(m[1]), (AXES.index(m[2]),), ("",)
-        elif m := re.fullmatch(r"NM(\d)_FD", msg.name):
-            kind, nm, axes, suffixes = "reading", int(m[1]), (0, 1, 2), tuple(AXES)
+        elif m := re.fullmatch(r"NM(\d+)_(\w+)", msg.name):
+            nm = int(m[1])
+            if "Reading" in names and m[2] in tuple(AXES):  # NM<k>_<A>: one axis
+                axes, suffixes = (AXES.index(m[2]),), ("",)
+            else:
+                axes = tuple(a for a, c in enumerate(AXES) if f"Reading{c}" in names)
+                suffixes = tuple(AXES[a] for a in axes)
+            if not axes:
+                return None  # an NM message without readings (e.g. a status frame)
+            kind = "reading"
+            if not 0 <= nm < N_NEWTONMETERS:
+                raise InputError(f"{where}: newtonmeter {nm} outside 0..{N_NEWTONMETERS - 1}")
         else:
             return None  # other traffic may share the database; it is not ours
-        profiles = self.db.dbc.attribute_definitions["E2E_Profile"].choices
-        profile = profiles[int(self._attr(msg, "E2E_Profile"))]
+        definition = self.db.dbc.attribute_definitions.get("E2E_Profile") if self.db.dbc else None
+        if definition is None:
+            raise InputError(f"{self.source}: attribute 'E2E_Profile' is not defined")
+        profile = definition.choices[int(self._attr(msg, "E2E_Profile"))]
         if profile not in ("P01", "P05"):
-            raise ValueError(f"{where}: E2E_Profile must be P01 or P05, not {profile!r}")
-        names = {s.name: s for s in msg.signals}
+            raise InputError(f"{where}: E2E_Profile must be P01 or P05, not {profile!r}")
         for need in ("CRC", "Counter"):
             if need not in names:
-                raise ValueError(f"{where}: signal {need!r} missing")
+                raise InputError(f"{where}: signal {need!r} missing")
         crc, ctr = names["CRC"], names["Counter"]
         width = 8 if profile == "P01" else 16
         if crc.length != width or crc.start % 8 or crc.byte_order != "little_endian":
-            raise ValueError(
+            raise InputError(
                 f"{where}: CRC must be a byte-aligned little-endian {width}-bit signal"
             )
-        if kind == "sync" and "SampleIndex" not in names:
-            raise ValueError(f"{where}: signal 'SampleIndex' missing")
         rs = tuple(f"Reading{s}" for s in suffixes)
         ss = tuple(f"Saturated{s}" for s in suffixes)
         iv = tuple(f"Invalid{s}" for s in suffixes)
         for s in rs + ss + iv:
             if s not in names:
-                raise ValueError(f"{where}: signal {s!r} missing")
+                raise InputError(f"{where}: signal {s!r} missing")
         if bool(msg.is_fd) != (profile == "P05"):
-            raise ValueError(f"{where}: classic frames use P01 and FD frames P05")
+            raise InputError(f"{where}: classic frames use P01 and FD frames P05")
         if msg.is_fd and msg.length not in FD_LENGTHS:
-            raise ValueError(f"{where}: {msg.length} bytes is not a CAN FD length")
+            raise InputError(f"{where}: {msg.length} bytes is not a CAN FD length")
+        for s in (ctr, *(names[n] for n in rs + ss + iv)):
+            if s.is_float:
+                raise InputError(f"{where}: signal {s.name!r} must be an integer signal")
+        if kind == "sync":
+            order = ("Counter", "SampleIndex")
+        else:
+            order = ("Counter", *(n for trio in zip(rs, ss, iv, strict=True) for n in trio))
         return Layout(
             message=msg,
             kind=kind,
             newtonmeter=nm,
             axes=axes,
-            profile=profile,
+            e2e_profile=profile,
             data_id=int(self._attr(msg, "E2E_DataID")),
             max_delta=int(self._attr(msg, "E2E_MaxDeltaCounter")),
             modulus=int(ctr.maximum) + 1,
@@ -519,44 +442,74 @@ class FrameCodec:
             saturated_signals=ss,
             invalid_signals=iv,
             brs=bool(int(self._attr(msg, "CANFD_BRS"))) if msg.is_fd else False,
+            index_max=int(names["SampleIndex"].maximum) if kind == "sync" else 0,
+            fields=tuple(_field(names[n], int(msg.length)) for n in order),
+            scales=tuple((float(names[n].scale), float(names[n].offset)) for n in rs),
+            crc=crc_function(profile, int(self._attr(msg, "E2E_DataID")), crc.start // 8),
         )
 
-    def _profile(self, fd: bool) -> tuple[Layout, tuple[Layout, ...]]:
-        want = "SYNC_FD" if fd else "SYNC"
-        if want not in self.layouts:
-            raise ValueError(f"{self.source}: message {want} missing")
-        sync = self.layouts[want]
-        readings = sorted(
-            (lay for lay in self.layouts.values() if lay.kind == "reading" and lay.fd == fd),
-            key=lambda lay: (lay.newtonmeter, lay.axes),
-        )
-        covered = sorted((lay.newtonmeter, a) for lay in readings for a in lay.axes)
+    def select(self, sync: str, readings: Sequence[str]) -> FrameSet:
+        """The messages of one sample period, checked against the data path's rules.
+
+        Parameters
+        ----------
+        sync : str
+            Name of the SYNC message.
+        readings : sequence of str
+            Names of the reading messages, in sending order.
+
+        Returns
+        -------
+        FrameSet
+            The same object for the same names.
+
+        Raises
+        ------
+        InputError
+            A name the DBC lacks or of the wrong kind; readings that do not carry
+            newtonmeters 0..3 x axes X, Y, Z exactly once; counter ranges or frame
+            formats (classic/FD) that differ; a SYNC that would not win arbitration
+            against every reading (the receiver relies on it arriving first).
+        """
+        key = (sync, tuple(readings))
+        if key in self._sets:
+            return self._sets[key]
+        where = f"{self.source}: profile SYNC {sync}"
+
+        def get(name: str, kind: str) -> Layout:
+            lay = self.layouts.get(name)
+            if lay is not None and lay.kind == kind:
+                return lay
+            if lay is None and not any(m.name == name for m in self.db.messages):
+                raise InputError(f"{self.source}: message {name} missing")
+            # the message is there but is not recognized as this kind: say what it lacks
+            why = ("signal 'SampleIndex' missing" if kind == "sync" else
+                   "no Reading signals (and its name is not NM<k>_...)")
+            raise InputError(f"{self.source}: message {name}: {why}")
+
+        s = get(sync, "sync")
+        rs = tuple(get(n, "reading") for n in readings)
+        covered = sorted((lay.newtonmeter, a) for lay in rs for a in lay.axes)
         if covered != [(k, a) for k in range(N_NEWTONMETERS) for a in range(3)]:
-            raise ValueError(
-                f"{self.source}: {'FD' if fd else 'classic'} reading frames must cover "
-                "newtonmeters 0..3 x axes X, Y, Z exactly once"
-            )
-        if any(lay.modulus != sync.modulus for lay in readings):
-            raise ValueError(f"{self.source}: counter ranges differ within a profile")
-        return sync, tuple(readings)
+            raise InputError(f"{where}: reading messages must cover newtonmeters 0..3 x "
+                             "axes X, Y, Z exactly once")
+        if any(lay.fd != s.fd for lay in rs):
+            raise InputError(f"{where}: messages mix classic and CAN FD frames")
+        if any(lay.modulus != s.modulus for lay in rs):
+            raise InputError(f"{where}: counter ranges differ within a profile")
+        if any((lay.extended, lay.frame_id) <= (s.extended, s.frame_id) for lay in rs):
+            raise InputError(f"{where}: the SYNC must have the lowest frame ID of its "
+                             "profile (it must win arbitration against every reading)")
+        out = FrameSet(sync=s, readings=rs, fd=s.fd, modulus=s.modulus,
+                       members=frozenset((s, *rs)))
+        self._sets[key] = out
+        return out
 
     # -- queries -------------------------------------------------------------------
 
-    def sync_layout(self, fd: bool) -> Layout:
-        """Return the SYNC message of a profile."""
-        return self.profiles[fd][0]
-
-    def reading_layouts(self, fd: bool) -> tuple[Layout, ...]:
-        """Return the reading messages of a profile, by newtonmeter then axis."""
-        return self.profiles[fd][1]
-
-    def frames_per_sample(self, fd: bool) -> int:
-        """Frames per sample period, SYNC included."""
-        return 1 + len(self.profiles[fd][1])
-
     def layout_for(self, msg: can.Message) -> Layout | None:
         """Return the DBC message a frame's ID names, or None."""
-        return self._by_id.get((msg.arbitration_id, bool(msg.is_extended_id)))
+        return (self._ext if msg.is_extended_id else self._std).get(msg.arbitration_id)
 
     # -- quantization --------------------------------------------------------------
 
@@ -586,14 +539,41 @@ class FrameCodec:
         raw = q.astype(np.int64)
         return raw.astype(np.float64) * self.lsb, raw, saturated
 
+    def _quantize_sample(self, specific_force: ArrayLike, saturated: ArrayLike | None,
+                         invalid: ArrayLike | None) -> tuple[Sequence[int], Sequence[int],
+                                                             Sequence[int]]:
+        """Raw readings and status bits of one sample, flat (k * 3 + a) Python ints."""
+        x = np.asarray(specific_force, dtype=np.float64)
+        if x.shape != (N_NEWTONMETERS, 3):
+            raise ValueError(f"specific_force: shape must be (4, 3), got {x.shape}")
+        sat_in = _flags(saturated, "saturated")
+        inv = _flags(invalid, "invalid")
+        lsb, top = self.lsb, self.raw_max
+        try:
+            # Python's round() of a float is numpy's rint (half to even) as an exact int.
+            raw = [round(v / lsb) for v in x.ravel().tolist()]
+        except (ValueError, OverflowError):  # NaN or an infinite quotient
+            raw = None
+        if raw is not None and -top <= min(raw) and max(raw) <= top:
+            return raw, sat_in, inv
+        nan = np.isnan(x).ravel()
+        bad = nan & ~np.asarray(inv, dtype=bool)
+        if bad.any():
+            j = int(np.argmax(bad))
+            raise ValueError(f"specific_force[{j // 3}, {j % 3}] is NaN: mark it "
+                             "invalid=True to send it as invalid")
+        _, q, clamp = self.quantize(x)
+        sat = (np.asarray(sat_in, dtype=bool) | clamp.ravel()).astype(int).tolist()
+        return q.ravel().tolist(), sat, inv
+
     # -- encoding ------------------------------------------------------------------
 
     def encode_sample(
         self,
         index: int,
         specific_force: ArrayLike,
+        frames: FrameSet,
         *,
-        fd: bool = False,
         saturated: ArrayLike | None = None,
         invalid: ArrayLike | None = None,
         timestamp: float = 0.0,
@@ -604,13 +584,13 @@ class FrameCodec:
         Parameters
         ----------
         index : int
-            Sample index k >= 0 (time k h); below 2^48.
+            Sample index k >= 0 (time k h); at most the DBC's ``SampleIndex`` maximum.
         specific_force : array_like, shape (4, 3)
             Newtonmeter k = 0..3, axis x, y, z, m/s^2. Quantized to the LSB;
             values beyond ±(2^47 - 1) LSB (including ±inf) are clamped and flagged
             saturated.
-        fd : bool
-            CAN FD profile instead of classic CAN.
+        frames : FrameSet
+            The messages to send (a profile's :attr:`~gradnav.profiles.FrameProfile.frames`).
         saturated, invalid : array_like of bool, shape (4, 3), optional
             Sensor status bits to send (ORed with the clamp flag for ``saturated``).
             A NaN reading must be marked invalid; it is sent as raw 0.
@@ -622,75 +602,47 @@ class FrameCodec:
         Returns
         -------
         list of can.Message
-            ``frames_per_sample(fd)`` messages: the SYNC, then newtonmeter 0..3
-            (classic: axes x, y, z each).
+            ``frames.frames_per_sample`` messages: the SYNC, then the readings.
 
         Raises
         ------
         ValueError
             On a wrong shape, a negative or too large index, or an unmarked NaN.
         """
-        x = np.asarray(specific_force, dtype=np.float64)
-        if x.shape != (N_NEWTONMETERS, 3):
-            raise ValueError(f"specific_force: shape must be (4, 3), got {x.shape}")
-        sat_in = _flags(saturated, "saturated")
-        inv = _flags(invalid, "invalid")
-        bad = np.isnan(x) & ~inv
-        if bad.any():
-            k, a = np.argwhere(bad)[0]
-            raise ValueError(
-                f"specific_force[{k}, {a}] is NaN: mark it invalid=True to send it as invalid"
-            )
-        _, raw, clamp = self.quantize(x)
-        sat = sat_in | clamp
-        sync, readings = self.profiles[fd]
-        idx_sig = sync.message.get_signal_by_name("SampleIndex")
-        if not isinstance(index, (int, np.integer)) or not 0 <= index <= idx_sig.maximum:
-            raise ValueError(
-                f"index: must be an integer in 0..{int(idx_sig.maximum)}, got {index!r}"
-            )
+        sync = frames.sync
+        if not isinstance(index, (int, np.integer)) or not 0 <= index <= sync.index_max:
+            raise ValueError(f"index: must be an integer in 0..{sync.index_max}, got {index!r}")
+        raw, sat, inv = self._quantize_sample(specific_force, saturated, invalid)
         index = int(index)
-        counter = index % sync.modulus
-        out = [self._message(sync, {"CRC": 0, "Counter": counter, "SampleIndex": index},
-                             timestamp, channel)]
-        for lay in readings:
-            k = lay.newtonmeter
-            sig: dict[str, int] = {"CRC": 0, "Counter": counter}
-            for a, r, s, v in zip(lay.axes, lay.reading_signals, lay.saturated_signals,
-                                  lay.invalid_signals, strict=True):
-                sig[r] = int(raw[k, a])
-                sig[s] = int(sat[k, a])
-                sig[v] = int(inv[k, a])
-            out.append(self._message(lay, sig, timestamp, channel))
+        counter = index % frames.modulus
+        msg = can.Message
+        out = []
+        for lay in frames.layouts:
+            if lay is sync:
+                vals = [counter, index]
+            else:
+                vals = [counter]
+                for j in lay.slots:
+                    vals += (raw[j], sat[j], inv[j])
+            data = lay.pack(vals)
+            lay.put_crc(data)
+            out.append(msg(timestamp=timestamp, arbitration_id=lay.frame_id,
+                           is_extended_id=lay.extended, is_fd=lay.fd, bitrate_switch=lay.brs,
+                           data=data, channel=channel,
+                           is_rx=False))  # frames made here are sent (logs mark them "Tx")
         return out
-
-    def _message(self, lay: Layout, signals: dict[str, int], timestamp: float,
-                 channel: str | int | None) -> can.Message:
-        # Raw (unscaled) encoding: the values were range-checked by quantize().
-        data = bytearray(lay.message.encode(signals, scaling=False, strict=False))
-        lay.put_crc(data)
-        return can.Message(
-            timestamp=timestamp,
-            arbitration_id=lay.message.frame_id,
-            is_extended_id=bool(lay.message.is_extended_frame),
-            is_fd=lay.fd,
-            bitrate_switch=lay.brs,
-            data=data,
-            channel=channel,
-            is_rx=False,  # frames made here are transmitted (logs mark them "T"/"Tx")
-        )
 
     # -- decoding ------------------------------------------------------------------
 
-    def decode(self, msg: can.Message, fd: bool | None = None) -> Sync | Reading:
+    def decode(self, msg: can.Message, frames: FrameSet | None = None) -> Sync | Reading:
         """Decode one frame with every check the data path needs.
 
         Parameters
         ----------
         msg : can.Message
             Any frame.
-        fd : bool or None
-            If given, frames of the other profile raise ``WRONG_PROFILE``.
+        frames : FrameSet, optional
+            If given, data-path frames of this DBC outside it raise ``WRONG_PROFILE``.
 
         Returns
         -------
@@ -700,15 +652,15 @@ class FrameCodec:
         ------
         FrameError
             With the reason: error/remote frame, unknown ID, FD or ID-format flag
-            mismatch, wrong length (no excess or truncation allowed), bad CRC,
-            counter outside its range, SYNC counter inconsistent with its index,
-            reading outside the DBC range.
+            mismatch, wrong length (no excess or truncation allowed), another profile's
+            frame, bad CRC, counter outside its range, SYNC counter inconsistent with
+            its index, reading outside the DBC range.
         """
         if msg.is_error_frame:
             raise FrameError(Reason.ERROR_FRAME, "error frame")
         if msg.is_remote_frame:
             raise FrameError(Reason.REMOTE_FRAME, f"remote frame 0x{msg.arbitration_id:X}")
-        lay = self.layout_for(msg)
+        lay = (self._ext if msg.is_extended_id else self._std).get(msg.arbitration_id)
         if lay is None:
             raise FrameError(Reason.UNKNOWN_ID, f"ID 0x{msg.arbitration_id:X} is not in the DBC")
         if bool(msg.is_fd) != lay.fd:
@@ -718,196 +670,66 @@ class FrameCodec:
         if len(data) != lay.length:
             raise FrameError(Reason.WRONG_LENGTH,
                              f"{lay.name}: {len(data)} bytes, DBC says {lay.length}", lay)
-        if fd is not None and lay.fd != fd:
+        if frames is not None and lay not in frames.members:
             raise FrameError(Reason.WRONG_PROFILE,
-                             f"{lay.name} belongs to the {'FD' if lay.fd else 'classic'} profile",
-                             lay)
+                             f"{lay.name} is not one of the profile's messages", lay)
         if lay.stored_crc(data) != lay.crc(data):
             raise FrameError(Reason.BAD_CRC, f"{lay.name}: CRC mismatch", lay)
-        try:
-            raw = lay.message.decode_simple(bytes(data), decode_choices=False, scaling=False,
-                                            allow_truncated=False, allow_excess=False)
-        except Exception as exc:  # cantools/bitstruct raise several types
-            raise FrameError(Reason.MALFORMED, f"{lay.name}: {exc}", lay) from exc
-        counter = int(raw["Counter"])
+        raw = lay.unpack(data)
+        counter = raw[0]
         if counter >= lay.modulus:
             raise FrameError(Reason.BAD_COUNTER,
                              f"{lay.name}: counter {counter} outside 0..{lay.modulus - 1}", lay)
         if lay.kind == "sync":
-            index = int(raw["SampleIndex"])
+            index = raw[1]
             if index % lay.modulus != counter:
                 raise FrameError(Reason.COUNTER_MISMATCH,
                                  f"{lay.name}: counter {counter} != index {index} mod "
                                  f"{lay.modulus}", lay)
             return Sync(lay, counter, index)
-        values = []
-        for name in lay.reading_signals:
-            r = int(raw[name])
-            if abs(r) > self.raw_max:
-                raise FrameError(Reason.OUT_OF_RANGE, f"{lay.name}.{name}: raw {r}", lay)
-            # the same operation cantools' raw_to_scaled does: decode is bit-identical
-            values.append(lay.message.get_signal_by_name(name).conversion.raw_to_scaled(r, False))
-        return Reading(
-            lay,
-            counter,
-            tuple(float(v) for v in values),
-            tuple(bool(raw[s]) for s in lay.saturated_signals),
-            tuple(bool(raw[s]) for s in lay.invalid_signals),
-        )
+        top = self.raw_max
+        values, sat, inv = [], [], []
+        for i, (scale, offset) in enumerate(lay.scales):
+            r = raw[1 + 3 * i]
+            if r > top or r < -top:
+                raise FrameError(Reason.OUT_OF_RANGE,
+                                 f"{lay.name}.{lay.reading_signals[i]}: raw {r}", lay)
+            values.append(r * scale + offset)  # as cantools' raw_to_scaled: bit-identical
+            sat.append(raw[2 + 3 * i] != 0)
+            inv.append(raw[3 + 3 * i] != 0)
+        return Reading(lay, counter, tuple(values), tuple(sat), tuple(inv))
 
 
-def _flags(arr: ArrayLike | None, name: str) -> np.ndarray:
+def _flags(arr: ArrayLike | None, name: str) -> Sequence[int]:
+    """Status bits of one sample as flat Python ints (k * 3 + a)."""
     if arr is None:
-        return np.zeros((N_NEWTONMETERS, 3), dtype=bool)
+        return _NO_FLAGS
     out = np.asarray(arr, dtype=bool)
     if out.shape != (N_NEWTONMETERS, 3):
         raise ValueError(f"{name}: shape must be (4, 3), got {out.shape}")
-    return out
+    return out.ravel().astype(int).tolist()
+
+
+def packaged_dbc() -> str:
+    """Path of the packaged DBC, ``gradnav/data/gradnav.dbc``."""
+    return str(resources.files("gradnav.data").joinpath("gradnav.dbc"))
 
 
 @cache
+def _codec(source: str | None) -> FrameCodec:
+    return FrameCodec(source)
+
+
+def codec_for(dbc_path: str | PathLike[str] | None = None) -> FrameCodec:
+    """The codec of a DBC file (None: the packaged one), loaded once per path."""
+    return _codec(None if dbc_path is None else fspath(dbc_path))
+
+
 def default_codec() -> FrameCodec:
     """Return the codec of the packaged DBC (loaded once)."""
-    return FrameCodec()
+    return _codec(None)
 
 
 def quantize(specific_force: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`FrameCodec.quantize` of the packaged DBC."""
     return default_codec().quantize(specific_force)
-
-
-def encode_sample(index: int, specific_force: ArrayLike, *, fd: bool = False,
-                  saturated: ArrayLike | None = None, invalid: ArrayLike | None = None,
-                  timestamp: float = 0.0, channel: str | int | None = None) -> list[can.Message]:
-    """:meth:`FrameCodec.encode_sample` of the packaged DBC."""
-    return default_codec().encode_sample(index, specific_force, fd=fd, saturated=saturated,
-                                         invalid=invalid, timestamp=timestamp, channel=channel)
-
-
-def decode_frame(msg: can.Message, fd: bool | None = None) -> Sync | Reading:
-    """:meth:`FrameCodec.decode` of the packaged DBC."""
-    return default_codec().decode(msg, fd)
-
-
-# --------------------------------------------------------------------------- bus load
-
-Stuffing = Literal["worst", "none"]
-
-
-def frame_bits(length: int, *, fd: bool, extended: bool = False, brs: bool = True,
-               stuffing: Stuffing = "worst") -> tuple[int, int]:
-    """Bits of one data frame on the wire, interframe space included.
-
-    Parameters
-    ----------
-    length : int
-        Payload bytes (a valid CAN FD length if ``fd``).
-    fd : bool
-        CAN FD frame format.
-    extended : bool
-        29-bit identifier.
-    brs : bool
-        FD bit-rate switch: the data phase runs at the data bit rate.
-    stuffing : {"worst", "none"}
-        ``"worst"``: the worst-case number of dynamic stuff bits, one per 4 bits after
-        the first of the stuffed region (Davis et al. 2007, classic:
-        ``floor((g + 8n - 1) / 4)``); FD adds its fixed stuff bits and stuff-count
-        field in either case. ``"none"``: no dynamic stuff bits (a lower bound).
-
-    Returns
-    -------
-    nominal_bits, data_bits : int
-        Bits at the nominal (arbitration) bit rate and at the data bit rate.
-        Classic frames and FD frames without BRS have ``data_bits == 0``.
-    """
-    if length < 0 or length > (64 if fd else 8) or (fd and length not in FD_LENGTHS):
-        kind = "FD" if fd else "classic"
-        raise ValueError(f"length: {length} bytes is not a valid {kind} length")
-    worst = stuffing == "worst"
-    tail = 1 + 1 + 7 + 3  # ACK slot, ACK delimiter, EOF, interframe space
-    if not fd:
-        # SOF, ID, RTR/SRR(+IDE, ID ext, RTR), IDE/r1, r0, DLC, data, CRC15: stuffed region
-        g = 34 if not extended else 54
-        stuffed = g + 8 * length
-        stuff = (stuffed - 1) // 4 if worst else 0
-        return stuffed + stuff + 1 + tail, 0  # + CRC delimiter
-    # Arbitration phase: SOF, ID 11 (or 11+SRR+IDE+18), RRS, IDE, FDF, res, BRS.
-    arb = 1 + 11 + 1 + 1 + 1 + 1 + 1 + (20 if extended else 0)
-    dat = 1 + 4 + 8 * length  # ESI, DLC, data
-    dyn = (arb + dat - 1) // 4 if worst else 0
-    arb_stuff = (arb - 1) // 4 if worst else 0
-    crc = 17 if length <= 16 else 21
-    crc_field = 4 + crc  # stuff count (3 bits Gray + parity), CRC
-    fixed = math.ceil(crc_field / 4)  # a fixed stuff bit before every 4 bits
-    data_phase = dat + (dyn - arb_stuff) + crc_field + fixed + 1  # + CRC delimiter
-    nominal = arb + arb_stuff + tail
-    if brs:
-        return nominal, data_phase
-    return nominal + data_phase, 0
-
-
-def frame_time(length: int, *, fd: bool, bitrate: float = BITRATE,
-               data_bitrate: float | None = DATA_BITRATE, extended: bool = False,
-               brs: bool = True, stuffing: Stuffing = "worst") -> float:
-    """Time one frame occupies the bus, s (see :func:`frame_bits`)."""
-    if bitrate <= 0 or (data_bitrate is not None and data_bitrate <= 0):
-        raise ValueError("bitrate, data_bitrate: must be positive")
-    use_brs = fd and brs and data_bitrate is not None
-    nom, dat = frame_bits(length, fd=fd, extended=extended, brs=use_brs, stuffing=stuffing)
-    return nom / bitrate + (dat / data_bitrate if dat else 0.0)
-
-
-def frames_per_second(sample_rate_hz: float, fd: bool = False) -> float:
-    """Frames per second of the data path at a sample rate, SYNC included."""
-    return sample_rate_hz * default_codec().frames_per_sample(fd)
-
-
-def bus_load(sample_rate_hz: float, fd: bool = False, bitrate: float = BITRATE,
-             data_bitrate: float | None = DATA_BITRATE, stuffing: Stuffing = "worst") -> float:
-    """Fraction of the bus time the data path uses.
-
-    Parameters
-    ----------
-    sample_rate_hz : float
-        Samples per second (1/h).
-    fd : bool
-        CAN FD profile (data phase at ``data_bitrate`` when the DBC sets BRS).
-    bitrate : float
-        Nominal (arbitration) bit rate, bit/s; default 1 Mbit/s.
-    data_bitrate : float or None
-        FD data-phase bit rate, bit/s; default 5 Mbit/s; None: no bit-rate switch.
-    stuffing : {"worst", "none"}
-        See :func:`frame_bits`.
-
-    Returns
-    -------
-    float
-        Bus load, 0..1 (above 1: the bus cannot carry it).
-    """
-    codec = default_codec()
-    sync, readings = codec.profiles[fd]
-    per_sample = sum(
-        frame_time(lay.length, fd=lay.fd, bitrate=bitrate,
-                   data_bitrate=data_bitrate if lay.brs else None,
-                   extended=bool(lay.message.is_extended_frame), stuffing=stuffing)
-        for lay in (sync, *readings)
-    )
-    return sample_rate_hz * per_sample
-
-
-def message_time(msg: can.Message, bitrate: float = BITRATE,
-                 data_bitrate: float | None = DATA_BITRATE) -> float:
-    """Worst-case bus time of any received frame, s (0 for malformed lengths)."""
-    n = len(msg.data) if msg.data is not None else 0
-    return _message_time(n, bool(msg.is_fd), bool(msg.bitrate_switch),
-                         bool(msg.is_extended_id), bitrate, data_bitrate)
-
-
-@lru_cache(maxsize=1024)
-def _message_time(n: int, fd: bool, brs: bool, extended: bool, bitrate: float,
-                  data_bitrate: float | None) -> float:
-    if n > (64 if fd else 8) or (fd and n not in FD_LENGTHS):
-        return 0.0
-    return frame_time(n, fd=fd, bitrate=bitrate, data_bitrate=data_bitrate if brs else None,
-                      extended=extended)
-

@@ -9,7 +9,8 @@ file read by ``can.LogReader``, or a list) and hands out, strictly in sample ord
 * :class:`Gap` -- samples that will never be complete (a frame or the SYNC was lost).
   A gap is never handed out as a sample.
 
-Rules (see :mod:`gradnav.frames` for the frames):
+Rules (see :mod:`gradnav.frames` for the frames, :mod:`gradnav.profiles` for which
+messages make up a sample):
 
 * A SYNC with index k opens sample k. A reading frame joins the open sample whose
   index matches its counter (``k mod M``); the open samples span fewer than M
@@ -46,20 +47,11 @@ from os import PathLike
 import can
 import numpy as np
 
-from gradnav import frames
-from gradnav.exceptions import LogError
-from gradnav.frames import (
-    E2EChecker,
-    E2EStatus,
-    FrameCodec,
-    FrameError,
-    Layout,
-    Reading,
-    Reason,
-    Sync,
-    default_codec,
-    message_time,
-)
+from gradnav.bustiming import message_time
+from gradnav.e2e import E2EChecker, E2EStatus
+from gradnav.exceptions import FrameError, LogError
+from gradnav.frames import Layout, Reading, Reason, Sync
+from gradnav.profiles import DEFAULT, FrameProfile, get_profile
 
 __all__ = [
     "BusReader",
@@ -266,8 +258,10 @@ class Receiver:
 
     Parameters
     ----------
-    fd : bool
-        Expect the CAN FD profile (frames of the other profile: ``wrong_profile``).
+    profile : FrameProfile or str
+        The frame profile to expect (a registered name or a value; default
+        ``classic``). Frames of the profile's DBC that are not the profile's own are
+        rejected as ``wrong_profile``.
     sample_step : float
         h, s: ``Sample.t = index * h``; also the period for silence detection.
     window : int
@@ -278,10 +272,8 @@ class Receiver:
         confirming SYNC.
     silence_periods : float
         A pause between frames longer than this many periods counts as a silence.
-    bitrate, data_bitrate : float
-        Bit rates for the bus-time accounting, bit/s.
-    codec : FrameCodec, optional
-        Defaults to the packaged DBC.
+    bitrate, data_bitrate : float, optional
+        Bit rates for the bus-time accounting, bit/s; the profile's defaults if omitted.
 
     Notes
     -----
@@ -289,14 +281,14 @@ class Receiver:
     reason, or pending in an open sample.
     """
 
-    def __init__(self, *, fd: bool = False, sample_step: float = 0.01, window: int = 2,
-                 max_jump: int = 100, silence_periods: float = 10.0,
-                 bitrate: float = frames.BITRATE, data_bitrate: float | None = frames.DATA_BITRATE,
-                 codec: FrameCodec | None = None) -> None:
-        self.codec = codec if codec is not None else default_codec()
-        self.fd = bool(fd)
-        sync, readings = self.codec.profiles[self.fd]
-        self._modulus = sync.modulus
+    def __init__(self, profile: FrameProfile | str = DEFAULT, *, sample_step: float = 0.01,
+                 window: int = 2, max_jump: int = 100, silence_periods: float = 10.0,
+                 bitrate: float | None = None, data_bitrate: float | None = None) -> None:
+        self.profile = get_profile(profile)
+        self.codec = self.profile.codec
+        self._frames = self.profile.frames
+        readings = self._frames.readings
+        self._modulus = self._frames.modulus
         if not sample_step > 0:
             raise ValueError(f"sample_step: must be positive, got {sample_step}")
         if not 0 <= window < self._modulus // 2:
@@ -306,9 +298,13 @@ class Receiver:
         self.h = float(sample_step)
         self.window, self.max_jump = int(window), int(max_jump)
         self.silence_s = silence_periods * self.h
-        self.bitrate, self.data_bitrate = bitrate, data_bitrate
+        self.bitrate = self.profile.bitrate if bitrate is None else bitrate
+        self.data_bitrate = self.profile.data_bitrate if data_bitrate is None else data_bitrate
         self._slot = {lay.name: i for i, lay in enumerate(readings)}
         self._n_slots = len(readings)
+        # slots of each newtonmeter's reading frames, for the per-channel loss count
+        self._nm_slots = [[self._slot[lay.name] for lay in readings if lay.newtonmeter == nm]
+                          for nm in range(4)]
         self._checkers = {
             lay.name: E2EChecker(lay.modulus, lay.max_delta)
             for lay in self.codec.layouts.values()
@@ -331,7 +327,7 @@ class Receiver:
         st.received += 1
         self._clock(msg)
         try:
-            frame = self.codec.decode(msg, self.fd)
+            frame = self.codec.decode(msg, self._frames)
         except FrameError as err:
             self._reject_decoded(err)
             return []
@@ -538,15 +534,11 @@ class Receiver:
                 self._close(k)
                 self._reject(Reason.INCOMPLETE, op.frames)
                 st.sync.used -= 1
-                for lay in self.codec.profiles[self.fd][1]:
-                    ch = st.newtonmeters[lay.newtonmeter]
-                    if self._slot[lay.name] in op.filled:
-                        ch.used -= 1
-                for nm in range(4):
-                    mine = [self._slot[lay.name] for lay in self.codec.profiles[self.fd][1]
-                            if lay.newtonmeter == nm]
+                for nm, mine in enumerate(self._nm_slots):
+                    ch = st.newtonmeters[nm]
+                    ch.used -= sum(s in op.filled for s in mine)
                     if not all(s in op.filled for s in mine):
-                        st.newtonmeters[nm].missing_samples += 1
+                        ch.missing_samples += 1
                 self._lose(k, 1)
                 self._next = k + 1
                 continue

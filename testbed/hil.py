@@ -29,9 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from gradnav import frames
 from gradnav.attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
 from gradnav.orientation import average_rotations
+from gradnav.profiles import DEFAULT, FrameProfile, get_profile
 
 #: What the paper reports for its §7 scenario (SPEC §4): text per quantity.
 PAPER_FIGURES: dict[str, str] = {
@@ -127,13 +127,13 @@ def run_hil(
     *,
     interface: str = "virtual",
     channel: str | None = None,
-    fd: bool = False,
+    profile: FrameProfile | str = DEFAULT,
     duration: float | None = None,
     seed: int = 0,
     directory: str | Path | None = None,
     console=None,
-    bitrate: float = frames.BITRATE,
-    data_bitrate: float = frames.DATA_BITRATE,
+    bitrate: float | None = None,
+    data_bitrate: float | None = None,
 ) -> HilRun:
     """Simulate, stream, receive, estimate; return the run read back from its files.
 
@@ -144,8 +144,8 @@ def run_hil(
     interface, channel : str
         python-can bus; ``virtual`` runs in this process, ``socketcan`` runs the
         estimator as a separate process on the same channel.
-    fd : bool
-        CAN FD profile.
+    profile : FrameProfile or str
+        Frame profile (a registered name or a value; default ``classic``).
     duration : float, optional
         s; the scenario's if omitted.
     seed : int
@@ -155,8 +155,8 @@ def run_hil(
         ``history.npz``); a temporary folder otherwise.
     console : rich.console.Console, optional
         Shows progress when given.
-    bitrate, data_bitrate : float
-        Bit rates for the bus-load figures, bit/s.
+    bitrate, data_bitrate : float, optional
+        Bit rates for the bus-load figures, bit/s; the profile's defaults if omitted.
 
     Returns
     -------
@@ -166,6 +166,7 @@ def run_hil(
     from testbed.simulation import simulate
 
     t_start = time.monotonic()
+    profile = get_profile(profile)
     scenario = Path(scenario)
     out = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="hil-"))
     out.mkdir(parents=True, exist_ok=True)
@@ -173,12 +174,12 @@ def run_hil(
     sim.save(out / "run")
     interface = interface or "virtual"
     if interface == "virtual":
-        stats = _virtual(sim, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}", fd,
+        stats = _virtual(sim, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}", profile,
                          console, bitrate, data_bitrate)
     else:
         if channel is None:
             raise ValueError(f"-c CHANNEL is required with -i {interface}")
-        stats = _separate_processes(sim, out, interface, channel, fd, console, bitrate,
+        stats = _separate_processes(sim, out, interface, channel, profile, console, bitrate,
                                     data_bitrate)
     import mujoco
 
@@ -189,7 +190,7 @@ def run_hil(
         "duration_s": float(sim.t[-1]),
         "interface": interface,
         "channel": channel,
-        "fd": fd,
+        "profile": profile.name,
         "versions": {"gradnav": __version__, "mujoco": mujoco.__version__,
                      "python": sys.version.split()[0]},
         "stream": stats,
@@ -210,7 +211,8 @@ def load_run(directory: str | Path) -> HilRun:
                   json.loads((d / "meta.json").read_text()), d)
 
 
-def _virtual(sim, out: Path, channel: str, fd: bool, console, bitrate, data_bitrate) -> dict:
+def _virtual(sim, out: Path, channel: str, profile: FrameProfile, console, bitrate,
+             data_bitrate) -> dict:
     """Streamer thread and navigator in this process, on python-can's virtual bus."""
     import can
 
@@ -222,15 +224,15 @@ def _virtual(sim, out: Path, channel: str, fd: bool, console, bitrate, data_bitr
     cfg = load_config(out / "run" / "nav.toml")
     nav = Navigator(cfg)
     labels = nav.problem.labels
-    rx = Receiver(fd=fd, sample_step=sim.sample_step, bitrate=bitrate,
+    rx = Receiver(profile, sample_step=sim.sample_step, bitrate=bitrate,
                   data_bitrate=data_bitrate)
-    rx_bus = can.Bus(interface="virtual", channel=channel, fd=fd)
-    tx_bus = can.Bus(interface="virtual", channel=channel, fd=fd)
+    rx_bus = can.Bus(interface="virtual", channel=channel, fd=profile.fd)
+    tx_bus = can.Bus(interface="virtual", channel=channel, fd=profile.fd)
     result: dict[str, Any] = {}
 
     def send() -> None:
         try:
-            result["stats"] = stream(enumerate(sim.specific_force), tx_bus, fd=fd,
+            result["stats"] = stream(enumerate(sim.specific_force), tx_bus, profile=profile,
                                      sample_step=sim.sample_step, pace="max",
                                      log=out / "traffic.log", bitrate=bitrate,
                                      data_bitrate=data_bitrate)
@@ -288,7 +290,8 @@ def _stream_dict(st) -> dict:
             if isinstance(v, int | float | bool | str)}
 
 
-def _separate_processes(sim, out: Path, interface: str, channel: str, fd: bool, console,
+def _separate_processes(sim, out: Path, interface: str, channel: str, profile: FrameProfile,
+                        console,
                         bitrate, data_bitrate) -> dict:
     """The navigator as its own process on the bus; the streamer here, in real time."""
     import can
@@ -299,9 +302,7 @@ def _separate_processes(sim, out: Path, interface: str, channel: str, fd: bool, 
     cmd = [str(gradnav), "estimate", "-i", interface, "-c", channel,
            "--nav", str(out / "run" / "nav.toml"), "--truth", str(out / "run"),
            "--json", str(out / "estimate.json"), "--history", str(out / "history.npz"),
-           "--idle", "3"]
-    if fd:
-        cmd.append("--fd")
+           "--idle", "3", "--profile", profile.name]
     est = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     ready = threading.Event()
     err_lines: list[str] = []
@@ -322,10 +323,10 @@ def _separate_processes(sim, out: Path, interface: str, channel: str, fd: bool, 
                                + (why[-1] if why else "no output"))
 
     # The capture: a third socket on the bus, as candump would be.
-    cap_bus = can.Bus(interface=interface, channel=channel, fd=fd)
+    cap_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
     logger = can.Logger(str(out / "traffic.log"))
     notifier = can.Notifier(cap_bus, [logger], timeout=0.05)
-    tx_bus = can.Bus(interface=interface, channel=channel, fd=fd)
+    tx_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
     total = float(sim.t[-1])
     display = _Display(console, f"testbed hil: {Path(sim.meta['scenario']).name} on "
                        f"{interface} {channel} (estimator pid {est.pid})", total)
@@ -341,7 +342,7 @@ def _separate_processes(sim, out: Path, interface: str, channel: str, fd: bool, 
 
     try:
         with display:
-            st = stream(enumerate(sim.specific_force), tx_bus, fd=fd,
+            st = stream(enumerate(sim.specific_force), tx_bus, profile=profile,
                         sample_step=sim.sample_step, pace="realtime", progress=progress,
                         bitrate=bitrate, data_bitrate=data_bitrate)
             display.update(force=True, estimator="solving (whole record and paper)…")
@@ -433,7 +434,8 @@ def print_table(run: HilRun, console) -> None:
 # -- plots ------------------------------------------------------------------------------
 
 
-def health_series(log: Path, fd: bool, sample_step: float, every: int = 100) -> dict:
+def health_series(log: Path, profile: FrameProfile | str, sample_step: float,
+                  every: int = 100) -> dict:
     """Replay a traffic log through a fresh receiver, snapshotting its counters.
 
     Returns
@@ -444,7 +446,7 @@ def health_series(log: Path, fd: bool, sample_step: float, every: int = 100) -> 
     """
     from gradnav.receiver import Receiver, Sample, log_frames
 
-    rx = Receiver(fd=fd, sample_step=sample_step)
+    rx = Receiver(profile, sample_step=sample_step)
     rows = []
     for ev in rx.iter(log_frames(log)):
         if isinstance(ev, Sample) and (not rows or ev.index % every == 0):
@@ -520,7 +522,7 @@ def write_plots(run: HilRun) -> list[Path]:
             segment_ends=h["paper.steps_t"],
             paper=(1e-10, paper_c) if paper_c else None,
             title=f"Convergence of the paper's linearize-and-refine matching ({name})"))
-    hs = health_series(run.traffic, bool(run.meta["fd"]), h_step)
+    hs = health_series(run.traffic, run.meta["profile"], h_step)
     paths.append(report.bus_health(
         d / "bus_health.png", t=hs["t"], bus_load=hs["bus_load"],
         sample_rate=hs["sample_rate"], missing=hs["missing"], rejected=hs["rejected"],

@@ -1,7 +1,8 @@
 """Put simulated readings on a CAN bus the way the real newtonmeter unit would.
 
-The only module of :mod:`testbed` that opens a ``can.Bus``. Frames come from
-:mod:`gradnav.frames` (the DBC); this module adds what a sender needs on a real bus:
+The only module of :mod:`testbed` that opens a ``can.Bus``. Frames come from a frame
+profile (:mod:`gradnav.profiles`, its messages from the DBC); this module adds what a
+sender needs on a real bus:
 
 * pacing at the sample rate by absolute deadlines (``t0 + n h / speed``), so a late
   sample is caught up and the schedule never drifts;
@@ -31,8 +32,8 @@ import can.cli
 import can.util
 import numpy as np
 
-from gradnav import frames
-from gradnav.frames import FrameCodec, bus_load, default_codec, frame_time
+from gradnav.bustiming import bus_load, sample_frame_times
+from gradnav.profiles import DEFAULT, FrameProfile, get_profile
 
 __all__ = [
     "LOG_SUFFIXES",
@@ -75,7 +76,8 @@ class StreamStats:
         Wall time of the whole stream, s.
     sample_step : float
         h, s.
-    fd : bool
+    profile : str
+        Name of the frame profile.
     bus_load : float
         Worst-case-stuffing load of the data path at the given bit rates, 0..1.
     """
@@ -89,7 +91,7 @@ class StreamStats:
     max_lateness_s: float = 0.0
     elapsed_s: float = 0.0
     sample_step: float = 0.0
-    fd: bool = False
+    profile: str = DEFAULT
     bus_load: float = 0.0
 
     @property
@@ -212,16 +214,15 @@ def stream(
     samples: Iterable[tuple[int, np.ndarray]],
     bus: can.BusABC,
     *,
-    fd: bool = False,
+    profile: FrameProfile | str = DEFAULT,
     sample_step: float,
     pace: Pace = "max",
     log: str | PathLike[str] | None = None,
     progress: Callable[[int, int | None], None] | None = None,
-    bitrate: float = frames.BITRATE,
-    data_bitrate: float | None = frames.DATA_BITRATE,
+    bitrate: float | None = None,
+    data_bitrate: float | None = None,
     send_timeout: float = 0.1,
     max_retry_s: float = 5.0,
-    codec: FrameCodec | None = None,
 ) -> StreamStats:
     """Send samples as frames, SYNC first, one sample period each.
 
@@ -231,9 +232,10 @@ def stream(
         Sample index k and the specific force of newtonmeters 0..3, axes x, y, z,
         m/s^2. Indices must increase; the time of sample k is ``k * sample_step``.
     bus : can.BusABC
-        Open bus (FD-capable if ``fd``). It is not shut down here.
-    fd : bool
-        CAN FD profile.
+        Open bus (FD-capable if the profile's frames are CAN FD). It is not shut down
+        here.
+    profile : FrameProfile or str
+        The frame profile (a registered name or a value; default ``classic``).
     sample_step : float
         h, s.
     pace : "realtime", "max" or float
@@ -244,15 +246,14 @@ def stream(
         Also write every sent frame to this file (``.log``, ``.asc`` or ``.blf``).
     progress : callable(done, total), optional
         Called after every sample; ``total`` is None for an unsized iterable.
-    bitrate, data_bitrate : float
-        Bit rates, bit/s, for the log's frame spacing and the reported bus load.
+    bitrate, data_bitrate : float, optional
+        Bit rates, bit/s, for the log's frame spacing and the reported bus load; the
+        profile's defaults if omitted.
     send_timeout : float
         Passed to ``bus.send``, s.
     max_retry_s : float
         Give up on a frame (raise) once the bus has refused it for this long, s of
         wall time from its first send attempt, time blocked in ``bus.send`` included.
-    codec : FrameCodec, optional
-        Defaults to the packaged DBC.
 
     Returns
     -------
@@ -265,7 +266,7 @@ def stream(
     can.CanError
         The bus failed, or stayed full for ``max_retry_s``.
     """
-    codec = codec if codec is not None else default_codec()
+    profile = get_profile(profile)
     if not sample_step > 0:
         raise ValueError(f"sample_step: must be positive, got {sample_step}")
     if pace == "realtime":
@@ -282,14 +283,10 @@ def stream(
     channel = getattr(bus, "channel", None) or getattr(bus, "channel_id", None)
     channel = channel if isinstance(channel, (str, int)) else None
     # Frame spacing inside a sample period, for log timestamps like a real bus.
-    sync, readings = codec.profiles[fd]
-    offsets = np.cumsum([0.0] + [
-        frame_time(lay.length, fd=lay.fd, bitrate=bitrate,
-                   data_bitrate=data_bitrate if lay.brs else None)
-        for lay in (sync, *readings)
-    ])[:-1]
-    stats = StreamStats(sample_step=sample_step, fd=fd,
-                        bus_load=bus_load(1.0 / sample_step, fd, bitrate, data_bitrate))
+    offsets = np.cumsum([0.0, *sample_frame_times(profile, bitrate, data_bitrate)])[:-1].tolist()
+    stats = StreamStats(sample_step=sample_step, profile=profile.name,
+                        bus_load=bus_load(1.0 / sample_step, profile, bitrate, data_bitrate))
+    encode, frames = profile.codec.encode_sample, profile.frames
     writer = can.Logger(log) if log is not None else None
     wall0, mono0 = time.time(), time.monotonic()
     k0: int | None = None
@@ -317,7 +314,7 @@ def stream(
                 if lateness > sample_step / speed:  # behind by a whole (paced) period
                     stats.late_samples += 1
             try:
-                batch = codec.encode_sample(k, sf, fd=fd, channel=channel)
+                batch = encode(k, sf, frames, channel=channel)
             except ValueError as exc:
                 raise ValueError(f"samples[{n}] (index {k}): {exc}") from None
             for msg, dt in zip(batch, offsets, strict=True):

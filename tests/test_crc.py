@@ -10,7 +10,10 @@ from cantools.autosar.end_to_end import compute_profile5_crc
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gradnav import frames as F
+from gradnav import e2e
+from gradnav.exceptions import FrameError
+from gradnav.frames import Reason
+from gradnav.profiles import get_profile
 
 CHECK = b"123456789"
 
@@ -40,49 +43,66 @@ def _p01_reference(data: bytes, data_id: int) -> int:
 def test_catalogue_check_values():
     # reveng catalogue: CRC-8/SAE-J1850 0x4B, CRC-8/GSM-A (P01's start/xor 0) 0x37,
     # CRC-16/IBM-3740 a.k.a. CCITT-FALSE 0x29B1
-    assert F.crc8(CHECK) == 0x4B
-    assert F.crc8(CHECK, 0x00, 0x00) == 0x37
-    assert F.crc16(CHECK) == 0x29B1
+    assert e2e.crc8(CHECK) == 0x4B
+    assert e2e.crc8(CHECK, 0x00, 0x00) == 0x37
+    assert e2e.crc16(CHECK) == 0x29B1
 
 
 @given(st.binary(max_size=80))
 def test_crcs_match_crccheck(data):
-    assert F.crc8(data) == crccheck.crc.Crc8SaeJ1850.calc(data)
-    assert F.crc8(data, 0, 0) == crccheck.crc.Crc8GsmA.calc(data)
-    assert F.crc16(data) == crccheck.crc.Crc16CcittFalse.calc(data)
+    assert e2e.crc8(data) == crccheck.crc.Crc8SaeJ1850.calc(data)
+    assert e2e.crc8(data, 0, 0) == crccheck.crc.Crc8GsmA.calc(data)
+    assert e2e.crc16(data) == crccheck.crc.Crc16CcittFalse.calc(data)
 
 
 @given(st.binary(min_size=8, max_size=8), st.integers(0, 0xFFFF))
 def test_p01_matches_autosar_chaining(data, data_id):
-    assert F.e2e_p01_crc(data, data_id) == _p01_reference(data, data_id)
+    assert e2e.e2e_p01_crc(data, data_id) == _p01_reference(data, data_id)
+
+
+@given(st.binary(min_size=2, max_size=30), st.integers(0, 0xFFFF), st.data())
+def test_p01_crc_anywhere_skips_its_byte(data, data_id, draw):
+    # the CRC byte may sit anywhere: the CRC covers the Data ID, then every other byte
+    at = draw.draw(st.integers(0, len(data) - 1))
+    rest = data[:at] + data[at + 1:]
+    want = _bitwise_crc8(bytes((data_id & 0xFF, data_id >> 8)) + rest, 0)
+    assert e2e.e2e_p01_crc(data, data_id, at) == want
 
 
 @given(st.binary(min_size=24, max_size=24), st.integers(0, 0xFFFF))
 def test_p05_matches_cantools(data, data_id):
     # cantools' own AUTOSAR E2E profile 5 implementation is the oracle
-    assert F.e2e_p05_crc(data, data_id) == compute_profile5_crc(data, data_id)
+    assert e2e.e2e_p05_crc(data, data_id) == compute_profile5_crc(data, data_id)
 
 
-def _frames(fd: bool) -> list:
+@given(st.binary(min_size=3, max_size=30), st.integers(0, 0xFFFF), st.data())
+def test_p05_crc_anywhere_skips_its_bytes(data, data_id, draw):
+    at = draw.draw(st.integers(0, len(data) - 2))
+    rest = data[:at] + data[at + 2:]
+    want = crccheck.crc.Crc16CcittFalse.calc(rest + bytes((data_id & 0xFF, data_id >> 8)))
+    assert e2e.e2e_p05_crc(data, data_id, at) == want
+
+
+def _frames(name: str) -> list:
     rng = np.random.default_rng(3)
-    return F.encode_sample(123457, rng.normal(size=(4, 3)) * 30, fd=fd)
+    return get_profile(name).encode_sample(123457, rng.normal(size=(4, 3)) * 30)
 
 
-@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
-def test_every_single_bit_flip_is_detected(fd):
-    codec = F.default_codec()
+@pytest.mark.parametrize("name", ["classic", "fd"])
+def test_every_single_bit_flip_is_detected(name):
+    codec = get_profile(name).codec
     n = 0
-    for msg in _frames(fd):
+    for msg in _frames(name):
         codec.decode(msg)  # the intact frame is accepted
         for bit in range(8 * len(msg.data)):
             data = bytearray(msg.data)
             data[bit // 8] ^= 1 << (bit % 8)
             bad = _copy(msg, data)
-            with pytest.raises(F.FrameError) as err:
+            with pytest.raises(FrameError) as err:
                 codec.decode(bad)
-            assert err.value.reason is F.Reason.BAD_CRC
+            assert err.value.reason is Reason.BAD_CRC
             n += 1
-    assert n == (8 * (8 + 12 * 8) if not fd else 8 * (12 + 4 * 24))
+    assert n == (8 * (8 + 12 * 8) if name == "classic" else 8 * (12 + 4 * 24))
 
 
 def _copy(msg, data):
@@ -90,17 +110,17 @@ def _copy(msg, data):
                        is_fd=msg.is_fd, bitrate_switch=msg.bitrate_switch, data=data)
 
 
-@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
-def test_frame_under_another_known_id_fails_crc(fd):
+@pytest.mark.parametrize("name", ["classic", "fd"])
+def test_frame_under_another_known_id_fails_crc(name):
     # the Data ID in the CRC binds a payload to its message
-    codec = F.default_codec()
-    msgs = _frames(fd)
+    codec = get_profile(name).codec
+    msgs = _frames(name)
     for a in msgs[1:]:
         for b in msgs[1:]:
             if a is b:
                 continue
             moved = _copy(a, a.data)
             moved.arbitration_id = b.arbitration_id
-            with pytest.raises(F.FrameError) as err:
+            with pytest.raises(FrameError) as err:
                 codec.decode(moved)
-            assert err.value.reason is F.Reason.BAD_CRC
+            assert err.value.reason is Reason.BAD_CRC

@@ -15,6 +15,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from gradnav import frames as F
+from gradnav.bustiming import FD_LENGTHS
+from gradnav.e2e import E2EChecker, E2EStatus
+from gradnav.exceptions import InputError
+from gradnav.profiles import CLASSIC, FrameProfile, get_profile
 
 DBC = resources.files("gradnav.data").joinpath("gradnav.dbc")
 CANTOOLS = Path(sys.executable).with_name("cantools")
@@ -73,7 +77,7 @@ def test_profile_invariants(db):
     classic = [m for m in db.messages if not m.is_fd]
     fd = [m for m in db.messages if m.is_fd]
     assert {m.length for m in classic} == {8}
-    assert {m.length for m in fd} <= set(F.FD_LENGTHS)
+    assert {m.length for m in fd} <= set(FD_LENGTHS)
     # SYNC wins arbitration against every reading frame of its profile
     assert msgs["SYNC"].frame_id == min(m.frame_id for m in classic)
     assert msgs["SYNC_FD"].frame_id == min(m.frame_id for m in fd)
@@ -102,13 +106,14 @@ def _exact(v: float, raw: int) -> bool:
         Fraction(float(np.spacing(v))))
 
 
-@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
-def test_extremes_round_trip_bit_exactly(fd):
-    codec = F.default_codec()
+@pytest.mark.parametrize("name", ["classic", "fd"])
+def test_extremes_round_trip_bit_exactly(name):
+    profile = get_profile(name)
+    codec = profile.codec
     raws = np.array([[RAW_MAX, -RAW_MAX, 1], [-1, 0, RAW_MAX - 1],
                      [-(RAW_MAX - 1), 2**46, -(2**46)], [12345678901234, -98765432109876, 7]])
     x = raws * 1e-12
-    frames = codec.encode_sample(2**48 - 1, x, fd=fd)
+    frames = profile.encode_sample(2**48 - 1, x)
     assert codec.decode(frames[0]).index == 2**48 - 1
     got = np.zeros((4, 3))
     for msg in frames[1:]:
@@ -128,16 +133,17 @@ def test_any_raw_value_is_exact_in_float64(raw):
     v, back, sat = F.quantize(np.array([raw * 1e-12]))
     assert int(back[0]) == raw and not sat[0]
     assert _exact(float(v[0]), raw)
-    msg = F.encode_sample(0, np.full((4, 3), float(v[0])))[1]
-    assert F.decode_frame(msg).values[0] == float(v[0])
+    msg = CLASSIC.encode_sample(0, np.full((4, 3), float(v[0])))[1]
+    assert CLASSIC.decode(msg).values[0] == float(v[0])
 
 
-@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
-def test_saturation_clamps_and_flags(fd):
+@pytest.mark.parametrize("name", ["classic", "fd"])
+def test_saturation_clamps_and_flags(name):
+    profile = get_profile(name)
     x = np.zeros((4, 3))
     x[0, 0], x[1, 2], x[3, 1] = 200.0, -np.inf, 140.0
-    frames = F.encode_sample(5, x, fd=fd)
-    decoded = [F.decode_frame(m) for m in frames[1:]]
+    frames = profile.encode_sample(5, x)
+    decoded = [profile.decode(m) for m in frames[1:]]
     flat = {(r.layout.newtonmeter, a): (v, s) for r in decoded
             for a, v, s in zip(r.layout.axes, r.values, r.saturated, strict=True)}
     assert flat[0, 0] == (RAW_MAX * 1e-12, True)
@@ -150,37 +156,38 @@ def test_nan_needs_invalid_flag():
     x = np.zeros((4, 3))
     x[2, 1] = np.nan
     with pytest.raises(ValueError, match=r"specific_force\[2, 1\] is NaN"):
-        F.encode_sample(0, x)
+        CLASSIC.encode_sample(0, x)
     inv = np.zeros((4, 3), bool)
     inv[2, 1] = True
-    r = F.decode_frame(F.encode_sample(0, x, invalid=inv)[1 + 2 * 3 + 1])
+    r = CLASSIC.decode(CLASSIC.encode_sample(0, x, invalid=inv)[1 + 2 * 3 + 1])
     assert r.values == (0.0,) and r.invalid == (True,)
 
 
 def test_bad_arguments_are_named():
     with pytest.raises(ValueError, match=r"specific_force: shape must be \(4, 3\)"):
-        F.encode_sample(0, np.zeros((3, 4)))
+        CLASSIC.encode_sample(0, np.zeros((3, 4)))
     with pytest.raises(ValueError, match="index: must be an integer"):
-        F.encode_sample(-1, np.zeros((4, 3)))
+        CLASSIC.encode_sample(-1, np.zeros((4, 3)))
     with pytest.raises(ValueError, match="index: must be an integer"):
-        F.encode_sample(2**48, np.zeros((4, 3)))
+        CLASSIC.encode_sample(2**48, np.zeros((4, 3)))
 
 
-@pytest.mark.parametrize("fd, modulus", [(False, 15), (True, 256)], ids=["classic", "fd"])
-def test_counter_wraps_around(fd, modulus):
-    codec = F.default_codec()
-    checkers: dict[str, F.E2EChecker] = {}
+@pytest.mark.parametrize("name, modulus", [("classic", 15), ("fd", 256)])
+def test_counter_wraps_around(name, modulus):
+    profile = get_profile(name)
+    assert profile.modulus == modulus
+    checkers: dict[str, E2EChecker] = {}
     for k in range(3 * modulus - 2, 3 * modulus + 3):
-        for msg in codec.encode_sample(k, np.zeros((4, 3)), fd=fd):
-            r = codec.decode(msg)
+        for msg in profile.encode_sample(k, np.zeros((4, 3))):
+            r = profile.decode(msg)
             assert r.counter == k % modulus
-            chk = checkers.setdefault(r.layout.name, F.E2EChecker(r.layout.modulus, 3))
+            chk = checkers.setdefault(r.layout.name, E2EChecker(r.layout.modulus, 3))
             status = chk.check(r.counter)
-            assert status is (F.E2EStatus.INITIAL if k == 3 * modulus - 2 else F.E2EStatus.OK)
+            assert status is (E2EStatus.INITIAL if k == 3 * modulus - 2 else E2EStatus.OK)
 
 
 def test_e2e_checker_statuses():
-    chk = F.E2EChecker(15, 3)
+    chk = E2EChecker(15, 3)
     # 2 after 3 is backwards (reference stays 3); 10 after 4 jumps forward (resync)
     seq = [(13, "initial"), (14, "ok"), (0, "ok"), (0, "repeated"), (3, "ok_some_lost"),
            (2, "wrong_sequence"), (4, "ok"), (10, "wrong_sequence"), (11, "ok")]
@@ -190,5 +197,31 @@ def test_e2e_checker_statuses():
 def test_bad_dbc_is_named(tmp_path):
     bad = tmp_path / "bad.dbc"
     bad.write_text(DBC.read_text().replace(" SG_ SampleIndex : 16|", " SG_ Index : 16|", 1))
-    with pytest.raises(ValueError, match=r"bad\.dbc: message SYNC: signal 'SampleIndex' missing"):
-        F.FrameCodec(str(bad))
+    profile = FrameProfile("bad", CLASSIC.sync, CLASSIC.readings, dbc=bad)
+    with pytest.raises(InputError, match=r"frame profile 'bad': .*bad\.dbc: message SYNC: "
+                       r"signal 'SampleIndex' missing"):
+        profile.encode_sample(0, np.zeros((4, 3)))
+    bad.write_text(DBC.read_text().replace(" SG_ Counter : 8|4@1+", " SG_ Count : 8|4@1+", 1))
+    with pytest.raises(InputError, match=r"bad\.dbc: message SYNC: signal 'Counter' missing"):
+        F.FrameCodec(bad)
+
+
+@pytest.mark.parametrize("sync, readings, why", [
+    ("SYNC", CLASSIC.readings[:-1], "cover newtonmeters 0..3 x axes X, Y, Z exactly once"),
+    ("SYNC", (*CLASSIC.readings, "NM3_FD"), "exactly once"),
+    ("SYNC_FD", CLASSIC.readings, "mix classic and CAN FD"),
+    ("SYNC", ("NM0_X", "NM0_Y", "NM0_Q"), "message NM0_Q missing"),
+    ("NM0_X", CLASSIC.readings, "message NM0_X: signal 'SampleIndex' missing"),
+])
+def test_bad_selection_is_named(sync, readings, why):
+    with pytest.raises(InputError, match=f"frame profile 'x': .*gradnav.dbc: .*{why}"):
+        FrameProfile("x", sync, readings).encode_sample(0, np.zeros((4, 3)))
+
+
+def test_sync_must_win_arbitration(tmp_path):
+    low = tmp_path / "low.dbc"
+    low.write_text(DBC.read_text().replace("BO_ 128 SYNC:", "BO_ 1000 SYNC:", 1)
+                   .replace(" BO_ 128 ", " BO_ 1000 "))
+    with pytest.raises(InputError, match="SYNC must have the lowest frame ID"):
+        FrameProfile("x", CLASSIC.sync, CLASSIC.readings, dbc=low).encode_sample(
+            0, np.zeros((4, 3)))

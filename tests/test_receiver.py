@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gradnav import frames as F
+from gradnav.profiles import get_profile
 from gradnav.receiver import BusReader, Gap, Receiver, Sample
 
 H = 0.01
@@ -22,11 +23,12 @@ def truth(n: int = N, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).normal(size=(n, 4, 3)) * 9.81
 
 
-def stream_frames(x: np.ndarray, fd: bool = False, k0: int = 0) -> list[list[can.Message]]:
+def stream_frames(x: np.ndarray, profile: str = "classic",
+                  k0: int = 0) -> list[list[can.Message]]:
     """Frames per sample, stamped like a bus at 100 Hz."""
     out = []
     for i, sf in enumerate(x):
-        frames = F.encode_sample(k0 + i, sf, fd=fd)
+        frames = get_profile(profile).encode_sample(k0 + i, sf)
         for j, m in enumerate(frames):
             m.timestamp = 1000.0 + (k0 + i) * H + j * 1e-4
         out.append(frames)
@@ -59,34 +61,34 @@ def flat(blocks):
     return [m for b in blocks for m in b]
 
 
-@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
-def test_clean_stream(fd):
+@pytest.mark.parametrize("profile", ["classic", "fd"])
+def test_clean_stream(profile):
     x = truth()
-    samples, gaps, rx = run(flat(stream_frames(x, fd)), fd=fd)
+    samples, gaps, rx = run(flat(stream_frames(x, profile)), profile=profile)
     assert [s.index for s in samples] == list(range(N)) and gaps == []
     check_against_truth(samples, x)
     st_ = rx.stats
-    per = 13 if not fd else 5
+    per = {"classic": 13, "fd": 5}[profile]
     assert st_.received == st_.used == per * N and st_.rejected_total == 0
     assert st_.samples == N and st_.missing_samples == 0 and st_.counter_jumps == 0
-    assert all(nm.frames == (N * 3 if not fd else N) for nm in st_.newtonmeters)
+    assert all(nm.frames == (N * 3 if profile == "classic" else N) for nm in st_.newtonmeters)
     assert st_.sync.e2e == {"initial": 1, "ok": N - 1}
 
 
-@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
-def test_lost_reading_frame_is_a_gap(fd):
+@pytest.mark.parametrize("profile", ["classic", "fd"])
+def test_lost_reading_frame_is_a_gap(profile):
     x = truth()
-    blocks = stream_frames(x, fd)
+    blocks = stream_frames(x, profile)
     del blocks[10][3]  # NM0_Z (classic) / NM2_FD (fd)
-    samples, gaps, rx = run(flat(blocks), fd=fd)
+    samples, gaps, rx = run(flat(blocks), profile=profile)
     assert gaps == [Gap(10, 1, 10 * H)]
     assert 10 not in [s.index for s in samples] and len(samples) == N - 1
     check_against_truth(samples, x)
     st_ = rx.stats
-    per = 13 if not fd else 5
+    per = {"classic": 13, "fd": 5}[profile]
     assert st_.rejected == {"incomplete": per - 1}
     assert st_.missing_samples == 1 and st_.counter_jumps == 1
-    nm = 0 if not fd else 2
+    nm = 0 if profile == "classic" else 2
     assert [c.missing_samples for c in st_.newtonmeters] == [int(k == nm) for k in range(4)]
 
 
@@ -196,7 +198,7 @@ def test_saturation_is_counted_per_newtonmeter():
 def test_implausible_sync_jump_is_held_and_confirmed_jump_is_a_gap():
     x = truth()
     blocks = stream_frames(x)
-    forged = F.encode_sample(10**9, np.zeros((4, 3)))[0]
+    forged = get_profile("classic").encode_sample(10**9, np.zeros((4, 3)))[0]
     blocks[15].insert(5, forged)  # a CRC-valid SYNC far ahead, once
     samples, gaps, rx = run(flat(blocks))
     assert len(samples) == N and gaps == []
@@ -224,23 +226,22 @@ def p01_status(step: int, modulus: int, max_delta: int = 3) -> str:
             else "ok_some_lost" if delta <= max_delta else "wrong_sequence")
 
 
-@pytest.mark.parametrize("fd, lost", [(False, 4), (False, 10), (False, 14), (False, 15),
-                                      (False, 29), (True, 4), (True, 10), (True, 255),
-                                      (True, 300)],
-                         ids=lambda v: str(v).lower())
-def test_outage_gives_exact_health_counts(fd, lost):
+@pytest.mark.parametrize("profile, lost", [("classic", 4), ("classic", 10), ("classic", 14),
+                                           ("classic", 15), ("classic", 29), ("fd", 4),
+                                           ("fd", 10), ("fd", 255), ("fd", 300)])
+def test_outage_gives_exact_health_counts(profile, lost):
     """Samples 0..9, then sample 10 cut short (left open), ``lost`` samples of silence,
     then 20 samples. ``lost`` = M - 1 (14, 255) and 2M - 1 (29) make the first sample
     after the outage share sample 10's counter while 10 is still open. ``max_jump``
     admits every jump here (held jumps: the next test)."""
     x = truth(11 + 20, seed=3)
     k_after = 11 + lost
-    blocks = stream_frames(x[:11], fd) + stream_frames(x[11:], fd, k0=k_after)
+    blocks = stream_frames(x[:11], profile) + stream_frames(x[11:], profile, k0=k_after)
     per = len(blocks[0])
     part = 1 + 2  # SYNC and the first two reading frames of sample 10
     partial = blocks[10][:part]
     blocks[10] = partial
-    samples, gaps, rx = run(flat(blocks), fd=fd, max_jump=1000)
+    samples, gaps, rx = run(flat(blocks), profile=profile, max_jump=1000)
     st_ = rx.stats
     assert [s.index for s in samples] == [*range(10), *range(k_after, k_after + 20)]
     assert gaps == [Gap(10, lost + 1, 10 * H)]
@@ -256,10 +257,10 @@ def test_outage_gives_exact_health_counts(fd, lost):
     assert [c.counter_jumps for c in st_.newtonmeters] == [per // 4] * 4
     assert st_.sync.missing_samples == lost
     # AUTOSAR statuses from the counter alone: one for the jump, then OK again
-    modulus = 15 if not fd else 256
-    _, readings = F.default_codec().profiles[fd]
+    modulus = 15 if profile == "classic" else 256
+    readings = get_profile(profile).reading_layouts
     got_10 = {m.arbitration_id for m in partial}
-    for ch, lays in [(st_.sync, [F.default_codec().profiles[fd][0]]),
+    for ch, lays in [(st_.sync, [get_profile(profile).sync_layout]),
                      *[(st_.newtonmeters[nm], [lay for lay in readings if lay.newtonmeter == nm])
                        for nm in range(4)]]:
         want: dict[str, int] = {}
@@ -271,31 +272,31 @@ def test_outage_gives_exact_health_counts(fd, lost):
         assert ch.e2e == want
 
 
-@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
-def test_open_sample_with_the_counter_of_a_new_one_does_not_swallow_it(fd):
+@pytest.mark.parametrize("profile", ["classic", "fd"])
+def test_open_sample_with_the_counter_of_a_new_one_does_not_swallow_it(profile):
     """Only the SYNC of sample 0, then samples M and M + 1 (reviewer's repro)."""
-    m = 15 if not fd else 256
+    m = 15 if profile == "classic" else 256
     x = truth(2)
-    blocks = stream_frames(x, fd, k0=m)
-    head = F.encode_sample(0, np.zeros((4, 3)), fd=fd)[0]
-    samples, gaps, rx = run([head, *flat(blocks)], fd=fd, max_jump=1000)
+    blocks = stream_frames(x, profile, k0=m)
+    head = get_profile(profile).encode_sample(0, np.zeros((4, 3)))[0]
+    samples, gaps, rx = run([head, *flat(blocks)], profile=profile, max_jump=1000)
     assert [s.index for s in samples] == [m, m + 1] and gaps == [Gap(0, m, 0.0)]
     check_against_truth(samples, x, k0=m)
     assert rx.stats.rejected == {"incomplete": 1}
     assert (rx.stats.counter_jumps, rx.stats.out_of_order, rx.stats.duplicates) == (1, 0, 0)
 
 
-@pytest.mark.parametrize("fd, lost", [(False, 104), (True, 255)], ids=["classic", "fd"])
-def test_held_jump_with_an_open_sample_s_counter_never_mixes_samples(fd, lost):
+@pytest.mark.parametrize("profile, lost", [("classic", 104), ("fd", 255)])
+def test_held_jump_with_an_open_sample_s_counter_never_mixes_samples(profile, lost):
     """Sample 10 open (SYNC and one reading), then an outage beyond ``max_jump`` whose
     first sample shares 10's counter: its SYNC is held, and its readings must not
     complete sample 10."""
     x = truth(11 + 10, seed=4)
     k_after = 11 + lost
-    blocks = stream_frames(x[:11], fd) + stream_frames(x[11:], fd, k0=k_after)
+    blocks = stream_frames(x[:11], profile) + stream_frames(x[11:], profile, k0=k_after)
     per = len(blocks[0])
     blocks[10] = blocks[10][:2]
-    samples, gaps, rx = run(flat(blocks), fd=fd)
+    samples, gaps, rx = run(flat(blocks), profile=profile)
     # sample 10 incomplete, sample k_after lost with its held SYNC
     assert [s.index for s in samples] == [*range(10), *range(k_after + 1, k_after + 10)]
     assert gaps == [Gap(10, lost + 2, 10 * H)]
@@ -330,9 +331,12 @@ def test_late_frame_of_a_lost_sync_is_placed_backwards_not_ahead():
 
 def test_wrong_profile_is_rejected():
     x = truth(5)
-    fd_frames = flat(stream_frames(x, fd=True))
-    samples, gaps, rx = run(fd_frames, fd=False)
+    fd_frames = flat(stream_frames(x, "fd"))
+    samples, gaps, rx = run(fd_frames, profile="classic")
     assert samples == [] and rx.stats.rejected == {"wrong_profile": len(fd_frames)}
+    classic = flat(stream_frames(x, "classic"))
+    samples, gaps, rx = run(classic, profile="fd")
+    assert samples == [] and rx.stats.rejected == {"wrong_profile": len(classic)}
 
 
 # ------------------------------------------------------------------ properties
@@ -355,12 +359,12 @@ frames_st = st.builds(
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.one_of(frames_st, st.integers(0, 20 * 13 - 1)), max_size=120),
-       st.booleans())
-def test_arbitrary_frames_only_give_samples_or_counted_rejections(items, fd):
+       st.sampled_from(["classic", "fd"]))
+def test_arbitrary_frames_only_give_samples_or_counted_rejections(items, profile):
     """Junk, mixed with valid frames (the integers pick one), never raises."""
-    valid = flat(stream_frames(truth(20), fd))
+    valid = flat(stream_frames(truth(20), profile))
     frames = [valid[i % len(valid)] if isinstance(i, int) else i for i in items]
-    rx = Receiver(sample_step=H, fd=fd)
+    rx = Receiver(sample_step=H, profile=profile)
     out = []
     for m in frames:
         out += rx.feed(m)
@@ -377,10 +381,11 @@ def test_arbitrary_frames_only_give_samples_or_counted_rejections(items, fd):
 @given(st.lists(st.tuples(st.integers(0, 30 * 13 - 1),
                           st.sampled_from(["drop", "dup", "flip", "swap"]),
                           st.integers(0, 10**6)), max_size=25),
-       st.booleans())
-def test_damaged_stream_gives_exact_samples_and_a_consistent_timeline(damage, fd):
+       st.sampled_from(["classic", "fd"]))
+def test_damaged_stream_gives_exact_samples_and_a_consistent_timeline(damage, profile):
     x = truth(30, seed=2)
-    frames = flat(stream_frames(x, fd))
+    blocks = stream_frames(x, profile)
+    frames = flat(blocks)
     for pos, kind, r in damage:
         pos %= len(frames)
         m = frames[pos]
@@ -396,13 +401,19 @@ def test_damaged_stream_gives_exact_samples_and_a_consistent_timeline(damage, fd
             data[bit // 8] ^= 1 << (bit % 8)
             frames[pos] = can.Message(arbitration_id=m.arbitration_id, is_extended_id=False,
                                       is_fd=m.is_fd, bitrate_switch=m.bitrate_switch, data=data)
-    samples, gaps, rx = run(frames, fd=fd)
+    samples, gaps, rx = run(frames, profile=profile)
     check_against_truth(samples, x)  # single-bit flips never get through the CRC
-    # samples and gaps tile the index range without overlap
+    # Samples and gaps tile, without overlap, the indices from the first SYNC to arrive
+    # intact to the largest intact SYNC index (intact: the bytes sent; two flips of one
+    # bit restore them). Each damage drops or changes one frame, so at least 30 - 25 of
+    # the SYNCs arrive.
+    sync_index = {(b[0].arbitration_id, bytes(b[0].data)): k for k, b in enumerate(blocks)}
+    arrived = [sync_index[key] for m in frames
+               if (key := (m.arbitration_id, bytes(m.data))) in sync_index]
+    assert len(set(arrived)) >= 30 - len(damage)
     covered = sorted([s.index for s in samples]
                      + [g.first_index + i for g in gaps for i in range(g.count)])
-    if covered:
-        assert covered == list(range(covered[0], covered[-1] + 1))
+    assert covered == list(range(arrived[0], max(arrived) + 1))
     assert rx.stats.missing_samples == sum(g.count for g in gaps)
 
 

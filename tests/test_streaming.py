@@ -24,7 +24,9 @@ import pytest
 from _support import cantools_decode
 
 from gradnav import frames as F
+from gradnav.bustiming import bus_load
 from gradnav.commands import listen
+from gradnav.profiles import CLASSIC, get_profile
 from gradnav.receiver import BusReader, Receiver, Sample, read_log
 from testbed import streaming
 from testbed.commands import run as run_cmd
@@ -58,33 +60,35 @@ class TestBackToBackVirtual:
     def open(self, channel: str, fd: bool) -> can.BusABC:
         return can.Bus(interface=self.INTERFACE, channel=channel, fd=fd)
 
-    def roundtrip(self, x: np.ndarray, fd: bool, **kw) -> tuple[list[Sample], StreamStats,
-                                                                 Receiver]:
+    def roundtrip(self, x: np.ndarray, profile: str, **kw) -> tuple[list[Sample], StreamStats,
+                                                                      Receiver]:
         chan = self.channel()
+        fd = get_profile(profile).fd
         rxbus, txbus = self.open(chan, fd), self.open(chan, fd)
-        rx = Receiver(fd=fd, sample_step=H)
+        rx = Receiver(profile, sample_step=H)
         try:
             with BusReader(rxbus, rx) as reader:
-                stats = stream(list(enumerate(x)), txbus, fd=fd, sample_step=H, **kw)
+                stats = stream(list(enumerate(x)), txbus, profile=profile, sample_step=H, **kw)
                 got = [e for e in reader.events(duration=10.0, idle=0.3) if e is not None]
         finally:
             txbus.shutdown()
             rxbus.shutdown()
         return [e for e in got if isinstance(e, Sample)], stats, rx
 
-    @pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
-    def test_stream_is_bit_exact(self, fd):
+    @pytest.mark.parametrize("profile", ["classic", "fd"])
+    def test_stream_is_bit_exact(self, profile):
         x = truth(400)
         x[17, 1, 2] = 1e3  # one saturated reading
-        samples, stats, rx = self.roundtrip(x, fd)
-        assert stats.samples == 400 and stats.frames == 400 * (13 if not fd else 5)
+        samples, stats, rx = self.roundtrip(x, profile)
+        assert stats.samples == 400 and stats.frames == 400 * {"classic": 13, "fd": 5}[profile]
+        assert stats.profile == profile
         assert exact(samples, x)
         assert rx.stats.received == stats.frames == rx.stats.used
         assert rx.stats.saturated_readings == 1 and rx.stats.missing_samples == 0
 
     def test_realtime_pace_keeps_the_schedule(self):
         x = truth(60)
-        samples, stats, _ = self.roundtrip(x, False, pace="realtime")
+        samples, stats, _ = self.roundtrip(x, "classic", pace="realtime")
         assert exact(samples, x)
         # Sample 59 is due 0.59 s after sample 0 and is never sent early; the upper
         # bound only tells pacing from "max" (~5 ms) on a loaded machine.
@@ -92,7 +96,7 @@ class TestBackToBackVirtual:
 
     def test_speed_multiplier(self):
         x = truth(201)
-        _, stats, _ = self.roundtrip(x, True, pace=4.0)
+        _, stats, _ = self.roundtrip(x, "fd", pace=4.0)
         # 2 s of samples at x4: never ahead of 0.5 s, and well short of real time (2 s)
         # even on a loaded machine or in the UML guest.
         assert 0.5 <= stats.elapsed_s < 1.5
@@ -251,21 +255,21 @@ def test_bad_stream_input_is_named():
 # ------------------------------------------------------------------ logs
 
 
-def _stream_to_log(x: np.ndarray, path: Path, fd: bool) -> None:
+def _stream_to_log(x: np.ndarray, path: Path, profile: str) -> None:
     bus = can.Bus(interface="virtual", channel=f"log-{uuid.uuid4().hex[:8]}")
     try:
-        stream(list(enumerate(x)), bus, fd=fd, sample_step=H, log=path)
+        stream(list(enumerate(x)), bus, profile=profile, sample_step=H, log=path)
     finally:
         bus.shutdown()
 
 
 @pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
-@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
-def test_log_round_trip(tmp_path, suffix, fd):
+@pytest.mark.parametrize("profile", ["classic", "fd"])
+def test_log_round_trip(tmp_path, suffix, profile):
     x = truth(120, seed=5)
     path = tmp_path / f"traffic{suffix}"
-    _stream_to_log(x, path, fd)
-    rx = Receiver(fd=fd, sample_step=H)
+    _stream_to_log(x, path, profile)
+    rx = Receiver(profile, sample_step=H)
     samples = [e for e in read_log(path, rx) if isinstance(e, Sample)]
     assert exact(samples, x)
     assert rx.stats.rejected_total == 0
@@ -273,22 +277,22 @@ def test_log_round_trip(tmp_path, suffix, fd):
     assert rx.stats.span_s == pytest.approx(119 * H, abs=2e-3)
 
 
-@pytest.mark.parametrize("fd", [False, True], ids=["classic", "fd"])
-def test_cantools_decode_cli_agrees(tmp_path, fd):
+@pytest.mark.parametrize("profile", ["classic", "fd"])
+def test_cantools_decode_cli_agrees(tmp_path, profile):
     x = truth(25, seed=6)
     path = tmp_path / "traffic.log"
-    _stream_to_log(x, path, fd)
-    got = cantools_decode(path, DBC, fd, 25)
+    _stream_to_log(x, path, profile)
+    got = cantools_decode(path, DBC, profile == "fd", 25)
     assert np.array_equal(got.view(np.int64), F.quantize(x)[0].view(np.int64))
 
 
 def test_python_can_player_replays_our_log(tmp_path, monkeypatch):
     x = truth(40, seed=7)
     path = tmp_path / "traffic.log"
-    _stream_to_log(x, path, True)
+    _stream_to_log(x, path, "fd")
     chan = f"play-{uuid.uuid4().hex[:8]}"
     rxbus = can.Bus(interface="virtual", channel=chan)
-    rx = Receiver(fd=True, sample_step=H)
+    rx = Receiver("fd", sample_step=H)
     monkeypatch.setattr(sys, "argv", ["can.player", "-i", "virtual", "-c", chan, "--fd",
                                       "--ignore-timestamps", str(path)])
     try:
@@ -371,7 +375,7 @@ def test_gradnav_listen_on_a_log_writes_json(tmp_path):
     x = truth(200, seed=9)
     x[50, 0, 0] = -1e3
     log = tmp_path / "t.log"
-    _stream_to_log(x, log, False)
+    _stream_to_log(x, log, "classic")
     # damage the log: drop one frame, corrupt another
     lines = log.read_text().splitlines()
     del lines[13 * 70 + 4]
@@ -389,7 +393,8 @@ def test_gradnav_listen_on_a_log_writes_json(tmp_path):
     assert st["received"] == st["used"] + st["rejected_total"] == 200 * 13 - 1
     assert rep["sample_rate_hz"] == pytest.approx(198 / (199 * H + 12 * 135e-6), rel=1e-3)
     # frames stamped at their wire spacing: measured load == the planned worst case
-    assert rep["bus_load"] == pytest.approx(F.bus_load(100.0), rel=0.01)
+    assert rep["bus_load"] == pytest.approx(bus_load(100.0, CLASSIC), rel=0.01)
+    assert rep["profile"] == "classic" and rep["fd"] is False
 
 
 class _Watch(io.StringIO):
@@ -421,7 +426,7 @@ def test_gradnav_listen_live_on_a_bus(tmp_path, monkeypatch):
     assert err.seen.wait(10.0), f"no 'listening on' line: {err.getvalue()!r}"
     tx = can.Bus(interface="virtual", channel=chan)
     try:
-        stream(list(enumerate(x)), tx, fd=True, sample_step=H)
+        stream(list(enumerate(x)), tx, profile="fd", sample_step=H)
     finally:
         tx.shutdown()
     th.join(5.0)

@@ -1,7 +1,8 @@
-"""``gradnav dbc``: print the path of the packaged DBC, for third-party tools.
+"""``gradnav dbc``: print the path of the DBC of a frame profile, for third-party tools.
 
 For example ``cantools decode "$(gradnav dbc)" < capture.log`` or
-``cantools dump "$(gradnav dbc)"``.
+``cantools dump "$(gradnav dbc)"``; ``--profile NAME`` names a registered profile that
+brings its own DBC (default: the packaged one, which the built-in profiles share).
 """
 
 from __future__ import annotations
@@ -11,15 +12,20 @@ import argparse
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the ``dbc`` subcommand to ``subparsers``."""
+    from gradnav.profiles import add_profile_argument
+
     p = subparsers.add_parser("dbc", help="print the path of the DBC file defining every frame",
                               description=__doc__.split("\n\n")[0])
+    add_profile_argument(p, fd_shorthand=False)
     p.set_defaults(func=run)
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     """Print the path."""
-    from importlib import resources
+    from gradnav.frames import packaged_dbc
+    from gradnav.profiles import get_profile
 
-    print(resources.files("gradnav.data").joinpath("gradnav.dbc"))
+    profile = get_profile(args.profile) if args.profile is not None else None
+    print(packaged_dbc() if profile is None or profile.dbc is None else profile.dbc)
     return 0

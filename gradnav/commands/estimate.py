@@ -31,6 +31,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "estimate", help="estimate attitude, rate error and sensor errors from a record",
         description=__doc__.split("\n\n")[0] if __doc__ else None)
     can.cli.add_bus_arguments(p)
+    from gradnav.profiles import add_profile_argument
+
+    add_profile_argument(p)
     p.add_argument("--log", type=Path, metavar="FILE", help="a CAN log file (.log, .asc, .blf)")
     p.add_argument("--readings", type=Path, metavar="DIR", help="a run directory with readings.npz")
     p.add_argument("--nav", type=Path, required=True, metavar="FILE", help="nav.toml")
@@ -85,9 +88,10 @@ def run(args: argparse.Namespace) -> int:
             z = _load_npz(args.readings / "readings.npz", ("t", "specific_force"))
             nav.push_many(z["t"], z["specific_force"])
         else:
+            from gradnav.profiles import profile_from_args
             from gradnav.receiver import Receiver
 
-            rx = Receiver(fd=bool(getattr(args, "fd", False)), sample_step=cfg.sample_step_s)
+            rx = Receiver(profile_from_args(args), sample_step=cfg.sample_step_s)
             if source == "log":
                 from gradnav.receiver import log_frames
 
@@ -136,7 +140,8 @@ def _run_bus(args, rx, nav, health) -> None:
     from gradnav.receiver import BusReader
 
     try:
-        bus = can.cli.create_bus_from_namespace(args)
+        # an FD profile needs an FD-capable bus, --fd given or not
+        bus = can.cli.create_bus_from_namespace(args, **({"fd": True} if rx.profile.fd else {}))
     except argparse.ArgumentError as exc:
         raise UserError(f"cannot open CAN bus: {exc.__cause__ or exc}") from None
     try:

@@ -1,9 +1,10 @@
 """``gradnav listen``: watch the newtonmeter traffic and its health.
 
-Reads a live bus (python-can's ``-i/-c/-b``, ``--fd``, ``CAN_INTERFACE``/``CAN_CHANNEL``,
-config file) or a log file (``--log``, anything ``can.LogReader`` reads), rebuilds
-samples with :class:`gradnav.receiver.Receiver` and shows the sample rate, the bus load
-and the health counters in a live table; ``--json`` writes them at the end.
+Reads a live bus (python-can's ``-i/-c/-b``, ``CAN_INTERFACE``/``CAN_CHANNEL``, config
+file) or a log file (``--log``, anything ``can.LogReader`` reads), rebuilds samples of
+one frame profile (``--profile NAME``, default ``classic``; ``--fd`` is short for
+``--profile fd``) with :class:`gradnav.receiver.Receiver` and shows the sample rate, the
+bus load and the health counters in a live table; ``--json`` writes them at the end.
 """
 
 from __future__ import annotations
@@ -23,8 +24,8 @@ from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 
-from gradnav import frames
 from gradnav._cli import error_line, positive_float
+from gradnav.profiles import add_profile_argument, profile_from_args
 from gradnav.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
 
 
@@ -40,6 +41,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description=__doc__.split("\n\n")[0] if __doc__ else None,
     )
     can.cli.add_bus_arguments(p)
+    add_profile_argument(p)
     p.add_argument("--log", type=Path, metavar="FILE",
                    help="read a log file (.log candump, .asc, .blf, ...) instead of a bus")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the final counters here")
@@ -125,10 +127,11 @@ def _report(source: str, rx: Receiver, bitrate: float, data_bitrate: float) -> d
     span = st.span_s
     return {
         "source": source,
-        "fd": rx.fd,
+        "profile": rx.profile.name,
+        "fd": rx.profile.fd,
         "sample_step": rx.h,
         "bitrate": bitrate,
-        "data_bitrate": data_bitrate if rx.fd else None,
+        "data_bitrate": data_bitrate if rx.profile.fd else None,
         "sample_rate_hz": st.samples / span if span > 0 else 0.0,
         "frames_per_s": st.received / span if span > 0 else 0.0,
         "bus_load": st.bus_time_s / span if span > 0 else 0.0,
@@ -147,11 +150,11 @@ def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
         _error(f"--duration {args.duration}: must be positive")
         return 2
-    fd = bool(getattr(args, "fd", False))
-    bitrate = getattr(args, "bitrate", None) or frames.BITRATE
-    data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
+    profile = profile_from_args(args)  # unknown name: UnknownNameError, one line, exit 2
+    bitrate = getattr(args, "bitrate", None) or profile.bitrate
+    data_bitrate = getattr(args, "data_bitrate", None) or profile.data_bitrate
     try:
-        rx = Receiver(fd=fd, sample_step=args.sample_step, window=args.window,
+        rx = Receiver(profile, sample_step=args.sample_step, window=args.window,
                       silence_periods=args.silence_periods, bitrate=bitrate,
                       data_bitrate=data_bitrate)
     except ValueError as exc:
@@ -233,7 +236,8 @@ def save_samples(path: Path, samples: list[Sample], gaps: list[Gap]) -> None:
 def _listen_bus(args: argparse.Namespace, rx: Receiver,
                 draw: Callable[[float | None], None], keep: Callable) -> int:
     try:
-        bus = can.cli.create_bus_from_namespace(args)
+        # an FD profile needs an FD-capable bus, --fd given or not
+        bus = can.cli.create_bus_from_namespace(args, **({"fd": True} if rx.profile.fd else {}))
     except argparse.ArgumentError as exc:
         cause = exc.__cause__ if exc.__cause__ is not None else exc
         _error(f"cannot open CAN bus: {cause}")

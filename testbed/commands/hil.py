@@ -23,6 +23,9 @@ def add_parser(sub) -> None:
     )
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml")
     can.cli.add_bus_arguments(p)
+    from gradnav.profiles import add_profile_argument
+
+    add_profile_argument(p)
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated time, s (default: the scenario's)")
     p.add_argument("--seed", type=seed, default=0, metavar="N", help="world seed (0)")
@@ -38,8 +41,8 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from gradnav import frames
     from gradnav._cli import UserError, bus_config
+    from gradnav.profiles import profile_from_args
     from testbed.hil import print_table, run_hil, write_plots
     from testbed.scenario import ScenarioError
 
@@ -55,11 +58,12 @@ def run(args: argparse.Namespace) -> int:
     # Rich assumes 80 columns when not on a terminal: the table needs ~125.
     console = Console(width=None if sys.stdout.isatty() else 130)
     out = args.report if args.report is not None else Path(tempfile.mkdtemp(prefix="hil-"))
-    bitrate = getattr(args, "bitrate", None) or frames.BITRATE
-    data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
+    profile = profile_from_args(args)
+    bitrate = getattr(args, "bitrate", None) or profile.bitrate
+    data_bitrate = getattr(args, "data_bitrate", None) or profile.data_bitrate
     try:
         run_ = run_hil(args.scenario, interface=interface, channel=channel,
-                       fd=bool(getattr(args, "fd", False)), duration=args.duration,
+                       profile=profile, duration=args.duration,
                        seed=args.seed, directory=out,
                        console=None if args.quiet else console, bitrate=bitrate,
                        data_bitrate=data_bitrate)

@@ -2,7 +2,8 @@
 
 Bus options are python-can's own (``-i/-c/-b``, ``--fd``, ``--data-bitrate``,
 ``--bus-kwargs``; then ``CAN_INTERFACE``/``CAN_CHANNEL`` and python-can's config
-file), so a python-can user needs nothing new.
+file), so a python-can user needs nothing new. ``--profile NAME`` picks the frame
+profile (default ``classic``; ``--fd`` alone is short for ``--profile fd``).
 """
 
 from __future__ import annotations
@@ -17,9 +18,9 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from gradnav import frames
 from gradnav._cli import error_line, positive_float, seed
-from gradnav.frames import bus_load, frames_per_second
+from gradnav.bustiming import bus_load, frames_per_second
+from gradnav.profiles import add_profile_argument, profile_from_args
 from testbed.streaming import (
     LOG_SUFFIXES,
     default_pace,
@@ -43,6 +44,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml", help="MJCF scenario")
     can.cli.add_bus_arguments(p)
+    add_profile_argument(p)
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated seconds (default: the scenario's)")
     p.add_argument("--seed", type=seed, default=0, metavar="N", help="error-model seed (default 0)")
@@ -73,9 +75,14 @@ def run(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
         _error(f"--duration {args.duration}: must be positive")
         return 2
-    fd = bool(getattr(args, "fd", False))
-    bitrate = getattr(args, "bitrate", None) or frames.BITRATE
-    data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
+    profile = profile_from_args(args)  # unknown name: UnknownNameError, one line, exit 2
+    try:
+        fd = profile.fd  # reads and checks the profile's DBC selection
+    except ValueError as exc:
+        _error(f"{exc}")
+        return 2
+    bitrate = getattr(args, "bitrate", None) or profile.bitrate
+    data_bitrate = getattr(args, "data_bitrate", None) or profile.data_bitrate
     interface = resolve_interface(args)
     if interface is None:
         _error("no CAN interface: give -i/-c, set CAN_INTERFACE/CAN_CHANNEL "
@@ -97,14 +104,16 @@ def run(args: argparse.Namespace) -> int:
     console = Console()
     console.print(
         f"streaming {len(samples)} samples (h = {h:g} s) on {interface} "
-        f"{getattr(args, 'channel', '')}, {'CAN FD' if fd else 'classic CAN'}, pace {pace}: "
-        f"{frames_per_second(1 / h, fd):.0f} frames/s, bus load "
-        f"{100 * bus_load(1 / h, fd, bitrate, data_bitrate):.1f} % at {bitrate / 1e6:g}"
+        f"{getattr(args, 'channel', '')}, profile {profile.name} "
+        f"({'CAN FD' if fd else 'classic CAN'}), pace {pace}: "
+        f"{frames_per_second(1 / h, profile):.0f} frames/s, bus load "
+        f"{100 * bus_load(1 / h, profile, bitrate, data_bitrate):.1f} % at {bitrate / 1e6:g}"
         + (f"/{data_bitrate / 1e6:g}" if fd else "") + " Mbit/s"
     )
     bus = None
     try:
-        bus = open_bus(args)
+        # an FD profile needs an FD-capable bus, --fd given or not
+        bus = open_bus(args, **({"fd": True} if fd else {}))
         with Progress(TextColumn("[bold]streaming"), BarColumn(),
                       TextColumn("{task.completed}/{task.total} samples"),
                       TimeRemainingColumn(), console=console, transient=True) as prog:
@@ -114,8 +123,8 @@ def run(args: argparse.Namespace) -> int:
                 if done % 25 == 0 or done == total:
                     prog.update(task, completed=done)
 
-            stats = stream(samples, bus, fd=fd, sample_step=h, pace=pace, log=args.log,
-                           progress=tick, bitrate=bitrate, data_bitrate=data_bitrate)
+            stats = stream(samples, bus, profile=profile, sample_step=h, pace=pace,
+                           log=args.log, progress=tick, bitrate=bitrate, data_bitrate=data_bitrate)
     except can.CanError as exc:
         _error(f"{exc}")
         return 1
