@@ -119,6 +119,40 @@ def _field(sig: cantools.database.Signal, length: int) -> _Field:
                   else 0)
 
 
+def _compile(fields: tuple[_Field, ...], length: int) -> tuple[
+        Callable[[Sequence[int]], bytearray], Callable[[bytes | bytearray], list[int]]]:
+    """Straight-line ``pack`` and ``unpack`` functions for one message's fields.
+
+    A payload is one integer (read little-endian, and big-endian for Motorola fields);
+    a field is ``(payload >> shift) & mask``, sign-extended as ``(v ^ sign) - sign``.
+    The arithmetic is written out once per message, with its constants, as
+    ``collections.namedtuple`` writes out its class: the per-frame path then has no
+    loop over fields, no tuple unpacking and no attribute lookups.
+    """
+
+    def get(f: _Field) -> str:
+        v = "be" if f.big else "le"
+        v = f"(({v} >> {f.shift}) & {f.mask:#x})" if f.shift else f"({v} & {f.mask:#x})"
+        return f"(({v} ^ {f.sign:#x}) - {f.sign:#x})" if f.sign else v
+
+    def put(i: int, f: _Field) -> str:
+        v = f"(v[{i}] & {f.mask:#x})"
+        return f"{v} << {f.shift}" if f.shift else v
+
+    le = " | ".join(put(i, f) for i, f in enumerate(fields) if not f.big) or "0"
+    be = " | ".join(put(i, f) for i, f in enumerate(fields) if f.big)
+    pack = ["def pack(v):", f"    p = {le}"]
+    unpack = ["def unpack(data):", "    le = _from(data, 'little')"]
+    if be:
+        pack.append(f"    p |= _from(({be}).to_bytes({length}, 'big'), 'little')")
+        unpack.append("    be = _from(data, 'big')")
+    pack.append(f"    return _bytearray(p.to_bytes({length}, 'little'))")
+    unpack.append(f"    return [{', '.join(get(f) for f in fields)}]")
+    space: dict[str, object] = {"_from": int.from_bytes, "_bytearray": bytearray}
+    exec("\n".join(pack + unpack), space)  # noqa: S102 - source built above from ints only
+    return space["pack"], space["unpack"]  # type: ignore[return-value]
+
+
 # --------------------------------------------------------------------------- layout
 
 
@@ -151,8 +185,8 @@ class Layout:
         Largest ``SampleIndex`` (SYNC messages; 0 for readings).
     fields : tuple
         Bit positions of ``Counter``, then ``SampleIndex`` (SYNC) or ``Reading``,
-        ``Saturated``, ``Invalid`` per carried axis: the order :meth:`pack` takes and
-        :meth:`unpack` returns.
+        ``Saturated``, ``Invalid`` per carried axis: the order :attr:`pack` takes and
+        :attr:`unpack` returns.
     scales : tuple of (float, float)
         ``(scale, offset)`` per reading signal: ``value = raw * scale + offset``, the
         operation cantools' ``raw_to_scaled`` does.
@@ -183,6 +217,13 @@ class Layout:
     length: int = field(init=False)
     slots: tuple[int, ...] = field(init=False, repr=False)
     big: bool = field(init=False, repr=False)
+    #: pack(values) -> bytearray: payload carrying raw ``values`` in :attr:`fields`
+    #: order, CRC bytes zero. Values must be in range (the caller checks); negative
+    #: values of signed signals are written in two's complement, as cantools does.
+    pack: Callable[[Sequence[int]], bytearray] = field(init=False, repr=False)
+    #: unpack(data) -> list of int: raw values of :attr:`fields` in a payload of the
+    #: message's length.
+    unpack: Callable[[bytes | bytearray], list[int]] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         msg, put = self.message, object.__setattr__
@@ -194,6 +235,9 @@ class Layout:
         # flat (newtonmeter, axis) positions k * 3 + a of the readings carried
         put(self, "slots", tuple((self.newtonmeter or 0) * 3 + a for a in self.axes))
         put(self, "big", any(f.big for f in self.fields))
+        pack, unpack = _compile(self.fields, self.length)
+        put(self, "pack", pack)
+        put(self, "unpack", unpack)
 
     def stored_crc(self, data: bytes | bytearray) -> int:
         """CRC value carried in ``data``."""
@@ -207,39 +251,6 @@ class Layout:
         data[self.crc_byte] = crc & 0xFF
         if self.e2e_profile == "P05":
             data[self.crc_byte + 1] = crc >> 8
-
-    def pack(self, values: Sequence[int]) -> bytearray:
-        """Payload carrying raw ``values`` (in :attr:`fields` order), CRC bytes zero.
-
-        Values must be in range (the caller checks); negative values of signed
-        signals are written in two's complement, as cantools does.
-        """
-        n = self.length
-        if not self.big:
-            p = 0
-            for (_, shift, mask, _), v in zip(self.fields, values, strict=True):
-                p |= (v & mask) << shift
-            return bytearray(p.to_bytes(n, "little"))
-        le = be = 0
-        for (big, shift, mask, _), v in zip(self.fields, values, strict=True):
-            if big:
-                be |= (v & mask) << shift
-            else:
-                le |= (v & mask) << shift
-        le |= int.from_bytes(be.to_bytes(n, "big"), "little")
-        return bytearray(le.to_bytes(n, "little"))
-
-    def unpack(self, data: bytes | bytearray) -> list[int]:
-        """Raw values of :attr:`fields` in a payload of the right length."""
-        le = int.from_bytes(data, "little")
-        be = int.from_bytes(data, "big") if self.big else 0
-        out = []
-        for big, shift, mask, sign in self.fields:
-            v = ((be if big else le) >> shift) & mask
-            if v & sign:
-                v -= mask + 1
-            out.append(v)
-        return out
 
 
 class Sync(NamedTuple):
@@ -619,12 +630,12 @@ class FrameCodec:
         out = []
         for lay in frames.layouts:
             if lay is sync:
-                vals = [counter, index]
+                data = lay.pack((counter, index))
             else:
                 vals = [counter]
                 for j in lay.slots:
                     vals += (raw[j], sat[j], inv[j])
-            data = lay.pack(vals)
+                data = lay.pack(vals)
             lay.put_crc(data)
             out.append(msg(timestamp=timestamp, arbitration_id=lay.frame_id,
                            is_extended_id=lay.extended, is_fd=lay.fd, bitrate_switch=lay.brs,
@@ -688,16 +699,17 @@ class FrameCodec:
                                  f"{lay.modulus}", lay)
             return Sync(lay, counter, index)
         top = self.raw_max
-        values, sat, inv = [], [], []
-        for i, (scale, offset) in enumerate(lay.scales):
-            r = raw[1 + 3 * i]
+        values = []
+        i = 1  # raw: Counter, then Reading, Saturated, Invalid per axis
+        for scale, offset in lay.scales:
+            r = raw[i]
             if r > top or r < -top:
                 raise FrameError(Reason.OUT_OF_RANGE,
-                                 f"{lay.name}.{lay.reading_signals[i]}: raw {r}", lay)
+                                 f"{lay.name}.{lay.reading_signals[i // 3]}: raw {r}", lay)
             values.append(r * scale + offset)  # as cantools' raw_to_scaled: bit-identical
-            sat.append(raw[2 + 3 * i] != 0)
-            inv.append(raw[3 + 3 * i] != 0)
-        return Reading(lay, counter, tuple(values), tuple(sat), tuple(inv))
+            i += 3
+        return Reading(lay, counter, tuple(values), tuple([v != 0 for v in raw[2::3]]),
+                       tuple([v != 0 for v in raw[3::3]]))
 
 
 def _flags(arr: ArrayLike | None, name: str) -> Sequence[int]:

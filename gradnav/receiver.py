@@ -241,16 +241,25 @@ class ReceiverStats:
 
 
 class _Open:
-    """A sample whose SYNC arrived and whose readings are being collected."""
+    """A sample whose SYNC arrived and whose readings are being collected.
 
-    __slots__ = ("filled", "frames", "index", "status", "values")
+    Plain lists, flat by ``k * 3 + a``: the arrays of a :class:`Sample` are made once,
+    when it is complete (per-element numpy writes cost more than the whole sample).
+    """
+
+    __slots__ = ("filled", "flagged", "frames", "index", "status", "values")
 
     def __init__(self, index: int) -> None:
         self.index = index
-        self.values = np.zeros((4, 3))
-        self.status = np.zeros((4, 3), dtype=np.uint8)
-        self.filled: set[int] = set()  # slot numbers of the reading frames received
+        self.values = [0.0] * 12
+        self.status = [0] * 12
+        self.filled = 0  # bit i set: reading slot i received
+        self.flagged = False  # some reading has a status bit
         self.frames = 1  # the SYNC
+
+    def has(self, slot: int) -> bool:
+        """Whether reading slot ``slot`` arrived."""
+        return bool(self.filled >> slot & 1)
 
 
 class Receiver:
@@ -300,15 +309,14 @@ class Receiver:
         self.silence_s = silence_periods * self.h
         self.bitrate = self.profile.bitrate if bitrate is None else bitrate
         self.data_bitrate = self.profile.data_bitrate if data_bitrate is None else data_bitrate
-        self._slot = {lay.name: i for i, lay in enumerate(readings)}
-        self._n_slots = len(readings)
+        self._slot = {lay: i for i, lay in enumerate(readings)}
+        self._full = (1 << len(readings)) - 1  # _Open.filled once every reading arrived
         # slots of each newtonmeter's reading frames, for the per-channel loss count
-        self._nm_slots = [[self._slot[lay.name] for lay in readings if lay.newtonmeter == nm]
+        self._nm_slots = [[self._slot[lay] for lay in readings if lay.newtonmeter == nm]
                           for nm in range(4)]
-        self._checkers = {
-            lay.name: E2EChecker(lay.modulus, lay.max_delta)
-            for lay in self.codec.layouts.values()
-        }
+        # per DBC message (Data ID): its E2E checker and its health counters
+        self._checkers = {lay: E2EChecker(lay.modulus, lay.max_delta)
+                          for lay in self.codec.layouts.values()}
         self._open: dict[int, _Open] = {}
         self._seq: dict[str, int] = {}  # Data ID (message name) -> newest sample index
         self._by_counter: dict[int, int] = {}  # counter -> open index
@@ -318,6 +326,11 @@ class Receiver:
         self._gap_first: int | None = None
         self._gap_count = 0
         self.stats = ReceiverStats()
+        self._chan = {lay: self.stats.sync if lay.newtonmeter is None
+                      else self.stats.newtonmeters[lay.newtonmeter]
+                      for lay in self.codec.layouts.values()}
+        self._times: dict[tuple[int, bool, bool, bool], float] = {}  # wire time by format
+        self._decode = self.codec.decode
 
     # -- public --------------------------------------------------------------------
 
@@ -327,23 +340,24 @@ class Receiver:
         st.received += 1
         self._clock(msg)
         try:
-            frame = self.codec.decode(msg, self._frames)
+            frame = self._decode(msg, self._frames)
         except FrameError as err:
             self._reject_decoded(err)
             return []
         lay = frame.layout
-        ch = self._channel(lay)
+        ch = self._chan[lay]
         ch.frames += 1
         # AUTOSAR's per-frame status from the counter alone; the health counters come
         # from the sample index (see ChannelStats), which also resyncs the checker.
-        ch.e2e[self._checkers[lay.name].check(frame.counter).value] += 1
-        if isinstance(frame, Sync):
-            out = self._on_sync(frame, ch)
+        checker = self._checkers[lay]
+        ch.e2e[checker.check(frame.counter).value] += 1
+        if lay.kind == "sync":
+            out = self._on_sync(frame, ch)  # type: ignore[arg-type]
         else:
-            out = self._on_reading(frame, ch)
-        newest = self._seq.get(lay.name)
+            out = self._on_reading(frame, ch)  # type: ignore[arg-type]
+        newest = self._seq.get(lay)
         if newest is not None:  # the index knows what the counter cannot (jumps > M/2)
-            self._checkers[lay.name].resync(newest % lay.modulus)
+            checker.resync(newest % lay.modulus)
         return out
 
     def flush(self) -> list[Sample | Gap]:
@@ -378,25 +392,26 @@ class Receiver:
                 st.longest_silence_s = max(st.longest_silence_s, ts - st.last_timestamp)
             if st.last_timestamp is None or ts > st.last_timestamp:
                 st.last_timestamp = ts
-        st.bus_time_s += message_time(msg, self.bitrate, self.data_bitrate)
-
-    def _channel(self, lay: Layout) -> ChannelStats:
-        if lay.newtonmeter is None:
-            return self.stats.sync
-        return self.stats.newtonmeters[lay.newtonmeter]
+        # message_time of this format, looked up once (the flags are bools, or equal to one)
+        key = (len(msg.data) if msg.data is not None else 0, msg.is_fd, msg.bitrate_switch,
+               msg.is_extended_id)
+        t = self._times.get(key)
+        if t is None:
+            t = self._times[key] = message_time(msg, self.bitrate, self.data_bitrate)
+        st.bus_time_s += t
 
     def _sequence(self, lay: Layout, index: int | None, ch: ChannelStats,
                   repeat: bool = False) -> bool:
         """Classify a frame of sample ``index`` against its Data ID; True if a duplicate."""
         st = self.stats
-        last = self._seq.get(lay.name)
+        last = self._seq.get(lay)
         if repeat or (index is not None and index == last):
             ch.duplicates += 1
             st.duplicates += 1
             return True
         if index is None or last is None:  # first frame of this Data ID (or unplaceable)
             if index is not None:
-                self._seq[lay.name] = index
+                self._seq[lay] = index
             return False
         if index < last:
             ch.out_of_order += 1
@@ -405,7 +420,7 @@ class Receiver:
             if index > last + 1:
                 ch.counter_jumps += 1
                 st.counter_jumps += 1
-            self._seq[lay.name] = index
+            self._seq[lay] = index
         return False
 
     def _index_without_sync(self, lay: Layout, counter: int) -> tuple[int | None, bool]:
@@ -422,7 +437,7 @@ class Receiver:
                     return self._next - 1 - d, True
         if self._candidate is not None and self._candidate % m == counter:
             return self._candidate, False
-        ref = self._seq.get(lay.name, self._newest)
+        ref = self._seq.get(lay, self._newest)
         if ref is None:
             return None, False
         step = (counter - ref) % m
@@ -436,7 +451,7 @@ class Receiver:
         lay = err.layout
         if lay is None:
             return
-        ch = self._channel(lay)
+        ch = self._chan[lay]
         ch.frames += 1
         if err.reason is Reason.BAD_CRC:
             ch.crc_failures += 1
@@ -475,7 +490,7 @@ class Receiver:
     def _on_reading(self, frame: Reading, ch: ChannelStats) -> list[Sample | Gap]:
         lay = frame.layout
         k = self._by_counter.get(frame.counter)
-        slot = self._slot[lay.name]
+        slot = self._slot[lay]
         if k is None:
             # LATE only where the counter names a just-closed sample; beyond that a
             # 4-bit counter cannot tell a late frame from one whose SYNC was lost.
@@ -490,21 +505,28 @@ class Receiver:
             self._reject(Reason.AMBIGUOUS)
             return []
         op = self._open[k]
-        if self._sequence(lay, k, ch, repeat=slot in op.filled):
+        repeat = op.has(slot)
+        if not repeat and self._seq.get(lay) == k - 1:
+            self._seq[lay] = k  # the next sample of this Data ID: what _sequence would do
+        elif self._sequence(lay, k, ch, repeat=repeat):
             self._reject(Reason.DUPLICATE)
             return []
-        nm = frame.layout.newtonmeter
-        assert nm is not None
-        for a, v, s, iv in zip(frame.layout.axes, frame.values, frame.saturated, frame.invalid,
+        values, status = op.values, op.status
+        for j, v, s, iv in zip(lay.slots, frame.values, frame.saturated, frame.invalid,
                                strict=True):
-            op.values[nm, a] = v
-            op.status[nm, a] = (Status.SATURATED if s else 0) | (Status.INVALID if iv else 0)
-        op.filled.add(slot)
+            values[j] = v
+            if s or iv:
+                status[j] = (Status.SATURATED if s else 0) | (Status.INVALID if iv else 0)
+                op.flagged = True
+        op.filled |= 1 << slot
         op.frames += 1
         self.stats.pending += 1
         ch.used += 1
-        if self._newest is None:  # pragma: no cover - an open sample implies a SYNC
+        # Every _advance leaves _next at or above its horizon, and only a SYNC moves the
+        # horizon: after a reading, there is work only if it completed sample _next.
+        if k != self._next or op.filled != self._full:
             return []
+        assert self._newest is not None  # an open sample implies a SYNC
         return self._advance(horizon=self._newest - self.window)
 
     def _close(self, k: int) -> _Open | None:
@@ -522,7 +544,7 @@ class Receiver:
         while self._next is not None:
             k = self._next
             op = self._open.get(k)
-            if op is not None and len(op.filled) == self._n_slots:
+            if op is not None and op.filled == self._full:
                 self._close(k)
                 self._end_gap(out)
                 out.append(self._sample(op))
@@ -536,8 +558,8 @@ class Receiver:
                 st.sync.used -= 1
                 for nm, mine in enumerate(self._nm_slots):
                     ch = st.newtonmeters[nm]
-                    ch.used -= sum(s in op.filled for s in mine)
-                    if not all(s in op.filled for s in mine):
+                    ch.used -= sum(op.has(s) for s in mine)
+                    if not all(op.has(s) for s in mine):
                         ch.missing_samples += 1
                 self._lose(k, 1)
                 self._next = k + 1
@@ -571,16 +593,20 @@ class Receiver:
         if st.first_index is None:
             st.first_index = op.index
         st.last_index = op.index
-        sat = (op.status & Status.SATURATED) != 0
-        inv = (op.status & Status.INVALID) != 0
-        st.saturated_readings += int(sat.sum())
-        st.invalid_readings += int(inv.sum())
-        for nm in range(4):
-            st.newtonmeters[nm].saturated_readings += int(sat[nm].sum())
-            st.newtonmeters[nm].invalid_readings += int(inv[nm].sum())
-        op.values.flags.writeable = False
-        op.status.flags.writeable = False
-        return Sample(op.index, op.index * self.h, op.values, op.status)
+        values = np.array(op.values).reshape(4, 3)
+        status = np.array(op.status, dtype=np.uint8).reshape(4, 3)
+        if op.flagged:  # rare: count the status bits per newtonmeter
+            for nm in range(4):
+                row = op.status[3 * nm: 3 * nm + 3]
+                sat = sum(1 for b in row if b & Status.SATURATED)
+                inv = sum(1 for b in row if b & Status.INVALID)
+                st.saturated_readings += sat
+                st.invalid_readings += inv
+                st.newtonmeters[nm].saturated_readings += sat
+                st.newtonmeters[nm].invalid_readings += inv
+        values.flags.writeable = False
+        status.flags.writeable = False
+        return Sample(op.index, op.index * self.h, values, status)
 
 
 def log_frames(path: str | PathLike[str]) -> Iterator[can.Message]:
@@ -620,69 +646,90 @@ def read_log(path: str | PathLike[str], receiver: Receiver | None = None,
     yield from rx.iter(log_frames(path))
 
 
-class _QueueListener(can.Listener):
-    """Moves frames from the notifier thread to a queue; never raises."""
-
-    def __init__(self, q: queue.SimpleQueue[can.Message | None], poll: float) -> None:
-        self.q, self.poll = q, poll
-        self.error: Exception | None = None
-        self.errors = 0
-
-    def on_message_received(self, msg: can.Message) -> None:
-        self.q.put(msg)
-
-    def on_error(self, exc: Exception) -> None:
-        # Handling it keeps can.Notifier's thread alive; the consumer decides to stop.
-        self.errors += 1
-        if self.error is None:
-            self.error = exc
-            self.q.put(None)
-        time.sleep(self.poll)  # a dead bus raises on every recv(): do not spin
-
-
 class BusReader:
     """Drain a bus into a :class:`Receiver` with a background thread.
 
-    A ``can.Notifier`` thread empties the bus as fast as frames come (a SocketCAN
-    receive socket holds only a few hundred frames) into an unbounded queue; the
-    receiver runs in the caller's thread from :meth:`events`. :meth:`stop` (or leaving
-    the ``with`` block) stops the notifier; shut the bus down only after that.
+    A drain thread empties the bus as fast as frames come (a SocketCAN receive socket
+    holds only a few hundred frames) into an unbounded queue, in batches: after each
+    blocking receive it takes whatever else is already waiting, so the two threads
+    hand over once per batch, not once per frame. The receiver runs in the caller's
+    thread from :meth:`events`. :meth:`stop` (or leaving the ``with`` block) stops the
+    thread; shut the bus down only after that.
 
     Parameters
     ----------
     bus : can.BusABC
     receiver : Receiver
     poll : float
-        Notifier receive timeout and queue wait, s.
+        Receive timeout of the drain thread and queue wait, s.
+    batch : int
+        Most frames handed over at once.
     """
 
-    def __init__(self, bus: can.BusABC, receiver: Receiver, *, poll: float = 0.05) -> None:
-        self.bus, self.receiver, self.poll = bus, receiver, poll
-        self._q: queue.SimpleQueue[can.Message | None] = queue.SimpleQueue()
-        self._listener = _QueueListener(self._q, poll)
-        self._notifier: can.Notifier | None = None
+    def __init__(self, bus: can.BusABC, receiver: Receiver, *, poll: float = 0.05,
+                 batch: int = 256) -> None:
+        self.bus, self.receiver, self.poll, self.batch = bus, receiver, poll, batch
+        self._q: queue.SimpleQueue[list[can.Message] | None] = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+        self._stopping = threading.Event()
         self._lock = threading.Lock()
-        #: Largest queue backlog seen, frames.
+        self._error: Exception | None = None
+        #: Receive errors of the bus.
+        self.errors = 0
+        #: Largest batch handed over, frames: it reaches ``batch`` when the receiver
+        #: falls behind the bus.
         self.max_backlog = 0
 
     @property
     def error(self) -> Exception | None:
         """First receive error of the bus, if any."""
-        return self._listener.error
+        return self._error
+
+    @property
+    def running(self) -> bool:
+        """Whether the drain thread runs."""
+        return self._thread is not None
 
     def start(self) -> BusReader:
         """Start the drain thread (idempotent)."""
         with self._lock:
-            if self._notifier is None:
-                self._notifier = can.Notifier(self.bus, [self._listener], timeout=self.poll)
+            if self._thread is None:
+                self._stopping.clear()
+                self._thread = threading.Thread(target=self._drain, name="gradnav-bus-reader",
+                                                daemon=True)
+                self._thread.start()
         return self
 
     def stop(self) -> None:
         """Stop the drain thread; call before ``bus.shutdown()``."""
         with self._lock:
-            if self._notifier is not None:
-                self._notifier.stop(timeout=max(1.0, 5 * self.poll))
-                self._notifier = None
+            if self._thread is not None:
+                self._stopping.set()
+                self._thread.join(timeout=max(1.0, 5 * self.poll))
+                self._thread = None
+
+    def _drain(self) -> None:
+        bus, q, poll, most = self.bus, self._q, self.poll, self.batch
+        while not self._stopping.is_set():
+            got: list[can.Message] = []
+            try:
+                msg = bus.recv(poll)
+                while msg is not None:
+                    got.append(msg)
+                    if len(got) >= most:
+                        break
+                    msg = bus.recv(0)  # what is already waiting, without blocking
+            except Exception as exc:  # noqa: BLE001 - handed to the consumer, which stops
+                if got:
+                    q.put(got)  # the frames before the failure are handed out first
+                self.errors += 1
+                if self._error is None:
+                    self._error = exc
+                    q.put(None)
+                time.sleep(poll)  # a dead bus raises on every recv(): do not spin
+                continue
+            if got:
+                q.put(got)
 
     def __enter__(self) -> BusReader:
         return self.start()
@@ -716,20 +763,22 @@ class BusReader:
             If the bus failed (after the frames received before are handed out).
         """
         self.start()
+        feed = self.receiver.feed
         t0 = time.monotonic()
         end = until if until is not None else (t0 + duration if duration is not None else None)
         last: float | None = None
         while end is None or time.monotonic() < end:
             try:
-                msg = self._q.get(timeout=self.poll)
+                got = self._q.get(timeout=self.poll)
             except queue.Empty:
                 if idle is not None and last is not None and time.monotonic() - last > idle:
                     return
                 yield None
                 continue
-            if msg is None:
-                err = self._listener.error
+            if got is None:
+                err = self._error
                 raise can.CanOperationError(f"bus receive failed: {err}") from err
             last = time.monotonic()
-            self.max_backlog = max(self.max_backlog, self._q.qsize() + 1)
-            yield from self.receiver.feed(msg)
+            self.max_backlog = max(self.max_backlog, len(got))
+            for msg in got:
+                yield from feed(msg)

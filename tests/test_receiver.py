@@ -432,7 +432,7 @@ def test_bus_reader_drains_in_a_thread_and_stops_before_shutdown():
             for m in flat(stream_frames(x)):
                 tx.send(m)  # all at once: the drain thread keeps up
             got = [e for e in reader.events(duration=5.0, idle=0.3) if e is not None]
-        assert reader._notifier is None  # stopped before the bus shuts down
+        assert not reader.running  # stopped before the bus shuts down
     finally:
         tx.shutdown()
         rxbus.shutdown()
