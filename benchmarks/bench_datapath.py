@@ -1,11 +1,13 @@
 """Frames per second through the data path, against python-can's raw virtual bus.
 
-    python benchmarks/bench_datapath.py [--samples N]
+    python benchmarks/bench_datapath.py [--samples N] [--rounds R]
 
 Pipeline: encode (DBC + E2E CRC) -> virtual bus send -> drain thread -> decode + checks
 -> complete samples. Baseline: the same frames, pre-encoded, sent and received on a
-virtual bus with no codec. Real time needs 100 samples/s x 13 frames = 1300 frames/s
-(classic) or 500 frames/s (FD). Prints figures; not a test.
+virtual bus with no codec. Both run R times, alternately, in this process, and the best
+time of each counts (as timeit does: the machine's other load only ever slows a run
+down). Every registered frame profile is measured. Real time needs 100 samples/s x 13
+frames = 1300 frames/s (classic) or 500 frames/s (FD). Prints figures; not a test.
 """
 
 from __future__ import annotations
@@ -81,7 +83,9 @@ def raw_virtual(frames: list[can.Message]) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=int, default=3000)
-    n = ap.parse_args().samples
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args()
+    n = args.samples
     x = np.random.default_rng(0).normal(size=(n, 4, 3)) * 9.81
     print(f"{n} samples; real time = {REALTIME_HZ:.0f} samples/s")
     for name in PROFILES.names():
@@ -97,8 +101,11 @@ def main() -> None:
         for m in frames:
             profile.decode(m)
         t_dec = time.perf_counter() - t0
-        t_pipe, nframes = pipeline(x, profile)
-        t_raw = raw_virtual(frames)
+        t_pipe = t_raw = float("inf")
+        for _ in range(args.rounds):
+            dt, nframes = pipeline(x, profile)
+            t_pipe = min(t_pipe, dt)
+            t_raw = min(t_raw, raw_virtual(frames))
         need = REALTIME_HZ * per
         pipe_fps, raw_fps = nframes / t_pipe, len(frames) / t_raw
         print(f"{label}: {per} frames/sample, real time needs {need:.0f} frames/s, bus load "
@@ -108,7 +115,7 @@ def main() -> None:
         print(f"  full pipeline      {pipe_fps:10.0f} frames/s "
               f"({pipe_fps / per:.0f} samples/s, {pipe_fps / need:.0f}x real time)")
         print(f"  raw virtual bus    {raw_fps:10.0f} frames/s (pre-encoded, no codec)")
-        print(f"  pipeline / raw     {pipe_fps / raw_fps:10.2f}")
+        print(f"  pipeline / raw     {pipe_fps / raw_fps:10.2f} (best of {args.rounds} each)")
 
 
 if __name__ == "__main__":

@@ -119,9 +119,17 @@ def _field(sig: cantools.database.Signal, length: int) -> _Field:
                   else 0)
 
 
-def _compile(fields: tuple[_Field, ...], length: int) -> tuple[
-        Callable[[Sequence[int]], bytearray], Callable[[bytes | bytearray], list[int]]]:
-    """Straight-line ``pack`` and ``unpack`` functions for one message's fields.
+def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[int, ...],
+             scales: tuple[tuple[float, float], ...]) -> dict[str, Callable]:
+    """Straight-line ``pack``, ``unpack``, ``pack_sample`` and ``read`` for one message.
+
+    ``pack_sample(counter, raw, sat, inv)`` is ``pack`` of a reading message's values
+    taken from a sample's flat (``k * 3 + a``) lists at its ``slots``; ``read(data)`` is
+    ``(stored CRC, Counter, SampleIndex)`` of a SYNC and ``(stored CRC, Counter,
+    readings, values, saturated, invalid)`` of a reading message, tuples per carried
+    axis: raw readings, ``raw * scale + offset`` (the operation of cantools'
+    ``raw_to_scaled``; ``repr`` of a float reads back exactly), status bits as bools,
+    from the same expressions as ``unpack``.
 
     A payload is one integer (read little-endian, and big-endian for Motorola fields);
     a field is ``(payload >> shift) & mask``, sign-extended as ``(v ^ sign) - sign``.
@@ -135,22 +143,45 @@ def _compile(fields: tuple[_Field, ...], length: int) -> tuple[
         v = f"(({v} >> {f.shift}) & {f.mask:#x})" if f.shift else f"({v} & {f.mask:#x})"
         return f"(({v} ^ {f.sign:#x}) - {f.sign:#x})" if f.sign else v
 
-    def put(i: int, f: _Field) -> str:
-        v = f"(v[{i}] & {f.mask:#x})"
+    def put(v: str, f: _Field) -> str:
+        v = f"({v} & {f.mask:#x})"
         return f"{v} << {f.shift}" if f.shift else v
 
-    le = " | ".join(put(i, f) for i, f in enumerate(fields) if not f.big) or "0"
-    be = " | ".join(put(i, f) for i, f in enumerate(fields) if f.big)
-    pack = ["def pack(v):", f"    p = {le}"]
-    unpack = ["def unpack(data):", "    le = _from(data, 'little')"]
-    if be:
-        pack.append(f"    p |= _from(({be}).to_bytes({length}, 'big'), 'little')")
-        unpack.append("    be = _from(data, 'big')")
-    pack.append(f"    return _bytearray(p.to_bytes({length}, 'little'))")
-    unpack.append(f"    return [{', '.join(get(f) for f in fields)}]")
+    def packer(head: str, values: list[str]) -> list[str]:
+        le = " | ".join(put(v, f) for v, f in zip(values, fields, strict=True) if not f.big)
+        be = " | ".join(put(v, f) for v, f in zip(values, fields, strict=True) if f.big)
+        out = [head, f"    p = {le or '0'}"]
+        if be:
+            out.append(f"    p |= _from(({be}).to_bytes({length}, 'big'), 'little')")
+        return [*out, f"    return _bytearray(p.to_bytes({length}, 'little'))"]
+
+    src = packer("def pack(v):", [f"v[{i}]" for i in range(len(fields))])
+    if slots:  # Counter, then Reading, Saturated, Invalid per slot
+        values = ["c", *(f"{a}[{j}]" for j in slots for a in ("raw", "sat", "inv"))]
+        src += packer("def pack_sample(c, raw, sat, inv):", values)
+    values = [get(f) for f in fields]
+    if slots:
+        n = len(slots)
+
+        def tup(items: list[str]) -> str:
+            return f"({', '.join(items)}{',' if len(items) == 1 else ''})"
+
+        raws = [f"(r{i} := {v})" for i, v in enumerate(values[1::3])]
+        scaled = [f"r{i} * {scale!r} + {offset!r}" for i, (scale, offset) in enumerate(scales)]
+        assert len(values) == 1 + 3 * n == 1 + 3 * len(scales)
+        result = ", ".join([get(crc), values[0], tup(raws), tup(scaled),
+                            tup([f"{v} != 0" for v in values[2::3]]),
+                            tup([f"{v} != 0" for v in values[3::3]])])
+    else:
+        result = ", ".join([get(crc), *values])
+    for name, ret in (("unpack", f"[{', '.join(values)}]"), ("read", f"({result})")):
+        src += [f"def {name}(data):", "    le = _from(data, 'little')"]
+        if any(f.big for f in fields):
+            src.append("    be = _from(data, 'big')")
+        src.append(f"    return {ret}")
     space: dict[str, object] = {"_from": int.from_bytes, "_bytearray": bytearray}
-    exec("\n".join(pack + unpack), space)  # noqa: S102 - source built above from ints only
-    return space["pack"], space["unpack"]  # type: ignore[return-value]
+    exec("\n".join(src), space)  # noqa: S102 - source built above from ints only
+    return {k: v for k, v in space.items() if k in ("pack", "unpack", "pack_sample", "read")}
 
 
 # --------------------------------------------------------------------------- layout
@@ -224,6 +255,11 @@ class Layout:
     #: unpack(data) -> list of int: raw values of :attr:`fields` in a payload of the
     #: message's length.
     unpack: Callable[[bytes | bytearray], list[int]] = field(init=False, repr=False)
+    #: pack_sample(counter, raw, sat, inv) -> bytearray: :attr:`pack` of a reading
+    #: message's values from one sample's flat (k * 3 + a) lists (None for a SYNC).
+    pack_sample: Callable[..., bytearray] | None = field(init=False, repr=False)
+    #: read(data) -> tuple: what decoding needs of a payload (see ``_compile``).
+    read: Callable[[bytes | bytearray], tuple] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         msg, put = self.message, object.__setattr__
@@ -235,9 +271,12 @@ class Layout:
         # flat (newtonmeter, axis) positions k * 3 + a of the readings carried
         put(self, "slots", tuple((self.newtonmeter or 0) * 3 + a for a in self.axes))
         put(self, "big", any(f.big for f in self.fields))
-        pack, unpack = _compile(self.fields, self.length)
-        put(self, "pack", pack)
-        put(self, "unpack", unpack)
+        slots = self.slots if self.kind == "reading" else ()
+        crc = _field(self.message.get_signal_by_name("CRC"), self.length)
+        code = _compile(self.fields, crc, self.length, slots, self.scales)
+        for name in ("pack", "unpack", "read"):
+            put(self, name, code[name])
+        put(self, "pack_sample", code.get("pack_sample"))
 
     def stored_crc(self, data: bytes | bytearray) -> int:
         """CRC value carried in ``data``."""
@@ -632,10 +671,7 @@ class FrameCodec:
             if lay is sync:
                 data = lay.pack((counter, index))
             else:
-                vals = [counter]
-                for j in lay.slots:
-                    vals += (raw[j], sat[j], inv[j])
-                data = lay.pack(vals)
+                data = lay.pack_sample(counter, raw, sat, inv)  # type: ignore[misc]
             lay.put_crc(data)
             out.append(msg(timestamp=timestamp, arbitration_id=lay.frame_id,
                            is_extended_id=lay.extended, is_fd=lay.fd, bitrate_switch=lay.brs,
@@ -684,32 +720,27 @@ class FrameCodec:
         if frames is not None and lay not in frames.members:
             raise FrameError(Reason.WRONG_PROFILE,
                              f"{lay.name} is not one of the profile's messages", lay)
-        if lay.stored_crc(data) != lay.crc(data):
+        if lay.kind == "sync":
+            crc, counter, index = lay.read(data)
+        else:
+            crc, counter, readings, values, saturated, invalid = lay.read(data)
+        if crc != lay.crc(data):
             raise FrameError(Reason.BAD_CRC, f"{lay.name}: CRC mismatch", lay)
-        raw = lay.unpack(data)
-        counter = raw[0]
         if counter >= lay.modulus:
             raise FrameError(Reason.BAD_COUNTER,
                              f"{lay.name}: counter {counter} outside 0..{lay.modulus - 1}", lay)
         if lay.kind == "sync":
-            index = raw[1]
             if index % lay.modulus != counter:
                 raise FrameError(Reason.COUNTER_MISMATCH,
                                  f"{lay.name}: counter {counter} != index {index} mod "
                                  f"{lay.modulus}", lay)
             return Sync(lay, counter, index)
         top = self.raw_max
-        values = []
-        i = 1  # raw: Counter, then Reading, Saturated, Invalid per axis
-        for scale, offset in lay.scales:
-            r = raw[i]
-            if r > top or r < -top:
-                raise FrameError(Reason.OUT_OF_RANGE,
-                                 f"{lay.name}.{lay.reading_signals[i // 3]}: raw {r}", lay)
-            values.append(r * scale + offset)  # as cantools' raw_to_scaled: bit-identical
-            i += 3
-        return Reading(lay, counter, tuple(values), tuple([v != 0 for v in raw[2::3]]),
-                       tuple([v != 0 for v in raw[3::3]]))
+        if max(readings) > top or min(readings) < -top:
+            i = next(i for i, r in enumerate(readings) if abs(r) > top)
+            raise FrameError(Reason.OUT_OF_RANGE,
+                             f"{lay.name}.{lay.reading_signals[i]}: raw {readings[i]}", lay)
+        return Reading(lay, counter, values, saturated, invalid)
 
 
 def _flags(arr: ArrayLike | None, name: str) -> Sequence[int]:

@@ -179,32 +179,47 @@ def _is_tx_full(exc: BaseException) -> bool:
     return isinstance(exc, can.CanOperationError) and "buffer full" in str(exc).lower()
 
 
+def _first_timeout(send_timeout: float, max_retry_s: float) -> float:
+    """``bus.send`` timeout of a frame's first attempt, s."""
+    return min(send_timeout, max(max_retry_s, 1e-4))
+
+
 def _send(bus: can.BusABC, msg: can.Message, stats: StreamStats, send_timeout: float,
-          max_retry_s: float) -> None:
+          max_retry_s: float, start: float | None = None,
+          failed: BaseException | None = None) -> None:
+    """Send ``msg``, retrying while the transmit queue is full.
+
+    ``start`` and ``failed``: the first attempt was made at ``start`` (monotonic s) by
+    the caller and raised ``failed`` (the per-frame fast path of :func:`stream`).
+    """
     # Wall time from the first attempt: a SocketCAN send() blocks up to its timeout
     # before it raises "Transmit buffer full", so counting only the backoff sleeps
     # would overrun max_retry_s by (retries x send_timeout).
-    delay, retried, start = 50e-6, False, time.monotonic()
-    timeout = min(send_timeout, max(max_retry_s, 1e-4))
+    delay, retried = 50e-6, False
+    start = time.monotonic() if start is None else start
+    timeout = _first_timeout(send_timeout, max_retry_s)
+    exc = failed
     while True:
-        try:
-            bus.send(msg, timeout=timeout)
-            break
-        except (can.CanOperationError, OSError) as exc:
-            if not _is_tx_full(exc):
-                raise
-            waited = time.monotonic() - start
-            if waited >= max_retry_s:
-                raise can.CanOperationError(
-                    f"frame 0x{msg.arbitration_id:X}: transmit queue full for {waited:.2f} s "
-                    f"({stats.enobufs_retries} retries): the bus does not drain"
-                ) from exc
-            stats.enobufs_retries += 1
-            retried = True
-            time.sleep(min(delay, max_retry_s - waited))
-            delay = min(2 * delay, 5e-3)
-            # a blocking retry must not run past the deadline either
-            timeout = min(send_timeout, max(max_retry_s - (time.monotonic() - start), 1e-4))
+        if exc is None:
+            try:
+                bus.send(msg, timeout=timeout)
+                break
+            except (can.CanOperationError, OSError) as err:
+                exc = err
+        if not _is_tx_full(exc):
+            raise exc
+        waited = time.monotonic() - start
+        if waited >= max_retry_s:
+            raise can.CanOperationError(
+                f"frame 0x{msg.arbitration_id:X}: transmit queue full for {waited:.2f} s "
+                f"({stats.enobufs_retries} retries): the bus does not drain"
+            ) from exc
+        stats.enobufs_retries += 1
+        retried, exc = True, None
+        time.sleep(min(delay, max_retry_s - waited))
+        delay = min(2 * delay, 5e-3)
+        # a blocking retry must not run past the deadline either
+        timeout = min(send_timeout, max(max_retry_s - (time.monotonic() - start), 1e-4))
     if retried:
         stats.frames_retried += 1
         stats.longest_retry_s = max(stats.longest_retry_s, time.monotonic() - start)
@@ -287,6 +302,8 @@ def stream(
     stats = StreamStats(sample_step=sample_step, profile=profile.name,
                         bus_load=bus_load(1.0 / sample_step, profile, bitrate, data_bitrate))
     encode, frames = profile.codec.encode_sample, profile.frames
+    send, monotonic = bus.send, time.monotonic
+    timeout = _first_timeout(send_timeout, max_retry_s)
     writer = can.Logger(log) if log is not None else None
     wall0, mono0 = time.time(), time.monotonic()
     k0: int | None = None
@@ -317,9 +334,14 @@ def stream(
                 batch = encode(k, sf, frames, channel=channel)
             except ValueError as exc:
                 raise ValueError(f"samples[{n}] (index {k}): {exc}") from None
+            base = wall0 + t_nominal
             for msg, dt in zip(batch, offsets, strict=True):
-                msg.timestamp = wall0 + t_nominal + dt
-                _send(bus, msg, stats, send_timeout, max_retry_s)
+                msg.timestamp = base + dt
+                start = monotonic()
+                try:  # the first attempt inline: the retry loop only when it fails
+                    send(msg, timeout=timeout)
+                except (can.CanOperationError, OSError) as exc:
+                    _send(bus, msg, stats, send_timeout, max_retry_s, start, exc)
                 stats.frames += 1
                 if writer is not None:
                     writer.on_message_received(msg)

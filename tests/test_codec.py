@@ -45,9 +45,30 @@ def _check_layout(lay: Layout, rng: np.random.Generator) -> None:
                                         int(rng.integers(lo, hi, endpoint=True))]))
         want = msg.encode({**raw, "CRC": 0}, scaling=False, strict=False)
         assert bytes(lay.pack([raw[n] for n in names])) == want, (msg.name, raw)
+        if lay.kind == "reading":  # the encoder's form: a sample's flat lists
+            flat = {a: [0] * 12 for a in ("raw", "sat", "inv")}
+            for j, r, s, i in zip(lay.slots, lay.reading_signals, lay.saturated_signals,
+                                  lay.invalid_signals, strict=True):
+                flat["raw"][j], flat["sat"][j], flat["inv"][j] = raw[r], raw[s], raw[i]
+            got = lay.pack_sample(raw["Counter"], flat["raw"], flat["sat"], flat["inv"])
+            assert bytes(got) == want, (msg.name, raw)
         data = rng.integers(0, 256, size=lay.length, dtype=np.uint8).tobytes()
         back = msg.decode_simple(data, decode_choices=False, scaling=False)
         assert lay.unpack(data) == [back[n] for n in names], msg.name
+        # what the decoder reads: the stored CRC, then the fields, status bits as bools
+        got = lay.read(data)
+        assert got[0] == back["CRC"] == lay.stored_crc(data)
+        if lay.kind == "sync":
+            assert got[1:] == (back["Counter"], back["SampleIndex"])
+        else:
+            scaled = msg.decode(data, decode_choices=False)
+            assert got[1:] == (back["Counter"],
+                               tuple(back[n] for n in lay.reading_signals),
+                               tuple(float(scaled[n]) for n in lay.reading_signals),
+                               tuple(back[n] != 0 for n in lay.saturated_signals),
+                               tuple(back[n] != 0 for n in lay.invalid_signals))
+            assert all(v.hex() == float(scaled[n]).hex()
+                       for v, n in zip(got[3], lay.reading_signals, strict=True))
 
 
 @pytest.mark.parametrize("name", ["classic", "fd"])
