@@ -359,6 +359,7 @@ class FrameSet:
 # --------------------------------------------------------------------------- codec
 
 _NO_FLAGS = (0,) * (N_NEWTONMETERS * 3)
+_new_tuple = tuple.__new__
 
 
 class FrameCodec:
@@ -734,13 +735,14 @@ class FrameCodec:
                 raise FrameError(Reason.COUNTER_MISMATCH,
                                  f"{lay.name}: counter {counter} != index {index} mod "
                                  f"{lay.modulus}", lay)
-            return Sync(lay, counter, index)
+            return _new_tuple(Sync, (lay, counter, index))
         top = self.raw_max
         if max(readings) > top or min(readings) < -top:
             i = next(i for i, r in enumerate(readings) if abs(r) > top)
             raise FrameError(Reason.OUT_OF_RANGE,
                              f"{lay.name}.{lay.reading_signals[i]}: raw {readings[i]}", lay)
-        return Reading(lay, counter, values, saturated, invalid)
+        # tuple.__new__: a NamedTuple without its Python-level __new__ (per-frame path)
+        return _new_tuple(Reading, (lay, counter, values, saturated, invalid))
 
 
 def _flags(arr: ArrayLike | None, name: str) -> Sequence[int]:

@@ -65,6 +65,14 @@ __all__ = [
 ]
 
 
+#: E2E status -> its counter key (an enum's ``.value`` is a slow property lookup).
+_E2E_KEY = {status: status.value for status in E2EStatus}
+
+#: The status of every sample without status bits: one read-only array, shared.
+_CLEAN = np.zeros((4, 3), dtype=np.uint8)
+_CLEAN.flags.writeable = False
+
+
 class Status(enum.IntFlag):
     """Per-reading status bits of a :class:`Sample`."""
 
@@ -85,7 +93,8 @@ class Sample:
     specific_force : ndarray, shape (4, 3)
         Newtonmeter 0..3, axis x, y, z, m/s^2, as decoded (bit-exact).
     status : ndarray, shape (4, 3), uint8
-        :class:`Status` bits per reading.
+        :class:`Status` bits per reading. Read-only, like ``specific_force`` (samples
+        without status bits share one array of zeros).
     """
 
     index: int
@@ -338,7 +347,25 @@ class Receiver:
         """Take one frame; return the samples and gaps it completes, in index order."""
         st = self.stats
         st.received += 1
-        self._clock(msg)
+        # the frame's own clock: rates, bus load and silences (_clock, inline: per frame)
+        ts = msg.timestamp
+        if isinstance(ts, (int, float)) and math.isfinite(ts):
+            ts = float(ts)
+            last = st.last_timestamp
+            if st.first_timestamp is None:
+                st.first_timestamp = ts
+            elif last is not None and ts - last > self.silence_s:
+                st.silences += 1
+                st.longest_silence_s = max(st.longest_silence_s, ts - last)
+            if last is None or ts > last:
+                st.last_timestamp = ts
+        # message_time of this format, looked up once (the flags are bools, or equal to one)
+        key = (len(msg.data) if msg.data is not None else 0, msg.is_fd, msg.bitrate_switch,
+               msg.is_extended_id)
+        t = self._times.get(key)
+        if t is None:
+            t = self._times[key] = message_time(msg, self.bitrate, self.data_bitrate)
+        st.bus_time_s += t
         try:
             frame = self._decode(msg, self._frames)
         except FrameError as err:
@@ -350,7 +377,7 @@ class Receiver:
         # AUTOSAR's per-frame status from the counter alone; the health counters come
         # from the sample index (see ChannelStats), which also resyncs the checker.
         checker = self._checkers[lay]
-        ch.e2e[checker.check(frame.counter).value] += 1
+        ch.e2e[_E2E_KEY[checker.check(frame.counter)]] += 1
         if lay.kind == "sync":
             out = self._on_sync(frame, ch)  # type: ignore[arg-type]
         else:
@@ -379,26 +406,6 @@ class Receiver:
         return 0.0 if last is None else max(0.0, now - last)
 
     # -- internals -----------------------------------------------------------------
-
-    def _clock(self, msg: can.Message) -> None:
-        st = self.stats
-        ts = msg.timestamp
-        if isinstance(ts, (int, float)) and math.isfinite(ts):
-            ts = float(ts)
-            if st.first_timestamp is None:
-                st.first_timestamp = ts
-            elif st.last_timestamp is not None and ts - st.last_timestamp > self.silence_s:
-                st.silences += 1
-                st.longest_silence_s = max(st.longest_silence_s, ts - st.last_timestamp)
-            if st.last_timestamp is None or ts > st.last_timestamp:
-                st.last_timestamp = ts
-        # message_time of this format, looked up once (the flags are bools, or equal to one)
-        key = (len(msg.data) if msg.data is not None else 0, msg.is_fd, msg.bitrate_switch,
-               msg.is_extended_id)
-        t = self._times.get(key)
-        if t is None:
-            t = self._times[key] = message_time(msg, self.bitrate, self.data_bitrate)
-        st.bus_time_s += t
 
     def _sequence(self, lay: Layout, index: int | None, ch: ChannelStats,
                   repeat: bool = False) -> bool:
@@ -505,19 +512,19 @@ class Receiver:
             self._reject(Reason.AMBIGUOUS)
             return []
         op = self._open[k]
-        repeat = op.has(slot)
+        repeat = bool(op.filled >> slot & 1)
         if not repeat and self._seq.get(lay) == k - 1:
             self._seq[lay] = k  # the next sample of this Data ID: what _sequence would do
         elif self._sequence(lay, k, ch, repeat=repeat):
             self._reject(Reason.DUPLICATE)
             return []
-        values, status = op.values, op.status
-        for j, v, s, iv in zip(lay.slots, frame.values, frame.saturated, frame.invalid,
-                               strict=True):
+        values = op.values
+        for j, v in zip(lay.slots, frame.values, strict=True):
             values[j] = v
-            if s or iv:
-                status[j] = (Status.SATURATED if s else 0) | (Status.INVALID if iv else 0)
-                op.flagged = True
+        if True in frame.saturated or True in frame.invalid:  # rare: status bits
+            for j, s, iv in zip(lay.slots, frame.saturated, frame.invalid, strict=True):
+                op.status[j] = (Status.SATURATED if s else 0) | (Status.INVALID if iv else 0)
+            op.flagged = True
         op.filled |= 1 << slot
         op.frames += 1
         self.stats.pending += 1
@@ -594,8 +601,11 @@ class Receiver:
             st.first_index = op.index
         st.last_index = op.index
         values = np.array(op.values).reshape(4, 3)
-        status = np.array(op.status, dtype=np.uint8).reshape(4, 3)
+        values.flags.writeable = False
+        status = _CLEAN
         if op.flagged:  # rare: count the status bits per newtonmeter
+            status = np.array(op.status, dtype=np.uint8).reshape(4, 3)
+            status.flags.writeable = False
             for nm in range(4):
                 row = op.status[3 * nm: 3 * nm + 3]
                 sat = sum(1 for b in row if b & Status.SATURATED)
@@ -604,8 +614,6 @@ class Receiver:
                 st.invalid_readings += inv
                 st.newtonmeters[nm].saturated_readings += sat
                 st.newtonmeters[nm].invalid_readings += inv
-        values.flags.writeable = False
-        status.flags.writeable = False
         return Sample(op.index, op.index * self.h, values, status)
 
 
