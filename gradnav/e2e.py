@@ -21,8 +21,10 @@ from collections.abc import Callable
 from typing import Literal
 
 __all__ = [
+    "CRC_BYTES",
     "E2EChecker",
     "E2EStatus",
+    "body_crc_function",
     "crc8",
     "crc16",
     "crc_function",
@@ -129,12 +131,55 @@ def e2e_p05_crc(data: bytes | bytearray, data_id: int, crc_byte: int = 0) -> int
     return crc_function("P05", data_id, crc_byte)(data)
 
 
+#: Bytes of the CRC in a payload, per E2E profile.
+CRC_BYTES = {"P01": 1, "P05": 2}
+
+
+def body_crc_function(profile: E2EProfile, data_id: int) -> Callable[[bytes | bytearray], int]:
+    """The E2E CRC of one message as a function of its payload without the CRC bytes.
+
+    The Data ID is fixed per message, so it is folded in once: P01's Data ID prefix
+    becomes the CRC start value, P05's suffix two constant bytes.
+
+    Parameters
+    ----------
+    profile : {"P01", "P05"}
+        AUTOSAR E2E profile.
+    data_id : int
+        16-bit Data ID.
+
+    Returns
+    -------
+    callable(bytes) -> int
+        The CRC of the payload's other bytes, in order.
+    """
+    if not 0 <= data_id <= 0xFFFF:
+        raise ValueError(f"data_id: must be in 0..65535, got {data_id}")
+    lo, hi = data_id & 0xFF, data_id >> 8
+    if profile == "P01":
+        table = _T8
+        start = table[table[lo] ^ hi]  # init 0: the two Data ID bytes, folded once
+
+        def p01(body: bytes | bytearray) -> int:
+            reg = start
+            for byte in body:
+                reg = table[reg ^ byte]
+            return reg
+
+        return p01
+    if profile == "P05":
+        tail, hqx = bytes((lo, hi)), binascii.crc_hqx
+
+        def p05(body: bytes | bytearray) -> int:
+            return hqx(tail, hqx(body, 0xFFFF))
+
+        return p05
+    raise ValueError(f"E2E profile: must be P01 or P05, not {profile!r}")
+
+
 def crc_function(profile: E2EProfile, data_id: int,
                  crc_byte: int = 0) -> Callable[[bytes | bytearray], int]:
-    """The E2E CRC of one message as a function of its payload (the fast path).
-
-    The Data ID and the CRC position are fixed per message, so they are folded in once:
-    P01's Data ID prefix becomes the CRC start value.
+    """The E2E CRC of one message as a function of its whole payload.
 
     Parameters
     ----------
@@ -143,41 +188,18 @@ def crc_function(profile: E2EProfile, data_id: int,
     data_id : int
         16-bit Data ID.
     crc_byte : int
-        Offset of the CRC in the payload.
+        Offset of the CRC in the payload; its bytes are skipped.
 
     Returns
     -------
     callable(bytes) -> int
-        The CRC of a payload, its own CRC bytes skipped.
+        The CRC of a payload (:func:`body_crc_function` of its other bytes).
     """
-    if not 0 <= data_id <= 0xFFFF:
-        raise ValueError(f"data_id: must be in 0..65535, got {data_id}")
-    lo, hi = data_id & 0xFF, data_id >> 8
-    if profile == "P01":
-        table = _T8
-        start = table[table[lo] ^ hi]  # init 0: the two Data ID bytes, folded once
-        after = crc_byte + 1
-
-        def p01(data: bytes | bytearray) -> int:
-            reg = start
-            for byte in data[:crc_byte]:
-                reg = table[reg ^ byte]
-            for byte in data[after:]:
-                reg = table[reg ^ byte]
-            return reg
-
-        return p01
-    if profile == "P05":
-        tail = bytes((lo, hi))
-        after = crc_byte + 2
-        hqx = binascii.crc_hqx
-
-        def p05(data: bytes | bytearray) -> int:
-            reg = hqx(data[:crc_byte], 0xFFFF) if crc_byte else 0xFFFF
-            return hqx(tail, hqx(data[after:], reg))
-
-        return p05
-    raise ValueError(f"E2E profile: must be P01 or P05, not {profile!r}")
+    body = body_crc_function(profile, data_id)
+    after = crc_byte + CRC_BYTES[profile]
+    if crc_byte == 0:
+        return lambda data: body(data[after:])
+    return lambda data: body(data[:crc_byte] + data[after:])
 
 
 class E2EStatus(enum.Enum):

@@ -51,7 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .bustiming import FD_LENGTHS
-from .e2e import crc_function
+from .e2e import body_crc_function, crc_function
 from .exceptions import FrameError, InputError
 
 __all__ = [
@@ -120,11 +120,14 @@ def _field(sig: cantools.database.Signal, length: int) -> _Field:
 
 
 def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[int, ...],
-             scales: tuple[tuple[float, float], ...]) -> dict[str, Callable]:
-    """Straight-line ``pack``, ``unpack``, ``pack_sample`` and ``read`` for one message.
+             scales: tuple[tuple[float, float], ...],
+             body_crc: Callable[[bytes], int]) -> dict[str, Callable]:
+    """Straight-line ``pack``, ``unpack``, ``encode`` and ``read`` for one message.
 
-    ``pack_sample(counter, raw, sat, inv)`` is ``pack`` of a reading message's values
-    taken from a sample's flat (``k * 3 + a``) lists at its ``slots``; ``read(data)`` is
+    ``encode`` is the whole payload, E2E CRC included (``body_crc`` of the payload
+    without its CRC bytes, cut from the payload integer): ``encode(counter, index)`` of
+    a SYNC, ``encode(counter, raw, sat, inv)`` of a reading message, its values taken
+    from a sample's flat (``k * 3 + a``) lists at its ``slots``; ``read(data)`` is
     ``(stored CRC, Counter, SampleIndex)`` of a SYNC and ``(stored CRC, Counter,
     readings, values, saturated, invalid)`` of a reading message, tuples per carried
     axis: raw readings, ``raw * scale + offset`` (the operation of cantools'
@@ -147,18 +150,29 @@ def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[
         v = f"({v} & {f.mask:#x})"
         return f"{v} << {f.shift}" if f.shift else v
 
-    def packer(head: str, values: list[str]) -> list[str]:
+    # the CRC's bits: the payload without them is (p & low) | (p >> high) << lo_bits
+    lo_bits, hi_bits = crc.shift, crc.shift + crc.mask.bit_length()
+    body = f"(p >> {hi_bits})" if lo_bits == 0 else \
+        f"((p & {(1 << lo_bits) - 1:#x}) | (p >> {hi_bits}) << {lo_bits})"
+    with_crc = f"    p |= _crc({body}.to_bytes({length - hi_bits // 8 + lo_bits // 8}, " \
+        f"'little')) << {lo_bits}"
+
+    def packer(head: str, values: list[str], add_crc: bool) -> list[str]:
         le = " | ".join(put(v, f) for v, f in zip(values, fields, strict=True) if not f.big)
         be = " | ".join(put(v, f) for v, f in zip(values, fields, strict=True) if f.big)
         out = [head, f"    p = {le or '0'}"]
         if be:
             out.append(f"    p |= _from(({be}).to_bytes({length}, 'big'), 'little')")
+        if add_crc:
+            out.append(with_crc)
         return [*out, f"    return _bytearray(p.to_bytes({length}, 'little'))"]
 
-    src = packer("def pack(v):", [f"v[{i}]" for i in range(len(fields))])
+    src = packer("def pack(v):", [f"v[{i}]" for i in range(len(fields))], False)
     if slots:  # Counter, then Reading, Saturated, Invalid per slot
         values = ["c", *(f"{a}[{j}]" for j in slots for a in ("raw", "sat", "inv"))]
-        src += packer("def pack_sample(c, raw, sat, inv):", values)
+        src += packer("def encode(c, raw, sat, inv):", values, True)
+    else:
+        src += packer("def encode(c, index):", ["c", "index"], True)
     values = [get(f) for f in fields]
     if slots:
         n = len(slots)
@@ -179,9 +193,10 @@ def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[
         if any(f.big for f in fields):
             src.append("    be = _from(data, 'big')")
         src.append(f"    return {ret}")
-    space: dict[str, object] = {"_from": int.from_bytes, "_bytearray": bytearray}
+    space: dict[str, object] = {"_from": int.from_bytes, "_bytearray": bytearray,
+                                "_crc": body_crc}
     exec("\n".join(src), space)  # noqa: S102 - source built above from ints only
-    return {k: v for k, v in space.items() if k in ("pack", "unpack", "pack_sample", "read")}
+    return {k: v for k, v in space.items() if k in ("pack", "unpack", "encode", "read")}
 
 
 # --------------------------------------------------------------------------- layout
@@ -255,9 +270,9 @@ class Layout:
     #: unpack(data) -> list of int: raw values of :attr:`fields` in a payload of the
     #: message's length.
     unpack: Callable[[bytes | bytearray], list[int]] = field(init=False, repr=False)
-    #: pack_sample(counter, raw, sat, inv) -> bytearray: :attr:`pack` of a reading
-    #: message's values from one sample's flat (k * 3 + a) lists (None for a SYNC).
-    pack_sample: Callable[..., bytearray] | None = field(init=False, repr=False)
+    #: encode(counter, index) (SYNC) or encode(counter, raw, sat, inv) (readings, from
+    #: one sample's flat k * 3 + a lists) -> bytearray: the payload, E2E CRC included.
+    encode: Callable[..., bytearray] = field(init=False, repr=False)
     #: read(data) -> tuple: what decoding needs of a payload (see ``_compile``).
     read: Callable[[bytes | bytearray], tuple] = field(init=False, repr=False)
 
@@ -273,10 +288,10 @@ class Layout:
         put(self, "big", any(f.big for f in self.fields))
         slots = self.slots if self.kind == "reading" else ()
         crc = _field(self.message.get_signal_by_name("CRC"), self.length)
-        code = _compile(self.fields, crc, self.length, slots, self.scales)
-        for name in ("pack", "unpack", "read"):
+        code = _compile(self.fields, crc, self.length, slots, self.scales,
+                        body_crc_function(self.e2e_profile, self.data_id))
+        for name in ("pack", "unpack", "encode", "read"):
             put(self, name, code[name])
-        put(self, "pack_sample", code.get("pack_sample"))
 
     def stored_crc(self, data: bytes | bytearray) -> int:
         """CRC value carried in ``data``."""
@@ -669,11 +684,7 @@ class FrameCodec:
         msg = can.Message
         out = []
         for lay in frames.layouts:
-            if lay is sync:
-                data = lay.pack((counter, index))
-            else:
-                data = lay.pack_sample(counter, raw, sat, inv)  # type: ignore[misc]
-            lay.put_crc(data)
+            data = lay.encode(counter, index) if lay is sync else lay.encode(counter, raw, sat, inv)
             out.append(msg(timestamp=timestamp, arbitration_id=lay.frame_id,
                            is_extended_id=lay.extended, is_fd=lay.fd, bitrate_switch=lay.brs,
                            data=data, channel=channel,

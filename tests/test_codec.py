@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gradnav.e2e import e2e_p01_crc, e2e_p05_crc
 from gradnav.frames import FrameCodec, Layout, Reading, packaged_dbc
 from gradnav.profiles import CLASSIC, FD, FrameProfile, get_profile
 
@@ -45,13 +46,20 @@ def _check_layout(lay: Layout, rng: np.random.Generator) -> None:
                                         int(rng.integers(lo, hi, endpoint=True))]))
         want = msg.encode({**raw, "CRC": 0}, scaling=False, strict=False)
         assert bytes(lay.pack([raw[n] for n in names])) == want, (msg.name, raw)
-        if lay.kind == "reading":  # the encoder's form: a sample's flat lists
+        # the encoder's form: the payload with its E2E CRC (gradnav.e2e, checked against
+        # AUTOSAR and crccheck in test_crc.py), readings from a sample's flat lists
+        crc = (e2e_p01_crc if lay.e2e_profile == "P01" else e2e_p05_crc)(want, lay.data_id,
+                                                                        lay.crc_byte)
+        sealed = msg.encode({**raw, "CRC": crc}, scaling=False, strict=False)
+        if lay.kind == "reading":
             flat = {a: [0] * 12 for a in ("raw", "sat", "inv")}
             for j, r, s, i in zip(lay.slots, lay.reading_signals, lay.saturated_signals,
                                   lay.invalid_signals, strict=True):
                 flat["raw"][j], flat["sat"][j], flat["inv"][j] = raw[r], raw[s], raw[i]
-            got = lay.pack_sample(raw["Counter"], flat["raw"], flat["sat"], flat["inv"])
-            assert bytes(got) == want, (msg.name, raw)
+            got = lay.encode(raw["Counter"], flat["raw"], flat["sat"], flat["inv"])
+        else:
+            got = lay.encode(raw["Counter"], raw["SampleIndex"])
+        assert bytes(got) == sealed, (msg.name, raw)
         data = rng.integers(0, 256, size=lay.length, dtype=np.uint8).tobytes()
         back = msg.decode_simple(data, decode_choices=False, scaling=False)
         assert lay.unpack(data) == [back[n] for n in names], msg.name
