@@ -1,11 +1,13 @@
 """Frames per second through the data path, against python-can's raw virtual bus.
 
-    python benchmarks/bench_datapath.py [--samples N]
+    python benchmarks/bench_datapath.py [--samples N] [--rounds R]
 
 Pipeline: encode (DBC + E2E CRC) -> virtual bus send -> drain thread -> decode + checks
 -> complete samples. Baseline: the same frames, pre-encoded, sent and received on a
-virtual bus with no codec. Real time needs 100 samples/s x 13 frames = 1300 frames/s
-(classic) or 500 frames/s (FD). Prints figures; not a test.
+virtual bus with no codec. Both run R times, alternately, in this process, and the best
+time of each counts (as timeit does: the machine's other load only ever slows a run
+down). Every registered frame profile is measured. Real time needs 100 samples/s x 13
+frames = 1300 frames/s (classic) or 500 frames/s (FD). Prints figures; not a test.
 """
 
 from __future__ import annotations
@@ -18,24 +20,25 @@ import uuid
 import can
 import numpy as np
 
-from gradnav import frames as F
+from gradnav.bustiming import bus_load
+from gradnav.profiles import PROFILES, FrameProfile, get_profile
 from gradnav.receiver import BusReader, Receiver, Sample
 from testbed.streaming import stream
 
 REALTIME_HZ = 100.0
 
 
-def pipeline(x: np.ndarray, fd: bool) -> tuple[float, int]:
+def pipeline(x: np.ndarray, profile: FrameProfile) -> tuple[float, int]:
     chan = f"bench-{uuid.uuid4().hex[:8]}"
     tx, rxbus = can.Bus(interface="virtual", channel=chan), can.Bus(interface="virtual",
                                                                     channel=chan)
-    rx = Receiver(fd=fd)
+    rx = Receiver(profile)
     n = 0
     try:
         with BusReader(rxbus, rx, poll=0.01) as reader:
             t0 = time.perf_counter()
             sender = threading.Thread(target=stream, args=(list(enumerate(x)), tx),
-                                      kwargs={"fd": fd, "sample_step": 0.01})
+                                      kwargs={"profile": profile, "sample_step": 0.01})
             sender.start()
             for ev in reader.events(duration=120.0, idle=0.5):
                 if isinstance(ev, Sample):
@@ -80,34 +83,39 @@ def raw_virtual(frames: list[can.Message]) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=int, default=3000)
-    n = ap.parse_args().samples
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args()
+    n = args.samples
     x = np.random.default_rng(0).normal(size=(n, 4, 3)) * 9.81
-    codec = F.default_codec()
     print(f"{n} samples; real time = {REALTIME_HZ:.0f} samples/s")
-    for fd in (False, True):
-        label = "CAN FD " if fd else "classic"
-        per = codec.frames_per_sample(fd)
-        frames = [m for k in range(n) for m in codec.encode_sample(k, x[k], fd=fd)]
+    for name in PROFILES.names():
+        profile = get_profile(name)
+        label = f"{name} ({'CAN FD' if profile.fd else 'classic CAN'})"
+        per = profile.frames_per_sample
+        frames = [m for k in range(n) for m in profile.encode_sample(k, x[k])]
         t0 = time.perf_counter()
         for k in range(n):
-            codec.encode_sample(k, x[k], fd=fd)
+            profile.encode_sample(k, x[k])
         t_enc = time.perf_counter() - t0
         t0 = time.perf_counter()
         for m in frames:
-            codec.decode(m)
+            profile.decode(m)
         t_dec = time.perf_counter() - t0
-        t_pipe, nframes = pipeline(x, fd)
-        t_raw = raw_virtual(frames)
+        t_pipe = t_raw = float("inf")
+        for _ in range(args.rounds):
+            dt, nframes = pipeline(x, profile)
+            t_pipe = min(t_pipe, dt)
+            t_raw = min(t_raw, raw_virtual(frames))
         need = REALTIME_HZ * per
         pipe_fps, raw_fps = nframes / t_pipe, len(frames) / t_raw
         print(f"{label}: {per} frames/sample, real time needs {need:.0f} frames/s, bus load "
-              f"{100 * F.bus_load(REALTIME_HZ, fd):.1f} % (worst-case stuffing)")
+              f"{100 * bus_load(REALTIME_HZ, profile):.1f} % (worst-case stuffing)")
         print(f"  encode only        {len(frames) / t_enc:10.0f} frames/s")
         print(f"  decode only        {len(frames) / t_dec:10.0f} frames/s")
         print(f"  full pipeline      {pipe_fps:10.0f} frames/s "
               f"({pipe_fps / per:.0f} samples/s, {pipe_fps / need:.0f}x real time)")
         print(f"  raw virtual bus    {raw_fps:10.0f} frames/s (pre-encoded, no codec)")
-        print(f"  pipeline / raw     {pipe_fps / raw_fps:10.2f}")
+        print(f"  pipeline / raw     {pipe_fps / raw_fps:10.2f} (best of {args.rounds} each)")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 """Put simulated readings on a CAN bus the way the real newtonmeter unit would.
 
-The only module of :mod:`testbed` that opens a ``can.Bus``. Frames come from
-:mod:`gradnav.frames` (the DBC); this module adds what a sender needs on a real bus:
+The only module of :mod:`testbed` that opens a ``can.Bus``. Frames come from a frame
+profile (:mod:`gradnav.profiles`, its messages from the DBC); this module adds what a
+sender needs on a real bus:
 
 * pacing at the sample rate by absolute deadlines (``t0 + n h / speed``), so a late
   sample is caught up and the schedule never drifts;
@@ -31,8 +32,8 @@ import can.cli
 import can.util
 import numpy as np
 
-from gradnav import frames
-from gradnav.frames import FrameCodec, bus_load, default_codec, frame_time
+from gradnav.bustiming import bus_load, sample_frame_times
+from gradnav.profiles import DEFAULT, FrameProfile, get_profile
 
 __all__ = [
     "LOG_SUFFIXES",
@@ -73,7 +74,8 @@ class StreamStats:
         Wall time of the whole stream, s.
     sample_step : float
         h, s.
-    fd : bool
+    profile : str
+        Name of the frame profile.
     bus_load : float
         Worst-case-stuffing load of the data path at the given bit rates, 0..1.
     """
@@ -87,7 +89,7 @@ class StreamStats:
     max_lateness_s: float = 0.0
     elapsed_s: float = 0.0
     sample_step: float = 0.0
-    fd: bool = False
+    profile: str = DEFAULT
     bus_load: float = 0.0
 
     @property
@@ -139,32 +141,47 @@ def _is_tx_full(exc: BaseException) -> bool:
     return isinstance(exc, can.CanOperationError) and "buffer full" in str(exc).lower()
 
 
+def _first_timeout(send_timeout: float, max_retry_s: float) -> float:
+    """``bus.send`` timeout of a frame's first attempt, s."""
+    return min(send_timeout, max(max_retry_s, 1e-4))
+
+
 def _send(bus: can.BusABC, msg: can.Message, stats: StreamStats, send_timeout: float,
-          max_retry_s: float) -> None:
+          max_retry_s: float, start: float | None = None,
+          failed: BaseException | None = None) -> None:
+    """Send ``msg``, retrying while the transmit queue is full.
+
+    ``start`` and ``failed``: the first attempt was made at ``start`` (monotonic s) by
+    the caller and raised ``failed`` (the per-frame fast path of :func:`stream`).
+    """
     # Wall time from the first attempt: a SocketCAN send() blocks up to its timeout
     # before it raises "Transmit buffer full", so counting only the backoff sleeps
     # would overrun max_retry_s by (retries x send_timeout).
-    delay, retried, start = 50e-6, False, time.monotonic()
-    timeout = min(send_timeout, max(max_retry_s, 1e-4))
+    delay, retried = 50e-6, False
+    start = time.monotonic() if start is None else start
+    timeout = _first_timeout(send_timeout, max_retry_s)
+    exc = failed
     while True:
-        try:
-            bus.send(msg, timeout=timeout)
-            break
-        except (can.CanOperationError, OSError) as exc:
-            if not _is_tx_full(exc):
-                raise
-            waited = time.monotonic() - start
-            if waited >= max_retry_s:
-                raise can.CanOperationError(
-                    f"frame 0x{msg.arbitration_id:X}: transmit queue full for {waited:.2f} s "
-                    f"({stats.enobufs_retries} retries): the bus does not drain"
-                ) from exc
-            stats.enobufs_retries += 1
-            retried = True
-            time.sleep(min(delay, max_retry_s - waited))
-            delay = min(2 * delay, 5e-3)
-            # a blocking retry must not run past the deadline either
-            timeout = min(send_timeout, max(max_retry_s - (time.monotonic() - start), 1e-4))
+        if exc is None:
+            try:
+                bus.send(msg, timeout=timeout)
+                break
+            except (can.CanOperationError, OSError) as err:
+                exc = err
+        if not _is_tx_full(exc):
+            raise exc
+        waited = time.monotonic() - start
+        if waited >= max_retry_s:
+            raise can.CanOperationError(
+                f"frame 0x{msg.arbitration_id:X}: transmit queue full for {waited:.2f} s "
+                f"({stats.enobufs_retries} retries): the bus does not drain"
+            ) from exc
+        stats.enobufs_retries += 1
+        retried, exc = True, None
+        time.sleep(min(delay, max_retry_s - waited))
+        delay = min(2 * delay, 5e-3)
+        # a blocking retry must not run past the deadline either
+        timeout = min(send_timeout, max(max_retry_s - (time.monotonic() - start), 1e-4))
     if retried:
         stats.frames_retried += 1
         stats.longest_retry_s = max(stats.longest_retry_s, time.monotonic() - start)
@@ -174,16 +191,15 @@ def stream(
     samples: Iterable[tuple[int, np.ndarray]],
     bus: can.BusABC,
     *,
-    fd: bool = False,
+    profile: FrameProfile | str = DEFAULT,
     sample_step: float,
     pace: Pace = "max",
     log: str | PathLike[str] | None = None,
     progress: Callable[[int, int | None], None] | None = None,
-    bitrate: float = frames.BITRATE,
-    data_bitrate: float | None = frames.DATA_BITRATE,
+    bitrate: float | None = None,
+    data_bitrate: float | None = None,
     send_timeout: float = 0.1,
     max_retry_s: float = 5.0,
-    codec: FrameCodec | None = None,
 ) -> StreamStats:
     """Send samples as frames, SYNC first, one sample period each.
 
@@ -193,9 +209,10 @@ def stream(
         Sample index k and the specific force of newtonmeters 0..3, axes x, y, z,
         m/s^2. Indices must increase; the time of sample k is ``k * sample_step``.
     bus : can.BusABC
-        Open bus (FD-capable if ``fd``). It is not shut down here.
-    fd : bool
-        CAN FD profile.
+        Open bus (FD-capable if the profile's frames are CAN FD). It is not shut down
+        here.
+    profile : FrameProfile or str
+        The frame profile (a registered name or a value; default ``classic``).
     sample_step : float
         h, s.
     pace : "realtime", "max" or float
@@ -206,15 +223,14 @@ def stream(
         Also write every sent frame to this file (``.log``, ``.asc`` or ``.blf``).
     progress : callable(done, total), optional
         Called after every sample; ``total`` is None for an unsized iterable.
-    bitrate, data_bitrate : float
-        Bit rates, bit/s, for the log's frame spacing and the reported bus load.
+    bitrate, data_bitrate : float, optional
+        Bit rates, bit/s, for the log's frame spacing and the reported bus load; the
+        profile's defaults if omitted.
     send_timeout : float
         Passed to ``bus.send``, s.
     max_retry_s : float
         Give up on a frame (raise) once the bus has refused it for this long, s of
         wall time from its first send attempt, time blocked in ``bus.send`` included.
-    codec : FrameCodec, optional
-        Defaults to the packaged DBC.
 
     Returns
     -------
@@ -227,7 +243,7 @@ def stream(
     can.CanError
         The bus failed, or stayed full for ``max_retry_s``.
     """
-    codec = codec if codec is not None else default_codec()
+    profile = get_profile(profile)
     if not sample_step > 0:
         raise ValueError(f"sample_step: must be positive, got {sample_step}")
     if pace == "realtime":
@@ -244,14 +260,12 @@ def stream(
     channel = getattr(bus, "channel", None) or getattr(bus, "channel_id", None)
     channel = channel if isinstance(channel, (str, int)) else None
     # Frame spacing inside a sample period, for log timestamps like a real bus.
-    sync, readings = codec.profiles[fd]
-    offsets = np.cumsum([0.0] + [
-        frame_time(lay.length, fd=lay.fd, bitrate=bitrate,
-                   data_bitrate=data_bitrate if lay.brs else None)
-        for lay in (sync, *readings)
-    ])[:-1]
-    stats = StreamStats(sample_step=sample_step, fd=fd,
-                        bus_load=bus_load(1.0 / sample_step, fd, bitrate, data_bitrate))
+    offsets = np.cumsum([0.0, *sample_frame_times(profile, bitrate, data_bitrate)])[:-1].tolist()
+    stats = StreamStats(sample_step=sample_step, profile=profile.name,
+                        bus_load=bus_load(1.0 / sample_step, profile, bitrate, data_bitrate))
+    encode, frames = profile.codec.encode_sample, profile.frames
+    send, monotonic = bus.send, time.monotonic
+    timeout = _first_timeout(send_timeout, max_retry_s)
     writer = can.Logger(log) if log is not None else None
     wall0, mono0 = time.time(), time.monotonic()
     k0: int | None = None
@@ -279,12 +293,17 @@ def stream(
                 if lateness > sample_step / speed:  # behind by a whole (paced) period
                     stats.late_samples += 1
             try:
-                batch = codec.encode_sample(k, sf, fd=fd, channel=channel)
+                batch = encode(k, sf, frames, channel=channel)
             except ValueError as exc:
                 raise ValueError(f"samples[{n}] (index {k}): {exc}") from None
+            base = wall0 + t_nominal
             for msg, dt in zip(batch, offsets, strict=True):
-                msg.timestamp = wall0 + t_nominal + dt
-                _send(bus, msg, stats, send_timeout, max_retry_s)
+                msg.timestamp = base + dt
+                start = monotonic()
+                try:  # the first attempt inline: the retry loop only when it fails
+                    send(msg, timeout=timeout)
+                except (can.CanOperationError, OSError) as exc:
+                    _send(bus, msg, stats, send_timeout, max_retry_s, start, exc)
                 stats.frames += 1
                 if writer is not None:
                     writer.on_message_received(msg)

@@ -31,6 +31,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "estimate", help="estimate attitude, rate error and sensor errors from a record",
         description=__doc__.split("\n\n")[0] if __doc__ else None)
     add_bus_arguments(p)
+    from gradnav.profiles import add_profile_argument
+
+    add_profile_argument(p)
     p.add_argument("--log", type=Path, metavar="FILE", help="a CAN log file (.log, .asc, .blf)")
     p.add_argument("--readings", type=Path, metavar="DIR", help="a run directory with readings.npz")
     p.add_argument("--nav", type=Path, required=True, metavar="FILE", help="nav.toml")
@@ -86,9 +89,10 @@ def run(args: argparse.Namespace) -> int:
     if readings is not None:
         nav.push_many(*readings)
     else:
+        from gradnav.profiles import profile_from_args
         from gradnav.receiver import Receiver
 
-        rx = Receiver(fd=bool(getattr(args, "fd", False)), sample_step=cfg.sample_step_s)
+        rx = Receiver(profile_from_args(args), sample_step=cfg.sample_step_s)
         if source == "log":
             from gradnav.receiver import log_frames
 
@@ -131,7 +135,8 @@ def _run_bus(args, rx, nav, health) -> None:
     from gradnav.navigator import feed_events
     from gradnav.receiver import BusReader
 
-    bus = open_bus(args)
+    # an FD profile needs an FD-capable bus, --fd given or not
+    bus = open_bus(args, **({"fd": True} if rx.profile.fd else {}))
     try:
         with BusReader(bus, rx) as reader:
             # A line a supervising process can wait for: frames from now on are received.

@@ -1,9 +1,10 @@
 """``gradnav listen``: watch the newtonmeter traffic and its health.
 
-Reads a live bus (python-can's ``-i/-c/-b``, ``--fd``, ``CAN_INTERFACE``/``CAN_CHANNEL``,
-config file) or a log file (``--log``, anything ``can.LogReader`` reads), rebuilds
-samples with :class:`gradnav.receiver.Receiver` and shows the sample rate, the bus load
-and the health counters in a live table; ``--json`` writes them at the end.
+Reads a live bus (python-can's ``-i/-c/-b``, ``CAN_INTERFACE``/``CAN_CHANNEL``, config
+file) or a log file (``--log``, anything ``can.LogReader`` reads), rebuilds samples of
+one frame profile (``--profile NAME``, default ``classic``; ``--fd`` is short for
+``--profile fd``) with :class:`gradnav.receiver.Receiver` and shows the sample rate, the
+bus load and the health counters in a live table; ``--json`` writes them at the end.
 """
 
 from __future__ import annotations
@@ -23,9 +24,9 @@ from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 
-from gradnav import frames
 from gradnav.cliutil import add_bus_arguments, bus_given, open_bus, positive_float
 from gradnav.exceptions import BusError, InputError
+from gradnav.profiles import add_profile_argument, profile_from_args
 from gradnav.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
 from gradnav.record import check_output_file
 
@@ -38,6 +39,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description=__doc__.split("\n\n")[0] if __doc__ else None,
     )
     add_bus_arguments(p)
+    add_profile_argument(p)
     p.add_argument("--log", type=Path, metavar="FILE",
                    help="read a log file (.log candump, .asc, .blf, ...) instead of a bus")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the final counters here")
@@ -123,10 +125,11 @@ def _report(source: str, rx: Receiver, bitrate: float, data_bitrate: float) -> d
     span = st.span_s
     return {
         "source": source,
-        "fd": rx.fd,
+        "profile": rx.profile.name,
+        "fd": rx.profile.fd,
         "sample_step": rx.h,
         "bitrate": bitrate,
-        "data_bitrate": data_bitrate if rx.fd else None,
+        "data_bitrate": data_bitrate if rx.profile.fd else None,
         "sample_rate_hz": st.samples / span if span > 0 else 0.0,
         "frames_per_s": st.received / span if span > 0 else 0.0,
         "bus_load": st.bus_time_s / span if span > 0 else 0.0,
@@ -143,18 +146,19 @@ def run(args: argparse.Namespace) -> int:
     for out in (args.json, args.samples):
         if out is not None:
             check_output_file(out)
-    fd = bool(getattr(args, "fd", False))
-    bitrate = getattr(args, "bitrate", None) or frames.BITRATE
-    data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
+    profile = profile_from_args(args)  # unknown name: UnknownNameError, one line, exit 2
+    bitrate = getattr(args, "bitrate", None) or profile.bitrate
+    data_bitrate = getattr(args, "data_bitrate", None) or profile.data_bitrate
     try:
-        rx = Receiver(fd=fd, sample_step=args.sample_step, window=args.window,
+        rx = Receiver(profile, sample_step=args.sample_step, window=args.window,
                       silence_periods=args.silence_periods, bitrate=bitrate,
                       data_bitrate=data_bitrate)
     except ValueError as exc:  # --sample-step, --window, --silence-periods out of range
         raise InputError(str(exc)) from None
     # The bus before the live table: a bus that does not open is one line, not a table
     # of zeros.
-    bus = open_bus(args) if args.log is None else None
+    # (an FD profile needs an FD-capable bus, --fd given or not)
+    bus = open_bus(args, **({"fd": True} if profile.fd else {})) if args.log is None else None
     console = Console()
     rates = _Rates()
     source = str(args.log) if args.log is not None else str(bus.channel_info)

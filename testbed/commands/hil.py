@@ -23,6 +23,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml")
     add_bus_arguments(p)
+    from gradnav.profiles import add_profile_argument
+
+    add_profile_argument(p)
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated time, s (default: the scenario's)")
     p.add_argument("--seed", type=seed, default=0, metavar="N", help="world seed (0)")
@@ -40,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from gradnav import frames
+    from gradnav.profiles import profile_from_args
     from testbed.hil import print_table, run_hil, write_plots
 
     cfg = bus_config(args)
@@ -54,12 +57,13 @@ def run(args: argparse.Namespace) -> int:
     # Rich assumes 80 columns when not on a terminal: the table needs ~125.
     console = Console(width=None if sys.stdout.isatty() else 130)
     out = args.report if args.report is not None else Path(tempfile.mkdtemp(prefix="hil-"))
-    bitrate = getattr(args, "bitrate", None) or frames.BITRATE
-    data_bitrate = getattr(args, "data_bitrate", None) or frames.DATA_BITRATE
-    run_ = run_hil(args.scenario, interface=interface, channel=channel,
-                   fd=bool(getattr(args, "fd", False)), duration=args.duration,
-                   seed=args.seed, directory=out, console=None if args.quiet else console,
-                   bitrate=bitrate, data_bitrate=data_bitrate)
+    profile = profile_from_args(args)
+    bitrate = getattr(args, "bitrate", None) or profile.bitrate
+    data_bitrate = getattr(args, "data_bitrate", None) or profile.data_bitrate
+    run_ = run_hil(args.scenario, interface=interface, channel=channel, profile=profile,
+                   duration=args.duration, seed=args.seed, directory=out,
+                   console=None if args.quiet else console, bitrate=bitrate,
+                   data_bitrate=data_bitrate)
     console.print()
     print_table(run_, console)
     if args.report is not None:
