@@ -21,7 +21,7 @@ import argparse
 import importlib
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from gradnav.exceptions import BusError, InputError
 
@@ -128,12 +128,22 @@ def positive_float(text: str) -> float:
     return value
 
 
-def seed(text: str) -> int:
-    """Parse a random seed, a whole number >= 0 (an argparse type)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
-    return value
+def whole_number(low: int) -> Callable[[str], int]:
+    """An argparse type: a whole number >= ``low``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+#: A random seed, a whole number >= 0 (an argparse type).
+seed = whole_number(0)
+#: A count, a whole number >= 1 (an argparse type).
+count = whole_number(1)

@@ -6,17 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from gradnav.cliutil import positive_float
-
-
-def _runs(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
-    return n
+from gradnav.cliutil import count, positive_float
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -38,7 +28,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "LocalCluster or the cluster at --scheduler; one Parquet row per run in "
         "OUT/runs/. The same command again resumes.")
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml")
-    p.add_argument("--runs", type=_runs, required=True, metavar="N",
+    p.add_argument("--runs", type=count, required=True, metavar="N",
                    help="seeds per grid point (run k has seed k)")
     p.add_argument("--duration", type=positive_float, metavar="S",
                    help="simulated seconds of each run (default: the scenario's)")
@@ -47,10 +37,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "log:LO:HI:N (repeatable: the grid is their product)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="a running Dask scheduler (tcp://host:8786); default: a LocalCluster")
-    p.add_argument("--workers", type=_runs, metavar="K",
+    p.add_argument("--workers", type=count, metavar="K",
                    help="LocalCluster worker processes (default: one per core)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="the store")
-    p.add_argument("--limit", type=_runs, metavar="M",
+    p.add_argument("--limit", type=count, metavar="M",
                    help="run at most M of the unfinished runs, then stop (resume later)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=run)
