@@ -151,6 +151,12 @@ class MethodContext:
         When given, the unknowns to use instead of matching (``Navigator(fixed_theta=)``).
     results : dict of MethodResult
         The estimates made so far, among them every method in :attr:`Method.requires`.
+    present : ndarray of bool, shape (n,), optional
+        Samples measured (False where lost, flagged or frozen: there ``f`` is bridged,
+        :mod:`gradnav.navigator`); no matching equation may use a sample that is not.
+        All present if omitted.
+    bridges : list of Bridge
+        How each gap was bridged (:class:`gradnav.quadrature.Bridge`).
     """
 
     cfg: NavConfig
@@ -159,6 +165,17 @@ class MethodContext:
     y: NDArray[np.float64]
     fixed_theta: NDArray[np.float64] | None = None
     results: dict[str, MethodResult] = field(default_factory=dict)
+    present: NDArray[np.bool_] | None = None
+    bridges: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.present is None:
+            self.present = np.ones(len(self.f), dtype=bool)
+
+    def measured(self, idx: NDArray) -> NDArray[np.intp]:
+        """The indices among ``idx`` whose samples are present (:attr:`present`)."""
+        idx = np.asarray(idx)
+        return idx[self.present[idx]]
 
     @property
     def model(self) -> ErrorModel:
@@ -365,7 +382,8 @@ class Paper(Method):
         cx, cfg = context, self.cfg
         n, every = cx.n, cx.epoch_every
         est_end = int(round(cfg.estimation_s / cx.h))
-        ep_est = cx.epochs(np.arange(0, min(est_end, n - 1) + 1, every))
+        # epochs that fall in a gap are skipped
+        ep_est = cx.epochs(cx.measured(np.arange(0, min(est_end, n - 1) + 1, every)))
         if cx.fixed_theta is not None:
             match = cx.fixed(ep_est)
         else:
@@ -382,6 +400,10 @@ class Paper(Method):
         psi = cx.psi(n_c, w_c)
         t = ep.t
         rel = np.arange(0, min(n_avg, n - 1 - i_star) + 1, every)
+        rel = rel[cx.present[i_star + rel]]
+        if not len(rel):
+            raise EstimationRefused(f"every epoch of the attitude phase after t* (sample "
+                                    f"{i_star}) is missing")
         t_c = tensor_estimate(n_c[rel], w_c[rel])
         cand_t = branches(cfg.t_j, t_c)  # (k, 4, 3, 3) C(t_i)
         f_mat = cx.earth(t[rel])
@@ -415,20 +437,22 @@ class WholeRecord(Method):
         """Fit (4.2) at every sample in stages, then one V'W of the averaged tensors."""
         cx, cfg = context, self.cfg
         ep_all = cx.epochs(np.arange(cx.n))
+        used = cx.present  # the equations at missing samples are absent
+        ep_fit = ep_all.select(used)
         if cx.fixed_theta is not None:
-            match = cx.fixed(ep_all)
+            match = cx.fixed(ep_fit)
         else:
-            match = solve_lsq(self.problem, ep_all, cfg.max_condition,
+            match = solve_lsq(self.problem, ep_fit, cfg.max_condition,
                               stages=cfg.segments_s, stage_step=cx.epoch_every)
         dw0, c, _ = self.problem.split(match.theta)
         n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
         psi = cx.psi(n_c, w_c)
         t_c = tensor_estimate(n_c, w_c)
         f_mat = cx.earth(ep_all.t)
-        t_e_mean = np.mean(psi @ t_c @ np.swapaxes(psi, -1, -2), axis=0)
-        t_j_mean = np.mean(np.swapaxes(f_mat, -1, -2) @ cfg.t_j @ f_mat, axis=0)
+        t_e_mean = np.mean((psi @ t_c @ np.swapaxes(psi, -1, -2))[used], axis=0)
+        t_j_mean = np.mean((np.swapaxes(f_mat, -1, -2) @ cfg.t_j @ f_mat)[used], axis=0)
         cand = branches(t_j_mean, t_e_mean)
-        sub = np.arange(0, cx.n, cx.epoch_every)
+        sub = cx.measured(np.arange(0, cx.n, cx.epoch_every))
         br = cx.branch(cand, f_mat[sub], psi[sub], cx.f[sub, 0], n_c[sub])
         c_star = cand[br.index]
         return MethodResult(self.name, match, cx.model.report(c),

@@ -12,12 +12,32 @@ results.
 
 Gaps
 ----
-omega* is an integral over every sample interval; a missing sample cannot be
-integrated as if it were there, and there is no prior for omega after a gap. So
-:meth:`Navigator.push_gap` *closes* the record: the result is computed from the samples
-before the gap, and later pushes raise :class:`GapError` (start a new Navigator with a
-prior at the resume time). A push whose time is not the next sample time, without a
-``push_gap`` before it, raises ``ValueError``.
+A lost sample is a missing measurement, not the end of the record. The navigator keeps
+one timeline of sample indices; :meth:`Navigator.push_gap` adds missing ones (a
+receiver's :class:`~gradnav.receiver.Gap`, or a sample flagged invalid or saturated,
+:func:`feed_events`). omega* and the r_j are integrals over every interval, so across a
+gap the readings are *bridged*: predicted at the missing indices by a least-squares
+polynomial through the present samples around the gap
+(:func:`gradnav.quadrature.bridge`: its order, the error it adds and how that is
+estimated), and the quadrature integrates the filled sequence. Nothing else uses a
+filled sample: the matching equations, the paper's epochs and the smoothed fit's
+per-sample terms are absent there (:attr:`gradnav.methods.MethodContext.present`), and
+the smoothed fit's rate walk takes the bridge's estimated error as extra variance of its
+steps across the gap, so a poorly bridged (long) gap becomes a step it estimates. A gap
+whose estimated added error exceeds the noise-driven random walk of omega* over the
+record is listed as ``long`` in :attr:`NavResult.health` (and on the console): still
+bridged, but the ``paper`` and ``whole_record`` estimates, which have no walk, then
+carry that error. Samples missing at the end of the record are cut off.
+
+A gap waits for ``bridge_nodes`` samples after it (2 s of samples for a 1 s gap) before it
+is bridged, and every sample is held back :data:`FROZEN_RUN` samples, so online
+results lag by that much.
+
+A frozen newtonmeter (its three readings bit-identical to its previous sample's for
+:data:`FROZEN_RUN` samples while another newtonmeter's change: white reading noise
+of 1e-10 m/s^2 on a 1e-12 LSB repeats one reading with probability ~3e-3, all three
+~3e-8) is excluded from the first repeated sample until it changes again; its samples
+are missing measurements, and :attr:`NavResult.health` names it.
 """
 
 from __future__ import annotations
@@ -31,7 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
 from .errormodels import ErrorModel, error_model
-from .exceptions import ConfigError, EstimationRefused, GapError, InputError
+from .exceptions import ConfigError, EstimationRefused, InputError
 from .matching import Epochs, Problem
 from .methods import (
     METHODS,
@@ -44,10 +64,11 @@ from .methods import (
     resolve,
 )
 from .navconfig import NavConfig
-from .quadrature import OnlineIntegrator, half_width
+from .quadrature import Bridge, OnlineIntegrator, bridge, bridge_nodes, half_width
+from .smoother import walk_step_factor
 from .tensor import check_readings, differences, vee
 
-__all__ = ["METHODS", "GapError", "MethodResult", "NavResult", "Navigator", "estimate",
+__all__ = ["FROZEN_RUN", "METHODS", "MethodResult", "NavResult", "Navigator", "estimate",
            "feed_events"]
 
 
@@ -62,7 +83,16 @@ class NavResult:
     n_samples : int
     methods : dict of MethodResult
     health : dict
-        The navigator's counters (samples, gaps).
+        What was lost and what the navigator did (:meth:`Navigator.result`):
+        ``samples`` (indices spanned), ``used_samples``, ``lost_samples``,
+        ``missing_by_kind`` (lost, invalid, saturated, frozen), ``gaps`` as
+        ``[first_index, count]`` (the first :data:`MAX_GAPS_LISTED` and the longest;
+        ``gap_count`` all), ``cut_at_end``, ``bridged`` (count, ``max_samples``,
+        ``max_added_error_s^-1``, ``walk_s^-1`` the random walk of omega* over the
+        record, ``long`` the gaps whose added error exceeds it as
+        ``[first, count, error]``) and ``newtonmeters``: per newtonmeter ``status``
+        (``valid``, ``invalid``, ``no data``, ``initialising``), ``degraded`` and
+        ``reason``; with a receiver's counters merged in (:meth:`add_receiver`).
     primary : str
         Which method fills the top-level fields of :meth:`to_dict`.
     refused : dict of str
@@ -147,6 +177,36 @@ class NavResult:
             out["labels"] = np.array(m.match.labels)
         return out
 
+    def add_receiver(self, stats: dict) -> None:
+        """Merge a receiver's counters (:meth:`ReceiverStats.to_dict`) into :attr:`health`.
+
+        The navigator's ``samples``, ``gaps`` and per-newtonmeter status keep their
+        names (the receiver's become ``received_samples`` and ``receiver_gaps``); a
+        newtonmeter whose frames were missing in more lost samples than another's is
+        named as silent.
+        """
+        rx = dict(stats)
+        h = self.health
+        h["received_samples"] = rx.pop("samples", None)
+        h["receiver_gaps"] = rx.pop("gaps", None)
+        nms = rx.pop("newtonmeters", None)
+        for k, v in rx.items():
+            h.setdefault(k, v)
+        if nms:
+            lost = [int(nm.get("missing_samples", 0)) for nm in nms]
+            for i, nm in enumerate(nms):
+                mine = h["newtonmeters"][i]
+                merged = {**nm, **mine}
+                if lost[i] > min(lost):
+                    merged["degraded"] = True
+                    why = (f"silent: its frames were missing in {lost[i]} lost samples "
+                           f"(another's in {min(lost)}); those samples are missing "
+                           "measurements, bridged")
+                    merged["reason"] = "; ".join(r for r in (mine["reason"], why) if r)
+                    if not nm.get("used"):
+                        merged["status"] = "no data"
+                h["newtonmeters"][i] = merged
+
     def to_dict(self, truth: dict | None = None) -> dict:
         """The JSON contract of ``gradnav estimate --json`` (plain lists and floats)."""
         p = self.methods[self.primary]
@@ -191,6 +251,15 @@ class NavResult:
         return d
 
 
+FROZEN_RUN = 10
+"""Samples of bit-identical readings after which a newtonmeter counts as frozen."""
+
+MAX_GAPS_LISTED = 50
+"""Gaps listed one by one in :attr:`NavResult.health` (the first ones, and the longest)."""
+
+NEWTONMETERS = 4
+
+
 class Navigator:
     """Gravi-inertial navigator by tensor matching, online or offline.
 
@@ -230,12 +299,22 @@ class Navigator:
         # every method asked for and what it requires, in dependency order
         self._runners: dict[str, Method] = {
             cls.name: cls(config, self.problem) for cls in resolve(self.methods)}
-        self._f: list[NDArray] = []
-        self._y: list[NDArray] = []
+        # The timeline: readings (bridged where missing), present (measured and used),
+        # filled (present or bridged), for every sample index so far.
+        self._fb = np.empty((0, 4, 3))
+        self._pb = np.empty(0, dtype=bool)
+        self._ok = np.empty(0, dtype=bool)
         self._n = 0
-        self._n_released = 0
-        self._gap: str | None = None
-        self.gaps = 0
+        self._released = 0  # samples handed to the integrator
+        self._y: list[NDArray] = []
+        self._n_y = 0
+        self.bridges: list[Bridge] = []
+        # why samples are missing: (first, count, kind, newtonmeters)
+        self._missing: list[tuple[int, int, str, tuple[int, ...]]] = []
+        # frozen detection: per newtonmeter the last present reading, its run of repeats
+        self._last = np.full((4, 3), np.nan)
+        self._run = np.zeros(4, dtype=int)
+        self._frozen: list[list[int]] = [[] for _ in range(4)]  # [first, count] per freeze
         self.fixed_theta = None
         if fixed_theta is not None:
             self.fixed_theta = np.asarray(fixed_theta, dtype=float)
@@ -255,8 +334,13 @@ class Navigator:
 
     @property
     def n_samples(self) -> int:
-        """Samples accepted so far."""
+        """Sample indices so far, present or missing (the next sample's index)."""
         return self._n
+
+    @property
+    def lost_samples(self) -> int:
+        """Missing samples so far (lost, invalid, saturated or frozen)."""
+        return int(self._n - np.count_nonzero(self._pb[:self._n]))
 
     def push(self, t: float, specific_force: ArrayLike) -> None:
         """Add one sample: time (s) and readings (4, 3) m/s^2."""
@@ -264,18 +348,18 @@ class Navigator:
                        np.asarray(specific_force, dtype=float)[None])
 
     def push_many(self, t: ArrayLike, specific_force: ArrayLike) -> None:
-        """Add samples: times (n,) s and readings (n, 4, 3) m/s^2, in order, no gaps.
+        """Add samples: times (n,) s and readings (n, 4, 3) m/s^2, consecutive, in order.
+
+        Missing samples before them are reported with :meth:`push_gap`.
 
         Raises
         ------
-        GapError
-            After :meth:`push_gap`.
+        InputError
+            For a time that is not the next sample time (out of order, or a gap not
+            reported).
         ValueError
-            For malformed readings or a time that is not the next sample time.
+            For malformed readings.
         """
-        if self._gap is not None:
-            raise GapError(f"the record was closed by a gap ({self._gap}); start a new "
-                           "Navigator with a prior at the resume time")
         t = np.asarray(t, dtype=float).ravel()
         f = check_readings(specific_force)
         if len(t) != len(f):
@@ -289,29 +373,145 @@ class Navigator:
             raise InputError(f"sample {self._n + k}: time {float(t[k]):.9g} s is not the next "
                              f"sample time {float(expected[k]):.9g} s (readings out of order, "
                              "or a gap not reported)")
+        start = self._grow(len(f))
+        self._fb[start:self._n] = f
+        self._pb[start:self._n] = True
+        self._ok[start:self._n] = True
+        self._check_frozen(start, f)
+        self._advance()
+
+    def push_gap(self, count: int = 1, reason: str = "lost",
+                 newtonmeters: Sequence[int] = ()) -> None:
+        """Report ``count`` missing samples at the next indices.
+
+        Parameters
+        ----------
+        count : int
+            Samples missing.
+        reason : str
+            ``lost`` (not received), ``invalid`` or ``saturated`` (flagged), for health.
+        newtonmeters : sequence of int
+            The newtonmeters whose readings were flagged (for ``invalid``/``saturated``).
+        """
+        count = int(count)
+        if count < 1:
+            raise ValueError(f"a gap must have at least 1 sample, got {count}")
+        start = self._grow(count)
+        self._fb[start:self._n] = np.nan
+        self._pb[start:self._n] = False
+        self._ok[start:self._n] = False
+        self._missing.append((start, count, reason, tuple(int(k) for k in newtonmeters)))
+        self._advance()
+
+    def _grow(self, count: int) -> int:
+        start, self._n = self._n, self._n + count
+        if self._n > len(self._pb):
+            cap = max(self._n, 2 * len(self._pb), 1024)
+            for name, fillv in (("_fb", np.nan), ("_pb", False), ("_ok", False)):
+                old = getattr(self, name)
+                new = np.full((cap,) + old.shape[1:], fillv, dtype=old.dtype)
+                new[:start] = old[:start]
+                setattr(self, name, new)
+        return start
+
+    def _check_frozen(self, start: int, f: NDArray) -> None:
+        """Mark the samples of a newtonmeter whose readings repeat bit for bit."""
+        prev = np.concatenate([self._last[None], f[:-1]])
+        same = np.all(f == prev, axis=2)  # (n, 4)
+        if not np.any(same):
+            self._run[:] = 0
+            self._last = f[-1].copy()
+            return
+        for i in range(len(f)):
+            row = same[i]
+            if row.all():  # the world, not one sensor, stands still: tells nothing
+                continue
+            self._run = np.where(row, self._run + 1, 0)
+            k = start + i
+            for nm in np.flatnonzero(self._run >= FROZEN_RUN):
+                fr = self._frozen[nm]
+                if self._run[nm] == FROZEN_RUN:  # detected: from its first repeat on
+                    fr.append([k - FROZEN_RUN + 1, 0])
+                fr[-1][1] = k + 1 - fr[-1][0]
+                lo = fr[-1][0]
+                self._pb[lo:k + 1] = False
+                self._ok[lo:k + 1] = False
+                self._fb[lo:k + 1] = np.nan
+        self._last = f[-1].copy()
+
+    def _advance(self, closing: bool = False) -> None:
+        """Bridge the gaps whose windows are complete, release what is known."""
+        s = self._integ.s
+        # samples within FROZEN_RUN of the end may still turn out frozen
+        certain = self._n if closing else self._n - FROZEN_RUN
+        pos = self._released
+        while True:
+            miss = np.flatnonzero(~self._ok[pos:certain])
+            if not len(miss):
+                break
+            first = pos + int(miss[0])
+            nxt = np.flatnonzero(self._ok[first:certain])
+            if not len(nxt):  # the gap may still grow
+                break
+            count = int(nxt[0])
+            end = first + count
+            width = bridge_nodes(s, count)
+            if end + width > certain and not closing:
+                break
+            if not self._bridge(first, count, width, certain):
+                break
+            pos = end
+        if closing:
+            # trailing missing samples have nothing after them: cut off (result())
+            frontier = self._n
+            while frontier > 0 and not self._ok[frontier - 1]:
+                frontier -= 1
+        else:
+            bad = np.flatnonzero(~self._ok[self._released:certain])
+            frontier = self._released + int(bad[0]) if len(bad) else max(certain,
+                                                                            self._released)
+        if frontier <= self._released:
+            return
+        f = self._fb[self._released:frontier]
         d = differences(f)
         rates = np.concatenate(
             [vee(d / self.cfg.arms_m), self.model.q_skew_rates(d).reshape(len(f), -1)], axis=1)
-        self._f.append(f)
-        self._n += len(f)
+        self._released = frontier
         vals = self._integ.push_many(rates)
         if len(vals):
             self._y.append(vals)
-            self._feed_online(self._n_released, len(vals))
-            self._n_released += len(vals)
+            self._feed_online(self._n_y, len(vals))
+            self._n_y += len(vals)
 
-    def push_gap(self, reason: str = "gap") -> None:
-        """Report missing samples: closes the record (see the module docstring)."""
-        if self._gap is None:
-            self._gap = f"{reason} after sample {self._n}"
-            self.gaps += 1
+    def _bridge(self, first: int, count: int, width: int, limit: int) -> bool:
+        """Fill samples ``first .. first + count - 1`` from the present ones around."""
+        order = self.cfg.quadrature_order
+        end = first + count
+        for _ in range(4):  # widen the window where too few samples in it are present
+            lo, hi = max(0, first - width), min(limit, end + width)
+            idx = np.arange(lo, hi)
+            known = idx[self._pb[lo:hi]]
+            if len(known) >= order + 2 or (lo == 0 and hi == limit):
+                break
+            width *= 2
+        if len(known) < order + 2:
+            return False
+        f = self._fb[known]
+        d = differences(f)
+        rates = vee(d / self.cfg.arms_m)
+        filled, info = bridge(known, rates, np.arange(first, end), self.h, order,
+                              fill=f.reshape(len(f), 12))
+        self._fb[first:end] = filled.reshape(count, 4, 3)
+        self._ok[first:end] = True
+        self.bridges.append(info)
+        return True
 
     def _feed_online(self, start: int, count: int) -> None:
         online = [m for m in self._runners.values() if m.wants_epochs()]
         if not online:
             return
         k = np.arange(start, start + count)
-        k = k[k % self.epoch_every == 0]
+        k = k[(k % self.epoch_every == 0) & self._pb[k]]
         if len(k):
             ep = self._epochs(k)
             for m in online:
@@ -319,40 +519,46 @@ class Navigator:
 
     # -- state -------------------------------------------------------------------------
     def _arrays(self) -> tuple[NDArray, NDArray]:
-        f = np.concatenate(self._f) if self._f else np.empty((0, 4, 3))
+        """Readings and integrals of every released sample (after :meth:`_advance`)."""
+        f = self._fb[:self._released]
         integ = copy.deepcopy(self._integ)
         tail = integ.flush()
         y = np.concatenate(self._y + ([tail] if len(tail) else []))
-        self._f = [f]
         return f, y
 
-    def _epochs(self, idx: NDArray, f: NDArray | None = None, y: NDArray | None = None) -> Epochs:
-        if f is None:
-            f = np.concatenate(self._f)
-            self._f = [f]
-        if y is None:
-            y = np.concatenate(self._y)
-            self._y = [y]
-        return make_epochs(self.cfg, self.model, f, y, idx)
+    def _epochs(self, idx: NDArray) -> Epochs:
+        y = np.concatenate(self._y)
+        self._y = [y]
+        return make_epochs(self.cfg, self.model, self._fb[:len(y)], y, idx)
 
     # -- output ------------------------------------------------------------------------
     def result(self) -> NavResult:
         """Estimate from the samples so far (the whole record when called at its end).
 
+        Gaps still waiting for samples after them are bridged with those there are, on
+        a copy: the navigator goes on as if this had not been called.
+
         Raises
         ------
-        ValueError
-            If the record is too short for the configured phases.
         EstimationRefused
-            If every method refused (the reason of the first); a method that refuses
-            while another estimates is listed in :attr:`NavResult.refused`.
+            If the record is too short for anything, or every method refused (the reason
+            of the first); a method that refuses while another estimates is listed in
+            :attr:`NavResult.refused`.
         """
+        nav = copy.deepcopy(self)
+        nav._advance(closing=True)
+        return nav._result(self._n)
+
+    def _result(self, n_timeline: int) -> NavResult:
         s = half_width(self.cfg.quadrature_order)
-        if self._n < 2 * s + 1:
-            raise EstimationRefused(f"only {self._n} samples: too few to estimate anything")
+        n_used = int(np.count_nonzero(self._pb[:self._released]))
+        if n_used < 2 * s + 1 or self._released < 2 * s + 1:
+            raise EstimationRefused(f"only {n_used} samples: too few to estimate anything")
         f, y = self._arrays()
         n = len(f)
-        ctx = MethodContext(self.cfg, self.problem, f, y, self.fixed_theta)
+        present = self._pb[:n].copy()
+        ctx = MethodContext(self.cfg, self.problem, f, y, self.fixed_theta,
+                            present=present, bridges=list(self.bridges))
         why: dict[str, str] = {}
         first_error: EstimationRefused | None = None
         for name, method in self._runners.items():  # dependency order
@@ -372,9 +578,94 @@ class Navigator:
         if not out:
             raise first_error
         refused = {name: why[name] for name in self.methods if name in why}
-        health = {"samples": n, "gaps": self.gaps, "closed_by_gap": self._gap}
+        health = self._health(n, n_timeline, y)
         return NavResult(self.cfg.t0_s + (n - 1) * self.h, n, out, health, primary(out),
                          self.cfg.t0_s, self.h, refused, self.model)
+
+    def _health(self, n: int, n_timeline: int, y: NDArray) -> dict:
+        """Counters, gaps, bridges and per-newtonmeter status (:attr:`NavResult.health`)."""
+        present = self._pb[:n_timeline]
+        miss = ~present
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], miss.view(np.int8), [0]])))
+        gaps = [(int(a), int(b - a)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+        listed = gaps[:MAX_GAPS_LISTED]
+        longest = max(gaps, key=lambda g: g[1]) if gaps else None
+        if longest is not None and longest not in listed:
+            listed.append(longest)
+        walk = self._walk(n)
+        errs = [float(np.max(b.added_error)) for b in self.bridges]
+        long_gaps = [[b.first, b.count, e] for b, e in zip(self.bridges, errs, strict=True)
+                     if e > walk]
+        kinds: dict[str, int] = {}
+        for _, c, kind, _ in self._missing:
+            kinds[kind] = kinds.get(kind, 0) + c
+        frozen = sum(c for fr in self._frozen for _, c in fr)
+        if frozen:
+            kinds["frozen"] = frozen
+        return {
+            "samples": n_timeline,
+            "used_samples": int(np.count_nonzero(present)),
+            "lost_samples": int(np.count_nonzero(miss)),
+            "missing_by_kind": kinds,
+            "gaps": [list(g) for g in listed],
+            "gap_count": len(gaps),
+            "gaps_listed": (f"first {MAX_GAPS_LISTED} and the longest of {len(gaps)}"
+                            if len(gaps) > MAX_GAPS_LISTED else "all"),
+            "cut_at_end": n_timeline - n,
+            "bridged": {
+                "count": len(self.bridges),
+                "max_samples": max((b.count for b in self.bridges), default=0),
+                "max_added_error_s^-1": max(errs, default=0.0),
+                "walk_s^-1": walk,
+                "long": long_gaps[:MAX_GAPS_LISTED],
+                "one_sided": sum(b.one_sided for b in self.bridges),
+            },
+            "newtonmeters": self._newtonmeter_health(n_timeline),
+        }
+
+    def _walk(self, n: int) -> float:
+        """Noise-driven random walk of omega* over ``n`` samples (largest axis), s^-1.
+
+        The white noise of omega_dot* from its 6th differences over runs of 7 present
+        samples (:func:`gradnav.matching.white_noise_rms`), integrated as the quadrature
+        does (:func:`gradnav.smoother.walk_step_factor`): the yardstick of a bridge.
+        """
+        r = vee(differences(self._fb[:n]) / self.cfg.arms_m)
+        ok = np.convolve(self._pb[:n].astype(int), np.ones(7, dtype=int), "valid") == 7
+        d6 = np.diff(r, 6, axis=0)[ok]
+        if len(d6) < 8:
+            return float("nan")
+        sigma = np.sqrt(np.mean(d6**2, axis=0) / 924.0)
+        return float(self.h * np.max(sigma) * np.sqrt(n * walk_step_factor(
+            self.cfg.quadrature_order)))
+
+    def _newtonmeter_health(self, n: int) -> list[dict]:
+        out = []
+        for nm in range(NEWTONMETERS):
+            flagged: dict[str, int] = {}
+            last_bad = False
+            for first, count, kind, nms in self._missing:
+                if nm in nms:
+                    flagged[kind] = flagged.get(kind, 0) + count
+                    last_bad = last_bad or first + count == n
+            reasons = [f"{c} samples flagged {k}" for k, c in sorted(flagged.items())]
+            for first, count in self._frozen[nm]:
+                reasons.append(f"frozen (bit-identical readings) at samples {first}.."
+                               f"{first + count - 1}")
+                last_bad = last_bad or first + count == n
+            if n < 2 * self._integ.s + 1:
+                status = "initialising"
+            elif not np.any(self._pb[:n]):
+                status = "no data"
+            elif last_bad:
+                status = "invalid"
+            else:
+                status = "valid"
+            if reasons:
+                reasons.append("those samples are missing measurements, bridged")
+            out.append({"status": status, "degraded": bool(reasons),
+                        "reason": "; ".join(reasons)})
+        return out
 
 
 def estimate(config: NavConfig, t: ArrayLike, specific_force: ArrayLike,
@@ -385,11 +676,12 @@ def estimate(config: NavConfig, t: ArrayLike, specific_force: ArrayLike,
     return nav.result()
 
 
-def feed_events(nav: Navigator, events, counters: dict) -> None:
+def feed_events(nav: Navigator, events, counters: dict | None = None) -> None:
     """Feed a receiver's events (samples, gaps, idle ``None``) to a navigator.
 
-    A gap, or a sample flagged invalid or saturated, closes the record (see the module
-    docstring); samples after it are counted in ``counters["samples_after_gap"]``.
+    A gap is a run of missing samples; a sample with any reading flagged invalid or
+    saturated is a missing sample too, with the newtonmeters flagged named
+    (module docstring).
 
     Parameters
     ----------
@@ -398,21 +690,23 @@ def feed_events(nav: Navigator, events, counters: dict) -> None:
     events : iterable of Sample, Gap or None
         From :meth:`gradnav.receiver.Receiver.iter` or
         :meth:`gradnav.receiver.BusReader.events`.
-    counters : dict
-        Updated in place.
+    counters : dict, optional
+        Unused (kept for callers that pass one); the navigator's health says it all.
     """
-    from .receiver import Gap
+    from .receiver import Gap, Status
 
-    counters.setdefault("samples_after_gap", 0)
+    del counters
     for ev in events:
         if ev is None:
             continue
         if isinstance(ev, Gap):
-            nav.push_gap(f"{ev.count} samples lost at index {ev.first_index}")
+            nav.push_gap(ev.count, "lost")
             continue
-        if np.any(ev.status):
-            nav.push_gap(f"invalid or saturated sample {ev.index}")
-        try:
-            nav.push(ev.t, ev.specific_force)
-        except GapError:
-            counters["samples_after_gap"] += 1
+        status = np.asarray(ev.status)
+        if np.any(status):
+            inv = np.any(status & Status.INVALID, axis=1)
+            sat = np.any(status & Status.SATURATED, axis=1)
+            kind = "invalid" if inv.any() else "saturated"
+            nav.push_gap(1, kind, np.flatnonzero(inv | sat))
+            continue
+        nav.push(ev.t, ev.specific_force)

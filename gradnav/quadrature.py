@@ -10,10 +10,36 @@ from the previous block's end value).
 
 :class:`OnlineIntegrator` takes samples one at a time and releases the integral a block
 (``2s`` samples) later; :func:`integrate` runs the same kernel over a whole record.
+
+Bridging a gap
+--------------
+A lost sample is a missing derivative value. :func:`bridge` predicts the values at the
+``g`` missing nodes from the samples around them: a least-squares polynomial of odd
+degree ``p`` through the present samples among the ``L = max(2s + 2, 2 g)`` nodes on
+each side (other gaps inside that window are simply absent), and the quadrature then
+integrates the filled sequence as if nothing were missing. The degree is chosen per gap
+among ``2s + 1 .. 2s + 7``: the smallest estimated added error, the sum in quadrature of
+
+* the truncation error, ``|I_p - I_(p+2)|`` (the fill's integral over the gap with the
+  next degree: the embedded estimate of the leading remainder term,
+  ``h^(p+2) |y^(p+1)| / (p+1)! * int |prod (u - u_i)| du`` over the gap; for a smooth
+  ``y`` it grows as ``(L h + g h)^(p+1)`` times the gap's length ``g h``);
+* the fit's noise carried into the gap, ``sigma h |sum_k P_k|`` (sigma from the fit's
+  own residual, P the prediction weights);
+* the noise of the missing samples themselves, ``sigma h sqrt(g)``, which the gap-free
+  integral would have contained (no bridge can know it).
+
+For ``g = 1`` and ``p = 2s + 1`` the fill is exact for the degree the rule integrates
+exactly, so a single lost sample costs no order of accuracy (O(h^(2s+3)) locally). On
+the §7 scenario (omega_dot* ~ 0.3 cos t s^-2, reading noise 1e-10 m/s^2) a 30-sample gap
+adds ~2e-11 s^-1 to omega*, below the noise-driven random walk of omega* over the record
+(~1.2e-10 s^-1 after 150 s); gaps of ~100 samples (1 s) and longer exceed it
+(tests/test_quadrature.py, tests/test_gaps.py measure both).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from fractions import Fraction
 from functools import cache
 
@@ -248,3 +274,128 @@ def integrate(
         last = out[2 * s * nb]
         out[2 * s * nb + 1 :] = last + h * tail_weights(s, m) @ flat[n - 2 * s - 1 :]
     return out.reshape((n,) + trail)
+
+
+BRIDGE_EXTRA_DEGREES = 4
+"""Candidate degrees of a bridge: ``2s + 1, 2s + 3, ...``, this many (module docstring)."""
+
+
+def bridge_nodes(s: int, g: int) -> int:
+    """Nodes on each side of a gap of ``g`` samples that a bridge looks at: ``max(2s+2, 2g)``."""
+    return max(2 * s + 2, 2 * g)
+
+
+def prediction_weights(known: ArrayLike, missing: ArrayLike, degree: int) -> NDArray[np.float64]:
+    """Least-squares polynomial prediction: ``values[missing] = P @ values[known]``.
+
+    Parameters
+    ----------
+    known, missing : array_like of int, shapes (k,), (g,)
+        Sample indices (any order, any spacing); ``k > degree``.
+    degree : int
+        Of the fitted polynomial.
+
+    Returns
+    -------
+    ndarray, shape (g, k)
+    """
+    known = np.asarray(known, dtype=float)
+    missing = np.asarray(missing, dtype=float)
+    c = 0.5 * (known.min() + known.max())
+    w = max(0.5 * (known.max() - known.min()), 1.0)
+    v = np.polynomial.legendre.legvander((known - c) / w, degree)
+    vm = np.polynomial.legendre.legvander((missing - c) / w, degree)
+    return vm @ np.linalg.pinv(v)
+
+
+@dataclass
+class Bridge:
+    """How one gap was bridged (:func:`bridge`).
+
+    Attributes
+    ----------
+    first, count : int
+        The missing samples ``first .. first + count - 1``.
+    degree : int
+        Of the least-squares polynomial.
+    n_known : int
+        Present samples it was fitted to.
+    added_error : ndarray, shape (k,)
+        Estimated error the bridge adds to the integral, per component (module
+        docstring), in the integral's units (s^-1 for omega*).
+    one_sided : bool
+        No samples on one side (a gap at the start of a record): an extrapolation.
+    """
+
+    first: int
+    count: int
+    degree: int
+    n_known: int
+    added_error: NDArray[np.float64]
+    one_sided: bool = False
+
+
+def bridge(known: ArrayLike, ydot_known: ArrayLike, missing: ArrayLike, h: float,
+           order: int = 6, fill: ArrayLike | None = None
+           ) -> tuple[NDArray[np.float64], Bridge]:
+    """Predict a gap's missing derivative samples from the present ones around it.
+
+    Parameters
+    ----------
+    known : array_like of int, shape (k,)
+        Indices of the present samples in the gap's window
+        (:func:`bridge_nodes` each side).
+    ydot_known : array_like, shape (k, m)
+        The derivative there; the degree and the error estimate are judged on it.
+    missing : array_like of int, shape (g,)
+        The gap's indices, consecutive.
+    h : float
+        Sample step, s.
+    order : int
+        Quadrature order (6 or 8): the lowest degree tried is ``order - 1``.
+    fill : array_like, shape (k, j), optional
+        Other data to predict with the same weights (the raw readings, from which the
+        derivative is linear); default ``ydot_known``.
+
+    Returns
+    -------
+    filled : ndarray, shape (g, j)
+        Predicted ``fill`` (or ydot) at the missing indices.
+    info : Bridge
+
+    Raises
+    ------
+    ValueError
+        With fewer than ``order + 2`` present samples to fit.
+    """
+    s = half_width(order)
+    known = np.asarray(known)
+    missing = np.asarray(missing)
+    y = np.asarray(ydot_known, dtype=float)
+    k, g = len(known), len(missing)
+    lowest = 2 * s + 1
+    if k < lowest + 3:
+        raise ValueError(f"a bridge of {g} samples needs at least {lowest + 3} present samples "
+                         f"around it, got {k}")
+    best = None
+    degrees = [d for d in range(lowest, lowest + 2 * BRIDGE_EXTRA_DEGREES + 1, 2) if d + 3 <= k]
+    ints = {}
+    for d in degrees:
+        p = prediction_weights(known, missing, d)
+        ints[d] = (p, h * np.sum(p @ y, axis=0))
+    for d in degrees:
+        p, integral = ints[d]
+        nxt = ints.get(d + 2)
+        if nxt is None and d != degrees[0]:
+            continue  # no higher degree to judge its truncation by
+        resid = y - prediction_weights(known, known, d) @ y
+        sigma = np.sqrt(np.sum(resid**2, axis=0) / (k - d - 1))
+        trunc = np.abs(integral - nxt[1]) if nxt is not None else np.zeros(y.shape[1])
+        noise = sigma * h * np.sqrt(np.sum(np.sum(p, axis=0) ** 2) + g)
+        err = np.hypot(trunc, noise)
+        if best is None or np.max(err) < np.max(best[2]):
+            best = (d, p, err)
+    d, p, err = best
+    out = p @ (y if fill is None else np.asarray(fill, dtype=float))
+    one_sided = bool(known.max() < missing.min() or known.min() > missing.max())
+    return out, Bridge(int(missing[0]), g, d, k, err, one_sided)

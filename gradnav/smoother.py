@@ -109,8 +109,9 @@ def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
         Sensitivity to the constants theta.
     r : array_like, shape (n, e)
         Whitened right-hand sides.
-    q_inv : array_like, shape (3, 3)
-        Inverse of the step covariance Q (symmetric positive definite).
+    q_inv : array_like, shape (3, 3) or (n - 1, 3, 3)
+        Inverse of the step covariance Q (symmetric positive definite), one for every
+        step or one per step (a step across a gap is longer).
     m : array_like, shape (n - 1, 3), optional
         Prior mean of each step (zero if omitted).
 
@@ -124,18 +125,19 @@ def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
         If the constants are not determined (singular Schur complement).
     """
     jw, jt, r = (np.asarray(a, dtype=float) for a in (jw, jt, r))
-    qi = np.asarray(q_inv, dtype=float)
     n, _, p = jt.shape
     if n < 2:
         raise ValueError(f"need at least 2 samples, got {n}")
+    qi = np.broadcast_to(np.asarray(q_inv, dtype=float), (n - 1, 3, 3))
     mm = np.zeros((n - 1, 3)) if m is None else np.asarray(m, dtype=float)
-    # Normal matrix over w_1..w_(n-1): A = blockdiag(Jw'Jw) + the walk's tridiagonal.
+    # Normal matrix over w_1..w_(n-1): A = blockdiag(Jw'Jw) + the walk's tridiagonal
+    # (w_k is in steps k-1 and k).
     a_diag = np.einsum("kei,kej->kij", jw, jw)[1:]
-    a_diag[:-1] += 2 * qi
-    a_diag[-1] += qi
+    a_diag += qi
+    a_diag[:-1] += qi[1:]
     g_w = np.einsum("kei,ke->ki", jw, r)[1:]
     # Prior step rows: d/dw_k of |w_(k+1) - w_k - m_k|^2 puts Q^-1 (m_(k-1) - m_k) here.
-    qm = mm @ qi.T
+    qm = np.einsum("kij,kj->ki", qi, mm)
     g_w += qm
     g_w[:-1] -= qm[1:]
     b = np.einsum("kei,kej->kij", jw, jt)[1:]  # (n-1, 3, p)
@@ -149,7 +151,7 @@ def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
             ab[5 + i - j, 3 * np.arange(n - 1) + j] = a_diag[:, i, j]
     for i in range(3):
         for j in range(3):
-            ab[5 + i - (3 + j), 3 * np.arange(1, n - 1) + j] = -qi[i, j]
+            ab[5 + i - (3 + j), 3 * np.arange(1, n - 1) + j] = -qi[1:, i, j]
     rhs = np.concatenate([g_w.reshape(nw, 1), b.reshape(nw, p)], axis=1)
     sol = solveh_banded(ab, rhs)
     ainv_g, ainv_b = sol[:, 0], sol[:, 1:]
@@ -281,7 +283,8 @@ class SmoothResult:
 def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
            psi: ArrayLike, t_j_ref: ArrayLike, order: int,
            reading_noise: float | None = None, fixed_theta: bool = False,
-           max_iterations: int = 20, tol: float = 1e-3) -> SmoothResult:
+           max_iterations: int = 20, tol: float = 1e-3, present: ArrayLike | None = None,
+           step_var: ArrayLike | None = None) -> SmoothResult:
     """MAP estimate of the constants, the attitude C* and the rate walk (Gauss–Newton).
 
     Parameters
@@ -312,6 +315,13 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
         of 1e-10 s^-1 (its scale), in a step. Relative to the uncertainty, because an
         absolute floor would sit below rounding for the best-determined unknowns (the
         attitude flutters at ~1e-11 rad on a 40 s record).
+    present : array_like of bool, shape (n,), optional
+        Samples measured; at the others (bridged gaps) the tensor terms are absent and
+        the walk alone links its neighbours, so across a gap of g samples it may move
+        g + 1 steps' worth. All present if omitted.
+    step_var : array_like, shape (n - 1, 3), optional
+        Extra variance of each walk step, s^-2 (a bridge's estimated error, spread over
+        the steps across its gap).
 
     Returns
     -------
@@ -323,10 +333,11 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     n, m = len(ep), problem.model.n_params
     nc = 3 + m  # Delta omega0 and c: the constants in the tensor model
     h = float(ep.t[1] - ep.t[0])
+    used = np.ones(n, dtype=bool) if present is None else np.asarray(present, dtype=bool)
     free = np.empty(0, dtype=int) if fixed_theta else np.arange(nc)
     sc = np.concatenate([problem.scale[free], np.full(3, ATT_SCALE)])
     if reading_noise is None:
-        e1 = problem.residuals(ep, theta)[:, 0]
+        e1 = problem.residuals(ep.select(used), theta)[:, 0]
         inv = 1.0 / effective_arms(problem, problem.split(theta)[1])
         reading_noise = white_noise_rms(e1) / np.sqrt(2.0 * np.sum(inv**2))
     pt = np.swapaxes(psi, -1, -2)
@@ -341,6 +352,12 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
         lw = np.linalg.cholesky(np.linalg.inv(tensor_noise_covariance(arms, reading_noise)))
         q = rate_noise_covariance(arms, reading_noise) * h * h * walk_step_factor(order)
         q_inv = np.linalg.inv(q / W_SCALE**2)
+        if step_var is not None:  # the steps across a bridged gap are less certain
+            extra = np.asarray(step_var, dtype=float)
+            steps = np.flatnonzero(np.any(extra > 0, axis=1))
+            q_inv = np.broadcast_to(q_inv, (n - 1, 3, 3)).copy()
+            q_inv[steps] = np.linalg.inv((q + extra[steps, :, None] * np.eye(3))
+                                         / W_SCALE**2)
         epw = Epochs(ep.t, ep.n_star, ep.omega_star - walk, ep.q, ep.r)
         t_c, _, w_c = problem.tensor(epw, theta)
         dt = problem.tensor_jacobian(epw, w_c)  # (n, 3 + m, 3, 3); W enters like dw0
@@ -351,7 +368,9 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
         jt = np.concatenate([dt[:, free], d_att], axis=1)[:, :, TRIU[0], TRIU[1]]
         jt = np.einsum("ab,kpb->kap", lw.T, jt * sc[None, :, None])
         jw = np.einsum("ab,kpb->kap", lw.T, dt[:, :3, TRIU[0], TRIU[1]] * W_SCALE)
-        lin = solve_linear(jw, jt, -r @ lw, q_inv, -np.diff(walk, axis=0) / W_SCALE)
+        rw = -r @ lw
+        jt[~used], jw[~used], rw[~used] = 0.0, 0.0, 0.0  # no measurement in a gap
+        lin = solve_linear(jw, jt, rw, q_inv, -np.diff(walk, axis=0) / W_SCALE)
         walk = walk + lin.w * W_SCALE
         theta[free] += lin.theta[:-3] * sc[:-3]
         mat = mat @ Rotation.from_rotvec(lin.theta[-3:] * ATT_SCALE).as_matrix()
@@ -360,12 +379,29 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
             converged = True
             break
     # At convergence the last step is ~0: its normal matrix is the solution's.
-    rms = float(np.sqrt(np.mean((r @ lw) ** 2)))
+    rms = float(np.sqrt(np.mean((r[used] @ lw) ** 2)))
     cov = np.zeros((nc + 3, nc + 3))
     idx = np.concatenate([free, nc + np.arange(3)])
     cov[np.ix_(idx, idx)] = lin.theta_cov * np.outer(sc, sc)
     return SmoothResult(theta, walk, mat, cov, float(reading_noise), rms, iterations,
                         converged)
+
+
+def bridge_step_var(bridges, n: int) -> NDArray[np.float64] | None:
+    """Extra variance of the walk's steps across bridged gaps, s^-2, shape (n - 1, 3).
+
+    A bridge's estimated error of omega* (:attr:`gradnav.quadrature.Bridge.added_error`,
+    its first three components) spread evenly over the ``count + 1`` steps from the last
+    sample before the gap to the first after it; None without bridges.
+    """
+    if not bridges:
+        return None
+    var = np.zeros((n - 1, 3))
+    for b in bridges:
+        lo, hi = max(b.first - 1, 0), min(b.first + b.count, n - 1)
+        if hi > lo:
+            var[lo:hi] += np.asarray(b.added_error[:3]) ** 2 / (hi - lo)
+    return var
 
 
 class Smoothed(Method):
@@ -396,7 +432,8 @@ class Smoothed(Method):
         try:
             sm = smooth(problem, ep_all, start.match.theta, start.mat_je_ref, psi,
                         np.swapaxes(f_mat, -1, -2) @ self.cfg.t_j @ f_mat,
-                        self.cfg.quadrature_order, fixed_theta=cx.fixed_theta is not None)
+                        self.cfg.quadrature_order, fixed_theta=cx.fixed_theta is not None,
+                        present=cx.present, step_var=bridge_step_var(cx.bridges, cx.n))
         except np.linalg.LinAlgError as exc:  # a singular block: refuse this method only
             raise IllConditionedError(f"smoothed fit: singular system ({exc})") from None
         if not sm.converged:
@@ -412,9 +449,10 @@ class Smoothed(Method):
         if np.all(sd > 0):
             ev = np.linalg.eigvalsh(sm.cov[:nc, :nc] / np.outer(sd, sd))
             cond = float(np.sqrt(ev[-1] / ev[0]))
+        ep_w = ep_w.select(cx.present)
         rms = np.sqrt(np.mean(problem.residuals(ep_w, sm.theta) ** 2, axis=0))
         e1_rms, e1_white = fit_quality(problem, ep_w, sm.theta)
-        match = MatchResult(sm.theta, problem.labels, cond, rms, 6 * cx.n, "smoothed",
+        match = MatchResult(sm.theta, problem.labels, cond, rms, 6 * len(ep_w), "smoothed",
                             [start.match.theta, sm.theta], noise_ratio=e1_rms / e1_white)
         return MethodResult(self.name, match, problem.model.report(c),
                             f_mat[-1] @ sm.mat_ref @ psi_end, float(ep_all.t[0]), sm.mat_ref,
