@@ -532,6 +532,23 @@ class Navigator:
         return make_epochs(self.cfg, self.model, self._fb[:len(y)], y, idx)
 
     # -- output ------------------------------------------------------------------------
+    def record(self) -> tuple[NDArray, NDArray, NDArray]:
+        """The record as the methods see it, gaps bridged (on a copy, like :meth:`result`).
+
+        Returns
+        -------
+        f : ndarray, shape (n, 4, 3)
+            Readings, m/s^2, bridged where missing.
+        y : ndarray, shape (n, 3 + 3 m)
+            omega* (s^-1) and the r_j, integrated across the bridges.
+        present : ndarray of bool, shape (n,)
+            Samples measured.
+        """
+        nav = copy.deepcopy(self)
+        nav._advance(closing=True)
+        f, y = nav._arrays()
+        return f.copy(), y, nav._pb[:len(f)].copy()
+
     def result(self) -> NavResult:
         """Estimate from the samples so far (the whole record when called at its end).
 

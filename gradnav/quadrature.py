@@ -321,8 +321,8 @@ class Bridge:
     n_known : int
         Present samples it was fitted to.
     added_error : ndarray, shape (k,)
-        Estimated error the bridge adds to the integral, per component (module
-        docstring), in the integral's units (s^-1 for omega*).
+        Estimated standard deviation of the error the bridge adds to the integral, per
+        component (module docstring), in the integral's units (s^-1 for omega*).
     one_sided : bool
         No samples on one side (a gap at the start of a record): an extrapolation.
     """

@@ -250,7 +250,6 @@ def _virtual(sim, out: Path, channel: str, fd: bool, console, bitrate, data_bitr
         except Exception as exc:  # handed to the main thread, which raises it
             result["error"] = exc
 
-    counters: dict = {}
     total = float(sim.t[-1])
     display = _Display(console, f"testbed hil: {Path(sim.meta['scenario']).name} on "
                        f"virtual {channel}", total)
@@ -274,7 +273,7 @@ def _virtual(sim, out: Path, channel: str, fd: bool, console, bitrate, data_bitr
                         })
                     yield ev
 
-            feed_events(nav, events(), counters)
+            feed_events(nav, events())
             sender.join()
             display.update(force=True, **{"estimate": "solving (whole record and paper)…"})
             res = nav.result()
@@ -283,8 +282,7 @@ def _virtual(sim, out: Path, channel: str, fd: bool, console, bitrate, data_bitr
         rx_bus.shutdown()
     if "error" in result:
         raise result["error"]
-    res.health.update(counters)
-    res.health.update(rx.stats.to_dict())
+    res.add_receiver(rx.stats.to_dict())
     _write_estimate(out, res)
     return _stream_dict(result["stats"])
 

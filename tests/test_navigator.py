@@ -7,7 +7,7 @@ from synth import paper_record
 
 from gradnav.exceptions import InputError, UnknownNameError
 from gradnav.navconfig import from_dict
-from gradnav.navigator import GapError, Navigator, estimate
+from gradnav.navigator import Navigator, estimate
 
 SHORT = {"estimation_s": 30.0, "averaging_s": 8.0, "segments_s": (5.0, 15.0, 30.0)}
 
@@ -69,20 +69,23 @@ def test_online_sample_by_sample_equals_offline():
                                    atol=1e-14)
 
 
-def test_a_gap_closes_the_record_and_a_jump_is_refused():
+def test_a_gap_is_bridged_and_a_jump_is_refused():
     rec = paper_record(12.0, seed=7, estimation_s=8.0, averaging_s=1.0, segments_s=(3.0, 8.0))
     nav = Navigator(rec.config)
     nav.push_many(rec.t[:1000], rec.specific_force[:1000])
     with pytest.raises(InputError, match=r"sample 1000: time 10.05 s is not the next"):
         nav.push(rec.t[1005], rec.specific_force[1005])
-    nav.push_gap("3 samples lost")
-    with pytest.raises(GapError, match="closed by a gap"):
-        nav.push(rec.t[1005], rec.specific_force[1005])
+    nav.push_gap(5)
+    nav.push_many(rec.t[1005:], rec.specific_force[1005:])
     res = nav.result()
-    assert res.n_samples == 1000 and res.health["gaps"] == 1
-    ref = estimate(rec.config, rec.t[:1000], rec.specific_force[:1000])
-    np.testing.assert_allclose(res.methods["whole_record"].match.theta,
-                               ref.methods["whole_record"].match.theta, rtol=1e-12)
+    assert res.n_samples == len(rec.t) and res.health["gaps"] == [[1000, 5]]
+    assert res.health["lost_samples"] == 5 and res.health["bridged"]["count"] == 1
+    assert res.methods["whole_record"].match.n_equations == 3 * (len(rec.t) - 5)
+    ref = estimate(rec.config, rec.t, rec.specific_force)
+    np.testing.assert_allclose(res.methods["whole_record"].match.theta[:3],
+                               ref.methods["whole_record"].match.theta[:3], atol=1e-11)
+    with pytest.raises(ValueError, match="at least 1 sample"):
+        nav.push_gap(0)
 
 
 def test_short_or_bad_input():

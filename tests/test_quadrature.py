@@ -66,3 +66,58 @@ def test_bad_input():
         integrate(np.zeros((10, 3)), 0.1, np.zeros(2), 6)
     with pytest.raises(ValueError, match="sample step must be positive"):
         OnlineIntegrator(np.zeros(3), 0.0)
+
+
+@pytest.mark.parametrize("order", [6, 8])
+def test_bridge_converges_at_the_order_of_its_degree(order):
+    """A gap of 3 samples, degree 2s + 1 through 2s + 2 nodes a side (noise-free).
+
+    The prediction error of a degree-p fit over a window of width W = (g + 2L) h is
+    O(W^(p+1)), integrated over the gap's g h: O(h^(p+2)) for g, L fixed, h -> 0.
+    """
+    from gradnav.quadrature import bridge_nodes, half_width, prediction_weights
+
+    s = half_width(order)
+    p, g = 2 * s + 1, 3
+    big = bridge_nodes(s, g)
+    errs = []
+    for h in (0.2, 0.1, 0.05):
+        miss = np.arange(g)
+        known = np.r_[np.arange(-big, 0), np.arange(g, g + big)]
+        w = prediction_weights(known, miss, p)
+        fill = w @ wdot(known * h)
+        errs.append(np.abs(h * np.sum(fill - wdot(miss * h), axis=0)).max())
+    rates = np.log2(np.array(errs[:-1]) / errs[1:])
+    assert np.all(np.abs(rates - (p + 2)) < 0.4), rates
+
+
+def test_bridge_exact_for_its_degree_and_estimates_its_error():
+    from gradnav.quadrature import bridge, bridge_nodes
+
+    h, g = 0.01, 30
+    big = bridge_nodes(2, g)
+    known = np.r_[np.arange(1000 - big, 1000), np.arange(1000 + g, 1000 + g + big)]
+    miss = np.arange(1000, 1000 + g)
+    poly = np.polynomial.Polynomial([0.3, -0.2, 0.1, 0.05, -0.02, 0.01])  # degree 5
+    tk = known * h
+    fill, info = bridge(known, np.stack([poly(tk)] * 3, 1), miss, h, 6)
+    np.testing.assert_allclose(fill[:, 0], poly(miss * h), rtol=0, atol=1e-12)
+    # §7-like rates with the reading noise of omega_dot* (1.4e-10 s^-2): over 40 draws
+    # the estimate is the actual error's standard deviation (noise dominates at g = 30)
+    rng = np.random.default_rng(3)
+    ratio = []
+    for _ in range(40):
+        ph = rng.uniform(0, 2 * np.pi)
+        tt = np.arange(1000 + g + big + 1) * h
+        y = np.stack([0.3 * np.cos(tt + ph), 0.0093 * np.cos(0.31 * tt),
+                      0.09 * np.cos(2 * tt + ph)], 1)
+        y += 1.4e-10 * rng.standard_normal(y.shape)
+        fill, info = bridge(known, y[known], miss, h, 6)
+        ok = y.copy()
+        ok[miss] = fill
+        actual = np.abs(integrate(ok, h, np.zeros(3))[-1] - integrate(y, h, np.zeros(3))[-1])
+        ratio.append(actual / info.added_error)
+        assert info.degree in (5, 7, 9, 11) and not info.one_sided
+    rms = np.sqrt(np.mean(np.square(ratio)))
+    assert 0.6 < rms < 1.4 and np.max(ratio) < 4, (rms, np.max(ratio))
+    assert info.added_error.max() < 1e-10  # below the walk of omega* over 150 s (1.2e-10)

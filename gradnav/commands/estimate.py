@@ -7,8 +7,10 @@ fields (``delta_omega0``, ``rho`` or ``bias``, ``mat_je``, ``roll_deg``, ``pitch
 ``azimuth_deg``, ``branch_rule``, ``condition_number``, ``health``, and ``errors`` per
 method when ``--truth DIR`` is given).
 
-A lost, invalid or saturated sample closes the record (omega* cannot be integrated
-across it): the estimate uses the samples before it, and the report says so.
+A lost, invalid, saturated or frozen sample is a missing measurement: omega* is bridged
+across the gap and every method uses the samples on both sides
+(:mod:`gradnav.navigator`); the report says how many were lost, where, and which
+newtonmeter was degraded.
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
                [m.strip() for m in args.methods.split(",") if m.strip()])
     nav = Navigator(cfg, methods)
     readings = read_readings(args.readings / READINGS) if source == "readings" else None
-    health: dict = {"samples_after_gap": 0}
+    rx = None
     if readings is not None:
         nav.push_many(*readings)
     else:
@@ -91,12 +93,12 @@ def run(args: argparse.Namespace) -> int:
         if source == "log":
             from gradnav.receiver import log_frames
 
-            feed_events(nav, rx.iter(log_frames(args.log)), health)
+            feed_events(nav, rx.iter(log_frames(args.log)))
         else:
-            _run_bus(args, rx, nav, health)
-        health.update(rx.stats.to_dict())
+            _run_bus(args, rx, nav)
     res = nav.result()
-    res.health.update(health)
+    if rx is not None:
+        res.add_receiver(rx.stats.to_dict())
     if truth is not None and len(truth["mat_je"]) < res.n_samples:
         raise InputError(f"{args.truth / TRUTH}: mat_je: {len(truth['mat_je'])} samples, "
                          f"fewer than the {res.n_samples} estimated: not this record's truth")
@@ -109,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_bus(args, rx, nav, health) -> None:
+def _run_bus(args, rx, nav) -> None:
     from gradnav.navigator import feed_events
     from gradnav.receiver import BusReader
 
@@ -119,7 +121,7 @@ def _run_bus(args, rx, nav, health) -> None:
             # A line a supervising process can wait for: frames from now on are received.
             print(f"gradnav estimate: listening on {bus.channel_info}", file=sys.stderr,
                   flush=True)
-            feed_events(nav, reader.events(duration=args.duration, idle=args.idle), health)
+            feed_events(nav, reader.events(duration=args.duration, idle=args.idle))
     finally:
         bus.shutdown()
 
@@ -127,6 +129,26 @@ def _run_bus(args, rx, nav, health) -> None:
 def _print(d: dict, model) -> None:
     print(f"samples {d['n_samples']}, t = {d['t_s']:.2f} s, method {d['method']}, "
           f"condition number {d['condition_number']:.3g}")
+    h = d.get("health", {})
+    if h.get("lost_samples"):
+        br = h["bridged"]
+        longest = max((c for _, c in h["gaps"]), default=0)
+        line = (f"samples {h['lost_samples']} lost in {h['gap_count']} gaps (longest "
+                f"{longest}), bridged: largest added error {br['max_added_error_s^-1']:.2g} "
+                f"s^-1 (walk of omega* {br['walk_s^-1']:.2g} s^-1)")
+        if h.get("cut_at_end"):
+            line += f", {h['cut_at_end']} cut at the end"
+        print(line)
+        if br["long"]:
+            print(f"warning: {len(br['long'])} gaps too long to bridge within the walk of "
+                  "omega* (first at sample {}, {} samples): only the smoothed fit's walk "
+                  "absorbs them".format(*br["long"][0][:2]))
+    for k, nm in enumerate(h.get("newtonmeters", [])):
+        if nm.get("degraded") or nm.get("status") != "valid":
+            print(f"newtonmeter {k} {'degraded' if nm.get('degraded') else nm['status']} "
+                  f"({nm['status']}): {nm.get('reason', '')}")
+    for name, why in d.get("refused", {}).items():
+        print(f"refused [{name}]: {why}")
     print(f"azimuth {d['azimuth_deg']:.5f} deg, pitch {d['pitch_deg']:.6f} deg, "
           f"roll {d['roll_deg']:.6f} deg (branch: {d['branch_rule']}: {d['branch_detail']})")
     print("delta_omega0 " + " ".join(f"{v:.4e}" for v in d["delta_omega0"]) + " s^-1")
