@@ -38,7 +38,8 @@ def test_estimate_from_a_blf_log_against_the_truth(logged, capsys):
     d = estimate(logged, "--log", str(logged / "run.blf"))
     assert "azimuth" in capsys.readouterr().out
     h = d["health"]
-    assert d["n_samples"] == h["samples"] == SAMPLES and h["gaps"] == 0
+    assert d["n_samples"] == h["samples"] == SAMPLES and h["gaps"] == [] == h["bridged"]["long"]
+    assert h["receiver_gaps"] == h["lost_samples"] == 0 and h["received_samples"] == SAMPLES
     assert h["missing_samples"] == h["crc_failures"] == h["duplicates"] == 0
     assert h["sync"]["frames"] == SAMPLES
     with np.load(logged / "out" / "truth.npz") as z:
