@@ -17,6 +17,7 @@ from synth import paper_record
 
 from gradnav.errormodels import error_model
 from gradnav.matching import ConvergenceError, solve_lsq
+from gradnav.methods import make_epochs
 from gradnav.navigator import Navigator
 
 SHORT = {"error_model": "biases", "segments_s": (10.0, 20.0, 40.0), "estimation_s": 30.0,
@@ -48,8 +49,8 @@ def test_continuation_escapes_the_local_minimum_and_size_does_not_matter():
         rec, truth = record(3, bias_max)
         nav = Navigator(rec.config, methods=("whole_record",))
         nav.push_many(rec.t, rec.specific_force)
-        f, y = nav._arrays()
-        ep = nav._epochs(np.arange(len(f)), f, y)
+        f, y, _ = nav.record()
+        ep = make_epochs(nav.cfg, nav.model, f, y, np.arange(len(f)))
         if bias_max >= 1e-5:
             with pytest.raises(ConvergenceError, match="local minimum"):
                 solve_lsq(nav.problem, ep)

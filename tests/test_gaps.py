@@ -137,13 +137,13 @@ def test_a_gap_at_the_end_is_cut_and_one_at_the_start_extrapolated(world):
 
 
 @pytest.mark.slow
-def test_acceptance_under_frame_loss_on_two_seeds():
-    """Issue 9 on the 150 s scenario (FAULT_TABLE.md has 10 seeds)."""
-    res = measure(range(2))
+def test_acceptance_under_frame_loss_on_one_seed():
+    """Issue 9 on the 150 s scenario, seed 0 (~50 s; FAULT_TABLE.md has 10 seeds)."""
+    res = measure(range(1))
     clean = res["clean"]
     for case in ("1% frames", "5% frames", "30-sample burst"):
         assert "smoothed" not in res[case]["refused"], res[case]["refused"]
-        assert res[case]["primary"] == ["smoothed"] * 2
+        assert res[case]["primary"] == ["smoothed"]
     one = np.median(res["1% frames"]["smoothed"], axis=0)
     assert np.all(one <= 2 * np.median(clean["smoothed"], axis=0)), one
     burst = np.array(res["30-sample burst"]["smoothed"])

@@ -12,14 +12,15 @@ from gradnav.matching import (
     Problem,
     solve_lsq,
 )
+from gradnav.methods import make_epochs
 from gradnav.navigator import Navigator
 
 
 def setup(rec, extra=False, every=3, t_j=None):
     nav = Navigator(rec.config, methods=("whole_record",))
     nav.push_many(rec.t, rec.specific_force)
-    f, y = nav._arrays()
-    ep = nav._epochs(np.arange(0, len(f), every), f, y)
+    f, y, _ = nav.record()
+    ep = make_epochs(nav.cfg, nav.model, f, y, np.arange(0, len(f), every))
     model = error_model("arm_lengths", rec.config.arms_m)
     prob = Problem(model, rec.config.t_j if t_j is None else t_j, extra)
     truth = np.r_[rec.truth["delta_omega0"], model.truth(rec.truth)]
