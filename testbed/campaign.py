@@ -53,7 +53,8 @@ BASE_COLUMNS = (
 #: Per-method error columns (``<method>.<name>``); each is an absolute error.
 ERROR_COLUMNS = ("vertical_arcsec", "azimuth_arcmin", "delta_omega0", "coefficients")
 #: Health columns (``health.<name>``) copied from the navigator's receiver.
-HEALTH_COLUMNS = ("received", "used", "rejected", "missing_samples", "gaps", "samples")
+HEALTH_COLUMNS = ("received", "used", "rejected_total", "crc_failures", "missing_samples",
+                  "samples", "used_samples", "lost_samples", "gap_count")
 SPEC_FILE = "campaign.json"
 RUNS_DIR = "runs"
 
