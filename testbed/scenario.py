@@ -17,6 +17,11 @@ name                              kind   meaning (default)
 ``deflection_arcsec``             num    deflection of the vertical xi, eta (0 0)
 ``gravity_disturbance``           num    added to normal gravity, m/s^2 (0)
 ``motion``                        text   a motion law of :data:`testbed.motions.MOTIONS`
+``carriage``                      text   a carriage law of :data:`testbed.motions.CARRIAGES`
+                                         that translates the pivot (``none``)
+``hint_heading_error_deg``        num    the navigator is told a branch hint: C(0) turned
+                                         by this about the vertical, as a compass would
+                                         give it (none: no hint)
 ``initial_euler_seq``             text   scipy sequence of the initial C, e.g. ``ZY``
 ``initial_euler_deg``             num    its angles, degrees
 ``sample_step``                   num    s (0.01)
@@ -33,9 +38,15 @@ name                              kind   meaning (default)
                                          error model (``arm_lengths``, ``biases``, ...)
 ================================  =====  ==============================================
 
-Each motion law adds the parameters it reads (:attr:`testbed.motions.MotionLaw.PARAMS`;
-the built-in laws and theirs are listed in :mod:`testbed.motions`). A parameter of
-another registered law is ignored, so that a scenario can switch laws by an override.
+Each motion law and each carriage law adds the parameters it reads
+(:attr:`testbed.motions.MotionLaw.PARAMS`, :attr:`testbed.motions.Carriage.PARAMS`; the
+built-in laws and theirs are listed in :mod:`testbed.motions`). A parameter of another
+registered law is ignored, so that a scenario can switch laws by an override.
+
+The MJCF holds one ball joint (the pivot O). With a carriage law other than ``none``, the
+ball-jointed body hangs from a carriage body with exactly three slide joints, along the
+world x, y and z axes in that order (the pivot's translation); without one, the model
+may have no other joint.
 
 The plugin's own numeric configuration (``tensor``, ``gravity``, ``earth_rate``,
 ``origin``) is derived from this block whenever the testbed loads a scenario. The values
@@ -58,7 +69,8 @@ from gradnav.errormodels import ERROR_MODELS
 from gradnav.exceptions import InputError, ScenarioError
 
 if TYPE_CHECKING:
-    from testbed.motions import MotionLaw
+    from gradnav.registry import Registry
+    from testbed.motions import Carriage, MotionLaw
 
 PREFIX = "gradnav/"
 SITES = ("nm0", "nm1", "nm2", "nm3")
@@ -76,6 +88,8 @@ _SCHEMA: dict[str, tuple[str, int | None, Any]] = {
     "deflection_arcsec": ("num", 2, [0.0, 0.0]),
     "gravity_disturbance": ("num", 1, 0.0),
     "motion": ("text", None, None),
+    "carriage": ("text", None, "none"),
+    "hint_heading_error_deg": ("num", None, []),
     "initial_euler_seq": ("text", None, ""),
     "initial_euler_deg": ("num", None, []),
     "sample_step": ("num", 1, 0.01),
@@ -133,42 +147,63 @@ def _fail(path: Path, what: str, why: str) -> ScenarioError:
     return ScenarioError(f"{path}: {what}: {why}")
 
 
-def _motion_schema(path: Path, raw: dict[str, Any], overrides: dict[str, Any]
-                   ) -> tuple[type[MotionLaw], dict[str, tuple[str, int | None, Any]]]:
-    """The scenario's motion law and the schema it reads: the table above plus its own."""
-    from testbed.motions import MOTIONS
+def _registries() -> dict[str, Registry]:
+    """The scenario parameters that name a law, and the registry of each."""
+    from testbed.motions import CARRIAGES, MOTIONS
 
-    if "motion" in overrides:
-        elem, name = "override 'motion'", overrides["motion"]
+    return {"motion": MOTIONS, "carriage": CARRIAGES}
+
+
+def _law(path: Path, raw: dict[str, Any], overrides: dict[str, Any], key: str,
+         registry: Registry) -> type[MotionLaw] | type[Carriage]:
+    """The law a scenario names in ``key`` (its default if the file has none)."""
+    default = _SCHEMA[key][2]
+    if key in overrides:
+        elem, name = f"override {key!r}", overrides[key]
     else:
-        elem = f'<text name="{PREFIX}motion">'
-        if "motion" not in raw:
-            raise _fail(path, elem, "required but missing")
-        kind, name = raw["motion"]
+        elem = f'<text name="{PREFIX}{key}">'
+        if key not in raw:
+            if default is None:
+                raise _fail(path, elem, "required but missing")
+            raw[key] = ("text", default)
+        kind, name = raw[key]
         if kind != "text":
             raise _fail(path, elem, "must be a <text>")
     try:
-        law = MOTIONS.get(name)
+        law = registry.get(name)
     except InputError as exc:  # unknown (lists the registered laws) or unloadable
         raise _fail(path, elem, str(exc)) from None
     clash = sorted(set(law.PARAMS) & set(_SCHEMA))
     if clash:
-        raise _fail(path, elem, f"motion law {name!r} redeclares the scenario parameter(s) "
-                    f"{', '.join(clash)}")
-    return law, {**_SCHEMA, **law.PARAMS}
+        raise _fail(path, elem, f"{registry.kind} {name!r} redeclares the scenario "
+                    f"parameter(s) {', '.join(clash)}")
+    return law
 
 
-def _declared_by_another_law(key: str, law: type[MotionLaw]) -> bool:
-    """Whether a registered motion law other than ``law`` reads parameter ``key``."""
-    from testbed.motions import MOTIONS
+def _law_schema(path: Path, raw: dict[str, Any], overrides: dict[str, Any]
+                ) -> tuple[list[type], dict[str, tuple[str, int | None, Any]]]:
+    """The scenario's laws and the schema they read: the table above plus theirs."""
+    laws = [_law(path, raw, overrides, key, reg) for key, reg in _registries().items()]
+    schema = dict(_SCHEMA)
+    for law in laws:
+        clash = sorted(set(law.PARAMS) & set(schema))
+        if clash:
+            raise _fail(path, "<custom>", f"laws {', '.join(x.__name__ for x in laws)} both "
+                        f"declare {', '.join(clash)}")
+        schema.update(law.PARAMS)
+    return laws, schema
 
-    for name in MOTIONS.names():
-        try:
-            other = MOTIONS.get(name)
-        except InputError:  # a broken third-party law: it declares nothing here
-            continue
-        if other is not law and key in other.PARAMS:
-            return True
+
+def _declared_by_another_law(key: str, laws: list[type]) -> bool:
+    """Whether a registered law other than ``laws`` reads parameter ``key``."""
+    for registry in _registries().values():
+        for name in registry.names():
+            try:
+                other = registry.get(name)
+            except InputError:  # a broken third-party law: it declares nothing here
+                continue
+            if other not in laws and key in other.PARAMS:
+                return True
     return False
 
 
@@ -208,7 +243,7 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     for t in spec.texts:
         if t.name.startswith(PREFIX):
             raw[t.name[len(PREFIX):]] = ("text", t.data.strip())
-    law, schema = _motion_schema(path, raw, overrides or {})
+    laws, schema = _law_schema(path, raw, overrides or {})
     for key, value in (overrides or {}).items():
         if key not in schema:
             raise _fail(path, f"override {key!r}", "unknown parameter")
@@ -218,7 +253,7 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     params: dict[str, Any] = {}
     for key in list(raw):
         if key not in schema:
-            if not _declared_by_another_law(key, law):
+            if not _declared_by_another_law(key, laws):
                 raise _fail(path, f"<custom> {PREFIX}{key}", "unknown parameter")
             del raw[key]
     for key, (kind, count, default) in schema.items():
@@ -273,6 +308,18 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
             raise _fail(path, f'<sensor><plugin objname="{site}">', "missing gradfield sensor")
     if len([p for p in spec.plugins if p.plugin_name == plugin.PLUGIN_NAME]) != 1:
         raise _fail(path, "<extension><plugin>", f"needs exactly one {plugin.PLUGIN_NAME} instance")
-    if len(spec.joints) != 1 or spec.joints[0].type != mujoco.mjtJoint.mjJNT_BALL:
-        raise _fail(path, "<joint>", "the body must have exactly one joint, of type ball")
+    if len(params["hint_heading_error_deg"]) > 1:
+        raise _fail(path, f'<numeric name="{PREFIX}hint_heading_error_deg">',
+                    "expected at most 1 value")
+    kinds = [j.type for j in spec.joints]
+    balls = kinds.count(mujoco.mjtJoint.mjJNT_BALL)
+    slides = kinds.count(mujoco.mjtJoint.mjJNT_SLIDE)
+    if balls != 1 or balls + slides != len(kinds):
+        raise _fail(path, "<joint>", "the model must have exactly one ball joint (the pivot) "
+                    "and no other joints than a carriage's three slides")
+    moving = params["carriage"] != "none"
+    if slides != (3 if moving else 0):
+        raise _fail(path, "<joint>", f"carriage {params['carriage']!r} needs "
+                    f"{'three slide joints (the carriage)' if moving else 'no slide joint'}, "
+                    f"the model has {slides}")
     return Scenario(path=path, params=params, spec=spec)

@@ -76,7 +76,9 @@ def compile_model(sc: scenario.Scenario, fld: Field):
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     _check_geometry(sc, model)
-    origin = data.xanchor[0].copy()
+    # O_0, the field's fixed point: the pivot at rest (carriage slides at zero). It stays
+    # put when the carriage moves: sites read g_O + T_I (r - O_0) at their true r.
+    origin = data.xanchor[_ball(model)].copy()
     if np.any(origin != 0):
         inst.config = {**inst.config, **plugin_config(fld, origin)}
         model = sc.spec.compile()
@@ -84,19 +86,40 @@ def compile_model(sc: scenario.Scenario, fld: Field):
     return model, data
 
 
+def _ball(model) -> int:
+    """The id of the model's one ball joint (the pivot)."""
+    import mujoco
+
+    return int(np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_BALL)[0])
+
+
 def _check_geometry(sc: scenario.Scenario, model) -> None:
     """Refuse geometry the truth does not describe.
 
     The truth takes the body frame as E (so the body may not be turned in its parent),
     the site axes as the newtonmeter axes (misalignment is an error model, not a site
-    rotation) and the arms along the body axes, M_i = M0 + rho_i e_i.
+    rotation) and the arms along the body axes, M_i = M0 + rho_i e_i. A carriage is one
+    unrotated body in the world whose three slides run along x, y, z (the pivot's
+    world displacement), and it carries the ball-jointed body.
     """
     import mujoco
 
     def fail(elem: str, why: str) -> scenario.ScenarioError:
         return scenario.ScenarioError(f"{sc.path}: {elem}: {why}")
 
-    body = model.jnt_bodyid[0]
+    body = model.jnt_bodyid[_ball(model)]
+    slides = np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_SLIDE)
+    if len(slides):
+        cart = model.jnt_bodyid[slides]
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(cart[0]))
+        if np.any(cart != cart[0]) or model.body_parentid[cart[0]] != 0 \
+                or model.body_parentid[body] != cart[0]:
+            raise fail("<joint type=\"slide\">", "the three slides must sit on one body in "
+                       "the world (the carriage), the parent of the ball-jointed body")
+        if not np.allclose(model.body_quat[cart[0]], [1, 0, 0, 0], atol=1e-12) or \
+                not np.allclose(model.jnt_axis[slides], np.eye(3), atol=1e-12):
+            raise fail(f'<body name="{name}">', "the carriage must not be rotated and its "
+                       "slides must run along x, y and z, in that order")
     if not np.allclose(model.body_quat[body], [1, 0, 0, 0], atol=1e-12):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body)
         raise fail(f'<body name="{name}">', "must not be rotated (quat/euler/axisangle): "
@@ -116,6 +139,14 @@ def _check_geometry(sc: scenario.Scenario, model) -> None:
         if arm[k - 1] <= 0 or np.abs(off).max() > 1e-9 * abs(arm[k - 1]):
             raise fail(f'<site name="nm{k}">', f"must sit on the body's {'xyz'[k - 1]} axis "
                        f"through nm0, in its positive direction (arm {arm.tolist()})")
+
+
+def _compass_hint(p: dict[str, Any], mat_je0: NDArray) -> NDArray[np.float64] | None:
+    """The branch hint a compass gives: C(0) turned about the vertical, or None."""
+    if not len(p["hint_heading_error_deg"]):
+        return None
+    turn = Rotation.from_euler("z", p["hint_heading_error_deg"][0], degrees=True)
+    return turn.as_matrix() @ mat_je0
 
 
 def initial_attitude(sc: scenario.Scenario) -> NDArray[np.float64]:
@@ -197,14 +228,22 @@ def simulate(
             bar.update(task, completed=i)
 
     law = motions.MOTIONS.get(p["motion"])(p)
+    carriage = motions.CARRIAGES.get(p["carriage"])(p)
     world = motions.World(path, model, data, fld.earth_rate, initial_attitude(sc), t,
-                          scenario.SITES, progress or None)
+                          scenario.SITES, progress or None, carriage)
     try:
         ideal_f, traj = law.simulate(world)
     finally:
         if bar is not None:
             bar.stop()
     omega, omega_dot, mat_je = traj.omega, traj.omega_dot, traj.mat_je
+    pivot = traj.pivot
+    if pivot is None:
+        if world.moving:
+            raise scenario.ScenarioError(
+                f"{path}: <text name=\"gradnav/carriage\">: motion law {p['motion']!r} "
+                "returns no pivot track, so it cannot ride a carriage")
+        pivot = motions.PivotTrack.still(len(t))
 
     if ideal:
         errs = sensor_models.SensorErrors.none()
@@ -236,7 +275,7 @@ def simulate(
     # Arms from the compiled body-frame site positions, so the truth is MuJoCo's own.
     pos = model.site_pos[sites]
     rho = np.array([np.linalg.norm(pos[i] - pos[0]) for i in (1, 2, 3)])
-    m0_from_o = pos[0] - model.jnt_pos[0]
+    m0_from_o = pos[0] - model.jnt_pos[_ball(model)]
 
     truth = {
         "t": t,
@@ -248,6 +287,9 @@ def simulate(
         "U": fld.U,
         "rho": rho,
         "m0_from_o": m0_from_o,
+        "pivot_pos": pivot.pos,
+        "pivot_vel": pivot.vel,
+        "pivot_acc": pivot.acc,
         "bias": errs.bias,
         "scale": errs.scale,
         "misalignment": errs.misalignment,
@@ -263,6 +305,7 @@ def simulate(
         ellipsoid=p["ellipsoid"], U=fld.U if p["anomaly_known"] == "yes" else None,
         arms_m=rho + arm_error, sample_step_s=float(h), t0_s=float(t[0]),
         omega0=omega[0] + d_omega0, error_model=p["error_model"],
+        hint_mat_je=_compass_hint(p, mat_je[0]),
         **phases_for(float(t[-1] - t[0])),
     ).to_dict()
     from gradnav import __version__

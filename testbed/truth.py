@@ -143,6 +143,28 @@ def integrate_attitude(
 
 
 @dataclass(frozen=True)
+class PivotTrack:
+    """The pivot O in the inertial world frame I at the sample times.
+
+    Attributes
+    ----------
+    pos : ndarray, shape (n, 3)
+        O - O_0 (O_0: its rest point, the world origin of the field), m.
+    vel, acc : ndarray, shape (n, 3)
+        Its inertial velocity (m/s) and acceleration (m/s^2).
+    """
+
+    pos: NDArray[np.float64]
+    vel: NDArray[np.float64]
+    acc: NDArray[np.float64]
+
+    @classmethod
+    def still(cls, n: int) -> PivotTrack:
+        """A pivot at rest at O_0 over ``n`` samples."""
+        return cls(np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)))
+
+
+@dataclass(frozen=True)
 class Trajectory:
     """Truth of one run at the sample times.
 
@@ -156,6 +178,8 @@ class Trajectory:
         Absolute angular rate (s^-1) and acceleration (s^-2), body axes.
     mat_je : ndarray, shape (n, 3, 3)
         C(t), body to ENU.
+    pivot : PivotTrack or None
+        The pivot's track; None: at rest at O_0 (a law that ignores carriages).
     """
 
     t: NDArray[np.float64]
@@ -163,6 +187,7 @@ class Trajectory:
     omega: NDArray[np.float64]
     omega_dot: NDArray[np.float64]
     mat_je: NDArray[np.float64]
+    pivot: PivotTrack | None = None
 
 
 def prescribed_trajectory(
