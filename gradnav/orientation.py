@@ -157,8 +157,12 @@ def resolve_branch(
         fits the fixed-point model ``f0 - N r = gamma C' zeta`` (unknown lever arm r
         to the swing point and gravity gamma) better: the plumb line is tilted from
         the principal axis by ~T_nu/(T_uu - T_nn) (about 4 arcmin), so the wrong branch
-        misplaces it by twice that. Refused if the two residuals differ by less than
-        ``min_ratio``.
+        misplaces it by twice that. Refused if the better residual is above half
+        of that separation (gravity times the angle between the two plumb lines: a_0
+        then carries a linear acceleration, the pivot moves) or if the two residuals
+        differ by less than ``min_ratio``. Rule (1) holds under any linear
+        acceleration well below g: the mean up component is +-g plus the pivot's mean
+        vertical acceleration.
 
     Parameters
     ----------
@@ -207,6 +211,16 @@ def resolve_branch(
         sol, *_ = np.linalg.lstsq(a, f0.reshape(-1), rcond=None)
         rms[b] = np.sqrt(np.mean((a @ sol - f0.reshape(-1)) ** 2))
     b0, b1 = sorted(upright, key=lambda b: rms[b])
+    # What tells the two apart: their plumb lines C_b' zeta, 2x the principal axes' tilt
+    # apart, times gravity (~0.02 m/s^2). A best residual above half of it means a_0 is
+    # not a fixed point's: a linear acceleration of the pivot (a carriage, a vehicle).
+    split = np.linalg.norm(c_t[:, b0, 2, :] - c_t[:, b1, 2, :], axis=1).mean() * up[b0]
+    if rms[b0] > 0.5 * split:
+        raise BranchError(
+            "cannot resolve the attitude branch: the fixed-point model of a0 does not hold "
+            f"(best residual {rms[b0]:.3g} m/s^2, above half the {split:.3g} m/s^2 that "
+            "separates the branches): the pivot moves; give a hint"
+        )
     ratio = rms[b1] / max(rms[b0], 1e-300)
     if ratio < min_ratio:
         raise BranchError(

@@ -442,6 +442,7 @@ def pivot_track(carriage: Carriage, t: NDArray, earth_rate: NDArray) -> PivotTra
     Parameters
     ----------
     carriage : Carriage
+        The law.
     t : ndarray, shape (n,)
         s.
     earth_rate : ndarray, shape (3,)

@@ -142,7 +142,8 @@ def test_a_carriage_needs_its_slides_and_a_law_must_ride_it(tmp_path):
     with pytest.raises(scenario.ScenarioError, match="carriage law 'ship'.*registered are"):
         scenario.load(HEAVE, {"carriage": "ship"})
     with pytest.raises(scenario.ScenarioError, match="wave_period_s.*required"):
-        scenario.load(_without(tmp_path, HEAVE, '<numeric name="gradnav/wave_period_s" data="14 12 9"/>'))
+        scenario.load(_without(tmp_path, HEAVE,
+                               '<numeric name="gradnav/wave_period_s" data="14 12 9"/>'))
     rotated = _without(tmp_path, HEAVE, '<joint name="surge" type="slide" axis="0 1 0"/>',
                        '<joint name="surge" type="slide" axis="0 0.6 0.8"/>')
     with pytest.raises(scenario.ScenarioError, match="slides must run along x, y and z"):
