@@ -150,9 +150,45 @@ def test_a_carriage_needs_its_slides_and_a_law_must_ride_it(tmp_path):
         simulate(rotated, duration=1.0)
 
 
+def test_the_compass_hint_is_the_start_attitude_turned_about_the_vertical():
+    from scipy.spatial.transform import Rotation
+
+    run = simulate(HEAVE, duration=1.0, seed=6)
+    hint = np.asarray(run.nav["estimate"]["hint_mat_je"])
+    turn = Rotation.from_matrix(hint @ run.truth["mat_je"][0].T)
+    np.testing.assert_allclose(turn.as_rotvec(), [0, 0, np.radians(10.0)], atol=1e-12)
+    with pytest.raises(scenario.ScenarioError, match="hint_heading_error_deg.*at most 1"):
+        scenario.load(HEAVE, {"hint_heading_error_deg": [1.0, 2.0]})
+
+
 def _without(tmp_path, model, old, new=""):
     text = model.read_text()
     assert old in text
     out = tmp_path / f"edit{abs(hash((old, new)))}.xml"
     out.write_text(text.replace(old, new))
     return out
+
+
+@pytest.mark.slow
+def test_the_heaving_carriage_navigates_as_well_as_the_fixed_pivot():
+    # Issue 10's acceptance, on two seeds (benchmarks/moving_pivot.py runs ten: the
+    # medians agree to 0.3%): the same seed draws the same noise and rotation, so each
+    # seed's errors on the heaving carriage must lie within 1.5x the fixed pivot's.
+    # The differences do not see the carriage; the branch comes from the compass hint.
+    from gradnav.navconfig import from_dict
+    from gradnav.navigator import Navigator
+
+    def errors(model, seed):
+        run = simulate(model, seed=seed)
+        nav = Navigator(from_dict(run.nav, model.stem))
+        nav.push_many(run.t, run.specific_force)
+        res = nav.result()
+        assert not res.refused, res.refused
+        return res.errors(run.truth)
+
+    for seed in (0, 1):
+        fixed, heave = errors(PAPER, seed), errors(HEAVE, seed)
+        for method in ("smoothed", "whole_record", "paper"):
+            for key in ("vertical_arcsec", "azimuth_arcmin"):
+                assert abs(heave[method][key]) <= 1.5 * abs(fixed[method][key]), (method, key)
+        assert heave["smoothed"]["vertical_arcsec"] < 0.3

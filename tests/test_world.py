@@ -194,7 +194,8 @@ def test_outputs_follow_the_contract(tmp_path):
     for key, shape in [("omega", (201, 3)), ("omega_dot", (201, 3)), ("mat_je", (201, 3, 3)),
                        ("T_J", (3, 3)), ("U", (3, 3)), ("rho", (3,)), ("bias", (4, 3)),
                        ("delta_omega0", (3,)), ("latitude_deg", ()), ("height_m", ()),
-                       ("earth_rate", ())]:
+                       ("earth_rate", ()), ("pivot_pos", (201, 3)), ("pivot_vel", (201, 3)),
+                       ("pivot_acc", (201, 3))]:
         assert tr[key].shape == shape, key
     nav = tomllib.loads((tmp_path / "nav.toml").read_text())
     np.testing.assert_allclose(nav["sensors"]["arms_m"], tr["rho"] + 1e-3, rtol=1e-15)
@@ -203,6 +204,8 @@ def test_outputs_follow_the_contract(tmp_path):
     assert np.all((d0 >= 5e-8) & (d0 <= 5e-7))
     assert nav["sensors"]["sample_step_s"] == 0.01
     assert nav["estimate"]["error_model"] == "arm_lengths"
+    assert "hint_mat_je" not in nav["estimate"]  # a fixed pivot resolves its branch
+    assert not np.any(tr["pivot_pos"]) and not np.any(tr["pivot_acc"])
     # The noise is there, and the same seed gives the same run.
     again = simulate(PAPER, duration=2, seed=4)
     np.testing.assert_array_equal(again.specific_force, r["specific_force"])

@@ -18,7 +18,11 @@
 //   tensor      6 values: T_ee T_nn T_uu T_en T_eu T_nu [s^-2] (normal field + anomaly)
 //   gravity     3 values: g_O in J [m/s^2], e.g. "0 0 -9.81"
 //   earth_rate  3 values: u_J [rad/s], e.g. "0 5.0e-5 5.3e-5"
-//   origin      3 values: O in world coordinates [m] (default "0 0 0")
+//   origin      3 values: O in world coordinates [m] (default "0 0 0"): the fixed
+//               point where g_O and T are given (a pivot's rest point). A site on a
+//               carriage that moves O reads the field at its true position r,
+//               g_O + T_I (r - origin): the gradient acts over the carriage's travel
+//               (~3e-6 m/s^2 per metre); the tensor's own change over it is neglected.
 // Several sensors may share one instance (MJCF <instance>); each reads its own site.
 
 #include <errno.h>
