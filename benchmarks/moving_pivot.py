@@ -92,6 +92,10 @@ def main() -> int:
                 vert = row["vertical_arcsec"][0] / fixed["vertical_arcsec"][0]
                 azim = row["azimuth_arcmin"][0] / fixed["azimuth_arcmin"][0]
                 print(f"  {m}: vertical {vert:.3f}x, azimuth {azim:.3f}x")
+    for name, runs in results.items():
+        every = [r["refused_all"] for r in runs if "refused_all" in r]
+        if every:
+            print(f"{name}: every method refused {len(every)}x, e.g.: {every[0]}")
     for name, rows in table.items():
         for m, row in rows.items():
             if row["why"]:

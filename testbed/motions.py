@@ -106,6 +106,13 @@ class World:
         The four newtonmeter sensors, nm0..nm3.
     progress : callable or None
         Called with ``(done, total)`` samples now and then.
+    carriage : Carriage or None
+        The pivot's translation law (None: :class:`Still`).
+    ball_qpos, ball_dof : int
+        Addresses of the ball joint's quaternion in qpos and its rate in qvel (set
+        from the model).
+    slide_qpos, slide_dof : ndarray of int, shape (3,) or (0,)
+        The carriage slides' addresses (empty without a carriage).
     """
 
     path: Path
