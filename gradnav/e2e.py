@@ -11,6 +11,19 @@ Profile 05 (CAN FD frames)
     CRC-16/CCITT-FALSE (polynomial 0x1021, start 0xFFFF, no final XOR) over the data
     without its two CRC bytes, then the Data ID low and high byte; the CRC is stored
     little-endian. 8-bit counter.
+
+Freshness (reading frames)
+    The counter is the sample index k modulo M (15, 256): a reading re-sent a multiple
+    of M samples later would pass both checks. So the CRC of a *reading* frame also
+    covers the sample's freshness value ``F = k div M`` as an implicit header, known
+    to both sides and sent by neither (:func:`freshness`): P01 adds the byte
+    ``F mod 2^8`` after the two Data ID bytes, P05 the bytes ``F mod 2^16`` (low,
+    high) after the Data ID. Two
+    freshness values that differ (mod 2^8, 2^16) differ in one (P01) or two adjacent
+    (P05) bytes of the CRC's input, a burst the CRC-8 (CRC-16) always detects: a frame
+    of sample k placed in sample k + jM fails its CRC for every 0 < j < 256 (P01:
+    re-sent up to 3839 samples later) and 0 < j < 65536 (P05). SYNC frames carry k
+    in full and keep the plain profile CRC.
 """
 
 from __future__ import annotations
@@ -30,6 +43,7 @@ __all__ = [
     "crc_function",
     "e2e_p01_crc",
     "e2e_p05_crc",
+    "freshness",
 ]
 
 E2EProfile = Literal["P01", "P05"]
@@ -91,7 +105,8 @@ def crc16(data: bytes | bytearray, init: int = 0xFFFF, xorout: int = 0x0000) -> 
     return binascii.crc_hqx(data, init) ^ xorout
 
 
-def e2e_p01_crc(data: bytes | bytearray, data_id: int, crc_byte: int = 0) -> int:
+def e2e_p01_crc(data: bytes | bytearray, data_id: int, crc_byte: int = 0,
+                fresh: int | None = None) -> int:
     """E2E Profile 01 CRC of a frame, Data ID mode BOTH.
 
     Parameters
@@ -102,16 +117,21 @@ def e2e_p01_crc(data: bytes | bytearray, data_id: int, crc_byte: int = 0) -> int
         16-bit Data ID; its low byte, then its high byte, precede the data.
     crc_byte : int
         Offset of the CRC byte.
+    fresh : int, optional
+        Freshness value F of a reading frame (:func:`freshness`); None: a SYNC's CRC.
 
     Returns
     -------
     int
         CRC-8 (poly 0x1D, start 0x00, final XOR 0x00), 0..255.
     """
-    return crc_function("P01", data_id, crc_byte)(data)
+    if fresh is None:
+        return crc_function("P01", data_id, crc_byte)(data)
+    return crc_function("P01", data_id, crc_byte, fresh=True)(data, fresh)
 
 
-def e2e_p05_crc(data: bytes | bytearray, data_id: int, crc_byte: int = 0) -> int:
+def e2e_p05_crc(data: bytes | bytearray, data_id: int, crc_byte: int = 0,
+                fresh: int | None = None) -> int:
     """E2E Profile 05 CRC of a frame.
 
     Parameters
@@ -122,20 +142,43 @@ def e2e_p05_crc(data: bytes | bytearray, data_id: int, crc_byte: int = 0) -> int
         16-bit Data ID; its low byte, then its high byte, follow the data.
     crc_byte : int
         Offset of the (little-endian) CRC.
+    fresh : int, optional
+        Freshness value F of a reading frame (:func:`freshness`); None: a SYNC's CRC.
 
     Returns
     -------
     int
         CRC-16/CCITT-FALSE, 0..65535.
     """
-    return crc_function("P05", data_id, crc_byte)(data)
+    if fresh is None:
+        return crc_function("P05", data_id, crc_byte)(data)
+    return crc_function("P05", data_id, crc_byte, fresh=True)(data, fresh)
 
 
 #: Bytes of the CRC in a payload, per E2E profile.
 CRC_BYTES = {"P01": 1, "P05": 2}
 
 
-def body_crc_function(profile: E2EProfile, data_id: int) -> Callable[[bytes | bytearray], int]:
+def freshness(index: int, modulus: int) -> int:
+    """Freshness value ``F = k div M`` of sample ``index``: what its counter does not say.
+
+    Parameters
+    ----------
+    index : int
+        Sample index k >= 0.
+    modulus : int
+        Counter range M.
+
+    Returns
+    -------
+    int
+        F; the CRC of a reading frame covers ``F mod 2^(8 CRC_BYTES)``.
+    """
+    return index // modulus
+
+
+def body_crc_function(profile: E2EProfile, data_id: int,
+                      fresh: bool = False) -> Callable[..., int]:
     """The E2E CRC of one message as a function of its payload without the CRC bytes.
 
     The Data ID is fixed per message, so it is folded in once: P01's Data ID prefix
@@ -147,11 +190,14 @@ def body_crc_function(profile: E2EProfile, data_id: int) -> Callable[[bytes | by
         AUTOSAR E2E profile.
     data_id : int
         16-bit Data ID.
+    fresh : bool
+        A reading message's CRC: it also covers the freshness value (module docstring),
+        the function's second argument.
 
     Returns
     -------
-    callable(bytes) -> int
-        The CRC of the payload's other bytes, in order.
+    callable(bytes) -> int, or callable(bytes, int) -> int if ``fresh``
+        The CRC of the payload's other bytes, in order (and of freshness value F).
     """
     if not 0 <= data_id <= 0xFFFF:
         raise ValueError(f"data_id: must be in 0..65535, got {data_id}")
@@ -159,6 +205,16 @@ def body_crc_function(profile: E2EProfile, data_id: int) -> Callable[[bytes | by
     if profile == "P01":
         table = _T8
         start = table[table[lo] ^ hi]  # init 0: the two Data ID bytes, folded once
+        if fresh:
+            starts = [table[start ^ f] for f in range(256)]  # then the freshness byte
+
+            def p01f(body: bytes | bytearray, f: int) -> int:
+                reg = starts[f & 0xFF]
+                for byte in body:
+                    reg = table[reg ^ byte]
+                return reg
+
+            return p01f
 
         def p01(body: bytes | bytearray) -> int:
             reg = start
@@ -169,6 +225,11 @@ def body_crc_function(profile: E2EProfile, data_id: int) -> Callable[[bytes | by
         return p01
     if profile == "P05":
         tail, hqx = bytes((lo, hi)), binascii.crc_hqx
+        if fresh:
+            def p05f(body: bytes | bytearray, f: int) -> int:
+                return hqx((f & 0xFFFF).to_bytes(2, "little"), hqx(tail, hqx(body, 0xFFFF)))
+
+            return p05f
 
         def p05(body: bytes | bytearray) -> int:
             return hqx(tail, hqx(body, 0xFFFF))
@@ -177,8 +238,8 @@ def body_crc_function(profile: E2EProfile, data_id: int) -> Callable[[bytes | by
     raise ValueError(f"E2E profile: must be P01 or P05, not {profile!r}")
 
 
-def crc_function(profile: E2EProfile, data_id: int,
-                 crc_byte: int = 0) -> Callable[[bytes | bytearray], int]:
+def crc_function(profile: E2EProfile, data_id: int, crc_byte: int = 0,
+                 fresh: bool = False) -> Callable[..., int]:
     """The E2E CRC of one message as a function of its whole payload.
 
     Parameters
@@ -189,14 +250,20 @@ def crc_function(profile: E2EProfile, data_id: int,
         16-bit Data ID.
     crc_byte : int
         Offset of the CRC in the payload; its bytes are skipped.
+    fresh : bool
+        Also cover a freshness value, the second argument (reading messages).
 
     Returns
     -------
-    callable(bytes) -> int
+    callable(bytes) -> int, or callable(bytes, int) -> int if ``fresh``
         The CRC of a payload (:func:`body_crc_function` of its other bytes).
     """
-    body = body_crc_function(profile, data_id)
+    body = body_crc_function(profile, data_id, fresh)
     after = crc_byte + CRC_BYTES[profile]
+    if fresh:
+        if crc_byte == 0:
+            return lambda data, f: body(data[after:], f)
+        return lambda data, f: body(data[:crc_byte] + data[after:], f)
     if crc_byte == 0:
         return lambda data: body(data[after:])
     return lambda data: body(data[:crc_byte] + data[after:])

@@ -88,6 +88,7 @@ class Reason(enum.Enum):
     # receiver-level
     DUPLICATE = "duplicate"  # same slot of an open sample again
     LATE = "late"  # SYNC of a sample already handed out or declared lost
+    STALE = "stale"  # reading of a sample already handed out or declared lost
     NO_SYNC = "no_sync"  # reading whose counter matches no open sample
     IMPLAUSIBLE_INDEX = "implausible_index"  # unconfirmed SYNC index jump
     AMBIGUOUS = "ambiguous"  # reading whose counter is an open sample's and a held jump's
@@ -154,8 +155,9 @@ def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[
     lo_bits, hi_bits = crc.shift, crc.shift + crc.mask.bit_length()
     body = f"(p >> {hi_bits})" if lo_bits == 0 else \
         f"((p & {(1 << lo_bits) - 1:#x}) | (p >> {hi_bits}) << {lo_bits})"
+    fresh = ", f" if slots else ""  # a reading's CRC covers its freshness value f
     with_crc = f"    p |= _crc({body}.to_bytes({length - hi_bits // 8 + lo_bits // 8}, " \
-        f"'little')) << {lo_bits}"
+        f"'little'){fresh}) << {lo_bits}"
 
     def packer(head: str, values: list[str], add_crc: bool) -> list[str]:
         le = " | ".join(put(v, f) for v, f in zip(values, fields, strict=True) if not f.big)
@@ -170,7 +172,7 @@ def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[
     src = packer("def pack(v):", [f"v[{i}]" for i in range(len(fields))], False)
     if slots:  # Counter, then Reading, Saturated, Invalid per slot
         values = ["c", *(f"{a}[{j}]" for j in slots for a in ("raw", "sat", "inv"))]
-        src += packer("def encode(c, raw, sat, inv):", values, True)
+        src += packer("def encode(c, raw, sat, inv, f):", values, True)
     else:
         src += packer("def encode(c, index):", ["c", "index"], True)
     values = [get(f) for f in fields]
@@ -254,7 +256,9 @@ class Layout:
     index_max: int
     fields: tuple[_Field, ...] = field(repr=False)
     scales: tuple[tuple[float, float], ...] = field(repr=False)
-    crc: Callable[[bytes | bytearray], int] = field(repr=False)
+    #: crc(data) of a SYNC, crc(data, F) of a reading (F: the sample's freshness value,
+    #: :func:`gradnav.e2e.freshness`): the E2E CRC of a whole payload.
+    crc: Callable[..., int] = field(repr=False)
     # copies of message attributes read on every frame (a plain attribute is faster)
     name: str = field(init=False)
     frame_id: int = field(init=False)
@@ -270,7 +274,7 @@ class Layout:
     #: unpack(data) -> list of int: raw values of :attr:`fields` in a payload of the
     #: message's length.
     unpack: Callable[[bytes | bytearray], list[int]] = field(init=False, repr=False)
-    #: encode(counter, index) (SYNC) or encode(counter, raw, sat, inv) (readings, from
+    #: encode(counter, index) (SYNC) or encode(counter, raw, sat, inv, F) (readings, from
     #: one sample's flat k * 3 + a lists) -> bytearray: the payload, E2E CRC included.
     encode: Callable[..., bytearray] = field(init=False, repr=False)
     #: read(data) -> tuple: what decoding needs of a payload (see ``_compile``).
@@ -289,7 +293,8 @@ class Layout:
         slots = self.slots if self.kind == "reading" else ()
         crc = _field(self.message.get_signal_by_name("CRC"), self.length)
         code = _compile(self.fields, crc, self.length, slots, self.scales,
-                        body_crc_function(self.e2e_profile, self.data_id))
+                        body_crc_function(self.e2e_profile, self.data_id,
+                                          fresh=self.kind == "reading"))
         for name in ("pack", "unpack", "encode", "read"):
             put(self, name, code[name])
 
@@ -299,9 +304,15 @@ class Layout:
             return data[self.crc_byte]
         return data[self.crc_byte] | (data[self.crc_byte + 1] << 8)
 
-    def put_crc(self, data: bytearray) -> None:
-        """Write the E2E CRC into ``data`` in place."""
-        crc = self.crc(data)
+    def crc_ok(self, data: bytes | bytearray, index: int) -> bool:
+        """Whether ``data`` carries the E2E CRC of this message in sample ``index``."""
+        if self.kind == "reading":
+            return self.stored_crc(data) == self.crc(data, index // self.modulus)
+        return self.stored_crc(data) == self.crc(data)
+
+    def put_crc(self, data: bytearray, index: int = 0) -> None:
+        """Write the E2E CRC (of sample ``index``, for a reading) into ``data`` in place."""
+        crc = self.crc(data, index // self.modulus) if self.kind == "reading" else self.crc(data)
         data[self.crc_byte] = crc & 0xFF
         if self.e2e_profile == "P05":
             data[self.crc_byte + 1] = crc >> 8
@@ -511,7 +522,8 @@ class FrameCodec:
             index_max=int(names["SampleIndex"].maximum) if kind == "sync" else 0,
             fields=tuple(_field(names[n], int(msg.length)) for n in order),
             scales=tuple((float(names[n].scale), float(names[n].offset)) for n in rs),
-            crc=crc_function(profile, int(self._attr(msg, "E2E_DataID")), crc.start // 8),
+            crc=crc_function(profile, int(self._attr(msg, "E2E_DataID")), crc.start // 8,
+                             fresh=kind == "reading"),
         )
 
     def select(self, sync: str, readings: Sequence[str]) -> FrameSet:
@@ -684,7 +696,8 @@ class FrameCodec:
         msg = can.Message
         out = []
         for lay in frames.layouts:
-            data = lay.encode(counter, index) if lay is sync else lay.encode(counter, raw, sat, inv)
+            data = (lay.encode(counter, index) if lay is sync else
+                    lay.encode(counter, raw, sat, inv, index // frames.modulus))
             out.append(msg(timestamp=timestamp, arbitration_id=lay.frame_id,
                            is_extended_id=lay.extended, is_fd=lay.fd, bitrate_switch=lay.brs,
                            data=data, channel=channel,
@@ -693,7 +706,8 @@ class FrameCodec:
 
     # -- decoding ------------------------------------------------------------------
 
-    def decode(self, msg: can.Message, frames: FrameSet | None = None) -> Sync | Reading:
+    def decode(self, msg: can.Message, frames: FrameSet | None = None,
+               index: int | None = None) -> Sync | Reading:
         """Decode one frame with every check the data path needs.
 
         Parameters
@@ -702,6 +716,12 @@ class FrameCodec:
             Any frame.
         frames : FrameSet, optional
             If given, data-path frames of this DBC outside it raise ``WRONG_PROFILE``.
+        index : int, optional
+            The sample a reading frame is taken to belong to: its CRC covers the
+            sample's freshness value (:mod:`gradnav.e2e`), so it is checked only when
+            the sample is named. None: a reading's CRC is *not* checked here (the
+            receiver checks it with :meth:`Layout.crc_ok` once the counter names the
+            sample). A SYNC carries its index and is always checked.
 
         Returns
         -------
@@ -736,8 +756,11 @@ class FrameCodec:
             crc, counter, index = lay.read(data)
         else:
             crc, counter, readings, values, saturated, invalid = lay.read(data)
-        if crc != lay.crc(data):
-            raise FrameError(Reason.BAD_CRC, f"{lay.name}: CRC mismatch", lay)
+        if lay.kind == "sync":
+            if crc != lay.crc(data):
+                raise FrameError(Reason.BAD_CRC, f"{lay.name}: CRC mismatch", lay)
+        elif index is not None and crc != lay.crc(data, index // lay.modulus):
+            raise FrameError(Reason.BAD_CRC, f"{lay.name}: CRC mismatch in sample {index}", lay)
         if counter >= lay.modulus:
             raise FrameError(Reason.BAD_COUNTER,
                              f"{lay.name}: counter {counter} outside 0..{lay.modulus - 1}", lay)

@@ -156,9 +156,13 @@ class FrameProfile:
         return self.codec.encode_sample(index, specific_force, self.frames,
                                         **kwargs)  # type: ignore[arg-type]
 
-    def decode(self, msg: can.Message) -> Sync | Reading:
-        """Decode a frame; frames of the DBC outside this profile are ``WRONG_PROFILE``."""
-        return self.codec.decode(msg, self.frames)
+    def decode(self, msg: can.Message, index: int | None = None) -> Sync | Reading:
+        """Decode a frame; frames of the DBC outside this profile are ``WRONG_PROFILE``.
+
+        ``index``: the sample a reading is checked for (its CRC covers the sample's
+        freshness value; None: not checked, see :meth:`FrameCodec.decode`).
+        """
+        return self.codec.decode(msg, self.frames, index)
 
 
 _CLASSIC_READINGS = tuple(f"NM{k}_{a}" for k in range(4) for a in "XYZ")

@@ -13,20 +13,50 @@ Rules (see :mod:`gradnav.frames` for the frames, :mod:`gradnav.profiles` for whi
 messages make up a sample):
 
 * A SYNC with index k opens sample k. A reading frame joins the open sample whose
-  index matches its counter (``k mod M``); the open samples span fewer than M
-  indices, so the match is unique.
+  index matches its counter (``k mod M``) if its CRC holds *for that sample* (the CRC
+  of a reading covers the sample's freshness value, see Freshness below); the open
+  samples span fewer than M indices, so the match is unique.
+* A reading of a sample already handed out or declared lost is rejected as
+  ``stale``, whatever its counter says: it never replaces a reading.
 * Sample k is declared lost once a SYNC with an index above ``k + window`` arrived:
   up to ``window`` samples of reordering are tolerated, at the cost of that much
   latency behind a loss (none when nothing is lost).
 * A SYNC jumping more than ``max_jump`` samples ahead is held as implausible (a CRC-8
   collision on a corrupted frame would otherwise end the stream) until the next SYNC
-  confirms it. While it is held, a reading with its counter is rejected
-  (``ambiguous``) rather than joined to an open sample with the same counter.
+  confirms it. While it is held, its readings are rejected (``no_sync``); one whose CRC
+  holds for both the held sample and an open one (a jump of a multiple of 256 M) is
+  ``ambiguous``.
 * Every frame is accounted for: ``received == used + rejected + pending``, each
   rejection counted by :class:`~gradnav.frames.Reason`; after :meth:`Receiver.flush`
   nothing is pending.
 * A reading frame that arrives before its own SYNC is rejected (``no_sync``); the
   SYNC has the lowest frame ID, so CAN arbitration never lets a reading overtake it.
+
+Freshness: the choice against the AUTOSAR E2E profiles
+-------------------------------------------------------
+A P01 counter has 4 bits (0..14): a reading re-sent 15 samples later passes the
+counter and a plain P01 CRC, and would replace the genuine reading of that sample
+(which would then be the "duplicate"). AUTOSAR's profiles offer no cure within 8
+bytes: P01's Data ID modes (BOTH, ALT, LOW, NIBBLE) only vary which part of the
+*Data ID* enters the CRC; P02 picks one of 16 Data IDs by the counter (still period
+15); P04/P07 have a 16/32-bit explicit counter but a 12/20-byte header; P05's 8-bit
+counter wraps every 256 samples. gradnav keeps each profile's frames and counter and
+adds an *implicit header* to the CRC of a reading frame, as the Data ID itself is:
+the sample's freshness value ``F = k div M``, known to both sides and sent by neither
+(SecOC's truncated freshness value, without a MAC): P01 covers ``F mod 2^8`` after
+the Data ID, P05 ``F mod 2^16`` after its Data ID (:mod:`gradnav.e2e`). The frame
+layout (the DBC) is unchanged; SYNC frames carry k in full and keep the plain CRC.
+
+* A reading of sample k placed in sample k + jM fails the CRC for 0 < j < 256 (P01,
+  a re-send up to 3839 samples late) or 0 < j < 65536 (P05), always: the two CRC
+  inputs differ in one byte (two adjacent bytes), a burst the CRC detects.
+* A reading whose CRC fails for the sample its counter names is tried as a frame of
+  the sample ``M, 2M, ... stale_epochs M`` before (and of the held jump's sample, and
+  of the sample the counter places it at when no open sample has its counter); if it
+  holds for one, the frame is classified by that index (``stale`` if closed). A
+  corrupted frame passes one of these tries by chance with probability about
+  (tries) / 2^8 (P01), / 2^16 (P05): it is then counted ``stale`` instead of
+  ``bad_crc``, and rejected either way.
 
 :class:`BusReader` drains a bus in a background thread (a SocketCAN receive socket
 holds only a few hundred frames) and feeds the receiver in the caller's thread.
@@ -292,6 +322,9 @@ class Receiver:
         A pause between frames longer than this many periods counts as a silence.
     bitrate, data_bitrate : float, optional
         Bit rates for the bus-time accounting, bit/s; the profile's defaults if omitted.
+    stale_epochs : int
+        Counter periods a reading whose CRC fails for its open sample is tried back
+        as a stale frame (module docstring, Freshness); beyond, it counts ``bad_crc``.
 
     Notes
     -----
@@ -301,7 +334,8 @@ class Receiver:
 
     def __init__(self, profile: FrameProfile | str = DEFAULT, *, sample_step: float = 0.01,
                  window: int = 2, max_jump: int = 100, silence_periods: float = 10.0,
-                 bitrate: float | None = None, data_bitrate: float | None = None) -> None:
+                 bitrate: float | None = None, data_bitrate: float | None = None,
+                 stale_epochs: int = 2) -> None:
         self.profile = get_profile(profile)
         self.codec = self.profile.codec
         self._frames = self.profile.frames
@@ -313,6 +347,9 @@ class Receiver:
             raise ValueError(f"window: must be in 0..{self._modulus // 2 - 1}, got {window}")
         if max_jump < window + 1:
             raise ValueError(f"max_jump: must be > window, got {max_jump}")
+        if stale_epochs < 0:
+            raise ValueError(f"stale_epochs: must be >= 0, got {stale_epochs}")
+        self.stale_epochs = int(stale_epochs)
         self.h = float(sample_step)
         self.window, self.max_jump = int(window), int(max_jump)
         self.silence_s = silence_periods * self.h
@@ -374,14 +411,15 @@ class Receiver:
         lay = frame.layout
         ch = self._chan[lay]
         ch.frames += 1
-        # AUTOSAR's per-frame status from the counter alone; the health counters come
-        # from the sample index (see ChannelStats), which also resyncs the checker.
+        # AUTOSAR's per-frame status from the counter alone (of a reading, once its CRC
+        # holds for a sample); the health counters come from the sample index (see
+        # ChannelStats), which also resyncs the checker.
         checker = self._checkers[lay]
-        ch.e2e[_E2E_KEY[checker.check(frame.counter)]] += 1
         if lay.kind == "sync":
+            ch.e2e[_E2E_KEY[checker.check(frame.counter)]] += 1
             out = self._on_sync(frame, ch)  # type: ignore[arg-type]
         else:
-            out = self._on_reading(frame, ch)  # type: ignore[arg-type]
+            out = self._on_reading(frame, ch, msg.data, checker)  # type: ignore[arg-type]
         newest = self._seq.get(lay)
         if newest is not None:  # the index knows what the counter cannot (jumps > M/2)
             checker.resync(newest % lay.modulus)
@@ -430,25 +468,48 @@ class Receiver:
             self._seq[lay] = index
         return False
 
-    def _index_without_sync(self, lay: Layout, counter: int) -> tuple[int | None, bool]:
-        """Sample index of a reading no open sample matches, and whether it is late.
+    def _index_without_sync(self, lay: Layout, counter: int) -> int | None:
+        """Sample index a reading no open sample matches would have, from its counter.
 
-        Late: the counter names a sample closed within the window. Else the held SYNC
-        of an unconfirmed jump, if the counter matches it; else the index nearest the
-        Data ID's newest (or the newest SYNC) with this counter, within M/2.
+        The held SYNC of an unconfirmed jump, if the counter matches it; else the
+        index nearest the Data ID's newest (or the newest SYNC) with this counter,
+        within M/2. Its CRC then says whether the frame is of that sample.
         """
         m = self._modulus
-        if self._next is not None:
-            for d in range(self.window + 1):
-                if (self._next - 1 - d) % m == counter:
-                    return self._next - 1 - d, True
         if self._candidate is not None and self._candidate % m == counter:
-            return self._candidate, False
+            return self._candidate
         ref = self._seq.get(lay, self._newest)
         if ref is None:
-            return None, False
+            return None
         step = (counter - ref) % m
-        return ref + (step if step <= m // 2 else step - m), False
+        return ref + (step if step <= m // 2 else step - m)
+
+    def _locate(self, lay: Layout, data: bytes | bytearray, counter: int,
+                k: int | None) -> int | None:
+        """The sample whose CRC a reading carries, other than the open sample ``k``.
+
+        Tried: the held SYNC of a jump with this counter, the index the counter
+        places it at without an open sample, then ``stale_epochs`` counter periods
+        before (``k`` or that index). None: no sample's CRC holds (a corrupted frame).
+        """
+        m, ok = self._modulus, lay.crc_ok
+        cand = self._candidate
+        if cand is not None and cand % m == counter and cand != k and ok(data, cand):
+            return cand
+        ref = k
+        if ref is None:
+            ref = self._index_without_sync(lay, counter)
+            if ref is None:
+                return None
+            if ref != cand and ref >= 0 and ok(data, ref):
+                return ref
+        for back in range(1, self.stale_epochs + 1):
+            j = ref - back * m
+            if j < 0:
+                break
+            if ok(data, j):
+                return j
+        return None
 
     def _reject(self, reason: Reason, n: int = 1) -> None:
         self.stats.rejected[reason.value] += n
@@ -494,23 +555,36 @@ class Receiver:
         ch.used += 1
         return out
 
-    def _on_reading(self, frame: Reading, ch: ChannelStats) -> list[Sample | Gap]:
+    def _on_reading(self, frame: Reading, ch: ChannelStats, data: bytes | bytearray,
+                    checker: E2EChecker) -> list[Sample | Gap]:
         lay = frame.layout
-        k = self._by_counter.get(frame.counter)
-        slot = self._slot[lay]
-        if k is None:
-            # LATE only where the counter names a just-closed sample; beyond that a
-            # 4-bit counter cannot tell a late frame from one whose SYNC was lost.
-            index, late = self._index_without_sync(lay, frame.counter)
+        counter = frame.counter
+        k = self._by_counter.get(counter)
+        if k is None or not lay.crc_ok(data, k):
+            # Not the open sample's frame: the CRC (which covers the sample's freshness
+            # value) names the sample it is of, or none (corrupted).
+            index = self._locate(lay, data, counter, k)
+            if index is None:
+                ch.crc_failures += 1
+                ch.e2e[E2EStatus.WRONG_CRC.value] += 1
+                self._reject(Reason.BAD_CRC)
+                return []
+            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
             dup = self._sequence(lay, index, ch)
-            self._reject(Reason.DUPLICATE if dup else Reason.LATE if late else Reason.NO_SYNC)
+            # a sample already handed out or declared lost: stale, never replacing
+            # anything; else its SYNC has not arrived (lost, or held as a jump)
+            self._reject(Reason.DUPLICATE if dup else Reason.STALE
+                         if self._next is not None and index < self._next else Reason.NO_SYNC)
             return []
-        if self._candidate is not None and self._candidate % self._modulus == frame.counter:
-            # The held SYNC of a jump has this counter too: after an outage the frame is
-            # the jump's, and joining k would hand out k with another sample's reading.
-            # Not classified: which sample it belongs to is unknown.
+        ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+        cand = self._candidate
+        if cand is not None and cand % self._modulus == counter and lay.crc_ok(data, cand):
+            # The held SYNC of a jump has this counter and freshness value too (a jump
+            # of a multiple of 256 M): joining k could hand out k with another sample's
+            # reading. Not classified: which sample it belongs to is unknown.
             self._reject(Reason.AMBIGUOUS)
             return []
+        slot = self._slot[lay]
         op = self._open[k]
         repeat = bool(op.filled >> slot & 1)
         if not repeat and self._seq.get(lay) == k - 1:

@@ -48,15 +48,17 @@ def _check_layout(lay: Layout, rng: np.random.Generator) -> None:
         assert bytes(lay.pack([raw[n] for n in names])) == want, (msg.name, raw)
         # the encoder's form: the payload with its E2E CRC (gradnav.e2e, checked against
         # AUTOSAR and crccheck in test_crc.py), readings from a sample's flat lists
+        # (a reading's CRC also covers its sample's freshness value f, any f here)
+        f = int(rng.integers(0, 2**40)) if lay.kind == "reading" else None
         crc = (e2e_p01_crc if lay.e2e_profile == "P01" else e2e_p05_crc)(want, lay.data_id,
-                                                                        lay.crc_byte)
+                                                                        lay.crc_byte, f)
         sealed = msg.encode({**raw, "CRC": crc}, scaling=False, strict=False)
         if lay.kind == "reading":
             flat = {a: [0] * 12 for a in ("raw", "sat", "inv")}
             for j, r, s, i in zip(lay.slots, lay.reading_signals, lay.saturated_signals,
                                   lay.invalid_signals, strict=True):
                 flat["raw"][j], flat["sat"][j], flat["inv"][j] = raw[r], raw[s], raw[i]
-            got = lay.encode(raw["Counter"], flat["raw"], flat["sat"], flat["inv"])
+            got = lay.encode(raw["Counter"], flat["raw"], flat["sat"], flat["inv"], f)
         else:
             got = lay.encode(raw["Counter"], raw["SampleIndex"])
         assert bytes(got) == sealed, (msg.name, raw)
@@ -95,7 +97,7 @@ def test_decoded_values_equal_cantools_scaled_decode(name):
         x = rng.normal(size=(4, 3)) * 10.0 ** rng.uniform(-12, 1, size=(4, 3))  # no clamping
         sat, inv = rng.random((4, 3)) < 0.2, rng.random((4, 3)) < 0.2
         for m in profile.encode_sample(k, x, saturated=sat, invalid=inv)[1:]:
-            got: Reading = profile.decode(m)
+            got: Reading = profile.decode(m, k)
             ref = got.layout.message.decode(bytes(m.data), decode_choices=False)
             for i, a in enumerate(got.layout.axes):
                 assert got.values[i].hex() == float(ref[got.layout.reading_signals[i]]).hex()
@@ -135,7 +137,7 @@ def test_motorola_signals_pack_as_cantools_does(tmp_path: Path):
         x = rng.normal(size=(4, 3)) * 9.81
         got = np.zeros((4, 3))
         for m in profile.encode_sample(5, x)[1:]:
-            r = profile.decode(m)
+            r = profile.decode(m, 5)
             for a, v in zip(r.layout.axes, r.values, strict=True):
                 got[r.layout.newtonmeter, a] = v
         assert np.array_equal(got, codec.quantize(x)[0])

@@ -83,9 +83,12 @@ def test_p05_crc_anywhere_skips_its_bytes(data, data_id, draw):
     assert e2e.e2e_p05_crc(data, data_id, at) == want
 
 
+K = 123457  # the sample of _frames
+
+
 def _frames(name: str) -> list:
     rng = np.random.default_rng(3)
-    return get_profile(name).encode_sample(123457, rng.normal(size=(4, 3)) * 30)
+    return get_profile(name).encode_sample(K, rng.normal(size=(4, 3)) * 30)
 
 
 @pytest.mark.parametrize("name", ["classic", "fd"])
@@ -93,13 +96,13 @@ def test_every_single_bit_flip_is_detected(name):
     codec = get_profile(name).codec
     n = 0
     for msg in _frames(name):
-        codec.decode(msg)  # the intact frame is accepted
+        codec.decode(msg, index=K)  # the intact frame is accepted
         for bit in range(8 * len(msg.data)):
             data = bytearray(msg.data)
             data[bit // 8] ^= 1 << (bit % 8)
             bad = _copy(msg, data)
             with pytest.raises(FrameError) as err:
-                codec.decode(bad)
+                codec.decode(bad, index=K)
             assert err.value.reason is Reason.BAD_CRC
             n += 1
     assert n == (8 * (8 + 12 * 8) if name == "classic" else 8 * (12 + 4 * 24))
@@ -122,5 +125,45 @@ def test_frame_under_another_known_id_fails_crc(name):
             moved = _copy(a, a.data)
             moved.arbitration_id = b.arbitration_id
             with pytest.raises(FrameError) as err:
-                codec.decode(moved)
+                codec.decode(moved, index=K)
             assert err.value.reason is Reason.BAD_CRC
+
+
+@pytest.mark.parametrize("name, periods", [("classic", range(1, 256)),
+                                           ("fd", [*range(1, 300), 4095, 65535])])
+def test_reading_placed_a_whole_counter_period_later_fails_its_crc(name, periods):
+    """Freshness: the CRC of a reading covers F = k div M, so the frame of sample K
+    fails in sample K + jM (same counter) for every j the implicit byte(s) tell apart."""
+    profile = get_profile(name)
+    m = profile.modulus
+    for msg in _frames(name)[1:]:
+        profile.decode(msg, K)
+        for j in periods:
+            with pytest.raises(FrameError) as err:
+                profile.decode(msg, K + j * m)
+            assert err.value.reason is Reason.BAD_CRC
+
+
+def test_freshness_wraps_where_documented():
+    """P01 covers F mod 2^8: 256 periods (3840 samples) later the frame passes again."""
+    profile = get_profile("classic")
+    for msg in _frames("classic")[1:]:
+        assert profile.decode(msg, K + 256 * 15).counter == K % 15
+
+
+@pytest.mark.parametrize("fresh", [0, 1, 255, 256, 70000])
+def test_reading_crc_is_the_profile_crc_over_the_freshness_header(fresh):
+    """P01: Data ID low, high, then F mod 2^8 precede the data (oracle: the bitwise
+    reference above); P05: Data ID then F mod 2^16 (low, high) follow the data."""
+    rng = np.random.default_rng(fresh)
+    data = rng.integers(0, 256, size=8, dtype=np.uint8).tobytes()
+    data_id = 0x1103
+    crc = 0xFF
+    for part in (bytes([data_id & 0xFF]), bytes([data_id >> 8]), bytes([fresh & 0xFF]),
+                 data[1:]):
+        crc = _autosar_crc8(part, crc, False)
+    assert e2e.e2e_p01_crc(data, data_id, fresh=fresh) == crc ^ 0xFF
+    fd = rng.integers(0, 256, size=24, dtype=np.uint8).tobytes()
+    want = crccheck.crc.Crc16CcittFalse.calc(fd[2:] + bytes((data_id & 0xFF, data_id >> 8))
+                                             + (fresh & 0xFFFF).to_bytes(2, "little"))
+    assert e2e.e2e_p05_crc(fd, data_id, fresh=fresh) == want

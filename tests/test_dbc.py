@@ -117,7 +117,7 @@ def test_extremes_round_trip_bit_exactly(name):
     assert codec.decode(frames[0]).index == 2**48 - 1
     got = np.zeros((4, 3))
     for msg in frames[1:]:
-        r = codec.decode(msg)
+        r = codec.decode(msg, index=2**48 - 1)
         for a, v in zip(r.layout.axes, r.values, strict=True):
             got[r.layout.newtonmeter, a] = v
         assert not any(r.saturated)
@@ -134,7 +134,7 @@ def test_any_raw_value_is_exact_in_float64(raw):
     assert int(back[0]) == raw and not sat[0]
     assert _exact(float(v[0]), raw)
     msg = CLASSIC.encode_sample(0, np.full((4, 3), float(v[0])))[1]
-    assert CLASSIC.decode(msg).values[0] == float(v[0])
+    assert CLASSIC.decode(msg, 0).values[0] == float(v[0])
 
 
 @pytest.mark.parametrize("name", ["classic", "fd"])
@@ -143,7 +143,7 @@ def test_saturation_clamps_and_flags(name):
     x = np.zeros((4, 3))
     x[0, 0], x[1, 2], x[3, 1] = 200.0, -np.inf, 140.0
     frames = profile.encode_sample(5, x)
-    decoded = [profile.decode(m) for m in frames[1:]]
+    decoded = [profile.decode(m, 5) for m in frames[1:]]
     flat = {(r.layout.newtonmeter, a): (v, s) for r in decoded
             for a, v, s in zip(r.layout.axes, r.values, r.saturated, strict=True)}
     assert flat[0, 0] == (RAW_MAX * 1e-12, True)
@@ -159,7 +159,7 @@ def test_nan_needs_invalid_flag():
         CLASSIC.encode_sample(0, x)
     inv = np.zeros((4, 3), bool)
     inv[2, 1] = True
-    r = CLASSIC.decode(CLASSIC.encode_sample(0, x, invalid=inv)[1 + 2 * 3 + 1])
+    r = CLASSIC.decode(CLASSIC.encode_sample(0, x, invalid=inv)[1 + 2 * 3 + 1], 0)
     assert r.values == (0.0,) and r.invalid == (True,)
 
 
@@ -179,7 +179,7 @@ def test_counter_wraps_around(name, modulus):
     checkers: dict[str, E2EChecker] = {}
     for k in range(3 * modulus - 2, 3 * modulus + 3):
         for msg in profile.encode_sample(k, np.zeros((4, 3))):
-            r = profile.decode(msg)
+            r = profile.decode(msg, k)
             assert r.counter == k % modulus
             chk = checkers.setdefault(r.layout.name, E2EChecker(r.layout.modulus, 3))
             status = chk.check(r.counter)

@@ -142,14 +142,14 @@ def test_reading_late_but_within_window_is_used():
     check_against_truth(samples, x)
 
 
-def test_frame_after_its_sample_closed_is_late():
+def test_frame_after_its_sample_closed_is_stale():
     x = truth()
     blocks = stream_frames(x)
     blocks[23].insert(1, blocks[20].pop(5))  # right after SYNC 23 closed sample 20
-    blocks[33].append(blocks[30].pop(5))  # 3 samples later: the counter cannot tell
+    blocks[33].append(blocks[30].pop(5))  # 3 samples later: its CRC names sample 30
     samples, gaps, rx = run(flat(blocks))
     assert gaps == [Gap(20, 1, 20 * H), Gap(30, 1, 30 * H)]
-    assert rx.stats.rejected == {"incomplete": 24, "late": 1, "no_sync": 1}
+    assert rx.stats.rejected == {"incomplete": 24, "stale": 2}
 
 
 def test_bad_crc_and_wrong_length_and_unknown_id():
@@ -302,7 +302,8 @@ def test_held_jump_with_an_open_sample_s_counter_never_mixes_samples(profile, lo
     assert gaps == [Gap(10, lost + 2, 10 * H)]
     check_against_truth(samples[:10], x[:10])
     check_against_truth(samples[10:], x[12:], k0=k_after + 1)
-    assert rx.stats.rejected == {"incomplete": 2, "implausible_index": 1, "ambiguous": per - 1}
+    # their CRCs name the held sample, not sample 10 (another freshness value)
+    assert rx.stats.rejected == {"incomplete": 2, "implausible_index": 1, "no_sync": per - 1}
     assert rx.stats.counter_jumps == per and rx.stats.out_of_order == 0
     assert rx.stats.duplicates == 0
 
@@ -324,7 +325,7 @@ def test_late_frame_of_a_lost_sync_is_placed_backwards_not_ahead():
     blocks[33].append(blocks[30].pop(5))
     samples, gaps, rx = run(flat(blocks))
     assert gaps == [Gap(30, 1, 30 * H)] and rx.stats.rejected == {"incomplete": 12,
-                                                                   "no_sync": 1}
+                                                                   "stale": 1}
     assert rx.stats.out_of_order == 1 and rx.stats.duplicates == 0
     assert rx.stats.counter_jumps == 1  # the slot's frame of sample 31 after 29
 
@@ -475,3 +476,19 @@ def test_bus_error_is_reported_after_the_frames_before_it():
         assert reader.error is not None
     bus.shutdown()
     assert [s.index for s in got] == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("profile, lag", [("classic", 15), ("classic", 30), ("classic", 7),
+                                          ("classic", 16), ("fd", 256), ("fd", 3)])
+def test_reading_re_sent_later_is_stale_and_never_replaces(profile, lag):
+    """A reading frame of sample 5 re-sent ``lag`` samples later, before the genuine
+    frame of that period: at a multiple of M it passes the counter (issue 9: it used to
+    replace the genuine reading); it is ``stale``, the genuine one is used."""
+    x = truth(lag + 20, seed=5)
+    blocks = stream_frames(x, profile)
+    blocks[5 + lag].insert(1, blocks[5][2])  # right after the SYNC of sample 5 + lag
+    samples, gaps, rx = run(flat(blocks), profile=profile)
+    assert [s.index for s in samples] == list(range(lag + 20)) and gaps == []
+    check_against_truth(samples, x)  # bit-exact: nothing replaced
+    assert rx.stats.rejected == {"stale": 1}
+    assert rx.stats.duplicates == 0 and rx.stats.out_of_order == 1
