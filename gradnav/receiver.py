@@ -563,6 +563,10 @@ class Receiver:
         if k is None or not lay.crc_ok(data, k):
             # Not the open sample's frame: the CRC (which covers the sample's freshness
             # value) names the sample it is of, or none (corrupted).
+            if k is None and self._newest is None and self._candidate is None:
+                # before any SYNC: no sample to check the CRC for
+                self._reject(Reason.NO_SYNC)
+                return []
             index = self._locate(lay, data, counter, k)
             if index is None:
                 ch.crc_failures += 1

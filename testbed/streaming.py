@@ -11,6 +11,9 @@ sender needs on a real bus:
   retried with exponential backoff and counted; a frame is never dropped silently: if
   the bus does not drain within ``max_retry_s`` of wall time, blocked sends included,
   the stream fails with an error;
+* optional fault injection (:mod:`testbed.faults`): sensor kinds on the readings
+  before the codec, frame kinds on the frames between the codec and the bus; without
+  faults the send loop is the plain one;
 * an optional log through python-can's writers chosen by extension (``.log`` candump,
   ``.asc``, ``.blf``), stamped with the nominal sample schedule so that
   ``python -m can.player``, ``canplayer`` and ``cantools decode`` replay and decode it.
@@ -25,7 +28,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from os import PathLike
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import can
 import can.cli
@@ -34,6 +37,9 @@ import numpy as np
 
 from gradnav.bustiming import bus_load, sample_frame_times
 from gradnav.profiles import DEFAULT, FrameProfile, get_profile
+
+if TYPE_CHECKING:
+    from testbed.faults import FaultInjector
 
 __all__ = [
     "LOG_SUFFIXES",
@@ -78,6 +84,8 @@ class StreamStats:
         Name of the frame profile.
     bus_load : float
         Worst-case-stuffing load of the data path at the given bit rates, 0..1.
+    faults : int
+        Faults injected (:attr:`testbed.faults.FaultInjector.events`).
     """
 
     samples: int = 0
@@ -91,6 +99,7 @@ class StreamStats:
     sample_step: float = 0.0
     profile: str = DEFAULT
     bus_load: float = 0.0
+    faults: int = 0
 
     @property
     def frames_per_s(self) -> float:
@@ -200,6 +209,7 @@ def stream(
     data_bitrate: float | None = None,
     send_timeout: float = 0.1,
     max_retry_s: float = 5.0,
+    faults: FaultInjector | None = None,
 ) -> StreamStats:
     """Send samples as frames, SYNC first, one sample period each.
 
@@ -231,6 +241,9 @@ def stream(
     max_retry_s : float
         Give up on a frame (raise) once the bus has refused it for this long, s of
         wall time from its first send attempt, time blocked in ``bus.send`` included.
+    faults : testbed.faults.FaultInjector, optional
+        Faults to inject (its record fills as the stream goes; frames it still holds
+        are sent after the last sample).
 
     Returns
     -------
@@ -268,6 +281,18 @@ def stream(
     timeout = _first_timeout(send_timeout, max_retry_s)
     writer = can.Logger(log) if log is not None else None
     wall0, mono0 = time.time(), time.monotonic()
+    inject = faults if faults is not None and not faults.empty else None
+
+    def put(msg: can.Message) -> None:  # the faults' path: any number of frames a period
+        start = monotonic()
+        try:
+            send(msg, timeout=timeout)
+        except (can.CanOperationError, OSError) as exc:
+            _send(bus, msg, stats, send_timeout, max_retry_s, start, exc)
+        stats.frames += 1
+        if writer is not None:
+            writer.on_message_received(msg)
+
     k0: int | None = None
     last: int | None = None
     try:
@@ -292,6 +317,21 @@ def stream(
                 stats.max_lateness_s = max(stats.max_lateness_s, lateness)
                 if lateness > sample_step / speed:  # behind by a whole (paced) period
                     stats.late_samples += 1
+            if inject is not None:
+                try:
+                    sf, sat = inject.readings(k, sf)
+                    batch = encode(k, sf, frames, channel=channel, saturated=sat)
+                except ValueError as exc:
+                    raise ValueError(f"samples[{n}] (index {k}): {exc}") from None
+                base = wall0 + t_nominal
+                for msg, dt in zip(batch, offsets, strict=True):
+                    msg.timestamp = base + dt
+                for msg in inject.frames(k, batch):
+                    put(msg)
+                stats.samples += 1
+                if progress is not None:
+                    progress(stats.samples, total)
+                continue
             try:
                 batch = encode(k, sf, frames, channel=channel)
             except ValueError as exc:
@@ -310,7 +350,12 @@ def stream(
             stats.samples += 1
             if progress is not None:
                 progress(stats.samples, total)
+        if inject is not None:
+            for msg in inject.drain():
+                put(msg)
     finally:
+        if faults is not None:
+            stats.faults = len(faults.events)
         stats.elapsed_s = time.monotonic() - mono0
         if writer is not None:
             writer.stop()
