@@ -71,6 +71,7 @@ among the specs of that kind), like :mod:`testbed.sensor_models`'s streams (keys
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import re
@@ -89,6 +90,8 @@ from gradnav.profiles import DEFAULT, FrameProfile, get_profile
 
 __all__ = [
     "FAULTS_FILE",
+    "add_fault_argument",
+    "injector_for",
     "KINDS",
     "FaultEvent",
     "FaultInjector",
@@ -572,3 +575,31 @@ def _copy(msg: can.Message, data: bytes | bytearray | None = None) -> can.Messag
                        bitrate_switch=msg.bitrate_switch,
                        data=bytearray(msg.data if data is None else data),
                        channel=msg.channel, is_rx=False)
+
+
+def add_fault_argument(parser: argparse.ArgumentParser) -> None:
+    """``--fault SPEC`` (repeatable) on a testbed subcommand."""
+    parser.add_argument("--fault", action="append", default=[], metavar="SPEC",
+                        help="inject a fault, e.g. loss:rate=0.01 or burst:at=60s,for=30 "
+                        f"(repeatable; kinds: {', '.join(KINDS)}; see testbed.faults)")
+
+
+def injector_for(scenario: str | PathLike[str], specs: Sequence[str], *, seed: int,
+                 sample_step: float, profile: FrameProfile | str = DEFAULT,
+                 overrides: dict[str, Any] | None = None) -> FaultInjector | None:
+    """The injector of a run: the scenario's ``gradnav/faults``, then ``--fault`` specs.
+
+    Returns None when there is no fault (the stream's plain path).
+
+    Raises
+    ------
+    InputError
+        A bad spec (the scenario's are checked when it loads).
+    """
+    from testbed.scenario import load
+
+    text = load(scenario, overrides)["faults"]
+    parsed = parse_faults(text) + parse_faults(list(specs))
+    if not parsed:
+        return None
+    return FaultInjector(parsed, seed=seed, sample_step=sample_step, profile=profile)

@@ -23,6 +23,7 @@ import tempfile
 import threading
 import time
 import uuid
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -139,6 +140,7 @@ def run_hil(
     data_bitrate: float | None = None,
     overrides: dict[str, Any] | None = None,
     traffic_log: bool = True,
+    faults: Sequence[str] = (),
 ) -> HilRun:
     """Simulate, stream, receive, estimate; return the run read back from its files.
 
@@ -167,6 +169,9 @@ def run_hil(
     traffic_log : bool
         Record the traffic as ``traffic.log`` (the health plots need it; a campaign
         does not). On SocketCAN it is always recorded.
+    faults : sequence of str
+        Fault specs to inject (:mod:`testbed.faults`), after the scenario's own; the
+        record goes to ``run/faults.json``.
 
     Returns
     -------
@@ -180,17 +185,23 @@ def run_hil(
     scenario = Path(scenario)
     out = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="hil-"))
     out.mkdir(parents=True, exist_ok=True)
+    from testbed.faults import injector_for
+
     sim = simulate(scenario, duration, seed, progress=console is not None, overrides=overrides)
     sim.save(out / "run")
+    inj = injector_for(scenario, faults, seed=seed, sample_step=sim.sample_step,
+                       profile=profile, overrides=overrides)
     interface = interface or "virtual"
     if interface == "virtual":
         stats = _virtual(sim, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}", profile,
-                         console, bitrate, data_bitrate, traffic_log)
+                         console, bitrate, data_bitrate, traffic_log, inj)
     else:
         if channel is None:
             raise BusError(f"-c CHANNEL is required with -i {interface}")
         stats = _separate_processes(sim, out, interface, channel, profile, console, bitrate,
-                                    data_bitrate)
+                                    data_bitrate, inj)
+    if inj is not None:
+        inj.save(out / "run")
     import mujoco
 
     meta = {
@@ -205,6 +216,7 @@ def run_hil(
         "versions": {"gradnav": __version__, "mujoco": mujoco.__version__,
                      "python": sys.version.split()[0]},
         "stream": stats,
+        "faults": inj.counts() if inj is not None else {},
         "wall_time_s": time.monotonic() - t_start,
     }
     (out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
@@ -223,7 +235,7 @@ def load_run(directory: str | Path) -> HilRun:
 
 
 def _virtual(sim, out: Path, channel: str, profile: FrameProfile, console, bitrate,
-             data_bitrate, traffic_log: bool = True) -> dict:
+             data_bitrate, traffic_log: bool = True, faults=None) -> dict:
     """Streamer thread and navigator in this process, on python-can's virtual bus."""
     import can
 
@@ -247,7 +259,7 @@ def _virtual(sim, out: Path, channel: str, profile: FrameProfile, console, bitra
                                      sample_step=sim.sample_step, pace="max",
                                      log=out / "traffic.log" if traffic_log else None,
                                      bitrate=bitrate,
-                                     data_bitrate=data_bitrate)
+                                     data_bitrate=data_bitrate, faults=faults)
         except Exception as exc:  # handed to the main thread, which raises it
             result["error"] = exc
 
@@ -304,7 +316,7 @@ def _stream_dict(st) -> dict:
 
 def _separate_processes(sim, out: Path, interface: str, channel: str, profile: FrameProfile,
                         console,
-                        bitrate, data_bitrate) -> dict:
+                        bitrate, data_bitrate, faults=None) -> dict:
     """The navigator as its own process on the bus; the streamer here, in real time."""
     import can
 
@@ -356,7 +368,7 @@ def _separate_processes(sim, out: Path, interface: str, channel: str, profile: F
         with display:
             st = stream(enumerate(sim.specific_force), tx_bus, profile=profile,
                         sample_step=sim.sample_step, pace="realtime", progress=progress,
-                        bitrate=bitrate, data_bitrate=data_bitrate)
+                        bitrate=bitrate, data_bitrate=data_bitrate, faults=faults)
             display.update(force=True, estimator="solving (whole record and paper)…")
             try:
                 stdout, _ = est.communicate(timeout=600)

@@ -31,6 +31,8 @@ name                              kind   meaning (default)
 ``omega0_error_range``            num    |delta omega0_i| uniform in [lo, hi], random sign
 ``error_model``                   text   what the navigator estimates: a registered
                                          error model (``arm_lengths``, ``biases``, ...)
+``faults``                        text   faults ``testbed run``/``hil`` inject, specs
+                                         joined by ``;`` (:mod:`testbed.faults`) (none)
 ================================  =====  ==============================================
 
 Each motion law adds the parameters it reads (:attr:`testbed.motions.MotionLaw.PARAMS`;
@@ -89,6 +91,7 @@ _SCHEMA: dict[str, tuple[str, int | None, Any]] = {
     "saturation": ("num", 1, 0.0),
     "omega0_error_range": ("num", 2, [0.0, 0.0]),
     "error_model": ("text", None, "arm_lengths"),
+    "faults": ("text", None, ""),
 }
 _CHOICES = {
     "field_model": ("paper", "ellipsoid"),
@@ -257,6 +260,13 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
                     raise _fail(path, elem, "values must be finite")
         if key in _CHOICES and value is not None and value not in _CHOICES[key]:
             raise _fail(path, elem, f"must be one of {', '.join(_CHOICES[key])}, got {value!r}")
+        if key == "faults" and value:
+            from testbed.faults import parse_faults
+
+            try:
+                parse_faults(value)
+            except InputError as exc:
+                raise _fail(path, elem, str(exc)) from None
         if key == "error_model" and value not in ERROR_MODELS:
             raise _fail(path, elem, f"unknown error model {value!r}: registered are "
                         f"{', '.join(ERROR_MODELS.names())}")

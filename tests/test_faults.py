@@ -16,6 +16,7 @@ from collections import Counter
 import can
 import numpy as np
 import pytest
+from _support import ROOT, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -388,3 +389,52 @@ def test_random_fault_mixes_are_accounted_for(specs, seed, profile):
                                      else range(e.first_index, e.first_index + e.count))]
     assert seen == list(range(seen[0], seen[0] + len(seen))) if seen else True
     assert st_.samples == len(samples)
+
+
+# -- the commands ----------------------------------------------------------------
+
+PAPER = ROOT / "models" / "paper1993.xml"
+
+
+def _one_line(proc, *needles: str) -> None:
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+
+
+def _with_faults(tmp_path, data: str):
+    text = PAPER.read_text()
+    at = text.index('<numeric name="gradnav/latitude_deg"')
+    path = tmp_path / "faulty.xml"
+    path.write_text(text[:at] + f'<text name="gradnav/faults" data="{data}"/>\n' + text[at:])
+    return path
+
+
+def test_testbed_run_writes_the_fault_record(tmp_path):
+    scen = _with_faults(tmp_path, "burst:at=10,for=5")
+    out = tmp_path / "out"
+    run_cli("testbed", "run", str(scen), "-i", "virtual", "--duration", "0.5", "--out",
+            str(out), "--fault", "dlc:rate=0.05", "--fault", "duplicate:rate=0.05",
+            "--seed", "3")
+    rec = json.loads((out / FAULTS_FILE).read_text())
+    assert rec["specs"] == ["burst:at=10,for=5", "dlc:rate=0.05", "duplicate:rate=0.05"]
+    assert rec["counts"]["burst"] == 13 * 5 and rec["counts"]["dlc"] > 0
+    assert rec["seed"] == 3
+    assert sorted({e["sample"] for e in rec["events"] if e["kind"] == "burst"}) == list(
+        range(10, 15))
+
+
+@pytest.mark.parametrize("cmd", ["run", "hil"])
+def test_bad_fault_spec_is_one_line_before_any_work(tmp_path, cmd):
+    extra = ["-i", "virtual"] if cmd == "run" else ["--quiet"]
+    proc = run_cli("testbed", cmd, str(PAPER), *extra, "--fault", "loss:rate=1.5",
+                   check=False)
+    _one_line(proc, "fault 'loss:rate=1.5': rate=1.5: a rate must be in [0, 1]")
+
+
+def test_bad_fault_in_a_scenario_names_the_file_and_element(tmp_path):
+    scen = _with_faults(tmp_path, "loss:rate=0.01;brust:at=3")
+    proc = run_cli("testbed", "run", str(scen), "-i", "virtual", check=False)
+    _one_line(proc, str(scen), '<text name="gradnav/faults">', "unknown kind 'brust'")

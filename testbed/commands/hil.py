@@ -32,6 +32,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--report", type=Path, metavar="DIR",
                    help="write report.json, the traffic log and the plots here")
     p.add_argument("--quiet", action="store_true", help="no live progress")
+    from testbed.faults import add_fault_argument
+
+    add_fault_argument(p)
     p.set_defaults(func=run)
     return p
 
@@ -44,7 +47,10 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from gradnav.profiles import profile_from_args
+    from testbed.faults import parse_faults
     from testbed.hil import print_table, run_hil, write_plots
+
+    parse_faults(args.fault)  # a bad --fault: one line, before the simulation
 
     cfg = bus_config(args)
     interface = cfg["interface"] if cfg else "virtual"
@@ -63,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     run_ = run_hil(args.scenario, interface=interface, channel=channel, profile=profile,
                    duration=args.duration, seed=args.seed, directory=out,
                    console=None if args.quiet else console, bitrate=bitrate,
-                   data_bitrate=data_bitrate)
+                   data_bitrate=data_bitrate, faults=args.fault)
     console.print()
     print_table(run_, console)
     if args.report is not None:

@@ -23,6 +23,7 @@ from gradnav.cliutil import add_bus_arguments, bus_config, open_bus, positive_fl
 from gradnav.exceptions import BusError, InputError, ScenarioError
 from gradnav.profiles import add_profile_argument, profile_from_args
 from gradnav.record import check_output_dir, check_output_file
+from testbed.faults import add_fault_argument, injector_for, parse_faults
 from testbed.streaming import LOG_SUFFIXES, default_pace, parse_pace, stream
 
 
@@ -45,6 +46,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help=f"also log the frames ({', '.join(LOG_SUFFIXES)}, by extension)")
     p.add_argument("--out", type=Path, metavar="DIR",
                    help="write readings.npz, truth.npz and nav.toml there")
+    add_fault_argument(p)
     p.set_defaults(func=run)
     return p
 
@@ -67,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output_dir(args.out)
     profile = profile_from_args(args)  # unknown name: UnknownNameError, one line, exit 2
+    parse_faults(args.fault)  # a bad --fault: one line, before the bus and the simulation
     try:
         fd = profile.fd  # reads and checks the profile's DBC selection
     except ValueError as exc:
@@ -87,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
         sim = _simulate(args)
         sf = np.asarray(sim.specific_force, dtype=np.float64)
         h = float(sim.sample_step)
+        faults = injector_for(args.scenario, args.fault, seed=args.seed, sample_step=h,
+                              profile=profile)
         k0 = round(float(np.asarray(sim.t)[0]) / h) if len(sf) else 0
         samples = [(k0 + i, sf[i]) for i in range(len(sf))]
         console = Console()
@@ -113,12 +118,14 @@ def run(args: argparse.Namespace) -> int:
 
                 stats = stream(samples, bus, profile=profile, sample_step=h, pace=pace,
                                log=args.log, progress=tick, bitrate=bitrate,
-                               data_bitrate=data_bitrate)
+                               data_bitrate=data_bitrate, faults=faults)
         except KeyboardInterrupt:
             # What went on the bus, and no more: the log is closed by stream(), the run
             # directory holds the samples sent and says it is partial.
             if args.out is not None:
                 sim.truncated(sent).save(args.out)
+                if faults is not None:
+                    faults.save(args.out)
             console.print(f"interrupted after {sent} of {len(samples)} samples"
                           + (f": {args.out}/ holds those samples (run.json: complete false)"
                              if args.out is not None else "")
@@ -131,6 +138,8 @@ def run(args: argparse.Namespace) -> int:
         bus.shutdown()
     if args.out is not None:
         sim.save(args.out)
+        if faults is not None:
+            faults.save(args.out)
 
     table = Table(title="testbed run")
     table.add_column("quantity")
@@ -143,6 +152,8 @@ def run(args: argparse.Namespace) -> int:
         ("bus load (at sample rate)", f"{100 * stats.bus_load:.1f} %"),
         ("ENOBUFS retries", f"{stats.enobufs_retries} ({stats.frames_retried} frames)"),
         ("late samples", f"{stats.late_samples} (max {1e3 * stats.max_lateness_s:.2f} ms)"),
+        *((("faults injected", ", ".join(f"{k} {v}" for k, v in faults.counts().items())
+            or "none"),) if faults is not None else ()),
     ):
         table.add_row(name, value)
     console.print(table)
