@@ -67,12 +67,14 @@ from __future__ import annotations
 import enum
 import math
 import queue
+import re
 import threading
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from os import PathLike
+from pathlib import Path
 
 import can
 import numpy as np
@@ -377,6 +379,7 @@ class Receiver:
                       for lay in self.codec.layouts.values()}
         self._times: dict[tuple[int, bool, bool, bool], float] = {}  # wire time by format
         self._decode = self.codec.decode
+        self._foreign: set[Layout] = set()  # messages of other profiles seen
 
     # -- public --------------------------------------------------------------------
 
@@ -437,6 +440,47 @@ class Receiver:
             yield from self.feed(msg)
         if flush:
             yield from self.flush()
+
+    @property
+    def open_samples(self) -> int:
+        """Samples whose SYNC arrived and that are neither handed out nor lost yet."""
+        return len(self._open)
+
+    def why_no_samples(self) -> str | None:
+        """Why frames came but no sample did, with what to try; None otherwise.
+
+        E.g. ``0 of 1200 frames matched profile classic: 1200 are frames of profile fd:
+        try --profile fd``.
+        """
+        st = self.stats
+        if st.samples:
+            return None
+        if not st.received:
+            return "no frames"
+        from gradnav.profiles import PROFILES
+
+        head = f"0 of {st.received} frames matched profile {self.profile.name}"
+        rej = st.rejected
+        foreign = rej[Reason.WRONG_PROFILE.value]
+        if foreign:
+            others = [n for n in PROFILES.names() if n != self.profile.name
+                      and self._foreign <= get_profile(n).frames.members]
+            try_ = f": try --profile {others[0]}" if others else ""
+            which = f"of profile {others[0]}" if others else "of another profile of the DBC"
+            return f"{head}: {foreign} are frames {which}{try_}"
+        worst = max(rej, key=rej.__getitem__) if rej else None
+        if worst == Reason.UNKNOWN_ID.value:
+            return (f"{head}: {rej[worst]} have IDs that are not in the DBC "
+                    f"({self.codec.source})")
+        if worst in (Reason.WRONG_LENGTH.value, Reason.WRONG_FORMAT.value):
+            fd = self.profile.fd
+            return (f"{head}: {rej[worst]} have the {'classic' if fd else 'CAN FD'} "
+                    f"format or length of another profile: try --profile "
+                    f"{'classic' if fd else 'fd'}")
+        if st.pending:
+            return f"{head}: {st.pending} frames still pending (the log ends within a sample)"
+        reasons = ", ".join(f"{k} {v}" for k, v in sorted(rej.items()))
+        return f"{head}: rejected {reasons}"
 
     def silent_for(self, now: float) -> float:
         """Seconds since the last frame, by the frames' clock (0 before any frame)."""
@@ -519,6 +563,8 @@ class Receiver:
         lay = err.layout
         if lay is None:
             return
+        if err.reason is Reason.WRONG_PROFILE:
+            self._foreign.add(lay)  # for why_no_samples
         ch = self._chan[lay]
         ch.frames += 1
         if err.reason is Reason.BAD_CRC:
@@ -695,13 +741,81 @@ class Receiver:
         return Sample(op.index, op.index * self.h, values, status)
 
 
+_CANDUMP = re.compile(
+    r"^\((?P<t>[0-9]+(?:\.[0-9]*)?)\)\s+(?P<chan>\S+)\s+(?P<id>[0-9A-Fa-f]+)#"
+    r"(?P<fd>#[0-9A-Fa-f])?(?P<data>[0-9A-Fa-f]*|[Rr][0-9]*)(?:\s+[RTrt])?$")
+
+
+def _candump_line_error(line: str) -> str | None:
+    """What is wrong with one candump ``-L`` line (python-can's ``.log``), or None."""
+    m = _CANDUMP.match(line)
+    if m is not None:
+        if len(m["id"]) not in (3, 8):
+            return f"ID {m['id']!r} is not 3 (standard) or 8 (extended) hex digits"
+        if not m["data"][:1].lower() == "r" and len(m["data"]) % 2:
+            return "the data has an odd number of hex digits (cut off?)"
+        return None
+    fields = line.split()
+    if not fields or not re.fullmatch(r"\([0-9]+(?:\.[0-9]*)?\)", fields[0]):
+        head = fields[0] if fields else ""
+        return f"timestamp {head!r} is not '(seconds)'"
+    if len(fields) < 3:
+        return f"expected '(timestamp) channel id#data', got {len(fields)} field(s)"
+    if "#" not in fields[2]:
+        return f"frame {fields[2]!r} is not id#data"
+    return f"frame {fields[2]!r} is not id#data with hex digits"
+
+
+def _check_log(path: Path) -> None:
+    """Refuse a text log whose format does not match its name, or a bad candump line.
+
+    A candump ``-L`` file (``.log``) is checked line by line before python-can reads
+    it (its reader accepts a line cut in the middle of the data as a shorter frame,
+    and fails with Python's unpack error on others). candump and python-can end every
+    line with a newline: a last line without one was cut off, and is refused too.
+    """
+    suffix = path.suffix.lower()
+    if suffix not in (".log", ".asc"):
+        return
+    try:
+        text = path.read_text(encoding="ascii", errors="strict")
+    except UnicodeDecodeError as exc:
+        raise LogError(f"{path}: not a text log (byte {exc.start} is not ASCII)") from None
+    lines = text.splitlines()
+    first = next((ln.strip() for ln in lines if ln.strip()), "")
+    looks_candump = _CANDUMP.match(first) is not None
+    if suffix == ".asc":
+        if looks_candump:
+            raise LogError(f"{path}: not an ASC file: its first line looks like candump "
+                           "-L ('(time) channel id#data'): name it .log")
+        return
+    for n, line in enumerate(lines, 1):
+        s = line.strip()
+        if not s:
+            continue
+        why = _candump_line_error(s)
+        if why is None and n == len(lines) and not text.endswith(("\n", "\r")):
+            why = "the file ends inside this line (cut off?): no newline after it"
+        if why is not None:
+            if n == 1 and s.lower().startswith(("date ", "base ")):
+                why += "; the file looks like ASC: name it .asc"
+            raise LogError(f"{path}:{n}: {why}: {s[:60]!r}")
+
+
 def log_frames(path: str | PathLike[str]) -> Iterator[can.Message]:
     """Yield the frames of a log file, turning reader failures into :class:`LogError`.
 
     python-can's readers raise whatever their parser meets (``ValueError`` on a short
     candump line, ``struct.error`` in a truncated BLF, ...); a user gets one line that
-    names the file and the frame after which it failed, and the frames before it.
+    names the file and the frame after which it failed, and the frames before it. A
+    candump log (``.log``) is checked first, line by line: a bad or cut-off line is one
+    :class:`LogError` naming the file, the line and what is wrong; a candump file
+    named ``.asc`` is refused as such.
     """
+    p = Path(path)
+    if not p.is_file():
+        raise LogError(f"{path}: no such file")
+    _check_log(p)
     count = 0
     try:
         with can.LogReader(path) as reader:

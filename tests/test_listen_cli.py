@@ -31,4 +31,4 @@ def test_unreadable_log_is_one_line_naming_the_file(tmp_path):
     assert proc.returncode == 2
     err = proc.stderr.strip()
     assert "\n" not in err and "Traceback" not in err
-    assert str(bad) in err and "after 1 frames" in err
+    assert f"{bad}:2: timestamp 'not' is not '(seconds)'" in err

@@ -492,3 +492,113 @@ def test_reading_re_sent_later_is_stale_and_never_replaces(profile, lag):
     check_against_truth(samples, x)  # bit-exact: nothing replaced
     assert rx.stats.rejected == {"stale": 1}
     assert rx.stats.duplicates == 0 and rx.stats.out_of_order == 1
+
+
+# -- bad logs and interrupted listening (gradnav listen --log) ----------------------
+
+
+def write_log(path, blocks) -> None:
+    """A candump -L log of ``blocks`` (frames per sample), as python-can writes it."""
+    with can.Logger(str(path)) as log:
+        for m in flat(blocks):
+            log.on_message_received(m)
+
+
+def listen_refuses(path, *needles: str, args=()) -> str:
+    from _support import run_cli
+
+    proc = run_cli("gradnav", "listen", "--log", str(path), "--quiet", *args, check=False)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+@pytest.fixture
+def good_log(tmp_path):
+    path = tmp_path / "good.log"
+    write_log(path, stream_frames(truth(20)))
+    return path
+
+
+@pytest.mark.parametrize("cut, why", [
+    (-7, "the data has an odd number of hex digits (cut off?)"),  # inside the data
+    (-6, "the file ends inside this line (cut off?): no newline after it"),  # whole bytes
+    ("ts", "timestamp '(1000.19' is not '(seconds)'"),  # inside the timestamp
+])
+def test_a_log_cut_off_is_refused_naming_the_line(tmp_path, good_log, cut, why):
+    text = good_log.read_text()
+    lines = text.splitlines()
+    n = len(lines)
+    last = lines[-1]
+    if cut == "ts":
+        lines[-1] = last[:last.index(".") + 3]
+    else:
+        lines[-1] = last[:cut]
+    bad = tmp_path / "cut.log"
+    bad.write_text("\n".join(lines))  # no newline: the file ends where it was cut
+    listen_refuses(bad, f"{bad}:{n}: {why}")
+
+
+def test_a_bad_line_in_the_middle_names_file_line_and_reason(tmp_path, good_log):
+    lines = good_log.read_text().splitlines()
+    lines[7] = lines[7].split("#")[0]  # no data part
+    lines[9] = lines[9].replace(" ", "  ")  # extra spaces are fine
+    bad = tmp_path / "bad.log"
+    bad.write_text("\n".join(lines) + "\n")
+    listen_refuses(bad, f"{bad}:8: frame ", "is not id#data")
+
+
+def test_candump_named_asc_says_so(tmp_path, good_log):
+    bad = tmp_path / "really-candump.asc"
+    bad.write_text(good_log.read_text())
+    listen_refuses(bad, f"{bad}: not an ASC file: its first line looks like candump",
+                   "name it .log")
+
+
+def test_asc_named_log_says_so(tmp_path):
+    asc = tmp_path / "t.asc"
+    with can.Logger(str(asc)) as log:
+        for m in flat(stream_frames(truth(3))):
+            log.on_message_received(m)
+    bad = tmp_path / "really-asc.log"
+    bad.write_text(asc.read_text())
+    listen_refuses(bad, f"{bad}:1: ", "the file looks like ASC: name it .asc")
+
+
+@pytest.mark.parametrize("profile, other", [("fd", "classic"), ("classic", "fd")])
+def test_log_of_another_profile_gives_a_hint(tmp_path, profile, other):
+    path = tmp_path / f"{profile}.log"
+    write_log(path, stream_frames(truth(10), profile))
+    n = 10 * get_profile(profile).frames_per_sample
+    args = () if other == "classic" else ("--profile", "fd")
+    listen_refuses(path, f"{path}: 0 of {n} frames matched profile {other}: {n} are frames "
+                   f"of profile {profile}: try --profile {profile}", args=args)
+
+
+def test_interrupted_listen_leaves_open_samples_pending_not_lost(tmp_path, good_log,
+                                                                 monkeypatch):
+    """Ctrl-C while sample 12's frames are still coming: 12 stays pending, nothing lost."""
+    import json
+
+    from gradnav.cliutil import build_parser, dispatch
+    from gradnav.commands import listen
+
+    frames = list(can.LogReader(str(good_log)))
+    cut = 12 * 13 + 5  # SYNC and four readings of sample 12
+
+    def interrupted(path):
+        yield from frames[:cut]
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(listen, "log_frames", interrupted)
+    out = tmp_path / "rx.json"
+    parser = build_parser("gradnav", "gradnav.commands", ("listen",), "test")
+    code = dispatch(parser, ["listen", "--log", str(good_log), "--quiet", "--json", str(out)])
+    st_ = json.loads(out.read_text())["stats"]
+    assert code == 0
+    assert st_["samples"] == 12 and st_["missing_samples"] == 0 and st_["gaps"] == 0
+    assert st_["pending"] == 5 and st_["received"] == cut == st_["used"] + 5
+    assert json.loads(out.read_text())["open_samples"] == 1

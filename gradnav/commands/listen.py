@@ -25,7 +25,7 @@ from rich.live import Live
 from rich.table import Table
 
 from gradnav.cliutil import add_bus_arguments, bus_given, open_bus, positive_float
-from gradnav.exceptions import BusError, InputError
+from gradnav.exceptions import BusError, InputError, LogError
 from gradnav.profiles import add_profile_argument, profile_from_args
 from gradnav.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
 from gradnav.record import check_output_file
@@ -134,6 +134,7 @@ def _report(source: str, rx: Receiver, bitrate: float, data_bitrate: float) -> d
         "frames_per_s": st.received / span if span > 0 else 0.0,
         "bus_load": st.bus_time_s / span if span > 0 else 0.0,
         "stats": st.to_dict(),
+        "open_samples": rx.open_samples,
     }
 
 
@@ -186,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
 
     if live is not None:
         live.start()
+    interrupted = False
     try:
         if args.log is not None:
             t_end = None
@@ -199,16 +201,26 @@ def run(args: argparse.Namespace) -> int:
         else:
             _listen_bus(args, bus, rx, draw, keep)
     except KeyboardInterrupt:
-        pass
+        # Samples still open were cut by the interrupt, not lost on the bus: they stay
+        # pending (received = used + rejected + pending), never counted as missing.
+        interrupted = True
     finally:
         if bus is not None:
             bus.shutdown()
-        keep(rx.flush())
+        if not interrupted:
+            keep(rx.flush())
         if live is not None:
             live.update(view(None), refresh=True)
             live.stop()
         else:
             console.print(view(None))
+    if interrupted:
+        console.print(f"interrupted: {rx.open_samples} samples still open "
+                      f"({rx.stats.pending} frames pending), not counted as lost")
+    elif args.log is not None:
+        why = rx.why_no_samples()
+        if why is not None:
+            raise LogError(f"{args.log}: {why}")
     if args.json is not None:
         report = _report(source, rx, bitrate, data_bitrate)
         args.json.write_text(json.dumps(report, indent=2) + "\n")
