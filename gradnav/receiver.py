@@ -380,6 +380,8 @@ class Receiver:
         self._times: dict[tuple[int, bool, bool, bool], float] = {}  # wire time by format
         self._decode = self.codec.decode
         self._foreign: set[Layout] = set()  # messages of other profiles seen
+        # a frame of each of a few IDs not in the DBC, for why_no_samples
+        self._unknown: dict[tuple[bool, int], can.Message] = {}
 
     # -- public --------------------------------------------------------------------
 
@@ -410,6 +412,8 @@ class Receiver:
             frame = self._decode(msg, self._frames)
         except FrameError as err:
             self._reject_decoded(err)
+            if err.reason is Reason.UNKNOWN_ID and len(self._unknown) < 64:
+                self._unknown.setdefault((msg.is_extended_id, msg.arbitration_id), msg)
             return []
         lay = frame.layout
         ch = self._chan[lay]
@@ -470,8 +474,13 @@ class Receiver:
             return f"{head}: {foreign} are frames {which}{try_}"
         worst = max(rej, key=rej.__getitem__) if rej else None
         if worst == Reason.UNKNOWN_ID.value:
-            return (f"{head}: {rej[worst]} have IDs that are not in the DBC "
-                    f"({self.codec.source})")
+            # a registered profile whose DBC knows them (loading a profile reads its DBC)
+            knows = [n for n in PROFILES.names() if n != self.profile.name and all(
+                get_profile(n).codec.layout_for(m) in get_profile(n).frames.members
+                for m in self._unknown.values())]
+            try_ = f": try --profile {knows[0]}" if knows else ""
+            return (f"{head}: {rej[worst]} have IDs that are not in its DBC "
+                    f"({self.codec.source}){try_}")
         if worst in (Reason.WRONG_LENGTH.value, Reason.WRONG_FORMAT.value):
             fd = self.profile.fd
             return (f"{head}: {rej[worst]} have the {'classic' if fd else 'CAN FD'} "

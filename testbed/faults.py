@@ -584,22 +584,35 @@ def add_fault_argument(parser: argparse.ArgumentParser) -> None:
                         f"(repeatable; kinds: {', '.join(KINDS)}; see testbed.faults)")
 
 
-def injector_for(scenario: str | PathLike[str], specs: Sequence[str], *, seed: int,
-                 sample_step: float, profile: FrameProfile | str = DEFAULT,
-                 overrides: dict[str, Any] | None = None) -> FaultInjector | None:
+def injector_for(scenario_faults: str, specs: Sequence[str], *, seed: int,
+                 sample_step: float,
+                 profile: FrameProfile | str = DEFAULT) -> FaultInjector | None:
     """The injector of a run: the scenario's ``gradnav/faults``, then ``--fault`` specs.
 
-    Returns None when there is no fault (the stream's plain path).
+    Parameters
+    ----------
+    scenario_faults : str
+        The scenario's specs (a simulation's ``meta["faults"]``), ``;``-joined.
+    specs : sequence of str
+        ``--fault`` specs.
+    seed : int
+        Seed of the faults' generators (the run's seed).
+    sample_step : float
+        h, s.
+    profile : FrameProfile or str
+        The frame profile streamed.
+
+    Returns
+    -------
+    FaultInjector or None
+        None when there is no fault (the stream's plain path).
 
     Raises
     ------
     InputError
         A bad spec (the scenario's are checked when it loads).
     """
-    from testbed.scenario import load
-
-    text = load(scenario, overrides)["faults"]
-    parsed = parse_faults(text) + parse_faults(list(specs))
+    parsed = parse_faults(scenario_faults or "") + parse_faults(list(specs))
     if not parsed:
         return None
     return FaultInjector(parsed, seed=seed, sample_step=sample_step, profile=profile)

@@ -189,8 +189,8 @@ def run_hil(
 
     sim = simulate(scenario, duration, seed, progress=console is not None, overrides=overrides)
     sim.save(out / "run")
-    inj = injector_for(scenario, faults, seed=seed, sample_step=sim.sample_step,
-                       profile=profile, overrides=overrides)
+    inj = injector_for(sim.meta.get("faults", ""), faults, seed=seed,
+                       sample_step=sim.sample_step, profile=profile)
     interface = interface or "virtual"
     if interface == "virtual":
         stats = _virtual(sim, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}", profile,

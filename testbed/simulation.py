@@ -277,6 +277,7 @@ def simulate(
         "ideal": ideal,
         "duration_s": float(t[-1]),
         "overrides": {k: np.asarray(v).tolist() for k, v in (overrides or {}).items()},
+        "faults": p["faults"],  # the scenario's gradnav/faults specs (testbed.faults)
         "versions": {"gradnav": __version__, "mujoco": mujoco.__version__},
     }
     return RunRecord(t, readings, saturated, h, truth, nav, meta)

@@ -101,11 +101,14 @@ def test_third_party_profile_streams_and_decodes_bit_exactly(site, tmp_path):
     assert rep["profile"] == "alt" and rep["bitrate"] == 500_000
     assert rep["stats"]["received"] == rep["stats"]["used"] == 13 * n
 
-    # the packaged DBC does not know these IDs: the classic profile rejects every frame
-    _run(site, "gradnav", "listen", "--log", str(log), "--quiet", "--json",
-         str(tmp_path / "classic.json"))
-    st = json.loads((tmp_path / "classic.json").read_text())["stats"]
-    assert st["samples"] == 0 and st["rejected"] == {"unknown_id": 13 * n}
+    # the packaged DBC does not know these IDs: the classic profile rejects every frame,
+    # and says which profile would read them
+    proc = _run(site, "gradnav", "listen", "--log", str(log), "--quiet", "--json",
+                str(tmp_path / "classic.json"), check=False)
+    assert proc.returncode == 2 and not (tmp_path / "classic.json").exists()
+    assert proc.stderr.strip().endswith(
+        f"{log}: 0 of {13 * n} frames matched profile classic: {13 * n} have IDs that are "
+        f"not in its DBC ({packaged_dbc()}): try --profile alt")
 
     dbc = _run(site, "gradnav", "dbc", "--profile", "alt").stdout.strip()
     assert dbc == str(site / "altprof" / "alt.dbc")

@@ -90,8 +90,8 @@ def run(args: argparse.Namespace) -> int:
         sim = _simulate(args)
         sf = np.asarray(sim.specific_force, dtype=np.float64)
         h = float(sim.sample_step)
-        faults = injector_for(args.scenario, args.fault, seed=args.seed, sample_step=h,
-                              profile=profile)
+        faults = injector_for(getattr(sim, "meta", {}).get("faults", ""), args.fault,
+                              seed=args.seed, sample_step=h, profile=profile)
         k0 = round(float(np.asarray(sim.t)[0]) / h) if len(sf) else 0
         samples = [(k0 + i, sf[i]) for i in range(len(sf))]
         console = Console()
