@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from gradnav.cliutil import add_bus_arguments, bus_config, bus_given, open_bus, positive_float
-from gradnav.exceptions import InputError
+from gradnav.exceptions import InputError, LogError
 from gradnav.record import check_output_file, read_readings, read_truth
 
 
@@ -99,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
             from gradnav.receiver import log_frames
 
             feed_events(nav, rx.iter(log_frames(args.log)))
+            why = rx.why_no_samples()
+            if why is not None:  # e.g. an FD log read as classic: say what to try
+                raise LogError(f"{args.log}: {why}")
         else:
             _run_bus(args, rx, nav)
     res = nav.result()
