@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .registry import Registry
-from .tensor import check_arms, skew, sym, vee
+from .tensor import check_arms, differences, skew, sym, vee
 
 
 class ErrorModel:
@@ -109,6 +109,24 @@ class ErrorModel:
         """vee(Q_j), whose integral is r_j = vee(R_j) of (3.3); shape (n, m, 3)."""
         return vee(self.q_matrices(d))
 
+    def q_from_readings(self, f: ArrayLike) -> NDArray[np.float64]:
+        """Q_j(t) from the raw readings (n, 4, 3) m/s^2; shape (n, m, 3, 3).
+
+        What the navigator calls. Default :meth:`q_matrices` of the differences; a model
+        whose Q_j needs newtonmeter 0's own reading (a calibration map) overrides this.
+        """
+        return self.q_matrices(differences(f))
+
+    @property
+    def tolerance(self) -> NDArray[np.float64]:
+        """A priori size (1 sigma) of every coefficient, c units (m,): the error budget.
+
+        Infinite (no prior) by default. A finite value is a Gaussian prior on c_j: the
+        fits then stay determined where the motion excites a combination poorly, and
+        that combination's sigma is its tolerance (:func:`gradnav.matching.observability`).
+        """
+        return np.full(self.n_params, np.inf)
+
     def truth(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
         """The true coefficients c from the world's truth (``truth.npz`` as a mapping).
 
@@ -137,6 +155,30 @@ class ErrorModel:
         Default: every value of :meth:`errors`, flattened.
         """
         return np.concatenate([np.ravel(v) for v in self.errors(c, truth).values()])
+
+    def sigma(self, c: ArrayLike, cov: ArrayLike) -> dict[str, NDArray[np.float64]]:
+        """1 sigma of the physical values, keyed and shaped as :meth:`errors`.
+
+        Default: :meth:`report`'s derivative at c (central differences at 1e-3 of
+        :attr:`scale`) carried through the covariance of c (m, m); the keys of
+        :meth:`errors` in order.
+        """
+        c, cov = np.asarray(c, dtype=float), np.asarray(cov, dtype=float)
+        base = self.report(c)
+        jac = {k: np.zeros((np.size(v), self.n_params)) for k, v in base.items()}
+        step = 1e-3 * self.scale
+        for j in range(self.n_params):
+            e = np.zeros(self.n_params)
+            e[j] = step
+            hi, lo = self.report(c + e), self.report(c - e)
+            for k in base:
+                jac[k][:, j] = (np.ravel(hi[k]) - np.ravel(lo[k])) / (2 * step)
+        keys = self.error_keys
+        return {keys.get(k, k): np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", jm, cov, jm), 0.0))
+                .reshape(np.shape(base[k])) for k, jm in jac.items()}
+
+    error_keys: ClassVar[dict[str, str]] = {}
+    """:meth:`report` keys whose :meth:`errors` key differs (``{"rho": "rho_m"}``)."""
 
     def effective_arms(self, c: ArrayLike) -> NDArray[np.float64]:
         """What the readings' differences are divided by in the corrected N, m (3,).
@@ -188,6 +230,7 @@ class ArmLengths(ErrorModel):
     n_params = 3
     scale = 1e-3  # m^-1
     symbol, unit, paper_figure = "ρ", "m", "rho"
+    error_keys = {"rho": "rho_m"}
 
     @property
     def labels(self) -> list[str]:
@@ -295,6 +338,131 @@ class Biases(ErrorModel):
         return [(f"|b{i} − b0| [m/s²]", f"{np.linalg.norm(estimate['bias'][i]):.4e}",
                  f"{np.linalg.norm(b_true[i]):.4e}", f"{np.abs(errors['bias'][i]).max():.1e}",
                  self.paper_figure if i == 1 else None) for i in range(1, 4)]
+
+
+class Calibration(ErrorModel):
+    """Gradiometer calibration: per arm a bias, a map of a_0 and a map of the difference.
+
+    Newtonmeter k reads ``(I + E_k) f_k + b_k`` with ``E_k = diag(s_k) - Phi(m_k)``
+    (scale factors s_k, small misalignment rotation vectors m_k: testbed.sensor_models),
+    so the measured difference of arm i is, to first order in E,
+
+        D*_i = D_i + (E_i - E_0) a_0 + E_i D_i + (b_i - b_0),
+
+    and with the arm's length error ``d_i = 1/rho_i - 1/rho_i*`` the exact column of
+    ``N* - N = D*/rho* - D/rho`` is ``beta_i + G_i a_0 + H_i D*_i`` with
+
+        beta_i = (b_i - b_0)/rho_i,  G_i = (E_i - E_0)/rho_i,  H_i = E_i/rho_i - d_i I,
+
+    (a_0 and D*_i the *raw* readings: the products of two errors, ~1e-12 relative, are
+    below the noise). 21 coefficients per arm, 63 in all, in blocks ``beta`` (arm, axis),
+    ``G`` (arm, row, col), ``H`` (arm, row, col); each is linear in c with
+    ``Q = e_m e_i' x`` where x is 1, ``a_0[n]`` or ``D*_i[n]``. G is the differential
+    scale and misalignment that gradiometer calibration estimates; H holds the arm
+    length (its diagonal) and each newtonmeter's own scale and misalignment acting on
+    the small difference.
+
+    Where newtonmeter 0's specific force keeps its direction (a hull floating upright:
+    ``a_0 ~ g`` along body z), ``G_i[:, z] a_0`` is a constant like ``beta_i``: those
+    combinations are not separable, and the fit holds them at the :attr:`tolerance`
+    (the error budget) instead; :func:`gradnav.matching.observability` names them.
+    """
+
+    name = "calibration"
+    n_params = 63
+    scale = 1e-6  # s^-2 (beta), s^-2 / (m/s^2) (G, H)
+    symbol, unit = "c", "1"
+    BUDGET = {"beta": 1e-5, "G": 1e-5, "H": 1e-5, "H_diag": 1e-2}
+    """A priori 1 sigma of the coefficients (c units): biases ~1e-6 m/s^2, scale factors
+    and misalignments ~1e-6, arm errors ~1e-3 m (on the diagonal of H), each well inside
+    its tolerance."""
+
+    def _blocks(self, c: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
+        c = np.asarray(c, dtype=float)
+        return c[:9].reshape(3, 3), c[9:36].reshape(3, 3, 3), c[36:].reshape(3, 3, 3)
+
+    @property
+    def labels(self) -> list[str]:
+        """``beta1x``, ``G1xy`` (row x, column y of arm 1's G), ``H1xy``, ..."""
+        ax = "xyz"
+        return ([f"beta{i + 1}{ax[m]}" for i in range(3) for m in range(3)]
+                + [f"{b}{i + 1}{ax[m]}{ax[n]}" for b in "GH" for i in range(3)
+                   for m in range(3) for n in range(3)])
+
+    @property
+    def tolerance(self) -> NDArray[np.float64]:
+        """:attr:`BUDGET` per coefficient (63,)."""
+        h = np.full((3, 3, 3), self.BUDGET["H"])
+        h[:, np.arange(3), np.arange(3)] = self.BUDGET["H_diag"]
+        return np.concatenate([np.full(9, self.BUDGET["beta"]),
+                               np.full(27, self.BUDGET["G"]), h.ravel()])
+
+    def q_matrices(self, d: ArrayLike) -> NDArray[np.float64]:
+        """Not defined from the differences alone: Q needs a_0 (:meth:`q_from_readings`)."""
+        raise TypeError("the calibration model's Q_j need newtonmeter 0's readings: "
+                        "call q_from_readings(f)")
+
+    def q_from_readings(self, f: ArrayLike) -> NDArray[np.float64]:
+        """Q_j from the readings (n, 4, 3) m/s^2; shape (n, 63, 3, 3)."""
+        f = np.asarray(f, dtype=float)
+        d = differences(f)
+        n = len(f)
+        q = np.zeros((n, 3, 7, 3, 3, 3))  # (n, arm, [1, a0 x3, D x3], row m, Q row, Q col)
+        for i in range(3):
+            for m in range(3):
+                q[:, i, 0, m, m, i] = 1.0
+                for k in range(3):
+                    q[:, i, 1 + k, m, m, i] = f[:, 0, k]
+                    q[:, i, 4 + k, m, m, i] = d[:, k, i]
+        beta = q[:, :, 0].reshape(n, 9, 3, 3)
+        g = np.moveaxis(q[:, :, 1:4], 2, 3).reshape(n, 27, 3, 3)  # (arm, m, n)
+        h = np.moveaxis(q[:, :, 4:7], 2, 3).reshape(n, 27, 3, 3)
+        return np.concatenate([beta, g, h], axis=1)
+
+    def truth(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
+        """beta, G, H from the truth's ``rho``, ``bias``, ``scale`` and ``misalignment``."""
+        for k in ("rho", "bias", "scale", "misalignment"):
+            if truth.get(k) is None:
+                raise ValueError(f"the calibration model needs the true {k}")
+        rho = check_arms(truth["rho"])
+        b = np.asarray(truth["bias"], dtype=float)
+        e = (np.einsum("ki,ij->kij", np.asarray(truth["scale"], dtype=float), np.eye(3))
+             - skew(np.asarray(truth["misalignment"], dtype=float)))  # (4, 3, 3)
+        beta = (b[1:] - b[0]) / rho[:, None]
+        g = (e[1:] - e[0]) / rho[:, None, None]
+        h = e[1:] / rho[:, None, None] - (1.0 / rho - 1.0 / self.arms)[:, None, None] * np.eye(3)
+        return np.concatenate([beta.ravel(), g.ravel(), h.ravel()])
+
+    def report(self, c: ArrayLike) -> dict[str, NDArray[np.float64]]:
+        """``bias`` (4, 3) m/s^2 (b_0 = 0), ``differential`` (3, 3, 3) and ``own`` (3, 3, 3).
+
+        Physical values at the told arms: ``rho_i* beta_i``, ``rho_i* G_i``, ``rho_i* H_i``.
+        """
+        beta, g, h = self._blocks(c)
+        b = np.zeros((4, 3))
+        b[1:] = beta * self.arms[:, None]
+        return {"bias": b, "differential": g * self.arms[:, None, None],
+                "own": h * self.arms[:, None, None]}
+
+    def errors(self, c: ArrayLike, truth: Mapping[str, ArrayLike]) -> dict[str, NDArray]:
+        """:meth:`report` of ``c - truth(c)``: the errors in the same physical units."""
+        return self.report(np.asarray(c, dtype=float) - self.truth(truth))
+
+    def coefficient_errors(self, c: ArrayLike, truth: Mapping[str, ArrayLike]) -> NDArray:
+        """Every coefficient's error at the told arms, flat (63,) (b_0's row left out)."""
+        e = self.errors(c, truth)
+        return np.concatenate([e["bias"][1:].ravel(), e["differential"].ravel(),
+                               e["own"].ravel()])
+
+    def lines(self, report: Mapping[str, ArrayLike]) -> list[str]:
+        """|b_k - b_0| and the largest differential and own-scale entry per arm."""
+        b = np.asarray(report["bias"])
+        g, h = (np.abs(np.asarray(report[k])).reshape(3, -1).max(axis=1)
+                for k in ("differential", "own"))
+        return ["|b_k - b_0| " + " ".join(f"{v:.4e}" for v in np.linalg.norm(b[1:], axis=1))
+                + " m/s^2",
+                "max |G_i| " + " ".join(f"{v:.3e}" for v in g),
+                "max |H_i| " + " ".join(f"{v:.3e}" for v in h)]
 
 
 ERROR_MODELS: Registry[type[ErrorModel]] = Registry("gradnav.error_models", "error model")

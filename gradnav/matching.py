@@ -136,6 +136,13 @@ class Problem:
         return np.array(s + ([K_SCALE] * 2 if self.extra_unknowns else []))
 
     @property
+    def prior_precision(self) -> NDArray[np.float64]:
+        """1 / tolerance^2 of every unknown (0: no prior), theta^-2 (the model's budget)."""
+        tol = np.concatenate([np.full(3, np.inf), self.model.tolerance,
+                              np.full(2 if self.extra_unknowns else 0, np.inf)])
+        return 1.0 / tol**2
+
+    @property
     def labels(self) -> list[str]:
         """Names of the unknowns."""
         return ["dw0x", "dw0y", "dw0z"] + self.model.labels + (
@@ -284,16 +291,23 @@ def _refuse_if_ill(cond: float, max_condition: float, n_eq: int, n_unk: int) -> 
             "record, more motion, or fewer unknowns")
 
 
-def _lm(problem: Problem, ep: Epochs, x0: NDArray) -> tuple[NDArray, NDArray]:
-    """Levenberg–Marquardt in scaled unknowns from ``x0``: (x, scaled Jacobian at x)."""
+def _lm(problem: Problem, ep: Epochs, x0: NDArray,
+        prior_w: NDArray | None = None) -> tuple[NDArray, NDArray]:
+    """Levenberg–Marquardt in scaled unknowns from ``x0``: (x, scaled Jacobian at x).
+
+    ``prior_w`` (n,) adds the rows ``prior_w * x`` (a Gaussian prior of mean 0).
+    """
     sc = problem.scale
     n_unk = problem.n_unknowns
+    pw = np.zeros(n_unk) if prior_w is None else prior_w
+    keep = pw > 0
 
     def fun(x):
-        return problem.residuals(ep, x * sc).ravel()
+        return np.concatenate([problem.residuals(ep, x * sc).ravel(), (pw * x)[keep]])
 
     def jac(x):
-        return problem.jacobian(ep, x * sc).reshape(-1, n_unk) * sc
+        j = problem.jacobian(ep, x * sc).reshape(-1, n_unk) * sc
+        return np.concatenate([j, np.diag(pw)[keep]])
 
     sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
                         max_nfev=200 * n_unk)
@@ -385,6 +399,10 @@ def solve_lsq(
     # The continuation's basin is not monotonic in the stage lengths: should the fit
     # stop in a local minimum (fit_quality), the schedule is retried stretched/shrunk.
     schedules = [()] if not stages else [np.asarray(stages, float) * k for k in STAGE_RETRIES]
+    pw = None
+    if np.any(problem.prior_precision > 0):  # the error budget, weighed like the noise
+        level = white_noise_rms(problem.residuals(ep, x_start * sc)[:, 0])
+        pw = level * sc * np.sqrt(problem.prior_precision)
     for sched in schedules:
         x0 = x_start
         for end in sched:
@@ -392,8 +410,8 @@ def solve_lsq(
                 break
             idx = np.flatnonzero(ep.t <= ep.t[0] + end + 1e-9)[::stage_step]
             if 3 * len(idx) > 2 * n_unk:
-                x0, _ = _lm(problem, ep.select(idx), x0)
-        x, j = _lm(problem, ep, x0)
+                x0, _ = _lm(problem, ep.select(idx), x0, pw)
+        x, j = _lm(problem, ep, x0, pw)
         theta = x * sc
         ok, ratio, why = _converged(problem, ep, theta)
         if ok:

@@ -48,7 +48,14 @@ from scipy.spatial.transform import Rotation
 from .errormodels import ErrorModel, corrected
 from .exceptions import EstimationRefused, InputError
 from .kinematics import integrate_attitude
-from .matching import Epochs, MatchResult, PiecewiseSolver, Problem, solve_lsq
+from .matching import (
+    Epochs,
+    MatchResult,
+    PiecewiseSolver,
+    Problem,
+    solve_lsq,
+    white_noise_rms,
+)
 from .navconfig import NavConfig
 from .orientation import (
     BranchDecision,
@@ -59,6 +66,14 @@ from .orientation import (
 )
 from .quadrature import half_width
 from .registry import Registry
+from .sigma import (
+    TRIU,
+    anomaly_rotation_cov,
+    attitude_sigma,
+    averaged_eigen_cov,
+    residual_tensor_map,
+    theta_cov,
+)
 from .tensor import differences, tensor_estimate, vee
 
 
@@ -90,6 +105,10 @@ class MethodResult:
         C*_i = F(t_i)' C(t_i) Psi(t_i)', each an estimate of C(t_ref).
     epoch_eigenvalues : ndarray, shape (k, 3)
         Ascending eigenvalues of the corrected T_E* at the epochs, s^-2.
+    sigma : dict or None
+        1 sigma of the estimate (:func:`method_sigma`): ``vertical_arcsec``,
+        ``azimuth_arcmin``, ``delta_omega0`` (3,) s^-1 and the coefficients as keyed in
+        the error model's errors.
     """
 
     name: str
@@ -103,6 +122,7 @@ class MethodResult:
     epoch_mat_je: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3, 3)))
     epoch_cstar: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3, 3)))
     epoch_eigenvalues: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3)))
+    sigma: dict | None = None
 
     @property
     def delta_omega0(self) -> NDArray[np.float64]:
@@ -130,7 +150,7 @@ def make_epochs(cfg: NavConfig, model: ErrorModel, f: NDArray, y: NDArray,
     d = differences(f[idx])
     m = model.n_params
     return Epochs(cfg.t0_s + idx * cfg.sample_step_s, d / cfg.arms_m, y[idx, :3],
-                  model.q_matrices(d), y[idx, 3:].reshape(len(idx), m, 3))
+                  model.q_from_readings(f[idx]), y[idx, 3:].reshape(len(idx), m, 3))
 
 
 @dataclass
@@ -208,6 +228,52 @@ class MethodContext:
         q = integrate_attitude(vee(n_c), w_c[0], self.h, self.cfg.kinematics_order,
                                self.cfg.kinematics_variant)
         return Rotation.from_quat(q, scalar_first=True).as_matrix()
+
+    def noise(self, theta: NDArray) -> tuple[float, NDArray, NDArray]:
+        """Reading noise (m/s^2), a tensor's noise cov (6, 6) and the walk's step cov (3, 3).
+
+        The noise from the white part of the Laplace residual at ``theta``
+        (``var e1 = 2 sigma^2 sum 1/rho^2``), the rest from it and the arms
+        (:mod:`gradnav.smoother`); the walk's step is one sample's.
+        """
+        from .smoother import rate_noise_covariance, tensor_noise_covariance, walk_step_factor
+
+        ep = self.epochs(np.arange(self.n))
+        arms = self.model.effective_arms(self.problem.split(theta)[1])
+        e1 = self.problem.residuals(ep, theta)[:, 0]
+        sigma = white_noise_rms(e1) / np.sqrt(2.0 * np.sum(1.0 / arms**2))
+        q = (rate_noise_covariance(arms, sigma) * self.h**2
+             * walk_step_factor(self.cfg.quadrature_order))
+        return float(sigma), tensor_noise_covariance(arms, sigma), q
+
+    def sigma(self, theta: NDArray, cov_th: NDArray, mat_ref: NDArray, cov_body: NDArray,
+              t_ref: float, hidden_u: bool = True) -> dict:
+        """The JSON ``sigma`` of an estimate (module :mod:`gradnav.sigma`).
+
+        Parameters
+        ----------
+        theta, cov_th : ndarray
+            The unknowns (p,) and their covariance (p, p).
+        mat_ref, cov_body : ndarray
+            C* = C(t_ref) and the covariance (3, 3) of its error rotation in body axes, rad.
+        t_ref : float
+            Time of C*, s.
+        hidden_u : bool
+            Add the turn of T_J's eigenframe by an anomaly of ``anomaly_sigma`` when U is
+            not known (False where the method estimated U itself).
+        """
+        f_end = earth_increment(np.array([self.cfg.t0_s + (self.n - 1) * self.h]), t_ref,
+                                self.cfg.earth_rate)[0]
+        a = f_end @ mat_ref
+        cov_j = a @ cov_body @ a.T
+        if hidden_u and self.cfg.U is None and self.cfg.anomaly_sigma > 0:
+            cov_j = cov_j + f_end @ anomaly_rotation_cov(self.cfg.t_j, self.cfg.anomaly_sigma) \
+                @ f_end.T
+        m = self.model.n_params
+        out: dict = attitude_sigma(cov_j)
+        out["delta_omega0"] = np.sqrt(np.maximum(np.diag(cov_th)[:3], 0.0))
+        out.update(self.model.sigma(theta[3:3 + m], cov_th[3:3 + m, 3:3 + m]))
+        return out
 
     def earth(self, t: NDArray) -> NDArray[np.float64]:
         """Earth-rotation increments F(t_k, t_0) (k, 3, 3) since ``t[0]``."""
@@ -398,9 +464,33 @@ class Paper(Method):
         f_end = earth_increment(t[-1:], t[0], cfg.earth_rate)[0]
         epoch_c = np.take_along_axis(cand_t, pick[:, br.index][:, None, None, None], axis=1)[:, 0]
         coef = cx.model.report(self.problem.split(match.theta)[1])
+        sig = self._sigma(cx, match, ep_est, ep.select(rel), t_c, w_c[rel], psi[rel],
+                          i_star, c_star)
         return MethodResult(self.name, match, coef, f_end @ c_star @ psi[-1], float(t[0]),
                             c_star, br, t[rel], epoch_c, aligned[:, br.index],
-                            np.linalg.eigvalsh(t_c))
+                            np.linalg.eigvalsh(t_c), sig)
+
+    def _sigma(self, cx: MethodContext, match: MatchResult, ep_est: Epochs, ep_avg: Epochs,
+               t_c: NDArray, w_c: NDArray, psi: NDArray, i_star: int,
+               c_star: NDArray) -> dict:
+        """The sandwich of theta over the last segment; the average of the epochs' V'W."""
+        prob = self.problem
+        _, sigma6, q = cx.noise(match.theta)
+        ends = self.cfg.t0_s + np.asarray(self.cfg.segments_s)
+        before = ends[ends < ep_est.t[-1] - 1e-9]
+        last = ep_est.select(ep_est.t > (before[-1] if len(before) else -np.inf))
+        t_last = prob.tensor(last, match.theta)[0]
+        cov_th = theta_cov(prob.jacobian(last, match.theta),
+                           residual_tensor_map(t_last, prob.norm), sigma6,
+                           q * cx.epoch_every, prob.prior_precision)
+        lam, vec = np.linalg.eigh(t_c)
+        dt6 = prob.tensor_jacobian(ep_avg, w_c)[:, :, TRIU[0], TRIU[1]]
+        dt6 = np.concatenate([np.swapaxes(dt6, 1, 2),
+                              np.zeros((len(ep_avg), 6, prob.n_unknowns - dt6.shape[1]))],
+                             axis=2)
+        cov_b = averaged_eigen_cov(np.swapaxes(vec, -1, -2), lam.mean(axis=0), psi @ vec,
+                                   dt6, cov_th, sigma6, q * cx.epoch_every, q * i_star)
+        return cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_avg.t[0]))
 
 
 class WholeRecord(Method):
@@ -431,8 +521,22 @@ class WholeRecord(Method):
         sub = np.arange(0, cx.n, cx.epoch_every)
         br = cx.branch(cand, f_mat[sub], psi[sub], cx.f[sub, 0], n_c[sub])
         c_star = cand[br.index]
+        # sigma: theta from the fit's sandwich, C* from the averaged tensor's eigenframe
+        _, sigma6, q = cx.noise(match.theta)
+        jac = self.problem.jacobian(ep_all, match.theta)
+        g = residual_tensor_map(t_c, self.problem.norm)
+        cov_th = theta_cov(jac, g, sigma6, q, self.problem.prior_precision)
+        lam, vec = np.linalg.eigh(t_e_mean)
+        dt6 = self.problem.tensor_jacobian(ep_all, w_c)[:, :, TRIU[0], TRIU[1]]
+        dt6 = np.concatenate([np.swapaxes(dt6, 1, 2),
+                              np.zeros((cx.n, 6, self.problem.n_unknowns - dt6.shape[1]))],
+                             axis=2)
+        cov_b = averaged_eigen_cov(vec.T @ psi, lam, np.broadcast_to(vec, (cx.n, 3, 3)),
+                                   dt6, cov_th, sigma6, q)
+        sig = cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_all.t[0]))
         return MethodResult(self.name, match, cx.model.report(c),
-                            f_mat[-1] @ c_star @ psi[-1], float(ep_all.t[0]), c_star, br)
+                            f_mat[-1] @ c_star @ psi[-1], float(ep_all.t[0]), c_star, br,
+                            sigma=sig)
 
 
 def primary(results: Sequence[str]) -> str:

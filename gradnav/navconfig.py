@@ -137,6 +137,10 @@ class NavConfig:
                               "paper", key="model")
     U: NDArray[np.float64] | None = _entry(
         "field", _array((3, 3), _anomaly), "3x3, s^-2, only when known: a map", None)
+    anomaly_sigma: float = _entry(
+        "field", _number(within=(-1e-30, 1e-6)),
+        "s^-2, 1 sigma of an off-diagonal entry of U not known (or of the map's error)",
+        0.0)
     arms_m: NDArray[np.float64] = _entry("sensors", _array((3,), _positive_arms),
                                          "rho*, 3 values, m")
     sample_step_s: float = _entry("sensors", _number(positive=True), "s")

@@ -181,6 +181,9 @@ class NavResult:
                 "branch_rule": m.branch.rule,
                 "condition_number": m.match.condition_number,
                 "n_equations": m.match.n_equations,
+                "sigma": None if m.sigma is None else {
+                    k: (np.asarray(v).tolist() if np.ndim(v) else float(v))
+                    for k, v in m.sigma.items()},
             }
         if truth is not None:
             d["errors"] = {
@@ -291,7 +294,8 @@ class Navigator:
                              "or a gap not reported)")
         d = differences(f)
         rates = np.concatenate(
-            [vee(d / self.cfg.arms_m), self.model.q_skew_rates(d).reshape(len(f), -1)], axis=1)
+            [vee(d / self.cfg.arms_m), vee(self.model.q_from_readings(f)).reshape(len(f), -1)],
+            axis=1)
         self._f.append(f)
         self._n += len(f)
         vals = self._integ.push_many(rates)

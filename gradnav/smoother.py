@@ -52,7 +52,7 @@ walk's step (one step of ~1e4).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -70,6 +70,8 @@ W_SCALE = 1e-10
 """Typical size of the random-walk rate error, s^-1; the solver works in units of it."""
 ATT_SCALE = 1e-6
 """Typical size of the attitude correction, rad."""
+U_SCALE = 1e-10
+"""Typical size of an anomaly coordinate, s^-2."""
 TRIU = np.triu_indices(3)
 """The six independent components of a symmetric tensor: xx, xy, xz, yy, yz, zz."""
 
@@ -95,8 +97,12 @@ class LinearSolution:
 
 
 def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
-                 m: ArrayLike | None = None) -> LinearSolution:
+                 m: ArrayLike | None = None, prior_precision: ArrayLike | None = None,
+                 theta_now: ArrayLike | None = None) -> LinearSolution:
     """Minimize ``sum_k |r_k - Jw_k w_k - Jt_k theta|^2 + sum_k |d_k - m_k|^2_(Q^-1)``.
+
+    (plus ``sum_i P_i (theta_now_i + theta_i)^2`` with a diagonal prior precision P: a
+    Gaussian prior of mean 0 on the constants' values, theta being their increment)
 
     ``d_k = w_(k+1) - w_k`` (k = 0..n-2) with ``w_0 = 0`` fixed: a random walk with
     step covariance Q and prior step means m, observed through whitened rows.
@@ -113,6 +119,10 @@ def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
         Inverse of the step covariance Q (symmetric positive definite).
     m : array_like, shape (n - 1, 3), optional
         Prior mean of each step (zero if omitted).
+    prior_precision : array_like, shape (p,), optional
+        P (zero: no prior), in the units of theta^-2.
+    theta_now : array_like, shape (p,), optional
+        The constants' current values (zero if omitted).
 
     Returns
     -------
@@ -141,6 +151,11 @@ def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
     b = np.einsum("kei,kej->kij", jw, jt)[1:]  # (n-1, 3, p)
     c = np.einsum("kei,kej->ij", jt, jt)
     g_t = np.einsum("kei,ke->i", jt, r)
+    if prior_precision is not None:
+        pp = np.asarray(prior_precision, dtype=float)
+        c = c + np.diag(pp)
+        if theta_now is not None:
+            g_t = g_t - pp * np.asarray(theta_now, dtype=float)
     # Upper banded storage (bandwidth 5: the 3x3 blocks and the -Q^-1 off-diagonal ones).
     nw = 3 * (n - 1)
     ab = np.zeros((6, nw))
@@ -254,9 +269,10 @@ class SmoothResult:
         W(t), s^-1: the smoothed rate is ``omega* - Delta omega0 - sum r_j c_j - W``.
     mat_ref : ndarray, shape (3, 3)
         C* = C(t0), mat_je.
-    cov : ndarray, shape (3 + m + 3, 3 + m + 3)
-        Covariance of (Delta omega0, c, attitude) at the solution; the attitude part is
-        the rotation vector of ``C*_true' C*`` (body axes at t0), rad.
+    cov : ndarray, shape (3 + m + 3 + u, 3 + m + 3 + u)
+        Covariance of (Delta omega0, c, attitude, u) at the solution; the attitude part
+        is the rotation vector of ``C*_true' C*`` (body axes at t0), rad; u the anomaly
+        coordinates, s^-2 (none unless ``u_basis`` is given).
     reading_noise : float
         sigma used, m/s^2.
     rms : float
@@ -276,12 +292,34 @@ class SmoothResult:
     rms: float
     iterations: int
     converged: bool = True
+    u: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
+    """The anomaly's coordinates on ``u_basis``, s^-2 (:func:`smooth`)."""
+
+
+def anomaly_basis(t_j: ArrayLike) -> NDArray[np.float64]:
+    """Five symmetric trace-0 unit tensors (Frobenius) in T_J's eigenframe, (5, 3, 3).
+
+    The first two are diagonal there (``diag(1, -1, 0)/sqrt 2``, ``diag(1, 1, -2)/sqrt 6``):
+    they change T_J's eigenvalues, i.e. its invariants, and are the paper's two extra
+    unknowns. The other three (``(e_i e_j' + e_j e_i')/sqrt 2``, i < j) turn its
+    eigenvectors by ``u / (sqrt 2 (lambda_j - lambda_i))`` rad to first order: the
+    tensor cannot tell them from an attitude error (only the Earth's rotation of T_J
+    over the record separates them, weakly).
+    """
+    _, v = np.linalg.eigh(np.asarray(t_j, dtype=float))
+    m = np.zeros((5, 3, 3))
+    m[0] = np.diag([1.0, -1.0, 0.0]) / np.sqrt(2)
+    m[1] = np.diag([1.0, 1.0, -2.0]) / np.sqrt(6)
+    for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+        m[2 + k, i, j] = m[2 + k, j, i] = 1 / np.sqrt(2)
+    return v @ m @ v.T
 
 
 def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
            psi: ArrayLike, t_j_ref: ArrayLike, order: int,
            reading_noise: float | None = None, fixed_theta: bool = False,
-           max_iterations: int = 20, tol: float = 1e-3) -> SmoothResult:
+           max_iterations: int = 20, tol: float = 1e-3, u_basis: ArrayLike | None = None,
+           u_sd: ArrayLike | None = None) -> SmoothResult:
     """MAP estimate of the constants, the attitude C* and the rate walk (Gauss–Newton).
 
     Parameters
@@ -312,6 +350,14 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
         of 1e-10 s^-1 (its scale), in a step. Relative to the uncertainty, because an
         absolute floor would sit below rounding for the best-determined unknowns (the
         attitude flutters at ~1e-11 rad on a 40 s record).
+    u_basis : array_like, shape (n, u, 3, 3), optional
+        An anomaly ``U = sum_j u_j B_j`` (constant in the Earth-fixed J) estimated with
+        the rest: ``F_k' B_j F_k`` per sample, s^-2 per unit u_j; u starts at 0.
+    u_sd : array_like, shape (u,), optional
+        Prior 1 sigma of each u_j, s^-2 (inf: no prior, the default).
+
+    The error model's :attr:`~gradnav.errormodels.ErrorModel.tolerance` is a prior
+    on the coefficients (mean 0).
 
     Returns
     -------
@@ -324,7 +370,14 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     nc = 3 + m  # Delta omega0 and c: the constants in the tensor model
     h = float(ep.t[1] - ep.t[0])
     free = np.empty(0, dtype=int) if fixed_theta else np.arange(nc)
-    sc = np.concatenate([problem.scale[free], np.full(3, ATT_SCALE)])
+    ub = np.zeros((n, 0, 3, 3)) if u_basis is None else np.asarray(u_basis, dtype=float)
+    nu = ub.shape[1]
+    usd = np.full(nu, np.inf) if u_sd is None else np.asarray(u_sd, dtype=float)
+    u = np.zeros(nu)
+    sc = np.concatenate([problem.scale[free], np.full(3, ATT_SCALE), np.full(nu, U_SCALE)])
+    tol_c = np.concatenate([np.full(3, np.inf), problem.model.tolerance])[free]
+    prior = np.concatenate([(sc[:len(free)] / tol_c) ** 2, np.zeros(3), (U_SCALE / usd) ** 2])
+    nf = len(free)
     if reading_noise is None:
         e1 = problem.residuals(ep, theta)[:, 0]
         inv = 1.0 / effective_arms(problem, problem.split(theta)[1])
@@ -344,28 +397,32 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
         epw = Epochs(ep.t, ep.n_star, ep.omega_star - walk, ep.q, ep.r)
         t_c, _, w_c = problem.tensor(epw, theta)
         dt = problem.tensor_jacobian(epw, w_c)  # (n, 3 + m, 3, 3); W enters like dw0
-        s_ref = mat.T @ t_j_ref @ mat
+        s_ref = mat.T @ (t_j_ref + np.einsum("kjab,j->kab", ub, u)) @ mat
         r = (t_c - pt @ s_ref @ psi)[:, TRIU[0], TRIU[1]]
         # C* = C0 exp(Phi(delta)): d(C*' S C*) = S Phi(delta) - Phi(delta) S.
         d_att = -(pt[:, None] @ (s_ref[:, None] @ gens - gens @ s_ref[:, None]) @ psi[:, None])
-        jt = np.concatenate([dt[:, free], d_att], axis=1)[:, :, TRIU[0], TRIU[1]]
+        d_u = -(pt[:, None] @ mat.T @ ub @ mat @ psi[:, None])
+        jt = np.concatenate([dt[:, free], d_att, d_u], axis=1)[:, :, TRIU[0], TRIU[1]]
         jt = np.einsum("ab,kpb->kap", lw.T, jt * sc[None, :, None])
         jw = np.einsum("ab,kpb->kap", lw.T, dt[:, :3, TRIU[0], TRIU[1]] * W_SCALE)
-        lin = solve_linear(jw, jt, -r @ lw, q_inv, -np.diff(walk, axis=0) / W_SCALE)
+        now = np.concatenate([theta[free], np.zeros(3), u]) / sc
+        lin = solve_linear(jw, jt, -r @ lw, q_inv, -np.diff(walk, axis=0) / W_SCALE,
+                           prior, now)
         walk = walk + lin.w * W_SCALE
-        theta[free] += lin.theta[:-3] * sc[:-3]
-        mat = mat @ Rotation.from_rotvec(lin.theta[-3:] * ATT_SCALE).as_matrix()
+        theta[free] += lin.theta[:nf] * sc[:nf]
+        mat = mat @ Rotation.from_rotvec(lin.theta[nf:nf + 3] * ATT_SCALE).as_matrix()
+        u = u + lin.theta[nf + 3:] * U_SCALE
         sd = np.sqrt(np.maximum(np.diag(lin.theta_cov), 0.0))
         if np.max(np.abs(lin.w)) < tol and np.all(np.abs(lin.theta) <= tol * sd):
             converged = True
             break
     # At convergence the last step is ~0: its normal matrix is the solution's.
     rms = float(np.sqrt(np.mean((r @ lw) ** 2)))
-    cov = np.zeros((nc + 3, nc + 3))
-    idx = np.concatenate([free, nc + np.arange(3)])
+    cov = np.zeros((nc + 3 + nu, nc + 3 + nu))
+    idx = np.concatenate([free, nc + np.arange(3 + nu)])
     cov[np.ix_(idx, idx)] = lin.theta_cov * np.outer(sc, sc)
     return SmoothResult(theta, walk, mat, cov, float(reading_noise), rms, iterations,
-                        converged)
+                        converged, u)
 
 
 class Smoothed(Method):
@@ -393,10 +450,14 @@ class Smoothed(Method):
         n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
         psi = cx.psi(n_c, w_c)
         f_mat = cx.earth(ep_all.t)
+        ft = np.swapaxes(f_mat, -1, -2)
+        basis, u_sd = self.anomaly_unknowns()
         try:
             sm = smooth(problem, ep_all, start.match.theta, start.mat_je_ref, psi,
-                        np.swapaxes(f_mat, -1, -2) @ self.cfg.t_j @ f_mat,
-                        self.cfg.quadrature_order, fixed_theta=cx.fixed_theta is not None)
+                        ft @ self.cfg.t_j @ f_mat,
+                        self.cfg.quadrature_order, fixed_theta=cx.fixed_theta is not None,
+                        u_basis=(ft[:, None] @ basis @ f_mat[:, None]) if len(basis) else None,
+                        u_sd=u_sd)
         except np.linalg.LinAlgError as exc:  # a singular block: refuse this method only
             raise IllConditionedError(f"smoothed fit: singular system ({exc})") from None
         if not sm.converged:
@@ -416,6 +477,29 @@ class Smoothed(Method):
         e1_rms, e1_white = fit_quality(problem, ep_w, sm.theta)
         match = MatchResult(sm.theta, problem.labels, cond, rms, 6 * cx.n, "smoothed",
                             [start.match.theta, sm.theta], noise_ratio=e1_rms / e1_white)
+        p = problem.n_unknowns
+        cov_th = np.zeros((p, p))
+        cov_th[:nc, :nc] = sm.cov[:nc, :nc]
+        sig = cx.sigma(sm.theta, cov_th, sm.mat_ref, sm.cov[nc:nc + 3, nc:nc + 3],
+                       float(ep_all.t[0]), hidden_u=len(basis) < 5)
+        if len(basis):
+            sig["anomaly"] = sm.u.tolist()
+            sig["anomaly_sigma"] = np.sqrt(np.diag(sm.cov)[nc + 3:]).tolist()
         return MethodResult(self.name, match, problem.model.report(c),
                             f_mat[-1] @ sm.mat_ref @ psi_end, float(ep_all.t[0]), sm.mat_ref,
-                            start.branch)
+                            start.branch, sigma=sig)
+
+    def anomaly_unknowns(self) -> tuple[NDArray, NDArray]:
+        """The anomaly coordinates this fit estimates: basis (u, 3, 3) and prior sigma (u,).
+
+        With ``extra_unknowns`` the two invariant ones (:func:`anomaly_basis`), free; with
+        ``[field] anomaly_sigma`` all five, the other three (and the invariant ones
+        without extra unknowns) under a prior of ``sqrt 2 anomaly_sigma`` (a unit
+        tensor's coordinate of an isotropic U whose off-diagonal entries have that sigma).
+        """
+        basis = anomaly_basis(self.cfg.t_j)
+        sd = np.full(5, np.sqrt(2.0) * self.cfg.anomaly_sigma)
+        if self.cfg.extra_unknowns:
+            sd[:2] = np.inf
+        keep = np.isfinite(sd) & (sd > 0) | np.isinf(sd)
+        return basis[keep], sd[keep]

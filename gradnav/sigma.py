@@ -1,0 +1,203 @@
+"""One-sigma uncertainties of the estimates (``methods.<name>.sigma`` of the JSON).
+
+Every method reports the 1 sigma of Delta omega0, of the coefficients (in their
+physical units, :meth:`gradnav.errormodels.ErrorModel.sigma`) and of the attitude at
+the last sample: ``vertical_arcsec`` is the RMS of the tilt of the up axis
+(``sqrt(var e_E + var e_N)`` of the error rotation vector in ENU, so that the
+measured tilt over it has an RMS of 1), ``azimuth_arcmin`` the sigma of the rotation
+about up (:mod:`gradnav.attitude` measures the errors the same way).
+
+Least-squares methods (``whole_record``, ``paper``): the covariance of theta is the
+sandwich ``(J'J)^-1 J' S J (J'J)^-1`` at the solution, with S the covariance of the
+residuals from what makes them: the tensor's white noise (each sample's six
+components from twelve readings, :func:`gradnav.smoother.tensor_noise_covariance`,
+mapped through the residuals' derivative in T) and the random walk that omega*
+integrates (correlated over the whole record; its sum is formed with reverse cumulative
+sums, O(n)). The averaged-tensor attitude turns by ``delta T_ij / (lambda_i -
+lambda_j)`` about the third eigenaxis (:func:`eigen_rotation`) for each error of the
+tensor: the same white noise and walk, the errors of theta carried through (3.5), and,
+when the anomaly is not known, a prior U of ``anomaly_sigma`` on the J side.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .attitude import ARCMIN, ARCSEC
+from .tensor import cofactors
+
+TRIU = np.triu_indices(3)
+
+
+def triu_map(a: NDArray, b: NDArray) -> NDArray[np.float64]:
+    """Coefficients of ``a' X b`` on the six TRIU components of a symmetric X.
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (..., 3)
+        Vectors.
+
+    Returns
+    -------
+    ndarray, shape (..., 6)
+    """
+    outer = a[..., :, None] * b[..., None, :]
+    sym = outer + np.swapaxes(outer, -1, -2)
+    sym[..., np.arange(3), np.arange(3)] /= 2
+    return sym[..., TRIU[0], TRIU[1]]
+
+
+def eigen_rotation(rot: NDArray, lam: NDArray) -> NDArray[np.float64]:
+    """First-order rotation of the eigenframe per unit tensor error, (..., 3, 6).
+
+    With ``rot`` (..., 3, 3) taking the tensor's frame to its eigenframe (rows the
+    eigenvectors, eigenvalues ``lam`` (3,) ascending), a symmetric error X turns the
+    eigenframe by the rotation vector (in the eigen axes) whose component l is
+    ``(R X R')_ij / (lambda_j - lambda_i)`` for the pair (i, j) beside l.
+    """
+    out = np.zeros(rot.shape[:-2] + (3, 6))
+    for l_ax, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):
+        out[..., l_ax, :] = (triu_map(rot[..., i, :], rot[..., j, :])
+                             / (lam[j] - lam[i]))
+    return out
+
+
+def walk_sum_cov(a: NDArray, q_step: NDArray) -> NDArray[np.float64]:
+    """Covariance of ``sum_k a_k W_k`` for a random walk W (W_0 = 0, step cov Q).
+
+    Parameters
+    ----------
+    a : ndarray, shape (n, p, 3)
+        Sensitivities to W at each sample.
+    q_step : ndarray, shape (3, 3)
+        Covariance of one step of W, s^-2.
+
+    Returns
+    -------
+    ndarray, shape (p, p)
+        ``sum_m S_m Q S_m'`` with ``S_m = sum_(k >= m) a_k`` (step m enters every later W).
+    """
+    s = np.cumsum(a[::-1], axis=0)[::-1][1:]
+    return np.einsum("mpi,ij,mqj->pq", s, q_step, s)
+
+
+def residual_tensor_map(t_c: NDArray, norm: float) -> NDArray[np.float64]:
+    """d(e1, e2, e3)/dT on the six TRIU components, (k, 3, 6) (:mod:`gradnav.matching`)."""
+    eye = np.broadcast_to(np.eye(3), t_c.shape)
+    tr = np.trace(t_c, axis1=-2, axis2=-1)[:, None, None]
+    # e1 = tr T; dI2 = tr T tr dT - tr(T dT); dI3 = -tr(A dT) (A the cofactors)
+    g = np.stack([eye, (tr * eye - t_c) / norm,
+                  -np.swapaxes(cofactors(t_c), -1, -2) / norm**2], axis=1)
+    # a symmetric dT's TRIU component (a, b), a < b, enters as g_ab + g_ba
+    sym = g + np.swapaxes(g, -1, -2)
+    sym[..., np.arange(3), np.arange(3)] /= 2
+    return sym[..., TRIU[0], TRIU[1]]
+
+
+def attitude_sigma(cov_j: NDArray) -> dict[str, float]:
+    """``vertical_arcsec`` and ``azimuth_arcmin`` from the error rotation's cov in ENU."""
+    return {"vertical_arcsec": float(np.sqrt(max(cov_j[0, 0] + cov_j[1, 1], 0.0)) / ARCSEC),
+            "azimuth_arcmin": float(np.sqrt(max(cov_j[2, 2], 0.0)) / ARCMIN)}
+
+
+def anomaly_triu_cov(sigma: float) -> NDArray[np.float64]:
+    """Covariance (6, 6) of the TRIU components of an isotropic trace-0 U.
+
+    Off-diagonal entries of variance sigma^2; the diagonal then has variance
+    ``4/3 sigma^2`` and covariances ``-2/3 sigma^2`` (trace 0).
+    """
+    cov = np.zeros((6, 6))
+    diag = [0, 3, 5]
+    for a in range(6):
+        cov[a, a] = sigma**2
+    for a in diag:
+        for b in diag:
+            cov[a, b] = (4.0 if a == b else -2.0) / 3.0 * sigma**2
+    return cov
+
+
+def theta_cov(jac: NDArray, g: NDArray, sigma6: NDArray, q_step: NDArray,
+              prior_precision: NDArray | None = None) -> NDArray[np.float64]:
+    """Covariance of a least-squares theta from its Jacobian and the residuals' sources.
+
+    Parameters
+    ----------
+    jac : ndarray, shape (k, e, p)
+        d residuals / d theta at the solution (rows in time order, evenly spaced).
+    g : ndarray, shape (k, e, 6)
+        d residuals / d T (TRIU): the tensor's white noise (``sigma6``) enters this way.
+    sigma6 : ndarray, shape (6, 6)
+        Covariance of one row's tensor noise.
+    q_step : ndarray, shape (3, 3)
+        Covariance of the rate walk's step between rows; W enters like Delta omega0
+        (the first three columns of ``jac``).
+    prior_precision : ndarray, shape (p,), optional
+        A Gaussian prior's diagonal precision (0: none), theta^-2.
+
+    Returns
+    -------
+    ndarray, shape (p, p)
+        ``(I_data + P)^-1`` with ``I_data = H S_J^+ H``, ``H = J'J``,
+        ``S_J = J' S J`` (white and walk parts): the sandwich covariance, combined with
+        the prior where the data leave a combination undetermined.
+    """
+    p = jac.shape[-1]
+    sc = np.sqrt(np.einsum("kep,kep->p", jac, jac))
+    sc[sc == 0] = 1.0
+    js = jac / sc
+    h = np.einsum("kei,kej->ij", js, js)
+    jg = np.einsum("kep,kes->kps", js, g)
+    white = np.einsum("kps,st,kqt->pq", jg, sigma6, jg)
+    walk = walk_sum_cov(np.einsum("kep,kei->kpi", js, jac[..., :3]), q_step)
+    mid = white + walk
+    info = h @ np.linalg.pinv(0.5 * (mid + mid.T), rcond=1e-13) @ h
+    if prior_precision is not None:
+        info = info + np.diag(np.asarray(prior_precision, dtype=float) / sc**2)
+    cov = np.linalg.pinv(0.5 * (info + info.T), rcond=1e-15)
+    del p
+    return cov / np.outer(sc, sc)
+
+
+def averaged_eigen_cov(rot: NDArray, lam: NDArray, to_body: NDArray, dt6: NDArray,
+                       cov_th: NDArray, sigma6: NDArray, q_step: NDArray,
+                       walk_offset: NDArray | None = None) -> NDArray[np.float64]:
+    """Covariance (3, 3) of an attitude averaged from eigenframes of tensors.
+
+    The estimate is ``mean_k to_body_k omega_k``, omega_k the eigenframe rotation of
+    tensor k (:func:`eigen_rotation`), each tensor in its own sample's body axes with
+    white noise ``sigma6``, the error ``dt6_k theta`` of the unknowns (cov ``cov_th``)
+    and the walk W (entering like Delta omega0, the first three columns of dt6).
+
+    Parameters
+    ----------
+    rot : ndarray, shape (k, 3, 3)
+        Tensor k's axes to its eigen axes.
+    lam : ndarray, shape (3,)
+        Eigenvalues, ascending, s^-2.
+    to_body : ndarray, shape (k, 3, 3)
+        Eigen axes of k to the axes of the averaged attitude.
+    dt6 : ndarray, shape (k, 6, p)
+        dT / dtheta (TRIU).
+    cov_th, sigma6, q_step : ndarray
+        (p, p), (6, 6), (3, 3): the unknowns', a tensor's noise and the walk's step
+        between tensors.
+    walk_offset : ndarray, shape (3, 3), optional
+        Covariance of W at the first tensor (the walk since t0), s^-2.
+    """
+    a = to_body @ eigen_rotation(rot, lam) / len(rot)
+    white = np.einsum("kis,st,kjt->ij", a, sigma6, a)
+    ad = a @ dt6  # (k, 3, p)
+    m = ad.sum(axis=0)
+    cov = white + m @ cov_th @ m.T + walk_sum_cov(ad[..., :3], q_step)
+    if walk_offset is not None:
+        s = ad[..., :3].sum(axis=0)
+        cov = cov + s @ walk_offset @ s.T
+    return cov
+
+
+def anomaly_rotation_cov(t_j: NDArray, anomaly_sigma: float) -> NDArray[np.float64]:
+    """Covariance (3, 3), J axes, of the rotation of T_J's eigenframe by a hidden U."""
+    lam, v = np.linalg.eigh(t_j)
+    e = v @ eigen_rotation(v.T, lam)  # rotation in J axes per unit U (TRIU)
+    return e @ anomaly_triu_cov(anomaly_sigma) @ e.T
