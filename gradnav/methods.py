@@ -71,6 +71,8 @@ from .sigma import (
     anomaly_rotation_cov,
     attitude_sigma,
     averaged_eigen_cov,
+    data_information,
+    poorly_observed,
     residual_tensor_map,
     theta_cov,
 )
@@ -526,6 +528,8 @@ class WholeRecord(Method):
         jac = self.problem.jacobian(ep_all, match.theta)
         g = residual_tensor_map(t_c, self.problem.norm)
         cov_th = theta_cov(jac, g, sigma6, q, self.problem.prior_precision)
+        weak = poorly_observed(data_information(jac, g, sigma6, q), self.problem.labels,
+                               1.0 / np.sqrt(self.problem.prior_precision))
         lam, vec = np.linalg.eigh(t_e_mean)
         dt6 = self.problem.tensor_jacobian(ep_all, w_c)[:, :, TRIU[0], TRIU[1]]
         dt6 = np.concatenate([np.swapaxes(dt6, 1, 2),
@@ -534,6 +538,7 @@ class WholeRecord(Method):
         cov_b = averaged_eigen_cov(vec.T @ psi, lam, np.broadcast_to(vec, (cx.n, 3, 3)),
                                    dt6, cov_th, sigma6, q)
         sig = cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_all.t[0]))
+        sig["poorly_observed"] = weak
         return MethodResult(self.name, match, cx.model.report(c),
                             f_mat[-1] @ c_star @ psi[-1], float(ep_all.t[0]), c_star, br,
                             sigma=sig)

@@ -117,6 +117,25 @@ def anomaly_triu_cov(sigma: float) -> NDArray[np.float64]:
     return cov
 
 
+def data_information(jac: NDArray, g: NDArray, sigma6: NDArray,
+                     q_step: NDArray) -> NDArray[np.float64]:
+    """Information (p, p) about theta in the residuals, theta^-2 (:func:`theta_cov`).
+
+    ``H S_J^+ H`` with ``H = J'J`` and ``S_J = J' S J`` (the sandwich's inverse), S the
+    residuals' covariance from the tensor's white noise and the rate walk.
+    """
+    sc = np.sqrt(np.einsum("kep,kep->p", jac, jac))
+    sc[sc == 0] = 1.0
+    js = jac / sc
+    h = np.einsum("kei,kej->ij", js, js)
+    jg = np.einsum("kep,kes->kps", js, g)
+    white = np.einsum("kps,st,kqt->pq", jg, sigma6, jg)
+    walk = walk_sum_cov(np.einsum("kep,kei->kpi", js, jac[..., :3]), q_step)
+    mid = white + walk
+    info = h @ np.linalg.pinv(0.5 * (mid + mid.T), rcond=1e-13) @ h
+    return info * np.outer(sc, sc)
+
+
 def theta_cov(jac: NDArray, g: NDArray, sigma6: NDArray, q_step: NDArray,
               prior_precision: NDArray | None = None) -> NDArray[np.float64]:
     """Covariance of a least-squares theta from its Jacobian and the residuals' sources.
@@ -138,25 +157,59 @@ def theta_cov(jac: NDArray, g: NDArray, sigma6: NDArray, q_step: NDArray,
     Returns
     -------
     ndarray, shape (p, p)
-        ``(I_data + P)^-1`` with ``I_data = H S_J^+ H``, ``H = J'J``,
-        ``S_J = J' S J`` (white and walk parts): the sandwich covariance, combined with
-        the prior where the data leave a combination undetermined.
+        ``(I_data + P)^-1`` (:func:`data_information`): the sandwich covariance,
+        combined with the prior where the data leave a combination undetermined.
     """
-    p = jac.shape[-1]
-    sc = np.sqrt(np.einsum("kep,kep->p", jac, jac))
-    sc[sc == 0] = 1.0
-    js = jac / sc
-    h = np.einsum("kei,kej->ij", js, js)
-    jg = np.einsum("kep,kes->kps", js, g)
-    white = np.einsum("kps,st,kqt->pq", jg, sigma6, jg)
-    walk = walk_sum_cov(np.einsum("kep,kei->kpi", js, jac[..., :3]), q_step)
-    mid = white + walk
-    info = h @ np.linalg.pinv(0.5 * (mid + mid.T), rcond=1e-13) @ h
+    info = data_information(jac, g, sigma6, q_step)
     if prior_precision is not None:
-        info = info + np.diag(np.asarray(prior_precision, dtype=float) / sc**2)
-    cov = np.linalg.pinv(0.5 * (info + info.T), rcond=1e-15)
-    del p
-    return cov / np.outer(sc, sc)
+        info = info + np.diag(np.asarray(prior_precision, dtype=float))
+    d = np.sqrt(np.diag(info))
+    d[d == 0] = 1.0
+    cov = np.linalg.pinv(0.5 * (info + info.T) / np.outer(d, d), rcond=1e-15)
+    return cov / np.outer(d, d)
+
+
+def poorly_observed(info: NDArray, labels: list[str], tolerance: NDArray,
+                    ratio: float = 0.5, top: int = 3) -> list[dict]:
+    """Combinations of the coefficients that the data determine worse than their budget.
+
+    The data's information ``info`` (p, p) in units of the tolerances (the error
+    budget's 1 sigma); an eigenvector whose data-only sigma exceeds ``ratio`` of its
+    tolerance is named by its largest components.
+
+    Parameters
+    ----------
+    info : ndarray, shape (p, p)
+        :func:`data_information` of the coefficients (theta^-2).
+    labels : list of str
+        Their names.
+    tolerance : ndarray, shape (p,)
+        Budget 1 sigma; infinite entries are left out (no budget).
+    ratio : float
+        Data sigma over tolerance above which a combination is "poorly observed".
+    top : int
+        Components named per combination.
+
+    Returns
+    -------
+    list of dict
+        ``combination`` (text, e.g. ``"0.71 beta1z - 0.71 G1zz"``), ``data_sigma`` and
+        ``tolerance`` (in tolerance units: 1 = the budget), worst first.
+    """
+    tol = np.asarray(tolerance, dtype=float)
+    idx = np.flatnonzero(np.isfinite(tol))
+    t = tol[idx]
+    ev, vec = np.linalg.eigh(info[np.ix_(idx, idx)] * np.outer(t, t))
+    out = []
+    for k in np.argsort(ev):
+        sd = 1.0 / np.sqrt(ev[k]) if ev[k] > 0 else np.inf
+        if sd <= ratio:
+            break
+        v = vec[:, k]
+        big = np.argsort(-np.abs(v))[:top]
+        text = " ".join(f"{v[j]:+.2f} {labels[idx[j]]}" for j in big)
+        out.append({"combination": text, "data_sigma": float(sd), "tolerance": 1.0})
+    return out
 
 
 def averaged_eigen_cov(rot: NDArray, lam: NDArray, to_body: NDArray, dt6: NDArray,

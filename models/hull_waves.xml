@@ -39,6 +39,7 @@
     <numeric name="gradnav/sample_step" data="0.01"/>
     <numeric name="gradnav/duration" data="120"/>
     <numeric name="gradnav/arm_error_m" data="0.0005 -0.0008 0.001"/>
+    <text name="gradnav/error_model" data="calibration"/>
     <numeric name="gradnav/bias_max" data="1e-6"/>
     <numeric name="gradnav/misalignment_std_rad" data="1e-6"/>
     <numeric name="gradnav/scale_factor_std" data="1e-6"/>
