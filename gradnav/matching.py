@@ -136,11 +136,15 @@ class Problem:
         return np.array(s + ([K_SCALE] * 2 if self.extra_unknowns else []))
 
     @property
+    def tolerance(self) -> NDArray[np.float64]:
+        """A priori 1 sigma of every unknown (inf: none): the error model's budget."""
+        return np.concatenate([np.full(3, np.inf), self.model.tolerance,
+                               np.full(2 if self.extra_unknowns else 0, np.inf)])
+
+    @property
     def prior_precision(self) -> NDArray[np.float64]:
-        """1 / tolerance^2 of every unknown (0: no prior), theta^-2 (the model's budget)."""
-        tol = np.concatenate([np.full(3, np.inf), self.model.tolerance,
-                              np.full(2 if self.extra_unknowns else 0, np.inf)])
-        return 1.0 / tol**2
+        """1 / :attr:`tolerance` ^2 (0: no prior), theta^-2."""
+        return 1.0 / self.tolerance**2
 
     @property
     def labels(self) -> list[str]:
@@ -309,9 +313,36 @@ def _lm(problem: Problem, ep: Epochs, x0: NDArray,
         j = problem.jacobian(ep, x * sc).reshape(-1, n_unk) * sc
         return np.concatenate([j, np.diag(pw)[keep]])
 
-    sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                        max_nfev=200 * n_unk)
-    return sol.x, jac(sol.x)
+    if not np.any(keep):
+        sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15,
+                            gtol=1e-15, max_nfev=200 * n_unk)
+        return sol.x, jac(sol.x)
+    # With a prior the cost has flat valleys (the poorly observed combinations) along
+    # which LM creeps for thousands of evaluations without meeting its tolerances: a
+    # short LM into the basin, then Gauss–Newton steps, which solve the nearly linear
+    # problem there exactly (kept while the cost falls).
+    # From a previous stage's solution the LM is skipped: Gauss–Newton with halving.
+    x = np.asarray(x0, dtype=float)
+    if not np.any(x):
+        x = least_squares(fun, x, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                          max_nfev=10 * n_unk).x
+    r = fun(x)
+    cost = float(r @ r)
+    for _ in range(20):
+        j = jac(x)
+        step = np.linalg.lstsq(j, -r, rcond=None)[0]
+        for _ in range(10):
+            trial = x + step
+            r_t = fun(trial)
+            if float(r_t @ r_t) <= cost:
+                break
+            step = step / 2
+        else:
+            break
+        x, r, cost = trial, r_t, float(r_t @ r_t)
+        if np.max(np.abs(step)) < 1e-6:
+            break
+    return x, jac(x)
 
 
 def fit_quality(problem: Problem, ep: Epochs, theta: NDArray) -> tuple[float, float]:
@@ -417,7 +448,9 @@ def solve_lsq(
         if ok:
             break
     cond = condition_number(j)
-    _refuse_if_ill(cond, max_condition, 3 * len(ep), n_unk)
+    # A model with an error budget (a prior) is determined whatever the conditioning:
+    # its poorly observed combinations are named instead (gradnav.sigma.poorly_observed).
+    _refuse_if_ill(cond if pw is None else 1.0, max_condition, 3 * len(ep), n_unk)
     if not ok:
         raise ConvergenceError(why)
     rms = np.sqrt(np.mean(problem.residuals(ep, theta) ** 2, axis=0))
@@ -454,11 +487,21 @@ class PiecewiseSolver:
         refinement stalls or diverges (tests/test_matching.py shows both).
     max_refinements : int
         Per segment.
+    accumulate : bool
+        Keep the earlier segments' normal equations: each solved segment's normal
+        matrix, linearized at its solution, is carried into the later ones as the
+        information of a Gaussian prior (recursive least squares), so the last
+        segment's estimate is ~ the least-squares fit of every epoch so far. With
+        ``False`` (the paper read literally: each segment's equations are formed "from
+        the corrected data" and solved alone) the result is the least-squares minimum
+        of the last segment's epochs only (tests/test_matching.py): on the §7
+        scenario, seed 11, rho errs 6.9e-9 m against 8e-10 m for a fit of 0-125 s,
+        because 40-125 s alone determine rho less well.
     """
 
     def __init__(self, problem: Problem, boundaries, t0: float = 0.0,
                  max_condition: float = DEFAULT_MAX_CONDITION, complete: bool = True,
-                 max_refinements: int = 60) -> None:
+                 max_refinements: int = 60, accumulate: bool = False) -> None:
         b = np.asarray(boundaries, dtype=float)
         if b.ndim != 1 or len(b) == 0 or np.any(np.diff(b) <= 0) or b[0] <= 0:
             raise ValueError(f"segment boundaries must be increasing positive times, got {b}")
@@ -467,6 +510,10 @@ class PiecewiseSolver:
         self.max_condition = max_condition
         self.complete = complete
         self.max_refinements = max_refinements
+        self.accumulate = accumulate
+        n = problem.n_unknowns
+        self._info = np.zeros((n, n))  # earlier segments' normal matrix (scaled units)
+        self._info_at = np.zeros(n)  # ... linearized at this theta
         self.theta = np.zeros(problem.n_unknowns)
         self.history: list[NDArray] = []
         self.refinements: list[int] = []
@@ -503,9 +550,12 @@ class PiecewiseSolver:
         return a.reshape(-1, a.shape[-1]) * self.problem.scale, b.ravel()
 
     def _normal(self, ep: Epochs, theta: NDArray) -> tuple[NDArray, NDArray, float]:
-        # normal equations, accumulated epoch by epoch (= summed over the rows)
+        # normal equations, accumulated epoch by epoch (= summed over the rows), plus
+        # the earlier segments' (zero unless accumulating)
         a, b = self.rows(ep, theta)
-        return a.T @ a, a.T @ b, float(b @ b)
+        dx = (self._info_at - theta) / self.problem.scale
+        return (a.T @ a + self._info, a.T @ b + self._info @ dx,
+                float(b @ b + dx @ self._info @ dx))
 
     def _solve(self) -> None:
         if not self._pending:
@@ -539,6 +589,10 @@ class PiecewiseSolver:
             if np.max(np.abs(z)) < 1e-7:
                 break
         self.theta = theta
+        if self.accumulate:
+            a, _ = self.rows(ep, theta)
+            self._info = self._info + a.T @ a
+            self._info_at = theta.copy()
         self.n_equations += 3 * len(ep)
         self.history.append(theta.copy())
         self.refinements.append(k)

@@ -413,7 +413,8 @@ class Paper(Method):
     def __init__(self, cfg: NavConfig, problem: Problem) -> None:
         super().__init__(cfg, problem)
         self._solver = PiecewiseSolver(problem, cfg.segments_s, cfg.t0_s, cfg.max_condition,
-                                       cfg.complete_linearization)
+                                       cfg.complete_linearization,
+                                       accumulate=cfg.accumulate_segments)
 
     def wants_epochs(self) -> bool:
         """Until the last segment of the estimation phase is solved."""
@@ -529,7 +530,7 @@ class WholeRecord(Method):
         g = residual_tensor_map(t_c, self.problem.norm)
         cov_th = theta_cov(jac, g, sigma6, q, self.problem.prior_precision)
         weak = poorly_observed(data_information(jac, g, sigma6, q), self.problem.labels,
-                               1.0 / np.sqrt(self.problem.prior_precision))
+                               self.problem.tolerance)
         lam, vec = np.linalg.eigh(t_e_mean)
         dt6 = self.problem.tensor_jacobian(ep_all, w_c)[:, :, TRIU[0], TRIU[1]]
         dt6 = np.concatenate([np.swapaxes(dt6, 1, 2),

@@ -168,6 +168,9 @@ class NavConfig:
     complete_linearization: bool = _entry(
         "estimate", _flag, "the piecewise scheme keeps the tr(T*) tr(dT) term (4.2) drops",
         True)
+    accumulate_segments: bool = _entry(
+        "estimate", _flag, "the piecewise scheme carries earlier segments' normal equations",
+        False)
     hint_mat_je: NDArray[np.float64] | None = _entry(
         "estimate", _array((3, 3), _rotation), "3x3, optional branch hint", None)
     source: str = field(default="<config>", compare=False)
