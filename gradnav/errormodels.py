@@ -372,10 +372,11 @@ class Calibration(ErrorModel):
     n_params = 63
     scale = 1e-6  # s^-2 (beta), s^-2 / (m/s^2) (G, H)
     symbol, unit = "c", "1"
-    BUDGET = {"beta": 1e-5, "G": 1e-5, "H": 1e-5, "H_diag": 1e-2}
-    """A priori 1 sigma of the coefficients (c units): biases ~1e-6 m/s^2, scale factors
-    and misalignments ~1e-6, arm errors ~1e-3 m (on the diagonal of H), each well inside
-    its tolerance."""
+    BUDGET = {"beta": 1e-6, "G": 2e-6, "H": 2e-6, "H_diag": 2e-3}
+    """A priori 1 sigma of the coefficients (c units), the error budget of
+    ``models/hull_waves.xml`` at 1 m arms: bias differences ~1e-6 m/s^2, scale factors
+    and misalignments of 1e-6 (their differences ~1.4e-6), arm errors ~1e-3 m (on the
+    diagonal of H)."""
 
     def _blocks(self, c: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
         c = np.asarray(c, dtype=float)

@@ -119,3 +119,41 @@ def test_extra_unknowns_absorb_an_unknown_anomaly():
     np.testing.assert_allclose(absorbed.theta[-2:], [(inv_full[1] - inv_normal[1]) / nrm,
                                                      (inv_full[2] - inv_normal[2]) / nrm**2],
                                rtol=1e-4)
+
+
+@pytest.fixture(scope="module")
+def noisy40():
+    return paper_record(40.0, seed=11, noise=1e-10)
+
+
+def test_piecewise_result_is_the_minimum_of_its_last_segment_alone(noisy40):
+    """Issue 10, item 6: the paper's scheme itself is why it trails a global fit.
+
+    Its refined estimate is the least-squares minimum of the last segment's epochs (a
+    fit there from it does not move, its Gauss–Newton step is zero) and not of all
+    epochs; carrying the earlier segments' normal equations (``accumulate``) gives
+    the global fit. (150 s, seed 11 of the §7 scenario: rho 6.9e-9 m literal, 8.1e-10 m
+    accumulated = global; vertical 1.8" -> 1.2", azimuth 31' -> 25': the rest is the
+    averaging of single-epoch eigenvectors.)
+    """
+    prob, ep, truth = setup(noisy40, every=12)
+    bounds = [4.0, 12.0, 40.0]
+    lit = PiecewiseSolver(prob, bounds)
+    lit.add(ep)
+    th_lit = lit.finish(ep).theta
+    last = ep.select(ep.t > 12.0 + 1e-9)
+    sc = prob.scale
+    a, b = lit.rows(last, th_lit)
+    assert np.abs(np.linalg.lstsq(a, b, rcond=None)[0]).max() < 1e-6  # scaled units
+    th_last = solve_lsq(prob, last, theta0=th_lit).theta
+    np.testing.assert_allclose(th_last / sc, th_lit / sc, atol=1e-5)
+    th_glob = solve_lsq(prob, ep, theta0=th_lit).theta
+    assert np.abs(th_glob - th_lit)[3:].max() > 1e-10  # a different minimum
+    acc = PiecewiseSolver(prob, bounds, accumulate=True)
+    acc.add(ep)
+    th_acc = acc.finish(ep).theta
+    # recursive least squares: the accumulated estimate is the global fit (to its
+    # linearization's second order)
+    np.testing.assert_allclose(th_acc / sc, th_glob / sc, atol=2e-3)
+    cost = [float(np.sum(prob.residuals(ep, th) ** 2)) for th in (th_lit, th_acc)]
+    assert cost[1] < cost[0]
