@@ -104,3 +104,47 @@ def test_errors_lie_within_their_sigma(runs80, method):
     z = np.abs(z)
     assert np.max(z) < 4.0
     assert 0.2 < np.median(z) < 1.5
+
+
+def test_poorly_observed_names_the_degenerate_combination():
+    from gradnav.sigma import poorly_observed
+
+    rng = np.random.default_rng(5)
+    j = rng.normal(size=(50, 4))
+    j[:, 3] = j[:, 0] * 2.0  # c4 = 2 c1 in every row: c1 - 2 c4 ... is not seen
+    info = j.T @ j
+    weak = poorly_observed(info, ["a", "b", "c", "d"], np.ones(4))
+    assert len(weak) == 1 and weak[0]["data_sigma"] > 1e6
+    names = weak[0]["combination"].split()
+    assert set(names[1::2][:2]) == {"a", "d"}  # the two that trade off
+    assert poorly_observed(info, ["a", "b", "c", "d"], np.array([1.0, 1.0, 1.0, np.inf])) == []
+
+
+@pytest.mark.slow
+def test_calibration_fit_names_what_a_one_axis_swing_cannot_excite():
+    """Swinging about body x only, a_0's x component (g sin 5 deg) never changes: each arm's
+    G_i[:, x] a_0 is a constant like its bias beta_i, and the navigator names them."""
+    from gradnav.matching import Problem, solve_lsq
+    from gradnav.methods import MethodContext
+    from gradnav.navigator import Navigator
+    from gradnav.sigma import data_information, poorly_observed, residual_tensor_map
+    from gradnav.smoother import rate_noise_covariance, tensor_noise_covariance
+
+    rec = paper_record(8.0, seed=3, amplitude=(0.3, 0.0, 0.0), arm_error=0.0)
+    cfg = rec.config.replace(error_model="calibration")
+    nav = Navigator(cfg, methods=("whole_record",))
+    nav.push_many(rec.t, rec.specific_force)
+    f, y = nav._arrays()
+    cx = MethodContext(cfg, nav.problem, f, y)
+    ep = cx.epochs(np.arange(0, cx.n, 4))
+    prob = Problem(nav.problem.model, cfg.t_j)
+    fit = solve_lsq(prob, ep)
+    t_c = prob.tensor(ep, fit.theta)[0]
+    arms = cfg.arms_m
+    info = data_information(prob.jacobian(ep, fit.theta), residual_tensor_map(t_c, prob.norm),
+                            tensor_noise_covariance(arms, 1e-10),
+                            rate_noise_covariance(arms, 1e-10) * (4 * 0.01) ** 2)
+    weak = poorly_observed(info, prob.labels, prob.tolerance)
+    assert weak, "nothing named"
+    named = " ".join(w["combination"] for w in weak)
+    assert "beta" in named and any(f"G{i}" in named for i in (1, 2, 3))
