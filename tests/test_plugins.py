@@ -178,4 +178,4 @@ def test_a_registered_error_model_estimates_its_coefficient(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().endswith(
         f"{d / 'nav.toml'}: [estimate] error_model: unknown error model 'first_arm': "
-        "registered are arm_lengths, biases")
+        "registered are arm_lengths, biases, calibration")
