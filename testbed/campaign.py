@@ -55,6 +55,8 @@ ERROR_COLUMNS = ("vertical_arcsec", "azimuth_arcmin", "delta_omega0", "coefficie
 #: Health columns (``health.<name>``) copied from the navigator's receiver.
 HEALTH_COLUMNS = ("received", "used", "rejected_total", "crc_failures", "missing_samples",
                   "samples", "used_samples", "lost_samples", "gap_count")
+#: The estimate JSON's sigma names -> the error columns they are the sigma of.
+SIGMA_KEYS = {"rho_m": "coefficients", "bias": "coefficients", "coefficients": "coefficients"}
 SPEC_FILE = "campaign.json"
 RUNS_DIR = "runs"
 
@@ -392,10 +394,13 @@ def row_of(estimate: dict[str, Any]) -> dict[str, Any]:
                                        else float("nan"))
         sigma = estimate["methods"].get(name, {}).get("sigma") or {}
         for key, value in sigma.items():
-            if np.ndim(value) == 0 and value is not None:
-                row[f"{name}.sigma.{key}"] = float(value)
-            elif value is not None:
-                row[f"{name}.sigma.{key}"] = float(np.max(np.abs(value)))
+            # numbers only: a list of poorly observed combinations is not a sigma
+            try:
+                v = np.abs(np.asarray(value, dtype=float))
+            except (TypeError, ValueError):
+                continue
+            if v.size:
+                row[f"{name}.sigma.{SIGMA_KEYS.get(key, key)}"] = float(v.max())
     for name in estimate.get("refused", {}):
         row[f"{name}.refused"] = estimate["refused"][name]
     health = estimate.get("health", {})
@@ -454,7 +459,7 @@ def client_for(scheduler: str | None, workers: int | None):
             raise CampaignError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=40)
+                           dashboard_address=":0", silence_logs=40)
     return Client(cluster)
 
 
