@@ -37,6 +37,7 @@ checks the packing against cantools for random values.
 from __future__ import annotations
 
 import enum
+import inspect
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -376,6 +377,13 @@ class FrameSet:
 _NO_FLAGS = (0,) * (N_NEWTONMETERS * 3)
 _new_tuple = tuple.__new__
 
+#: can.Message's leading parameters, in the order encode_sample passes them.
+_MESSAGE_ARGS = ("timestamp", "arbitration_id", "is_extended_id", "is_remote_frame",
+                 "is_error_frame", "channel", "dlc", "data", "is_fd", "is_rx", "bitrate_switch")
+if tuple(inspect.signature(can.Message).parameters)[:len(_MESSAGE_ARGS)] != _MESSAGE_ARGS:
+    raise ImportError(f"can.Message's parameters are not {_MESSAGE_ARGS} (python-can "
+                      f"{can.__version__}): gradnav.frames passes them by position")
+
 
 class FrameCodec:
     """Encoder/decoder for the gradnav frames of one DBC file.
@@ -681,14 +689,14 @@ class FrameCodec:
         raw, sat, inv = self._quantize_sample(specific_force, saturated, invalid)
         index = int(index)
         counter = index % frames.modulus
+        # can.Message by position (_MESSAGE_ARGS): keywords cost twice the construction.
+        # Frames made here are sent: is_rx False (logs mark them "Tx").
         msg = can.Message
-        out = []
-        for lay in frames.layouts:
-            data = lay.encode(counter, index) if lay is sync else lay.encode(counter, raw, sat, inv)
-            out.append(msg(timestamp=timestamp, arbitration_id=lay.frame_id,
-                           is_extended_id=lay.extended, is_fd=lay.fd, bitrate_switch=lay.brs,
-                           data=data, channel=channel,
-                           is_rx=False))  # frames made here are sent (logs mark them "Tx")
+        out = [msg(timestamp, sync.frame_id, sync.extended, False, False, channel, None,
+                   sync.encode(counter, index), sync.fd, False, sync.brs)]
+        for lay in frames.readings:
+            out.append(msg(timestamp, lay.frame_id, lay.extended, False, False, channel, None,
+                           lay.encode(counter, raw, sat, inv), lay.fd, False, lay.brs))
         return out
 
     # -- decoding ------------------------------------------------------------------

@@ -67,6 +67,8 @@ __all__ = [
 
 #: E2E status -> its counter key (an enum's ``.value`` is a slow property lookup).
 _E2E_KEY = {status: status.value for status in E2EStatus}
+_E2E_OK = _E2E_KEY[E2EStatus.OK]
+_new_tuple = tuple.__new__  # a NamedTuple without its Python-level __new__
 
 #: The status of every sample without status bits: one read-only array, shared.
 _CLEAN = np.zeros((4, 3), dtype=np.uint8)
@@ -271,6 +273,33 @@ class _Open:
         return bool(self.filled >> slot & 1)
 
 
+class _Hot:
+    """What the per-frame fast path of :meth:`Receiver.feed` needs of one message.
+
+    One per message of the profile, found by frame ID: copies of the layout's fields,
+    its checker and counters, and its wire times, so that a clean frame costs one dict
+    lookup and slot reads (no codec call, no decoded tuple, no dict per attribute).
+    """
+
+    __slots__ = ("bit", "brs_time", "ch", "checker", "crc", "e2e_inline", "fd", "hi",
+                 "layout", "length", "lo", "modulus", "read", "sync", "time")
+
+    def __init__(self, lay: Layout, slot: int | None, ch: ChannelStats, checker: E2EChecker,
+                 times: tuple[float, float]) -> None:
+        self.layout, self.read, self.crc = lay, lay.read, lay.crc
+        self.fd, self.length, self.modulus = lay.fd, lay.length, lay.modulus
+        self.sync = lay.kind == "sync"
+        self.bit = 0 if slot is None else 1 << slot  # its bit of _Open.filled
+        # its readings' flat positions as one slice (None: not contiguous, general path)
+        lo = lay.slots[0] if lay.slots else 0
+        contiguous = lay.slots == tuple(range(lo, lo + len(lay.slots)))
+        self.lo, self.hi = (lo, lo + len(lay.slots)) if contiguous else (None, None)
+        self.ch, self.checker = ch, checker
+        # a counter step of 1 is E2E OK (E2EChecker.check) unless MaxDeltaCounter is 0
+        self.e2e_inline = checker.max_delta >= 1
+        self.time, self.brs_time = times  # message_time without / with bit-rate switch
+
+
 class Receiver:
     """Rebuild samples from frames; count everything that goes wrong.
 
@@ -340,6 +369,8 @@ class Receiver:
                       for lay in self.codec.layouts.values()}
         self._times: dict[tuple[int, bool, bool, bool], float] = {}  # wire time by format
         self._decode = self.codec.decode
+        self._top = self.codec.raw_max
+        self._hot_std, self._hot_ext = self._hot_tables()
 
     # -- public --------------------------------------------------------------------
 
@@ -359,18 +390,73 @@ class Receiver:
                 st.longest_silence_s = max(st.longest_silence_s, ts - last)
             if last is None or ts > last:
                 st.last_timestamp = ts
-        # message_time of this format, looked up once (the flags are bools, or equal to one)
-        key = (len(msg.data) if msg.data is not None else 0, msg.is_fd, msg.bitrate_switch,
-               msg.is_extended_id)
-        t = self._times.get(key)
-        if t is None:
-            t = self._times[key] = message_time(msg, self.bitrate, self.data_bitrate)
-        st.bus_time_s += t
-        try:
-            frame = self._decode(msg, self._frames)
-        except FrameError as err:
-            self._reject_decoded(err)
-            return []
+        # ---- fast path (per frame): a frame of the profile in the DBC's format -------
+        # Checked and decoded here as FrameCodec.decode does, without its call and
+        # tuple; a clean reading that continues its open sample in order is taken in
+        # place. Everything else (a failed check, a status bit, a repeat, a reading
+        # without its SYNC, a held jump) goes the general way below, which then decides
+        # the frame exactly as if this block did not exist.
+        frame: Sync | Reading | None = None
+        data = msg.data
+        hot = (self._hot_ext if msg.is_extended_id else self._hot_std).get(msg.arbitration_id)
+        if (hot is not None and msg.is_fd is hot.fd and data is not None
+                and len(data) == hot.length and not msg.is_error_frame
+                and not msg.is_remote_frame):
+            st.bus_time_s += hot.brs_time if msg.bitrate_switch else hot.time
+            if hot.sync:
+                crc, counter, index = hot.read(data)
+                if (crc == hot.crc(data) and counter < hot.modulus
+                        and index % hot.modulus == counter):
+                    frame = _new_tuple(Sync, (hot.layout, counter, index))
+            else:
+                crc, counter, readings, values, saturated, invalid = hot.read(data)
+                top = self._top
+                if (crc == hot.crc(data) and counter < hot.modulus and max(readings) <= top
+                        and min(readings) >= -top):
+                    k = self._by_counter.get(counter)
+                    if k is not None and self._candidate is None and hot.lo is not None:
+                        op = self._open[k]
+                        lay, seq = hot.layout, self._seq
+                        if (not op.filled & hot.bit and seq.get(lay) == k - 1
+                                and True not in saturated and True not in invalid):
+                            # what the general path and _on_reading do for this frame
+                            ch, checker = hot.ch, hot.checker
+                            ch.frames += 1
+                            last = checker.last
+                            if (hot.e2e_inline and last is not None
+                                    and (counter - last) % hot.modulus == 1):
+                                checker.lost = 0
+                                ch.e2e[_E2E_OK] += 1
+                            else:
+                                ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+                            checker.last = counter  # the resync: k mod M is the counter
+                            seq[lay] = k
+                            op.values[hot.lo:hot.hi] = values
+                            op.filled |= hot.bit
+                            op.frames += 1
+                            st.pending += 1
+                            ch.used += 1
+                            if k != self._next or op.filled != self._full:
+                                return []
+                            return self._advance(horizon=self._newest - self.window)
+                    frame = _new_tuple(Reading, (hot.layout, counter, values, saturated,
+                                                 invalid))
+        else:
+            # message_time of this format, looked up once (the flags are bools, or equal
+            # to one)
+            key = (len(data) if data is not None else 0, msg.is_fd, msg.bitrate_switch,
+                   msg.is_extended_id)
+            t = self._times.get(key)
+            if t is None:
+                t = self._times[key] = message_time(msg, self.bitrate, self.data_bitrate)
+            st.bus_time_s += t
+        # ---- end of the fast path ------------------------------------------------
+        if frame is None:
+            try:
+                frame = self._decode(msg, self._frames)
+            except FrameError as err:
+                self._reject_decoded(err)
+                return []
         lay = frame.layout
         ch = self._chan[lay]
         ch.frames += 1
@@ -406,6 +492,21 @@ class Receiver:
         return 0.0 if last is None else max(0.0, now - last)
 
     # -- internals -----------------------------------------------------------------
+
+    def _hot_tables(self) -> tuple[dict[int, _Hot], dict[int, _Hot]]:
+        """The fast path's records of the profile's messages, by standard / extended ID."""
+        std: dict[int, _Hot] = {}
+        ext: dict[int, _Hot] = {}
+        for lay in self._frames.layouts:
+            times = tuple(message_time(can.Message(arbitration_id=lay.frame_id,
+                                                   is_extended_id=lay.extended, is_fd=lay.fd,
+                                                   bitrate_switch=brs, data=bytes(lay.length)),
+                                       self.bitrate, self.data_bitrate)
+                          for brs in (False, True))
+            (ext if lay.extended else std)[lay.frame_id] = _Hot(
+                lay, self._slot.get(lay), self._chan[lay], self._checkers[lay],
+                times)  # type: ignore[arg-type]
+        return std, ext
 
     def _sequence(self, lay: Layout, index: int | None, ch: ChannelStats,
                   repeat: bool = False) -> bool:
@@ -789,4 +890,6 @@ class BusReader:
             last = time.monotonic()
             self.max_backlog = max(self.max_backlog, len(got))
             for msg in got:
-                yield from feed(msg)
+                out = feed(msg)
+                if out:  # most frames complete nothing
+                    yield from out

@@ -300,8 +300,8 @@ def stream(
             for msg, dt in zip(batch, offsets, strict=True):
                 msg.timestamp = base + dt
                 start = monotonic()
-                try:  # the first attempt inline: the retry loop only when it fails
-                    send(msg, timeout=timeout)
+                try:  # the first attempt inline (timeout by position, BusABC.send's
+                    send(msg, timeout)  # 2nd): the retry loop only when it fails
                 except (can.CanOperationError, OSError) as exc:
                     _send(bus, msg, stats, send_timeout, max_retry_s, start, exc)
                 stats.frames += 1

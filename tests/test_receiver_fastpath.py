@@ -1,0 +1,116 @@
+"""Receiver: the per-frame fast path decides every frame as the general path does.
+
+The oracle is the same receiver with its fast path switched off (no message in its
+frame-ID tables), i.e. every frame through ``FrameCodec.decode`` and ``_on_sync`` /
+``_on_reading``. Damaged, reordered, duplicated, jumped and junk streams, with status
+bits, must give the same samples and gaps, the same statistics to the last counter and
+float, and the same E2E checker states.
+"""
+
+from __future__ import annotations
+
+import can
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from gradnav.profiles import get_profile
+from gradnav.receiver import Gap, Receiver, Sample
+
+H = 0.01
+
+
+def encoded(profile: str, n: int, seed: int, k0: int) -> list[can.Message]:
+    """Frames of n samples from index k0, some readings saturated or invalid."""
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, 4, 3)) * 9.81
+    out = []
+    for i in range(n):
+        sat = rng.random((4, 3)) < 0.05
+        inv = rng.random((4, 3)) < 0.05
+        sf = x[i].copy()
+        sf[rng.random((4, 3)) < 0.03] = np.inf  # clamped: saturated by the codec
+        frames = get_profile(profile).encode_sample(k0 + i, sf, saturated=sat, invalid=inv)
+        for j, m in enumerate(frames):
+            m.timestamp = 1000.0 + (k0 + i) * H + j * 1e-4
+        out += frames
+    return out
+
+
+def events(rx: Receiver, frames: list[can.Message]) -> list[tuple]:
+    out = []
+    for m in frames:
+        out += rx.feed(m)
+    out += rx.flush()
+    return [(e.index, e.t, e.specific_force.tobytes(), e.status.tobytes())
+            if isinstance(e, Sample) else (e.first_index, e.count, e.t) for e in out
+            if isinstance(e, (Sample, Gap))]
+
+
+def general(profile: str) -> Receiver:
+    rx = Receiver(profile, sample_step=H)
+    rx._hot_std, rx._hot_ext = {}, {}  # every frame the general way
+    return rx
+
+
+junk = st.builds(
+    can.Message,
+    timestamp=st.floats(allow_nan=True, allow_infinity=True),
+    arbitration_id=st.one_of(st.sampled_from([0x80, 0x90, *range(0x100, 0x10C),
+                                              *range(0x110, 0x114)]),
+                             st.integers(0, 0x1FFFFFFF)),
+    is_extended_id=st.booleans(),
+    is_remote_frame=st.booleans(),
+    is_error_frame=st.booleans(),
+    is_fd=st.sampled_from([False, True, 0, 1]),
+    bitrate_switch=st.sampled_from([False, True, 0, 1]),
+    data=st.binary(max_size=64),
+    check=st.just(False),
+)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.integers(0, 10**6),
+                          st.sampled_from(["drop", "dup", "flip", "swap", "move", "again",
+                                           "reflag"]),
+                          st.integers(0, 10**6)), max_size=30),
+       st.lists(junk, max_size=5),
+       st.sampled_from(["classic", "fd"]),
+       st.integers(0, 3),
+       st.sampled_from([0, 7, 250, 2**20]))
+def test_fast_path_matches_the_general_path(damage, junk_frames, profile, seed, k0):
+    frames = encoded(profile, 24, seed, k0)
+    # a jump (an outage of 150 samples), then more samples
+    frames += encoded(profile, 6, seed + 1, k0 + 24 + 150)
+    for pos, kind, r in damage:
+        pos %= len(frames)
+        m = frames[pos]
+        if kind == "drop":
+            del frames[pos]
+        elif kind == "dup":
+            frames.insert(pos, m)
+        elif kind == "swap" and pos + 1 < len(frames):
+            frames[pos], frames[pos + 1] = frames[pos + 1], m
+        elif kind == "move":
+            frames.insert(r % len(frames), frames.pop(pos))
+        elif kind == "again":  # an old frame much later (a stale repeat)
+            frames.insert(min(len(frames), pos + 1 + r % 60), m)
+        elif kind == "reflag":  # flags a bus may set by value, not as bools
+            frames[pos] = can.Message(timestamp=m.timestamp, arbitration_id=m.arbitration_id,
+                                      is_extended_id=m.is_extended_id, is_fd=int(m.is_fd),
+                                      bitrate_switch=r % 2, data=m.data)
+        elif kind == "flip":
+            data = bytearray(m.data)
+            bit = r % (8 * len(data))
+            data[bit // 8] ^= 1 << (bit % 8)
+            frames[pos] = can.Message(timestamp=m.timestamp, arbitration_id=m.arbitration_id,
+                                      is_fd=m.is_fd, bitrate_switch=m.bitrate_switch,
+                                      data=data)
+    for i, m in enumerate(junk_frames):
+        frames.insert((i * 37) % (len(frames) + 1), m)
+    fast, slow = Receiver(profile, sample_step=H), general(profile)
+    assert fast._hot_std  # the fast path is on
+    assert events(fast, frames) == events(slow, frames)
+    assert fast.stats.to_dict() == slow.stats.to_dict()
+    assert {lay.name: (c.last, c.lost) for lay, c in fast._checkers.items()} == \
+        {lay.name: (c.last, c.lost) for lay, c in slow._checkers.items()}
