@@ -52,7 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .bustiming import FD_LENGTHS
-from .e2e import body_crc_function, crc_function
+from .e2e import CRC_BYTES, body_crc_function, crc_function
 from .exceptions import FrameError, InputError
 
 __all__ = [
@@ -198,6 +198,51 @@ def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[
                                 "_crc": body_crc}
     exec("\n".join(src), space)  # noqa: S102 - source built above from ints only
     return {k: v for k, v in space.items() if k in ("pack", "unpack", "encode", "read")}
+
+
+def _compile_checked_read(fields: tuple[_Field, ...], crc: _Field, crc_bytes: int,
+                          crc_byte: int, slots: tuple[int, ...],
+                          scales: tuple[tuple[float, float], ...], modulus: int, top: int,
+                          body_crc: Callable[[bytes], int]) -> Callable:
+    """Straight-line ``checked(data)`` for one message: decode's accept case only.
+
+    ``(Counter, SampleIndex)`` of a SYNC, ``(Counter, values)`` of a reading message,
+    when :meth:`FrameCodec.decode` would accept the payload (of the right length) with
+    no status bit set: stored CRC equal to ``body_crc`` of the other bytes, counter
+    below ``modulus``, a SYNC's counter its index mod ``modulus``, raw readings within
+    +-``top``; None otherwise (the caller then asks ``decode``, which says why).
+    Values are the same expressions as ``read``'s.
+    """
+
+    def get(f: _Field) -> str:
+        v = "be" if f.big else "le"
+        v = f"(({v} >> {f.shift}) & {f.mask:#x})" if f.shift else f"({v} & {f.mask:#x})"
+        return f"(({v} ^ {f.sign:#x}) - {f.sign:#x})" if f.sign else v
+
+    after = crc_byte + crc_bytes
+    body = f"data[{after}:]" if crc_byte == 0 else f"data[:{crc_byte}] + data[{after}:]"
+    src = ["def checked(data):", "    le = _from(data, 'little')"]
+    if any(f.big for f in fields):
+        src.append("    be = _from(data, 'big')")
+    src += [f"    if {get(crc)} != _crc({body}):", "        return None",
+            f"    c = {get(fields[0])}", f"    if c >= {modulus}:", "        return None"]
+    if not slots:
+        src += [f"    i = {get(fields[1])}", f"    if i % {modulus} != c:", "        return None",
+                "    return c, i"]
+    else:
+        for endian in ("le", "be"):  # every Saturated / Invalid bit of one byte order
+            mask = sum(f.mask << f.shift for i, f in enumerate(fields)
+                       if i % 3 != 1 and i > 0 and f.big == (endian == "be"))
+            if mask:
+                src += [f"    if {endian} & {mask:#x}:", "        return None"]
+        for j in range(len(slots)):
+            src += [f"    r{j} = {get(fields[1 + 3 * j])}", f"    if not -{top} <= r{j} <= {top}:",
+                    "        return None"]
+        vals = ", ".join(f"r{j} * {sc!r} + {off!r}" for j, (sc, off) in enumerate(scales))
+        src.append(f"    return c, ({vals}{',' if len(slots) == 1 else ''})")
+    space: dict[str, object] = {"_from": int.from_bytes, "_crc": body_crc}
+    exec("\n".join(src), space)  # noqa: S102 - source built above from ints only
+    return space["checked"]  # type: ignore[return-value]
 
 
 # --------------------------------------------------------------------------- layout
@@ -420,6 +465,7 @@ class FrameCodec:
         self._std = {lay.frame_id: lay for lay in self.layouts.values() if not lay.extended}
         self._ext = {lay.frame_id: lay for lay in self.layouts.values() if lay.extended}
         self._sets: dict[tuple[str, tuple[str, ...]], FrameSet] = {}
+        self._checked: dict[Layout, Callable] = {}  # checked_read per message
         reading = [(lay, s) for lay in self.layouts.values() for s in lay.reading_signals]
         if not reading:
             raise InputError(f"{self.source}: no reading messages (NM<k>_... with Reading "
@@ -580,6 +626,29 @@ class FrameCodec:
         return out
 
     # -- queries -------------------------------------------------------------------
+
+    def checked_read(self, layout: Layout) -> Callable[[bytes | bytearray], tuple | None]:
+        """The receiver's per-frame read of one message: :meth:`decode`'s accept case.
+
+        Returns
+        -------
+        callable(data) -> tuple or None
+            For a payload of the message's length: ``(counter, index)`` of a SYNC or
+            ``(counter, values)`` of a reading message (m/s^2 per carried axis, as
+            :meth:`decode` gives them) when :meth:`decode` would accept it and no
+            status bit is set; None otherwise (then :meth:`decode` tells why, or gives
+            the status bits). The message's ID, format and length are the caller's to
+            check.
+        """
+        fn = self._checked.get(layout)
+        if fn is None:
+            crc = _field(layout.message.get_signal_by_name("CRC"), layout.length)
+            fn = self._checked[layout] = _compile_checked_read(
+                layout.fields, crc, CRC_BYTES[layout.e2e_profile], layout.crc_byte,
+                layout.slots if layout.kind == "reading" else (), layout.scales,
+                layout.modulus, self.raw_max, body_crc_function(layout.e2e_profile,
+                                                                layout.data_id))
+        return fn
 
     def layout_for(self, msg: can.Message) -> Layout | None:
         """Return the DBC message a frame's ID names, or None."""

@@ -40,7 +40,7 @@ import queue
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from os import PathLike
 
@@ -281,12 +281,13 @@ class _Hot:
     lookup and slot reads (no codec call, no decoded tuple, no dict per attribute).
     """
 
-    __slots__ = ("bit", "brs_time", "ch", "checker", "crc", "e2e_inline", "fd", "hi",
-                 "layout", "length", "lo", "modulus", "read", "sync", "time")
+    __slots__ = ("bit", "brs_time", "ch", "checker", "checked", "e2e_inline", "fd", "hi",
+                 "layout", "length", "lo", "modulus", "sync", "time")
 
-    def __init__(self, lay: Layout, slot: int | None, ch: ChannelStats, checker: E2EChecker,
+    def __init__(self, lay: Layout, checked: Callable[[bytes | bytearray], tuple | None],
+                 slot: int | None, ch: ChannelStats, checker: E2EChecker,
                  times: tuple[float, float]) -> None:
-        self.layout, self.read, self.crc = lay, lay.read, lay.crc
+        self.layout, self.checked = lay, checked
         self.fd, self.length, self.modulus = lay.fd, lay.length, lay.modulus
         self.sync = lay.kind == "sync"
         self.bit = 0 if slot is None else 1 << slot  # its bit of _Open.filled
@@ -369,7 +370,6 @@ class Receiver:
                       for lay in self.codec.layouts.values()}
         self._times: dict[tuple[int, bool, bool, bool], float] = {}  # wire time by format
         self._decode = self.codec.decode
-        self._top = self.codec.raw_max
         self._hot_std, self._hot_ext = self._hot_tables()
 
     # -- public --------------------------------------------------------------------
@@ -391,9 +391,9 @@ class Receiver:
             if last is None or ts > last:
                 st.last_timestamp = ts
         # ---- fast path (per frame): a frame of the profile in the DBC's format -------
-        # Checked and decoded here as FrameCodec.decode does, without its call and
-        # tuple; a clean reading that continues its open sample in order is taken in
-        # place. Everything else (a failed check, a status bit, a repeat, a reading
+        # FrameCodec.checked_read: decode's accept case without its call, tuple and
+        # error path. A clean reading that continues its open sample in order is taken
+        # in place. Everything else (a failed check, a status bit, a repeat, a reading
         # without its SYNC, a held jump) goes the general way below, which then decides
         # the frame exactly as if this block did not exist.
         frame: Sync | Reading | None = None
@@ -403,44 +403,36 @@ class Receiver:
                 and len(data) == hot.length and not msg.is_error_frame
                 and not msg.is_remote_frame):
             st.bus_time_s += hot.brs_time if msg.bitrate_switch else hot.time
-            if hot.sync:
-                crc, counter, index = hot.read(data)
-                if (crc == hot.crc(data) and counter < hot.modulus
-                        and index % hot.modulus == counter):
-                    frame = _new_tuple(Sync, (hot.layout, counter, index))
-            else:
-                crc, counter, readings, values, saturated, invalid = hot.read(data)
-                top = self._top
-                if (crc == hot.crc(data) and counter < hot.modulus and max(readings) <= top
-                        and min(readings) >= -top):
-                    k = self._by_counter.get(counter)
-                    if k is not None and self._candidate is None and hot.lo is not None:
-                        op = self._open[k]
-                        lay, seq = hot.layout, self._seq
-                        if (not op.filled & hot.bit and seq.get(lay) == k - 1
-                                and True not in saturated and True not in invalid):
-                            # what the general path and _on_reading do for this frame
-                            ch, checker = hot.ch, hot.checker
-                            ch.frames += 1
-                            last = checker.last
-                            if (hot.e2e_inline and last is not None
-                                    and (counter - last) % hot.modulus == 1):
-                                checker.lost = 0
-                                ch.e2e[_E2E_OK] += 1
-                            else:
-                                ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
-                            checker.last = counter  # the resync: k mod M is the counter
-                            seq[lay] = k
-                            op.values[hot.lo:hot.hi] = values
-                            op.filled |= hot.bit
-                            op.frames += 1
-                            st.pending += 1
-                            ch.used += 1
-                            if k != self._next or op.filled != self._full:
-                                return []
-                            return self._advance(horizon=self._newest - self.window)
-                    frame = _new_tuple(Reading, (hot.layout, counter, values, saturated,
-                                                 invalid))
+            got = hot.checked(data)  # decode's accept case, no status bit set
+            if got is not None and hot.sync:
+                frame = _new_tuple(Sync, (hot.layout, got[0], got[1]))
+            elif got is not None and self._candidate is None and hot.lo is not None:
+                counter, values = got
+                k = self._by_counter.get(counter)
+                if k is not None:
+                    op = self._open[k]
+                    lay, seq = hot.layout, self._seq
+                    if not op.filled & hot.bit and seq.get(lay) == k - 1:
+                        # what the general path and _on_reading do for this frame
+                        ch, checker = hot.ch, hot.checker
+                        ch.frames += 1
+                        last = checker.last
+                        if (hot.e2e_inline and last is not None
+                                and (counter - last) % hot.modulus == 1):
+                            checker.lost = 0
+                            ch.e2e[_E2E_OK] += 1
+                        else:
+                            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+                        checker.last = counter  # the resync: k mod M is the counter
+                        seq[lay] = k
+                        op.values[hot.lo:hot.hi] = values
+                        op.filled |= hot.bit
+                        op.frames += 1
+                        st.pending += 1
+                        ch.used += 1
+                        if k != self._next or op.filled != self._full:
+                            return []
+                        return self._advance(horizon=self._newest - self.window)
         else:
             # message_time of this format, looked up once (the flags are bools, or equal
             # to one)
@@ -504,7 +496,8 @@ class Receiver:
                                        self.bitrate, self.data_bitrate)
                           for brs in (False, True))
             (ext if lay.extended else std)[lay.frame_id] = _Hot(
-                lay, self._slot.get(lay), self._chan[lay], self._checkers[lay],
+                lay, self.codec.checked_read(lay), self._slot.get(lay), self._chan[lay],
+                self._checkers[lay],
                 times)  # type: ignore[arg-type]
         return std, ext
 

@@ -14,6 +14,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from gradnav.exceptions import FrameError
 from gradnav.profiles import get_profile
 from gradnav.receiver import Gap, Receiver, Sample
 
@@ -114,3 +115,38 @@ def test_fast_path_matches_the_general_path(damage, junk_frames, profile, seed, 
     assert fast.stats.to_dict() == slow.stats.to_dict()
     assert {lay.name: (c.last, c.lost) for lay, c in fast._checkers.items()} == \
         {lay.name: (c.last, c.lost) for lay, c in slow._checkers.items()}
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.sampled_from(["classic", "fd"]), st.integers(0, 10**9), st.data())
+def test_checked_read_is_decode_s_accept_case(profile, which, data):
+    """checked_read gives decode's counter and values, or None where decode refuses or a
+    status bit is set; payloads with a valid CRC and any field values, or corrupted."""
+    prof = get_profile(profile)
+    lay = prof.layouts[which % len(prof.layouts)]
+    values = [data.draw(st.integers(0, f.mask)) for f in lay.fields]
+    if lay.kind == "reading" and data.draw(st.booleans()):
+        for j in range(len(lay.slots)):  # mostly in range, no status bits
+            values[1 + 3 * j] = data.draw(st.integers(-prof.codec.raw_max - 2,
+                                                      prof.codec.raw_max + 2)) & lay.fields[1].mask
+            values[2 + 3 * j] = values[3 + 3 * j] = data.draw(st.sampled_from([0, 0, 0, 1]))
+    if lay.kind == "sync" and data.draw(st.booleans()):
+        values[0] = values[1] % lay.modulus  # a consistent counter
+    payload = lay.pack(values)
+    lay.put_crc(payload)
+    if data.draw(st.booleans()):
+        payload[data.draw(st.integers(0, lay.length - 1))] ^= 1 << data.draw(st.integers(0, 7))
+    msg = can.Message(arbitration_id=lay.frame_id, is_extended_id=lay.extended, is_fd=lay.fd,
+                      data=payload)
+    got = prof.codec.checked_read(lay)(payload)
+    try:
+        frame = prof.decode(msg)
+    except FrameError:
+        assert got is None
+        return
+    if lay.kind == "sync":
+        assert got == (frame.counter, frame.index)
+    elif True in frame.saturated or True in frame.invalid:
+        assert got is None
+    else:
+        assert got == (frame.counter, frame.values)
