@@ -405,7 +405,30 @@ class Receiver:
             st.bus_time_s += hot.brs_time if msg.bitrate_switch else hot.time
             got = hot.checked(data)  # decode's accept case, no status bit set
             if got is not None and hot.sync:
-                frame = _new_tuple(Sync, (hot.layout, got[0], got[1]))
+                counter, k = got
+                lay, seq = hot.layout, self._seq
+                if (k == self._next and k not in self._open and self._candidate is None
+                        and self._newest == k - 1 and seq.get(lay) == k - 1):
+                    # the next SYNC in order, nothing pending before it: what _on_sync
+                    # does (its _advance has nothing to hand out or declare lost)
+                    ch, checker = hot.ch, hot.checker
+                    ch.frames += 1
+                    last = checker.last
+                    if (hot.e2e_inline and last is not None
+                            and (counter - last) % hot.modulus == 1):
+                        checker.lost = 0
+                        ch.e2e[_E2E_OK] += 1
+                    else:
+                        ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+                    checker.last = counter  # the resync: k mod M is the counter
+                    seq[lay] = k
+                    self._newest = k
+                    self._open[k] = _Open(k)
+                    self._by_counter[counter] = k
+                    st.pending += 1
+                    ch.used += 1
+                    return []
+                frame = _new_tuple(Sync, (lay, counter, k))
             elif got is not None and self._candidate is None and hot.lo is not None:
                 counter, values = got
                 k = self._by_counter.get(counter)
@@ -432,7 +455,14 @@ class Receiver:
                         ch.used += 1
                         if k != self._next or op.filled != self._full:
                             return []
-                        return self._advance(horizon=self._newest - self.window)
+                        if self._gap_first is not None or k + 1 in self._open:
+                            return self._advance(horizon=self._newest - self.window)
+                        # sample k complete and next, no gap before it, k + 1 not open
+                        # (so at or above the horizon): what _advance would do
+                        del self._open[k], self._by_counter[counter]
+                        st.pending -= op.frames
+                        self._next = k + 1
+                        return [self._sample(op)]
         else:
             # message_time of this format, looked up once (the flags are bools, or equal
             # to one)

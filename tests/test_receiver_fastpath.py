@@ -38,14 +38,25 @@ def encoded(profile: str, n: int, seed: int, k0: int) -> list[can.Message]:
     return out
 
 
-def events(rx: Receiver, frames: list[can.Message]) -> list[tuple]:
+def events(rx: Receiver, frames: list[can.Message], flush: bool = True) -> list[tuple]:
     out = []
     for m in frames:
         out += rx.feed(m)
-    out += rx.flush()
+    if flush:
+        out += rx.flush()
     return [(e.index, e.t, e.specific_force.tobytes(), e.status.tobytes())
             if isinstance(e, Sample) else (e.first_index, e.count, e.t) for e in out
             if isinstance(e, (Sample, Gap))]
+
+
+def state(rx: Receiver) -> tuple:
+    """Everything a receiver remembers between frames."""
+    return (rx._next, rx._newest, rx._candidate, rx._gap_first, rx._gap_count,
+            {lay.name: k for lay, k in rx._seq.items()}, dict(rx._by_counter),
+            {k: (op.values, op.status, op.filled, op.flagged, op.frames)
+             for k, op in rx._open.items()},
+            {lay.name: (c.last, c.lost) for lay, c in rx._checkers.items()},
+            rx.stats.to_dict())
 
 
 def general(profile: str) -> Receiver:
@@ -111,7 +122,10 @@ def test_fast_path_matches_the_general_path(damage, junk_frames, profile, seed, 
         frames.insert((i * 37) % (len(frames) + 1), m)
     fast, slow = Receiver(profile, sample_step=H), general(profile)
     assert fast._hot_std  # the fast path is on
-    assert events(fast, frames) == events(slow, frames)
+    for m in frames:  # in lockstep: the same events and the same state after every frame
+        assert events(fast, [m], flush=False) == events(slow, [m], flush=False)
+        assert state(fast) == state(slow)
+    assert events(fast, []) == events(slow, [])
     assert fast.stats.to_dict() == slow.stats.to_dict()
     assert {lay.name: (c.last, c.lost) for lay, c in fast._checkers.items()} == \
         {lay.name: (c.last, c.lost) for lay, c in slow._checkers.items()}
