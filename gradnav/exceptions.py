@@ -24,7 +24,6 @@ exception                              raised for
 :class:`BranchError`                   ... because the attitude branch is undecided
 :class:`FrameError`                    a CAN frame rejected by the codec (a data fault:
                                        the receiver counts it, nothing prints it)
-:class:`GapError`                      a sample pushed after a gap closed the record
 :class:`PluginError`                   the MuJoCo plugin cannot be built or loaded
 =====================================  ===============================================
 """
@@ -96,10 +95,6 @@ class FrameError(GradnavError, ValueError):
     def __init__(self, reason, detail: str, layout=None) -> None:
         super().__init__(f"{reason.value}: {detail}")
         self.reason, self.layout = reason, layout
-
-
-class GapError(GradnavError, RuntimeError):
-    """A sample was pushed after a gap closed the record."""
 
 
 class PluginError(InputError):

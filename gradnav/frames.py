@@ -89,6 +89,7 @@ class Reason(enum.Enum):
     # receiver-level
     DUPLICATE = "duplicate"  # same slot of an open sample again
     LATE = "late"  # SYNC of a sample already handed out or declared lost
+    STALE = "stale"  # reading of a sample already handed out or declared lost
     NO_SYNC = "no_sync"  # reading whose counter matches no open sample
     IMPLAUSIBLE_INDEX = "implausible_index"  # unconfirmed SYNC index jump
     AMBIGUOUS = "ambiguous"  # reading whose counter is an open sample's and a held jump's
@@ -155,8 +156,9 @@ def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[
     lo_bits, hi_bits = crc.shift, crc.shift + crc.mask.bit_length()
     body = f"(p >> {hi_bits})" if lo_bits == 0 else \
         f"((p & {(1 << lo_bits) - 1:#x}) | (p >> {hi_bits}) << {lo_bits})"
+    fresh = ", f" if slots else ""  # a reading's CRC covers its freshness value f
     with_crc = f"    p |= _crc({body}.to_bytes({length - hi_bits // 8 + lo_bits // 8}, " \
-        f"'little')) << {lo_bits}"
+        f"'little'){fresh}) << {lo_bits}"
 
     def packer(head: str, values: list[str], add_crc: bool) -> list[str]:
         le = " | ".join(put(v, f) for v, f in zip(values, fields, strict=True) if not f.big)
@@ -171,7 +173,7 @@ def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[
     src = packer("def pack(v):", [f"v[{i}]" for i in range(len(fields))], False)
     if slots:  # Counter, then Reading, Saturated, Invalid per slot
         values = ["c", *(f"{a}[{j}]" for j in slots for a in ("raw", "sat", "inv"))]
-        src += packer("def encode(c, raw, sat, inv):", values, True)
+        src += packer("def encode(c, raw, sat, inv, f):", values, True)
     else:
         src += packer("def encode(c, index):", ["c", "index"], True)
     values = [get(f) for f in fields]
@@ -203,14 +205,18 @@ def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[
 def _compile_checked_read(fields: tuple[_Field, ...], crc: _Field, crc_bytes: int,
                           crc_byte: int, slots: tuple[int, ...],
                           scales: tuple[tuple[float, float], ...], modulus: int, top: int,
-                          body_crc: Callable[[bytes], int]) -> Callable:
-    """Straight-line ``checked(data)`` for one message: decode's accept case only.
+                          body_crc: Callable[..., int]) -> Callable:
+    """Straight-line ``checked`` for one message: decode's accept case only.
 
-    ``(Counter, SampleIndex)`` of a SYNC, ``(Counter, values)`` of a reading message,
-    when :meth:`FrameCodec.decode` would accept the payload (of the right length) with
-    no status bit set: stored CRC equal to ``body_crc`` of the other bytes, counter
-    below ``modulus``, a SYNC's counter its index mod ``modulus``, raw readings within
-    +-``top``; None otherwise (the caller then asks ``decode``, which says why).
+    A SYNC's ``checked(data)`` gives ``(Counter, SampleIndex)``; a reading message's
+    ``checked(data, index_of)`` gives ``(Counter, k, values)`` with ``k =
+    index_of[Counter]`` the sample the frame is taken to be of. Either only when
+    :meth:`FrameCodec.decode` (given ``index=k`` for a reading) would accept the
+    payload (of the right length) with no status bit set: stored CRC equal to
+    ``body_crc`` of the other bytes (and, for a reading, of k's freshness value
+    ``k // modulus``), counter below ``modulus``, a SYNC's counter its index mod
+    ``modulus``, raw readings within +-``top``; None otherwise, or when ``index_of``
+    has no entry for the counter (the caller then asks ``decode``, which says why).
     Values are the same expressions as ``read``'s.
     """
 
@@ -221,15 +227,20 @@ def _compile_checked_read(fields: tuple[_Field, ...], crc: _Field, crc_bytes: in
 
     after = crc_byte + crc_bytes
     body = f"data[{after}:]" if crc_byte == 0 else f"data[:{crc_byte}] + data[{after}:]"
-    src = ["def checked(data):", "    le = _from(data, 'little')"]
+    src = ["def checked(data):" if not slots else "def checked(data, index_of):",
+           "    le = _from(data, 'little')"]
     if any(f.big for f in fields):
         src.append("    be = _from(data, 'big')")
-    src += [f"    if {get(crc)} != _crc({body}):", "        return None",
-            f"    c = {get(fields[0])}", f"    if c >= {modulus}:", "        return None"]
     if not slots:
-        src += [f"    i = {get(fields[1])}", f"    if i % {modulus} != c:", "        return None",
+        src += [f"    if {get(crc)} != _crc({body}):", "        return None",
+                f"    c = {get(fields[0])}", f"    if c >= {modulus}:", "        return None",
+                f"    i = {get(fields[1])}", f"    if i % {modulus} != c:", "        return None",
                 "    return c, i"]
     else:
+        # the counter first: it names the sample whose freshness value the CRC covers
+        src += [f"    c = {get(fields[0])}", f"    if c >= {modulus}:", "        return None",
+                "    k = index_of.get(c)", "    if k is None:", "        return None",
+                f"    if {get(crc)} != _crc({body}, k // {modulus}):", "        return None"]
         for endian in ("le", "be"):  # every Saturated / Invalid bit of one byte order
             mask = sum(f.mask << f.shift for i, f in enumerate(fields)
                        if i % 3 != 1 and i > 0 and f.big == (endian == "be"))
@@ -239,7 +250,7 @@ def _compile_checked_read(fields: tuple[_Field, ...], crc: _Field, crc_bytes: in
             src += [f"    r{j} = {get(fields[1 + 3 * j])}", f"    if not -{top} <= r{j} <= {top}:",
                     "        return None"]
         vals = ", ".join(f"r{j} * {sc!r} + {off!r}" for j, (sc, off) in enumerate(scales))
-        src.append(f"    return c, ({vals}{',' if len(slots) == 1 else ''})")
+        src.append(f"    return c, k, ({vals}{',' if len(slots) == 1 else ''})")
     space: dict[str, object] = {"_from": int.from_bytes, "_crc": body_crc}
     exec("\n".join(src), space)  # noqa: S102 - source built above from ints only
     return space["checked"]  # type: ignore[return-value]
@@ -300,7 +311,9 @@ class Layout:
     index_max: int
     fields: tuple[_Field, ...] = field(repr=False)
     scales: tuple[tuple[float, float], ...] = field(repr=False)
-    crc: Callable[[bytes | bytearray], int] = field(repr=False)
+    #: crc(data) of a SYNC, crc(data, F) of a reading (F: the sample's freshness value,
+    #: :func:`gradnav.e2e.freshness`): the E2E CRC of a whole payload.
+    crc: Callable[..., int] = field(repr=False)
     # copies of message attributes read on every frame (a plain attribute is faster)
     name: str = field(init=False)
     frame_id: int = field(init=False)
@@ -316,7 +329,7 @@ class Layout:
     #: unpack(data) -> list of int: raw values of :attr:`fields` in a payload of the
     #: message's length.
     unpack: Callable[[bytes | bytearray], list[int]] = field(init=False, repr=False)
-    #: encode(counter, index) (SYNC) or encode(counter, raw, sat, inv) (readings, from
+    #: encode(counter, index) (SYNC) or encode(counter, raw, sat, inv, F) (readings, from
     #: one sample's flat k * 3 + a lists) -> bytearray: the payload, E2E CRC included.
     encode: Callable[..., bytearray] = field(init=False, repr=False)
     #: read(data) -> tuple: what decoding needs of a payload (see ``_compile``).
@@ -335,7 +348,8 @@ class Layout:
         slots = self.slots if self.kind == "reading" else ()
         crc = _field(self.message.get_signal_by_name("CRC"), self.length)
         code = _compile(self.fields, crc, self.length, slots, self.scales,
-                        body_crc_function(self.e2e_profile, self.data_id))
+                        body_crc_function(self.e2e_profile, self.data_id,
+                                          fresh=self.kind == "reading"))
         for name in ("pack", "unpack", "encode", "read"):
             put(self, name, code[name])
 
@@ -345,9 +359,15 @@ class Layout:
             return data[self.crc_byte]
         return data[self.crc_byte] | (data[self.crc_byte + 1] << 8)
 
-    def put_crc(self, data: bytearray) -> None:
-        """Write the E2E CRC into ``data`` in place."""
-        crc = self.crc(data)
+    def crc_ok(self, data: bytes | bytearray, index: int) -> bool:
+        """Whether ``data`` carries the E2E CRC of this message in sample ``index``."""
+        if self.kind == "reading":
+            return self.stored_crc(data) == self.crc(data, index // self.modulus)
+        return self.stored_crc(data) == self.crc(data)
+
+    def put_crc(self, data: bytearray, index: int = 0) -> None:
+        """Write the E2E CRC (of sample ``index``, for a reading) into ``data`` in place."""
+        crc = self.crc(data, index // self.modulus) if self.kind == "reading" else self.crc(data)
         data[self.crc_byte] = crc & 0xFF
         if self.e2e_profile == "P05":
             data[self.crc_byte + 1] = crc >> 8
@@ -565,7 +585,8 @@ class FrameCodec:
             index_max=int(names["SampleIndex"].maximum) if kind == "sync" else 0,
             fields=tuple(_field(names[n], int(msg.length)) for n in order),
             scales=tuple((float(names[n].scale), float(names[n].offset)) for n in rs),
-            crc=crc_function(profile, int(self._attr(msg, "E2E_DataID")), crc.start // 8),
+            crc=crc_function(profile, int(self._attr(msg, "E2E_DataID")), crc.start // 8,
+                             fresh=kind == "reading"),
         )
 
     def select(self, sync: str, readings: Sequence[str]) -> FrameSet:
@@ -627,27 +648,33 @@ class FrameCodec:
 
     # -- queries -------------------------------------------------------------------
 
-    def checked_read(self, layout: Layout) -> Callable[[bytes | bytearray], tuple | None]:
+    def checked_read(self, layout: Layout) -> Callable[..., tuple | None]:
         """The receiver's per-frame read of one message: :meth:`decode`'s accept case.
 
         Returns
         -------
-        callable(data) -> tuple or None
-            For a payload of the message's length: ``(counter, index)`` of a SYNC or
-            ``(counter, values)`` of a reading message (m/s^2 per carried axis, as
-            :meth:`decode` gives them) when :meth:`decode` would accept it and no
-            status bit is set; None otherwise (then :meth:`decode` tells why, or gives
-            the status bits). The message's ID, format and length are the caller's to
-            check.
+        callable
+            For a payload of the message's length. A SYNC's ``checked(data)`` gives
+            ``(counter, index)``. A reading message's ``checked(data, index_of)``,
+            with ``index_of`` a mapping counter -> the sample index a reading with
+            that counter is taken to be of (the receiver's open samples), gives
+            ``(counter, k, values)``: ``k = index_of[counter]``, values in m/s^2 per
+            carried axis, as :meth:`decode` gives them; its CRC is checked with k's
+            freshness value (:mod:`gradnav.e2e`), as ``decode(msg, index=k)`` does.
+            Either when :meth:`decode` would accept the frame and no status bit is
+            set; None otherwise, or when ``index_of`` lacks the counter (then
+            :meth:`decode` tells why, or gives the status bits). The message's ID,
+            format and length are the caller's to check.
         """
         fn = self._checked.get(layout)
         if fn is None:
             crc = _field(layout.message.get_signal_by_name("CRC"), layout.length)
+            reading = layout.kind == "reading"
             fn = self._checked[layout] = _compile_checked_read(
                 layout.fields, crc, CRC_BYTES[layout.e2e_profile], layout.crc_byte,
-                layout.slots if layout.kind == "reading" else (), layout.scales,
-                layout.modulus, self.raw_max, body_crc_function(layout.e2e_profile,
-                                                                layout.data_id))
+                layout.slots if reading else (), layout.scales, layout.modulus,
+                self.raw_max, body_crc_function(layout.e2e_profile, layout.data_id,
+                                                fresh=reading))
         return fn
 
     def layout_for(self, msg: can.Message) -> Layout | None:
@@ -763,14 +790,16 @@ class FrameCodec:
         msg = can.Message
         out = [msg(timestamp, sync.frame_id, sync.extended, False, False, channel, None,
                    sync.encode(counter, index), sync.fd, False, sync.brs)]
+        fresh = index // frames.modulus  # the freshness value a reading's CRC covers
         for lay in frames.readings:
             out.append(msg(timestamp, lay.frame_id, lay.extended, False, False, channel, None,
-                           lay.encode(counter, raw, sat, inv), lay.fd, False, lay.brs))
+                           lay.encode(counter, raw, sat, inv, fresh), lay.fd, False, lay.brs))
         return out
 
     # -- decoding ------------------------------------------------------------------
 
-    def decode(self, msg: can.Message, frames: FrameSet | None = None) -> Sync | Reading:
+    def decode(self, msg: can.Message, frames: FrameSet | None = None,
+               index: int | None = None) -> Sync | Reading:
         """Decode one frame with every check the data path needs.
 
         Parameters
@@ -779,6 +808,12 @@ class FrameCodec:
             Any frame.
         frames : FrameSet, optional
             If given, data-path frames of this DBC outside it raise ``WRONG_PROFILE``.
+        index : int, optional
+            The sample a reading frame is taken to belong to: its CRC covers the
+            sample's freshness value (:mod:`gradnav.e2e`), so it is checked only when
+            the sample is named. None: a reading's CRC is *not* checked here (the
+            receiver checks it with :meth:`Layout.crc_ok` once the counter names the
+            sample). A SYNC carries its index and is always checked.
 
         Returns
         -------
@@ -813,8 +848,11 @@ class FrameCodec:
             crc, counter, index = lay.read(data)
         else:
             crc, counter, readings, values, saturated, invalid = lay.read(data)
-        if crc != lay.crc(data):
-            raise FrameError(Reason.BAD_CRC, f"{lay.name}: CRC mismatch", lay)
+        if lay.kind == "sync":
+            if crc != lay.crc(data):
+                raise FrameError(Reason.BAD_CRC, f"{lay.name}: CRC mismatch", lay)
+        elif index is not None and crc != lay.crc(data, index // lay.modulus):
+            raise FrameError(Reason.BAD_CRC, f"{lay.name}: CRC mismatch in sample {index}", lay)
         if counter >= lay.modulus:
             raise FrameError(Reason.BAD_COUNTER,
                              f"{lay.name}: counter {counter} outside 0..{lay.modulus - 1}", lay)

@@ -13,20 +13,50 @@ Rules (see :mod:`gradnav.frames` for the frames, :mod:`gradnav.profiles` for whi
 messages make up a sample):
 
 * A SYNC with index k opens sample k. A reading frame joins the open sample whose
-  index matches its counter (``k mod M``); the open samples span fewer than M
-  indices, so the match is unique.
+  index matches its counter (``k mod M``) if its CRC holds *for that sample* (the CRC
+  of a reading covers the sample's freshness value, see Freshness below); the open
+  samples span fewer than M indices, so the match is unique.
+* A reading of a sample already handed out or declared lost is rejected as
+  ``stale``, whatever its counter says: it never replaces a reading.
 * Sample k is declared lost once a SYNC with an index above ``k + window`` arrived:
   up to ``window`` samples of reordering are tolerated, at the cost of that much
   latency behind a loss (none when nothing is lost).
 * A SYNC jumping more than ``max_jump`` samples ahead is held as implausible (a CRC-8
   collision on a corrupted frame would otherwise end the stream) until the next SYNC
-  confirms it. While it is held, a reading with its counter is rejected
-  (``ambiguous``) rather than joined to an open sample with the same counter.
+  confirms it. While it is held, its readings are rejected (``no_sync``); one whose CRC
+  holds for both the held sample and an open one (a jump of a multiple of 256 M) is
+  ``ambiguous``.
 * Every frame is accounted for: ``received == used + rejected + pending``, each
   rejection counted by :class:`~gradnav.frames.Reason`; after :meth:`Receiver.flush`
   nothing is pending.
 * A reading frame that arrives before its own SYNC is rejected (``no_sync``); the
   SYNC has the lowest frame ID, so CAN arbitration never lets a reading overtake it.
+
+Freshness: the choice against the AUTOSAR E2E profiles
+-------------------------------------------------------
+A P01 counter has 4 bits (0..14): a reading re-sent 15 samples later passes the
+counter and a plain P01 CRC, and would replace the genuine reading of that sample
+(which would then be the "duplicate"). AUTOSAR's profiles offer no cure within 8
+bytes: P01's Data ID modes (BOTH, ALT, LOW, NIBBLE) only vary which part of the
+*Data ID* enters the CRC; P02 picks one of 16 Data IDs by the counter (still period
+15); P04/P07 have a 16/32-bit explicit counter but a 12/20-byte header; P05's 8-bit
+counter wraps every 256 samples. gradnav keeps each profile's frames and counter and
+adds an *implicit header* to the CRC of a reading frame, as the Data ID itself is:
+the sample's freshness value ``F = k div M``, known to both sides and sent by neither
+(SecOC's truncated freshness value, without a MAC): P01 covers ``F mod 2^8`` after
+the Data ID, P05 ``F mod 2^16`` after its Data ID (:mod:`gradnav.e2e`). The frame
+layout (the DBC) is unchanged; SYNC frames carry k in full and keep the plain CRC.
+
+* A reading of sample k placed in sample k + jM fails the CRC for 0 < j < 256 (P01,
+  a re-send up to 3839 samples late) or 0 < j < 65536 (P05), always: the two CRC
+  inputs differ in one byte (two adjacent bytes), a burst the CRC detects.
+* A reading whose CRC fails for the sample its counter names is tried as a frame of
+  the sample ``M, 2M, ... stale_epochs M`` before (and of the held jump's sample, and
+  of the sample the counter places it at when no open sample has its counter); if it
+  holds for one, the frame is classified by that index (``stale`` if closed). A
+  corrupted frame passes one of these tries by chance with probability about
+  (tries) / 2^8 (P01), / 2^16 (P05): it is then counted ``stale`` instead of
+  ``bad_crc``, and rejected either way.
 
 :class:`BusReader` drains a bus in a background thread (a SocketCAN receive socket
 holds only a few hundred frames) and feeds the receiver in the caller's thread.
@@ -37,12 +67,14 @@ from __future__ import annotations
 import enum
 import math
 import queue
+import re
 import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from os import PathLike
+from pathlib import Path
 
 import can
 import numpy as np
@@ -284,7 +316,7 @@ class _Hot:
     __slots__ = ("bit", "brs_time", "ch", "checker", "checked", "e2e_inline", "fd", "hi",
                  "layout", "length", "lo", "modulus", "sync", "time")
 
-    def __init__(self, lay: Layout, checked: Callable[[bytes | bytearray], tuple | None],
+    def __init__(self, lay: Layout, checked: Callable[..., tuple | None],
                  slot: int | None, ch: ChannelStats, checker: E2EChecker,
                  times: tuple[float, float]) -> None:
         self.layout, self.checked = lay, checked
@@ -322,6 +354,9 @@ class Receiver:
         A pause between frames longer than this many periods counts as a silence.
     bitrate, data_bitrate : float, optional
         Bit rates for the bus-time accounting, bit/s; the profile's defaults if omitted.
+    stale_epochs : int
+        Counter periods a reading whose CRC fails for its open sample is tried back
+        as a stale frame (module docstring, Freshness); beyond, it counts ``bad_crc``.
 
     Notes
     -----
@@ -331,7 +366,8 @@ class Receiver:
 
     def __init__(self, profile: FrameProfile | str = DEFAULT, *, sample_step: float = 0.01,
                  window: int = 2, max_jump: int = 100, silence_periods: float = 10.0,
-                 bitrate: float | None = None, data_bitrate: float | None = None) -> None:
+                 bitrate: float | None = None, data_bitrate: float | None = None,
+                 stale_epochs: int = 2) -> None:
         self.profile = get_profile(profile)
         self.codec = self.profile.codec
         self._frames = self.profile.frames
@@ -343,6 +379,9 @@ class Receiver:
             raise ValueError(f"window: must be in 0..{self._modulus // 2 - 1}, got {window}")
         if max_jump < window + 1:
             raise ValueError(f"max_jump: must be > window, got {max_jump}")
+        if stale_epochs < 0:
+            raise ValueError(f"stale_epochs: must be >= 0, got {stale_epochs}")
+        self.stale_epochs = int(stale_epochs)
         self.h = float(sample_step)
         self.window, self.max_jump = int(window), int(max_jump)
         self.silence_s = silence_periods * self.h
@@ -370,6 +409,9 @@ class Receiver:
                       for lay in self.codec.layouts.values()}
         self._times: dict[tuple[int, bool, bool, bool], float] = {}  # wire time by format
         self._decode = self.codec.decode
+        self._foreign: set[Layout] = set()  # messages of other profiles seen
+        # a frame of each of a few IDs not in the DBC, for why_no_samples
+        self._unknown: dict[tuple[bool, int], can.Message] = {}
         self._hot_std, self._hot_ext = self._hot_tables()
 
     # -- public --------------------------------------------------------------------
@@ -394,8 +436,9 @@ class Receiver:
         # FrameCodec.checked_read: decode's accept case without its call, tuple and
         # error path. A clean reading that continues its open sample in order is taken
         # in place. Everything else (a failed check, a status bit, a repeat, a reading
-        # without its SYNC, a held jump) goes the general way below, which then decides
-        # the frame exactly as if this block did not exist.
+        # without its SYNC or whose CRC fails for its open sample, e.g. a stale one, a
+        # held jump) goes the general way below, which then decides the frame exactly
+        # as if this block did not exist.
         frame: Sync | Reading | None = None
         data = msg.data
         hot = (self._hot_ext if msg.is_extended_id else self._hot_std).get(msg.arbitration_id)
@@ -403,36 +446,39 @@ class Receiver:
                 and len(data) == hot.length and not msg.is_error_frame
                 and not msg.is_remote_frame):
             st.bus_time_s += hot.brs_time if msg.bitrate_switch else hot.time
-            got = hot.checked(data)  # decode's accept case, no status bit set
-            if got is not None and hot.sync:
-                counter, k = got
-                lay, seq = hot.layout, self._seq
-                if (k == self._next and k not in self._open and self._candidate is None
-                        and self._newest == k - 1 and seq.get(lay) == k - 1):
-                    # the next SYNC in order, nothing pending before it: what _on_sync
-                    # does (its _advance has nothing to hand out or declare lost)
-                    ch, checker = hot.ch, hot.checker
-                    ch.frames += 1
-                    last = checker.last
-                    if (hot.e2e_inline and last is not None
-                            and (counter - last) % hot.modulus == 1):
-                        checker.lost = 0
-                        ch.e2e[_E2E_OK] += 1
-                    else:
-                        ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
-                    checker.last = counter  # the resync: k mod M is the counter
-                    seq[lay] = k
-                    self._newest = k
-                    self._open[k] = _Open(k)
-                    self._by_counter[counter] = k
-                    st.pending += 1
-                    ch.used += 1
-                    return []
-                frame = _new_tuple(Sync, (lay, counter, k))
-            elif got is not None and self._candidate is None and hot.lo is not None:
-                counter, values = got
-                k = self._by_counter.get(counter)
-                if k is not None:
+            if hot.sync:
+                got = hot.checked(data)  # decode's accept case, no status bit set
+                if got is not None:
+                    counter, k = got
+                    lay, seq = hot.layout, self._seq
+                    if (k == self._next and k not in self._open and self._candidate is None
+                            and self._newest == k - 1 and seq.get(lay) == k - 1):
+                        # the next SYNC in order, nothing pending before it: what _on_sync
+                        # does (its _advance has nothing to hand out or declare lost)
+                        ch, checker = hot.ch, hot.checker
+                        ch.frames += 1
+                        last = checker.last
+                        if (hot.e2e_inline and last is not None
+                                and (counter - last) % hot.modulus == 1):
+                            checker.lost = 0
+                            ch.e2e[_E2E_OK] += 1
+                        else:
+                            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+                        checker.last = counter  # the resync: k mod M is the counter
+                        seq[lay] = k
+                        self._newest = k
+                        self._open[k] = _Open(k)
+                        self._by_counter[counter] = k
+                        st.pending += 1
+                        ch.used += 1
+                        return []
+                    frame = _new_tuple(Sync, (lay, counter, k))
+            elif self._candidate is None and hot.lo is not None:
+                # decode's accept case, no status bit set, and the CRC holds for the
+                # open sample its counter names (the CRC covers its freshness value)
+                got = hot.checked(data, self._by_counter)
+                if got is not None:
+                    counter, k, values = got
                     op = self._open[k]
                     lay, seq = hot.layout, self._seq
                     if not op.filled & hot.bit and seq.get(lay) == k - 1:
@@ -478,18 +524,21 @@ class Receiver:
                 frame = self._decode(msg, self._frames)
             except FrameError as err:
                 self._reject_decoded(err)
+                if err.reason is Reason.UNKNOWN_ID and len(self._unknown) < 64:
+                    self._unknown.setdefault((msg.is_extended_id, msg.arbitration_id), msg)
                 return []
         lay = frame.layout
         ch = self._chan[lay]
         ch.frames += 1
-        # AUTOSAR's per-frame status from the counter alone; the health counters come
-        # from the sample index (see ChannelStats), which also resyncs the checker.
+        # AUTOSAR's per-frame status from the counter alone (of a reading, once its CRC
+        # holds for a sample); the health counters come from the sample index (see
+        # ChannelStats), which also resyncs the checker.
         checker = self._checkers[lay]
-        ch.e2e[_E2E_KEY[checker.check(frame.counter)]] += 1
         if lay.kind == "sync":
+            ch.e2e[_E2E_KEY[checker.check(frame.counter)]] += 1
             out = self._on_sync(frame, ch)  # type: ignore[arg-type]
         else:
-            out = self._on_reading(frame, ch)  # type: ignore[arg-type]
+            out = self._on_reading(frame, ch, msg.data, checker)  # type: ignore[arg-type]
         newest = self._seq.get(lay)
         if newest is not None:  # the index knows what the counter cannot (jumps > M/2)
             checker.resync(newest % lay.modulus)
@@ -507,6 +556,52 @@ class Receiver:
             yield from self.feed(msg)
         if flush:
             yield from self.flush()
+
+    @property
+    def open_samples(self) -> int:
+        """Samples whose SYNC arrived and that are neither handed out nor lost yet."""
+        return len(self._open)
+
+    def why_no_samples(self) -> str | None:
+        """Why frames came but no sample did, with what to try; None otherwise.
+
+        E.g. ``0 of 1200 frames matched profile classic: 1200 are frames of profile fd:
+        try --profile fd``.
+        """
+        st = self.stats
+        if st.samples:
+            return None
+        if not st.received:
+            return "no frames"
+        from gradnav.profiles import PROFILES
+
+        head = f"0 of {st.received} frames matched profile {self.profile.name}"
+        rej = st.rejected
+        foreign = rej[Reason.WRONG_PROFILE.value]
+        if foreign:
+            others = [n for n in PROFILES.names() if n != self.profile.name
+                      and self._foreign <= get_profile(n).frames.members]
+            try_ = f": try --profile {others[0]}" if others else ""
+            which = f"of profile {others[0]}" if others else "of another profile of the DBC"
+            return f"{head}: {foreign} are frames {which}{try_}"
+        worst = max(rej, key=rej.__getitem__) if rej else None
+        if worst == Reason.UNKNOWN_ID.value:
+            # a registered profile whose DBC knows them (loading a profile reads its DBC)
+            knows = [n for n in PROFILES.names() if n != self.profile.name and all(
+                get_profile(n).codec.layout_for(m) in get_profile(n).frames.members
+                for m in self._unknown.values())]
+            try_ = f": try --profile {knows[0]}" if knows else ""
+            return (f"{head}: {rej[worst]} have IDs that are not in its DBC "
+                    f"({self.codec.source}){try_}")
+        if worst in (Reason.WRONG_LENGTH.value, Reason.WRONG_FORMAT.value):
+            fd = self.profile.fd
+            return (f"{head}: {rej[worst]} have the {'classic' if fd else 'CAN FD'} "
+                    f"format or length of another profile: try --profile "
+                    f"{'classic' if fd else 'fd'}")
+        if st.pending:
+            return f"{head}: {st.pending} frames still pending (the log ends within a sample)"
+        reasons = ", ".join(f"{k} {v}" for k, v in sorted(rej.items()))
+        return f"{head}: rejected {reasons}"
 
     def silent_for(self, now: float) -> float:
         """Seconds since the last frame, by the frames' clock (0 before any frame)."""
@@ -554,25 +649,48 @@ class Receiver:
             self._seq[lay] = index
         return False
 
-    def _index_without_sync(self, lay: Layout, counter: int) -> tuple[int | None, bool]:
-        """Sample index of a reading no open sample matches, and whether it is late.
+    def _index_without_sync(self, lay: Layout, counter: int) -> int | None:
+        """Sample index a reading no open sample matches would have, from its counter.
 
-        Late: the counter names a sample closed within the window. Else the held SYNC
-        of an unconfirmed jump, if the counter matches it; else the index nearest the
-        Data ID's newest (or the newest SYNC) with this counter, within M/2.
+        The held SYNC of an unconfirmed jump, if the counter matches it; else the
+        index nearest the Data ID's newest (or the newest SYNC) with this counter,
+        within M/2. Its CRC then says whether the frame is of that sample.
         """
         m = self._modulus
-        if self._next is not None:
-            for d in range(self.window + 1):
-                if (self._next - 1 - d) % m == counter:
-                    return self._next - 1 - d, True
         if self._candidate is not None and self._candidate % m == counter:
-            return self._candidate, False
+            return self._candidate
         ref = self._seq.get(lay, self._newest)
         if ref is None:
-            return None, False
+            return None
         step = (counter - ref) % m
-        return ref + (step if step <= m // 2 else step - m), False
+        return ref + (step if step <= m // 2 else step - m)
+
+    def _locate(self, lay: Layout, data: bytes | bytearray, counter: int,
+                k: int | None) -> int | None:
+        """The sample whose CRC a reading carries, other than the open sample ``k``.
+
+        Tried: the held SYNC of a jump with this counter, the index the counter
+        places it at without an open sample, then ``stale_epochs`` counter periods
+        before (``k`` or that index). None: no sample's CRC holds (a corrupted frame).
+        """
+        m, ok = self._modulus, lay.crc_ok
+        cand = self._candidate
+        if cand is not None and cand % m == counter and cand != k and ok(data, cand):
+            return cand
+        ref = k
+        if ref is None:
+            ref = self._index_without_sync(lay, counter)
+            if ref is None:
+                return None
+            if ref != cand and ref >= 0 and ok(data, ref):
+                return ref
+        for back in range(1, self.stale_epochs + 1):
+            j = ref - back * m
+            if j < 0:
+                break
+            if ok(data, j):
+                return j
+        return None
 
     def _reject(self, reason: Reason, n: int = 1) -> None:
         self.stats.rejected[reason.value] += n
@@ -582,6 +700,8 @@ class Receiver:
         lay = err.layout
         if lay is None:
             return
+        if err.reason is Reason.WRONG_PROFILE:
+            self._foreign.add(lay)  # for why_no_samples
         ch = self._chan[lay]
         ch.frames += 1
         if err.reason is Reason.BAD_CRC:
@@ -618,23 +738,40 @@ class Receiver:
         ch.used += 1
         return out
 
-    def _on_reading(self, frame: Reading, ch: ChannelStats) -> list[Sample | Gap]:
+    def _on_reading(self, frame: Reading, ch: ChannelStats, data: bytes | bytearray,
+                    checker: E2EChecker) -> list[Sample | Gap]:
         lay = frame.layout
-        k = self._by_counter.get(frame.counter)
-        slot = self._slot[lay]
-        if k is None:
-            # LATE only where the counter names a just-closed sample; beyond that a
-            # 4-bit counter cannot tell a late frame from one whose SYNC was lost.
-            index, late = self._index_without_sync(lay, frame.counter)
+        counter = frame.counter
+        k = self._by_counter.get(counter)
+        if k is None or not lay.crc_ok(data, k):
+            # Not the open sample's frame: the CRC (which covers the sample's freshness
+            # value) names the sample it is of, or none (corrupted).
+            if k is None and self._newest is None and self._candidate is None:
+                # before any SYNC: no sample to check the CRC for
+                self._reject(Reason.NO_SYNC)
+                return []
+            index = self._locate(lay, data, counter, k)
+            if index is None:
+                ch.crc_failures += 1
+                ch.e2e[E2EStatus.WRONG_CRC.value] += 1
+                self._reject(Reason.BAD_CRC)
+                return []
+            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
             dup = self._sequence(lay, index, ch)
-            self._reject(Reason.DUPLICATE if dup else Reason.LATE if late else Reason.NO_SYNC)
+            # a sample already handed out or declared lost: stale, never replacing
+            # anything; else its SYNC has not arrived (lost, or held as a jump)
+            self._reject(Reason.DUPLICATE if dup else Reason.STALE
+                         if self._next is not None and index < self._next else Reason.NO_SYNC)
             return []
-        if self._candidate is not None and self._candidate % self._modulus == frame.counter:
-            # The held SYNC of a jump has this counter too: after an outage the frame is
-            # the jump's, and joining k would hand out k with another sample's reading.
-            # Not classified: which sample it belongs to is unknown.
+        ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+        cand = self._candidate
+        if cand is not None and cand % self._modulus == counter and lay.crc_ok(data, cand):
+            # The held SYNC of a jump has this counter and freshness value too (a jump
+            # of a multiple of 256 M): joining k could hand out k with another sample's
+            # reading. Not classified: which sample it belongs to is unknown.
             self._reject(Reason.AMBIGUOUS)
             return []
+        slot = self._slot[lay]
         op = self._open[k]
         repeat = bool(op.filled >> slot & 1)
         if not repeat and self._seq.get(lay) == k - 1:
@@ -741,13 +878,81 @@ class Receiver:
         return Sample(op.index, op.index * self.h, values, status)
 
 
+_CANDUMP = re.compile(
+    r"^\((?P<t>[0-9]+(?:\.[0-9]*)?)\)\s+(?P<chan>\S+)\s+(?P<id>[0-9A-Fa-f]+)#"
+    r"(?P<fd>#[0-9A-Fa-f])?(?P<data>[0-9A-Fa-f]*|[Rr][0-9]*)(?:\s+[RTrt])?$")
+
+
+def _candump_line_error(line: str) -> str | None:
+    """What is wrong with one candump ``-L`` line (python-can's ``.log``), or None."""
+    m = _CANDUMP.match(line)
+    if m is not None:
+        if len(m["id"]) not in (3, 8):
+            return f"ID {m['id']!r} is not 3 (standard) or 8 (extended) hex digits"
+        if not m["data"][:1].lower() == "r" and len(m["data"]) % 2:
+            return "the data has an odd number of hex digits (cut off?)"
+        return None
+    fields = line.split()
+    if not fields or not re.fullmatch(r"\([0-9]+(?:\.[0-9]*)?\)", fields[0]):
+        head = fields[0] if fields else ""
+        return f"timestamp {head!r} is not '(seconds)'"
+    if len(fields) < 3:
+        return f"expected '(timestamp) channel id#data', got {len(fields)} field(s)"
+    if "#" not in fields[2]:
+        return f"frame {fields[2]!r} is not id#data"
+    return f"frame {fields[2]!r} is not id#data with hex digits"
+
+
+def _check_log(path: Path) -> None:
+    """Refuse a text log whose format does not match its name, or a bad candump line.
+
+    A candump ``-L`` file (``.log``) is checked line by line before python-can reads
+    it (its reader accepts a line cut in the middle of the data as a shorter frame,
+    and fails with Python's unpack error on others). candump and python-can end every
+    line with a newline: a last line without one was cut off, and is refused too.
+    """
+    suffix = path.suffix.lower()
+    if suffix not in (".log", ".asc"):
+        return
+    try:
+        text = path.read_text(encoding="ascii", errors="strict")
+    except UnicodeDecodeError as exc:
+        raise LogError(f"{path}: not a text log (byte {exc.start} is not ASCII)") from None
+    lines = text.splitlines()
+    first = next((ln.strip() for ln in lines if ln.strip()), "")
+    looks_candump = _CANDUMP.match(first) is not None
+    if suffix == ".asc":
+        if looks_candump:
+            raise LogError(f"{path}: not an ASC file: its first line looks like candump "
+                           "-L ('(time) channel id#data'): name it .log")
+        return
+    for n, line in enumerate(lines, 1):
+        s = line.strip()
+        if not s:
+            continue
+        why = _candump_line_error(s)
+        if why is None and n == len(lines) and not text.endswith(("\n", "\r")):
+            why = "the file ends inside this line (cut off?): no newline after it"
+        if why is not None:
+            if n == 1 and s.lower().startswith(("date ", "base ")):
+                why += "; the file looks like ASC: name it .asc"
+            raise LogError(f"{path}:{n}: {why}: {s[:60]!r}")
+
+
 def log_frames(path: str | PathLike[str]) -> Iterator[can.Message]:
     """Yield the frames of a log file, turning reader failures into :class:`LogError`.
 
     python-can's readers raise whatever their parser meets (``ValueError`` on a short
     candump line, ``struct.error`` in a truncated BLF, ...); a user gets one line that
-    names the file and the frame after which it failed, and the frames before it.
+    names the file and the frame after which it failed, and the frames before it. A
+    candump log (``.log``) is checked first, line by line: a bad or cut-off line is one
+    :class:`LogError` naming the file, the line and what is wrong; a candump file
+    named ``.asc`` is refused as such.
     """
+    p = Path(path)
+    if not p.is_file():
+        raise LogError(f"{path}: no such file")
+    _check_log(p)
     count = 0
     try:
         with can.LogReader(path) as reader:
