@@ -37,6 +37,7 @@ checks the packing against cantools for random values.
 from __future__ import annotations
 
 import enum
+import inspect
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -51,7 +52,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .bustiming import FD_LENGTHS
-from .e2e import body_crc_function, crc_function
+from .e2e import CRC_BYTES, body_crc_function, crc_function
 from .exceptions import FrameError, InputError
 
 __all__ = [
@@ -199,6 +200,60 @@ def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[
                                 "_crc": body_crc}
     exec("\n".join(src), space)  # noqa: S102 - source built above from ints only
     return {k: v for k, v in space.items() if k in ("pack", "unpack", "encode", "read")}
+
+
+def _compile_checked_read(fields: tuple[_Field, ...], crc: _Field, crc_bytes: int,
+                          crc_byte: int, slots: tuple[int, ...],
+                          scales: tuple[tuple[float, float], ...], modulus: int, top: int,
+                          body_crc: Callable[..., int]) -> Callable:
+    """Straight-line ``checked`` for one message: decode's accept case only.
+
+    A SYNC's ``checked(data)`` gives ``(Counter, SampleIndex)``; a reading message's
+    ``checked(data, index_of)`` gives ``(Counter, k, values)`` with ``k =
+    index_of[Counter]`` the sample the frame is taken to be of. Either only when
+    :meth:`FrameCodec.decode` (given ``index=k`` for a reading) would accept the
+    payload (of the right length) with no status bit set: stored CRC equal to
+    ``body_crc`` of the other bytes (and, for a reading, of k's freshness value
+    ``k // modulus``), counter below ``modulus``, a SYNC's counter its index mod
+    ``modulus``, raw readings within +-``top``; None otherwise, or when ``index_of``
+    has no entry for the counter (the caller then asks ``decode``, which says why).
+    Values are the same expressions as ``read``'s.
+    """
+
+    def get(f: _Field) -> str:
+        v = "be" if f.big else "le"
+        v = f"(({v} >> {f.shift}) & {f.mask:#x})" if f.shift else f"({v} & {f.mask:#x})"
+        return f"(({v} ^ {f.sign:#x}) - {f.sign:#x})" if f.sign else v
+
+    after = crc_byte + crc_bytes
+    body = f"data[{after}:]" if crc_byte == 0 else f"data[:{crc_byte}] + data[{after}:]"
+    src = ["def checked(data):" if not slots else "def checked(data, index_of):",
+           "    le = _from(data, 'little')"]
+    if any(f.big for f in fields):
+        src.append("    be = _from(data, 'big')")
+    if not slots:
+        src += [f"    if {get(crc)} != _crc({body}):", "        return None",
+                f"    c = {get(fields[0])}", f"    if c >= {modulus}:", "        return None",
+                f"    i = {get(fields[1])}", f"    if i % {modulus} != c:", "        return None",
+                "    return c, i"]
+    else:
+        # the counter first: it names the sample whose freshness value the CRC covers
+        src += [f"    c = {get(fields[0])}", f"    if c >= {modulus}:", "        return None",
+                "    k = index_of.get(c)", "    if k is None:", "        return None",
+                f"    if {get(crc)} != _crc({body}, k // {modulus}):", "        return None"]
+        for endian in ("le", "be"):  # every Saturated / Invalid bit of one byte order
+            mask = sum(f.mask << f.shift for i, f in enumerate(fields)
+                       if i % 3 != 1 and i > 0 and f.big == (endian == "be"))
+            if mask:
+                src += [f"    if {endian} & {mask:#x}:", "        return None"]
+        for j in range(len(slots)):
+            src += [f"    r{j} = {get(fields[1 + 3 * j])}", f"    if not -{top} <= r{j} <= {top}:",
+                    "        return None"]
+        vals = ", ".join(f"r{j} * {sc!r} + {off!r}" for j, (sc, off) in enumerate(scales))
+        src.append(f"    return c, k, ({vals}{',' if len(slots) == 1 else ''})")
+    space: dict[str, object] = {"_from": int.from_bytes, "_crc": body_crc}
+    exec("\n".join(src), space)  # noqa: S102 - source built above from ints only
+    return space["checked"]  # type: ignore[return-value]
 
 
 # --------------------------------------------------------------------------- layout
@@ -387,6 +442,13 @@ class FrameSet:
 _NO_FLAGS = (0,) * (N_NEWTONMETERS * 3)
 _new_tuple = tuple.__new__
 
+#: can.Message's leading parameters, in the order encode_sample passes them.
+_MESSAGE_ARGS = ("timestamp", "arbitration_id", "is_extended_id", "is_remote_frame",
+                 "is_error_frame", "channel", "dlc", "data", "is_fd", "is_rx", "bitrate_switch")
+if tuple(inspect.signature(can.Message).parameters)[:len(_MESSAGE_ARGS)] != _MESSAGE_ARGS:
+    raise ImportError(f"can.Message's parameters are not {_MESSAGE_ARGS} (python-can "
+                      f"{can.__version__}): gradnav.frames passes them by position")
+
 
 class FrameCodec:
     """Encoder/decoder for the gradnav frames of one DBC file.
@@ -423,6 +485,7 @@ class FrameCodec:
         self._std = {lay.frame_id: lay for lay in self.layouts.values() if not lay.extended}
         self._ext = {lay.frame_id: lay for lay in self.layouts.values() if lay.extended}
         self._sets: dict[tuple[str, tuple[str, ...]], FrameSet] = {}
+        self._checked: dict[Layout, Callable] = {}  # checked_read per message
         reading = [(lay, s) for lay in self.layouts.values() for s in lay.reading_signals]
         if not reading:
             raise InputError(f"{self.source}: no reading messages (NM<k>_... with Reading "
@@ -585,6 +648,35 @@ class FrameCodec:
 
     # -- queries -------------------------------------------------------------------
 
+    def checked_read(self, layout: Layout) -> Callable[..., tuple | None]:
+        """The receiver's per-frame read of one message: :meth:`decode`'s accept case.
+
+        Returns
+        -------
+        callable
+            For a payload of the message's length. A SYNC's ``checked(data)`` gives
+            ``(counter, index)``. A reading message's ``checked(data, index_of)``,
+            with ``index_of`` a mapping counter -> the sample index a reading with
+            that counter is taken to be of (the receiver's open samples), gives
+            ``(counter, k, values)``: ``k = index_of[counter]``, values in m/s^2 per
+            carried axis, as :meth:`decode` gives them; its CRC is checked with k's
+            freshness value (:mod:`gradnav.e2e`), as ``decode(msg, index=k)`` does.
+            Either when :meth:`decode` would accept the frame and no status bit is
+            set; None otherwise, or when ``index_of`` lacks the counter (then
+            :meth:`decode` tells why, or gives the status bits). The message's ID,
+            format and length are the caller's to check.
+        """
+        fn = self._checked.get(layout)
+        if fn is None:
+            crc = _field(layout.message.get_signal_by_name("CRC"), layout.length)
+            reading = layout.kind == "reading"
+            fn = self._checked[layout] = _compile_checked_read(
+                layout.fields, crc, CRC_BYTES[layout.e2e_profile], layout.crc_byte,
+                layout.slots if reading else (), layout.scales, layout.modulus,
+                self.raw_max, body_crc_function(layout.e2e_profile, layout.data_id,
+                                                fresh=reading))
+        return fn
+
     def layout_for(self, msg: can.Message) -> Layout | None:
         """Return the DBC message a frame's ID names, or None."""
         return (self._ext if msg.is_extended_id else self._std).get(msg.arbitration_id)
@@ -693,15 +785,15 @@ class FrameCodec:
         raw, sat, inv = self._quantize_sample(specific_force, saturated, invalid)
         index = int(index)
         counter = index % frames.modulus
+        # can.Message by position (_MESSAGE_ARGS): keywords cost twice the construction.
+        # Frames made here are sent: is_rx False (logs mark them "Tx").
         msg = can.Message
-        out = []
-        for lay in frames.layouts:
-            data = (lay.encode(counter, index) if lay is sync else
-                    lay.encode(counter, raw, sat, inv, index // frames.modulus))
-            out.append(msg(timestamp=timestamp, arbitration_id=lay.frame_id,
-                           is_extended_id=lay.extended, is_fd=lay.fd, bitrate_switch=lay.brs,
-                           data=data, channel=channel,
-                           is_rx=False))  # frames made here are sent (logs mark them "Tx")
+        out = [msg(timestamp, sync.frame_id, sync.extended, False, False, channel, None,
+                   sync.encode(counter, index), sync.fd, False, sync.brs)]
+        fresh = index // frames.modulus  # the freshness value a reading's CRC covers
+        for lay in frames.readings:
+            out.append(msg(timestamp, lay.frame_id, lay.extended, False, False, channel, None,
+                           lay.encode(counter, raw, sat, inv, fresh), lay.fd, False, lay.brs))
         return out
 
     # -- decoding ------------------------------------------------------------------

@@ -71,7 +71,7 @@ import re
 import threading
 import time
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -99,6 +99,8 @@ __all__ = [
 
 #: E2E status -> its counter key (an enum's ``.value`` is a slow property lookup).
 _E2E_KEY = {status: status.value for status in E2EStatus}
+_E2E_OK = _E2E_KEY[E2EStatus.OK]
+_new_tuple = tuple.__new__  # a NamedTuple without its Python-level __new__
 
 #: The status of every sample without status bits: one read-only array, shared.
 _CLEAN = np.zeros((4, 3), dtype=np.uint8)
@@ -303,6 +305,34 @@ class _Open:
         return bool(self.filled >> slot & 1)
 
 
+class _Hot:
+    """What the per-frame fast path of :meth:`Receiver.feed` needs of one message.
+
+    One per message of the profile, found by frame ID: copies of the layout's fields,
+    its checker and counters, and its wire times, so that a clean frame costs one dict
+    lookup and slot reads (no codec call, no decoded tuple, no dict per attribute).
+    """
+
+    __slots__ = ("bit", "brs_time", "ch", "checker", "checked", "e2e_inline", "fd", "hi",
+                 "layout", "length", "lo", "modulus", "sync", "time")
+
+    def __init__(self, lay: Layout, checked: Callable[..., tuple | None],
+                 slot: int | None, ch: ChannelStats, checker: E2EChecker,
+                 times: tuple[float, float]) -> None:
+        self.layout, self.checked = lay, checked
+        self.fd, self.length, self.modulus = lay.fd, lay.length, lay.modulus
+        self.sync = lay.kind == "sync"
+        self.bit = 0 if slot is None else 1 << slot  # its bit of _Open.filled
+        # its readings' flat positions as one slice (None: not contiguous, general path)
+        lo = lay.slots[0] if lay.slots else 0
+        contiguous = lay.slots == tuple(range(lo, lo + len(lay.slots)))
+        self.lo, self.hi = (lo, lo + len(lay.slots)) if contiguous else (None, None)
+        self.ch, self.checker = ch, checker
+        # a counter step of 1 is E2E OK (E2EChecker.check) unless MaxDeltaCounter is 0
+        self.e2e_inline = checker.max_delta >= 1
+        self.time, self.brs_time = times  # message_time without / with bit-rate switch
+
+
 class Receiver:
     """Rebuild samples from frames; count everything that goes wrong.
 
@@ -382,6 +412,7 @@ class Receiver:
         self._foreign: set[Layout] = set()  # messages of other profiles seen
         # a frame of each of a few IDs not in the DBC, for why_no_samples
         self._unknown: dict[tuple[bool, int], can.Message] = {}
+        self._hot_std, self._hot_ext = self._hot_tables()
 
     # -- public --------------------------------------------------------------------
 
@@ -401,20 +432,101 @@ class Receiver:
                 st.longest_silence_s = max(st.longest_silence_s, ts - last)
             if last is None or ts > last:
                 st.last_timestamp = ts
-        # message_time of this format, looked up once (the flags are bools, or equal to one)
-        key = (len(msg.data) if msg.data is not None else 0, msg.is_fd, msg.bitrate_switch,
-               msg.is_extended_id)
-        t = self._times.get(key)
-        if t is None:
-            t = self._times[key] = message_time(msg, self.bitrate, self.data_bitrate)
-        st.bus_time_s += t
-        try:
-            frame = self._decode(msg, self._frames)
-        except FrameError as err:
-            self._reject_decoded(err)
-            if err.reason is Reason.UNKNOWN_ID and len(self._unknown) < 64:
-                self._unknown.setdefault((msg.is_extended_id, msg.arbitration_id), msg)
-            return []
+        # ---- fast path (per frame): a frame of the profile in the DBC's format -------
+        # FrameCodec.checked_read: decode's accept case without its call, tuple and
+        # error path. A clean reading that continues its open sample in order is taken
+        # in place. Everything else (a failed check, a status bit, a repeat, a reading
+        # without its SYNC or whose CRC fails for its open sample, e.g. a stale one, a
+        # held jump) goes the general way below, which then decides the frame exactly
+        # as if this block did not exist.
+        frame: Sync | Reading | None = None
+        data = msg.data
+        hot = (self._hot_ext if msg.is_extended_id else self._hot_std).get(msg.arbitration_id)
+        if (hot is not None and msg.is_fd is hot.fd and data is not None
+                and len(data) == hot.length and not msg.is_error_frame
+                and not msg.is_remote_frame):
+            st.bus_time_s += hot.brs_time if msg.bitrate_switch else hot.time
+            if hot.sync:
+                got = hot.checked(data)  # decode's accept case, no status bit set
+                if got is not None:
+                    counter, k = got
+                    lay, seq = hot.layout, self._seq
+                    if (k == self._next and k not in self._open and self._candidate is None
+                            and self._newest == k - 1 and seq.get(lay) == k - 1):
+                        # the next SYNC in order, nothing pending before it: what _on_sync
+                        # does (its _advance has nothing to hand out or declare lost)
+                        ch, checker = hot.ch, hot.checker
+                        ch.frames += 1
+                        last = checker.last
+                        if (hot.e2e_inline and last is not None
+                                and (counter - last) % hot.modulus == 1):
+                            checker.lost = 0
+                            ch.e2e[_E2E_OK] += 1
+                        else:
+                            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+                        checker.last = counter  # the resync: k mod M is the counter
+                        seq[lay] = k
+                        self._newest = k
+                        self._open[k] = _Open(k)
+                        self._by_counter[counter] = k
+                        st.pending += 1
+                        ch.used += 1
+                        return []
+                    frame = _new_tuple(Sync, (lay, counter, k))
+            elif self._candidate is None and hot.lo is not None:
+                # decode's accept case, no status bit set, and the CRC holds for the
+                # open sample its counter names (the CRC covers its freshness value)
+                got = hot.checked(data, self._by_counter)
+                if got is not None:
+                    counter, k, values = got
+                    op = self._open[k]
+                    lay, seq = hot.layout, self._seq
+                    if not op.filled & hot.bit and seq.get(lay) == k - 1:
+                        # what the general path and _on_reading do for this frame
+                        ch, checker = hot.ch, hot.checker
+                        ch.frames += 1
+                        last = checker.last
+                        if (hot.e2e_inline and last is not None
+                                and (counter - last) % hot.modulus == 1):
+                            checker.lost = 0
+                            ch.e2e[_E2E_OK] += 1
+                        else:
+                            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+                        checker.last = counter  # the resync: k mod M is the counter
+                        seq[lay] = k
+                        op.values[hot.lo:hot.hi] = values
+                        op.filled |= hot.bit
+                        op.frames += 1
+                        st.pending += 1
+                        ch.used += 1
+                        if k != self._next or op.filled != self._full:
+                            return []
+                        if self._gap_first is not None or k + 1 in self._open:
+                            return self._advance(horizon=self._newest - self.window)
+                        # sample k complete and next, no gap before it, k + 1 not open
+                        # (so at or above the horizon): what _advance would do
+                        del self._open[k], self._by_counter[counter]
+                        st.pending -= op.frames
+                        self._next = k + 1
+                        return [self._sample(op)]
+        else:
+            # message_time of this format, looked up once (the flags are bools, or equal
+            # to one)
+            key = (len(data) if data is not None else 0, msg.is_fd, msg.bitrate_switch,
+                   msg.is_extended_id)
+            t = self._times.get(key)
+            if t is None:
+                t = self._times[key] = message_time(msg, self.bitrate, self.data_bitrate)
+            st.bus_time_s += t
+        # ---- end of the fast path ------------------------------------------------
+        if frame is None:
+            try:
+                frame = self._decode(msg, self._frames)
+            except FrameError as err:
+                self._reject_decoded(err)
+                if err.reason is Reason.UNKNOWN_ID and len(self._unknown) < 64:
+                    self._unknown.setdefault((msg.is_extended_id, msg.arbitration_id), msg)
+                return []
         lay = frame.layout
         ch = self._chan[lay]
         ch.frames += 1
@@ -497,6 +609,22 @@ class Receiver:
         return 0.0 if last is None else max(0.0, now - last)
 
     # -- internals -----------------------------------------------------------------
+
+    def _hot_tables(self) -> tuple[dict[int, _Hot], dict[int, _Hot]]:
+        """The fast path's records of the profile's messages, by standard / extended ID."""
+        std: dict[int, _Hot] = {}
+        ext: dict[int, _Hot] = {}
+        for lay in self._frames.layouts:
+            times = tuple(message_time(can.Message(arbitration_id=lay.frame_id,
+                                                   is_extended_id=lay.extended, is_fd=lay.fd,
+                                                   bitrate_switch=brs, data=bytes(lay.length)),
+                                       self.bitrate, self.data_bitrate)
+                          for brs in (False, True))
+            (ext if lay.extended else std)[lay.frame_id] = _Hot(
+                lay, self.codec.checked_read(lay), self._slot.get(lay), self._chan[lay],
+                self._checkers[lay],
+                times)  # type: ignore[arg-type]
+        return std, ext
 
     def _sequence(self, lay: Layout, index: int | None, ch: ChannelStats,
                   repeat: bool = False) -> bool:
@@ -990,4 +1118,6 @@ class BusReader:
             last = time.monotonic()
             self.max_backlog = max(self.max_backlog, len(got))
             for msg in got:
-                yield from feed(msg)
+                out = feed(msg)
+                if out:  # most frames complete nothing
+                    yield from out
