@@ -653,15 +653,19 @@ class Receiver:
         """Sample index a reading no open sample matches would have, from its counter.
 
         The held SYNC of an unconfirmed jump, if the counter matches it; else the
-        index nearest the Data ID's newest (or the newest SYNC) with this counter,
-        within M/2. Its CRC then says whether the frame is of that sample.
+        index nearest the newer of the Data ID's newest and the newest SYNC with this
+        counter, within M/2. Its CRC then says whether the frame is of that sample.
         """
         m = self._modulus
         if self._candidate is not None and self._candidate % m == counter:
             return self._candidate
-        ref = self._seq.get(lay, self._newest)
-        if ref is None:
+        # the newer of the Data ID's newest and the newest SYNC: after an outage of this
+        # Data ID longer than M/2 (its frames lost, or delayed past a burst) its own
+        # newest would place the frame a counter period too early
+        known = [i for i in (self._seq.get(lay), self._newest) if i is not None]
+        if not known:
             return None
+        ref = max(known)
         step = (counter - ref) % m
         return ref + (step if step <= m // 2 else step - m)
 

@@ -1,15 +1,39 @@
-"""Plots of a hardware-in-the-loop run, as PNG files a reader can read at 100 %.
+"""The reports of the testbed: the HIL results table and the PNG plots.
 
-Each function takes plain arrays (so the plots can be redrawn from ``report.json`` and
-the run files) and writes one titled figure with labelled, unit-bearing axes.
+:func:`print_table` and :func:`write_plots` read a :class:`testbed.hil.HilRun` (the run
+read back from its files); each plot function below them takes plain arrays (so a plot
+can be redrawn from ``report.json`` and the run files) and writes one titled figure with
+labelled, unit-bearing axes that a reader can read at 100 %.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from gradnav.attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
+from gradnav.orientation import average_rotations
+from gradnav.profiles import FrameProfile
+
+if TYPE_CHECKING:
+    from testbed.hil import HilRun
+
+#: What the paper reports for its §7 scenario (SPEC §4): text per quantity.
+PAPER_FIGURES: dict[str, str] = {
+    "delta_omega0": "~1e-10 s^-1",
+    "rho": "~1e-8 m",
+    "bias": "similar to U = 0",
+    "vertical": "~1 arcsec",
+    "azimuth": "units of arcmin",
+    "single_azimuth": "units of degrees",
+}
+_PAPER_ACCURACY: dict[str, float] = {"rho": 1e-8}
+"""The coefficients' figures of PAPER_FIGURES as numbers, for the convergence plot."""
+PAPER_SCENARIO = "paper1993"
+
 
 EOTVOS = 1e-9
 
@@ -331,3 +355,164 @@ def budget(path: Path, *, curves: dict[str, dict[str, tuple]], units: dict[str, 
                bbox_to_anchor=(0.5, 0.0))
     fig.subplots_adjust(bottom=0.12)
     return _save(plt, fig, path, title or "Error budget")
+
+
+# -- the results table ---------------------------------------------------------------
+
+
+def results_rows(run: HilRun, method: str) -> list[tuple[str, str, str, str, str]]:
+    """Rows (quantity, estimate, truth, error, paper's figure) for one method."""
+    e = run.estimate
+    m = e["methods"][method]
+    err = e["errors"][method]
+    tr = run.truth
+    paper = Path(run.meta["scenario"]).stem == PAPER_SCENARIO
+    fig = (lambda k: PAPER_FIGURES[k]) if paper else (lambda k: "")
+    n = e["n_samples"]
+    rows = []
+    dw, dw_true = np.asarray(m["delta_omega0"]), np.asarray(tr["delta_omega0"])
+    for i, axis in enumerate("xyz"):
+        rows.append((f"Δω0 {axis} [s⁻¹]", f"{dw[i]:.4e}", f"{dw_true[i]:.4e}",
+                     f"{err['delta_omega0'][i]:.1e}", fig("delta_omega0") if i == 0 else ""))
+    from gradnav.errormodels import error_model
+
+    model = error_model(e["error_model"], _rho_star(run.directory))
+    rows += [(q, est, true, error, fig(key) if key else "")
+             for q, est, true, error, key in model.rows(m, tr, err)]
+    true_euler = euler_from_mat_je(tr["mat_je"][n - 1])
+    rows.append(("roll [deg]", f"{m['roll_deg']:.6f}", f"{true_euler[2]:.6f}", "", ""))
+    rows.append(("pitch [deg]", f"{m['pitch_deg']:.6f}", f"{true_euler[1]:.6f}", "", ""))
+    rows.append(("vertical", "", "", f"{err['vertical_arcsec']:.2f}″", fig("vertical")))
+    rows.append(("azimuth [deg]", f"{m['azimuth_deg']:.4f}", f"{true_euler[0]:.4f}",
+                 f"{err['azimuth_arcmin']:.2f}′", fig("azimuth")))
+    if "single_epoch_azimuth_rms_arcmin" in err:
+        rows.append(("single C(t_i): azimuth", "", "",
+                     f"{err['single_epoch_azimuth_rms_arcmin'] / 60:.2f}° RMS",
+                     fig("single_azimuth")))
+        rows.append(("single C(t_i): vertical", "", "",
+                     f"{err['single_epoch_vertical_rms_arcsec']:.1f}″ RMS", ""))
+    return rows
+
+
+def print_table(run: HilRun, console) -> None:
+    """The closing table: each estimate, its truth, its error, the paper's figure."""
+    from rich.table import Table
+    from rich.text import Text
+
+    from gradnav.methods import METHODS
+
+    for method in run.estimate["methods"]:
+        title = METHODS.get(method).title or method
+        tab = Table(title=f"{title}: {Path(run.meta['scenario']).name}, seed "
+                    f"{run.meta['seed']}, {run.meta['duration_s']:.0f} s")
+        for col in ("quantity", "estimate", "truth", "error", "paper"):
+            tab.add_column(col, justify="left" if col == "quantity" else "right",
+                           no_wrap=True)
+        for row in results_rows(run, method):
+            tab.add_row(*(Text(cell) for cell in row))  # "[m]" is not markup
+        console.print(tab)
+    for method, why in run.estimate.get("refused", {}).items():
+        console.print(Text(f"{method} method refused: {why}"))
+    h = run.estimate["health"]
+    console.print(Text(f"bus: {h.get('received', 0)} frames received, {h.get('used', 0)} used, "
+                  f"{h.get('missing_samples', 0)} samples missing; condition number "
+                  f"{run.estimate['condition_number']:.3g}; branch: "
+                  f"{run.estimate['branch_rule']}"))
+
+
+# -- plots ------------------------------------------------------------------------------
+
+
+def health_series(log: Path, profile: FrameProfile | str, sample_step: float,
+                  every: int = 100) -> dict:
+    """Replay a traffic log through a fresh receiver, snapshotting its counters.
+
+    Returns
+    -------
+    dict of ndarray
+        ``t`` sample time s, ``bus_load`` (0..1 over each stretch of ``every`` samples),
+        ``sample_rate`` Hz of sample time, ``missing`` and ``rejected`` cumulative.
+    """
+    from gradnav.receiver import Receiver, Sample, log_frames
+
+    rx = Receiver(profile, sample_step=sample_step)
+    rows = []
+    for ev in rx.iter(log_frames(log)):
+        if isinstance(ev, Sample) and (not rows or ev.index % every == 0):
+            st = rx.stats
+            rows.append((ev.t, st.bus_time_s, st.samples, st.missing_samples,
+                         st.rejected_total))
+    a = np.array(rows, dtype=float)
+    dt = np.diff(a[:, 0])
+    dt[dt <= 0] = np.nan
+    return {
+        "t": a[1:, 0],
+        "bus_load": np.diff(a[:, 1]) / dt,
+        "sample_rate": np.diff(a[:, 2]) / dt,
+        "missing": a[1:, 3],
+        "rejected": a[1:, 4],
+    }
+
+
+def write_plots(run: HilRun) -> list[Path]:
+    """Write the report's PNGs into the run directory; return their paths."""
+    d, h, tr, e = run.directory, run.history, run.truth, run.estimate
+    name = f"{Path(run.meta['scenario']).name}, seed {run.meta['seed']}"
+    paths = []
+    mat_true = tr["mat_je"]
+    h_step = float(tr["t"][1] - tr["t"][0])
+    if "paper.epoch_t" in h:
+        et = h["paper.epoch_t"]
+        idx = np.rint((et - tr["t"][0]) / h_step).astype(int)
+        single_v = vertical_error_arcsec(h["paper.epoch_mat_je"], mat_true[idx])
+        single_a = azimuth_error_arcmin(h["paper.epoch_mat_je"], mat_true[idx])
+        i_ref = int(round((float(h["paper.t_ref"]) - tr["t"][0]) / h_step))
+        cstar = h["paper.epoch_cstar"]
+        avg = np.array([average_rotations(cstar[: k + 1]) for k in range(len(cstar))])
+        avg_v = vertical_error_arcsec(avg, mat_true[i_ref])
+        avg_a = azimuth_error_arcmin(avg, mat_true[i_ref])
+        whole = {name: (e["errors"][name]["vertical_arcsec"],
+                        e["errors"][name]["azimuth_arcmin"])
+                 for name in e["errors"] if f"{name}.epoch_t" not in h}
+        paths.append(attitude_errors(
+            d / "attitude_error.png", epoch_t=et, single_vertical=single_v,
+            single_azimuth=single_a, averaged_t=et, averaged_vertical=avg_v,
+            averaged_azimuth=avg_a, whole_record=whole,
+            title=f"Attitude error: single epochs and the running average of C* ({name})"))
+        lam = h["paper.epoch_eigenvalues"]
+        from gradnav.navconfig import load as load_config
+
+        ref = np.linalg.eigvalsh(load_config(d / "run" / "nav.toml").t_j)
+        paths.append(eigen_gaps(
+            d / "eigen_gaps.png", t=et, eigenvalues=lam, reference=ref,
+            title=f"Eigenvalue gaps of T_E* over the averaging phase ({name})"))
+    if "paper.steps_t" in h:
+        theta = h["paper.steps_theta"]
+        dw_err = theta[:, :3] - tr["delta_omega0"]
+        from gradnav.errormodels import error_model
+
+        model = error_model(e["error_model"], _rho_star(d))
+        c_err = np.array([model.coefficient_errors(th[3:3 + model.n_params], tr)
+                          for th in theta])
+        c_label, c_unit = model.symbol, model.unit
+        paper_c = _PAPER_ACCURACY.get(model.paper_figure)
+        # one point per refinement; x is the refinement's position in the sequence,
+        # labelled by its segment's end time
+        paths.append(convergence(
+            d / "convergence.png", t=np.arange(1, len(theta) + 1), delta_omega0_error=dw_err,
+            coefficient_error=c_err, coefficient_label=c_label, coefficient_unit=c_unit,
+            segment_ends=h["paper.steps_t"],
+            paper=(1e-10, paper_c) if paper_c else None,
+            title=f"Convergence of the paper's linearize-and-refine matching ({name})"))
+    hs = health_series(run.traffic, run.meta["profile"], h_step)
+    paths.append(bus_health(
+        d / "bus_health.png", t=hs["t"], bus_load=hs["bus_load"],
+        sample_rate=hs["sample_rate"], missing=hs["missing"], rejected=hs["rejected"],
+        title=f"CAN bus load and sample health, {run.meta['interface']} ({name})"))
+    return paths
+
+
+def _rho_star(d: Path) -> np.ndarray:
+    from gradnav.record import read_nav
+
+    return np.asarray(read_nav(d / "run" / "nav.toml")["sensors"]["arms_m"])

@@ -40,6 +40,16 @@ def run_cli(*args: str, check: bool = True, cwd: Path = ROOT) -> subprocess.Comp
 
 
 
+def one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> str:
+    """Assert a command failed as bad input: exit 2, one stderr line holding every needle."""
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
 _SIG = re.compile(r"(Reading[XYZ]?): (\S+) m/s\^2")
 
 

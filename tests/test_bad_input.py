@@ -11,19 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from _support import ROOT, run_cli
+from _support import one_line_error as one_line
 
 PAPER = ROOT / "models" / "paper1993.xml"
 BIN = Path(sys.executable).parent
-
-
-def one_line(proc, *needles: str) -> str:
-    """The command failed with exit 2 and one stderr line holding every needle."""
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    for n in needles:
-        assert n in lines[0], (n, lines[0])
-    return lines[0]
 
 
 @pytest.fixture(scope="module")

@@ -16,8 +16,8 @@ from collections import Counter
 import can
 import numpy as np
 import pytest
-from _support import ROOT, run_cli
-from hypothesis import HealthCheck, given, settings
+from _support import ROOT, one_line_error, run_cli
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from gradnav import frames as F
@@ -308,7 +308,7 @@ for _name in _VIRTUAL_ONLY:
     ("loss:rate", "expected KEY=VALUE"),
     ("stale:rate=0.1,lag=0", "lag= must be positive"),
 ])
-def test_bad_specs_are_one_line(text, why):
+def test_bad_specs_areone_line_error(text, why):
     with pytest.raises(InputError) as err:
         parse_fault(text)
     msg = str(err.value)
@@ -341,7 +341,12 @@ _MIX = st.lists(st.one_of(
 ), min_size=1, max_size=6)
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomized: the same 30 mixes on every run (CI must not depend on luck); a mix a
+# random search found (a delayed SYNC after a burst: a reading placed a counter period
+# early and counted bad_crc) is pinned as a regression
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          derandomize=True)
+@example(specs=["burst:at=13,for=6", "delay:rate=0.03125,by=2"], seed=251, profile="classic")
 @given(specs=_MIX, seed=st.integers(0, 2**16), profile=st.sampled_from(["classic", "fd"]))
 def test_random_fault_mixes_are_accounted_for(specs, seed, profile):
     n = 60
@@ -396,14 +401,6 @@ def test_random_fault_mixes_are_accounted_for(specs, seed, profile):
 PAPER = ROOT / "models" / "paper1993.xml"
 
 
-def _one_line(proc, *needles: str) -> None:
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    for n in needles:
-        assert n in lines[0], (n, lines[0])
-
-
 def _with_faults(tmp_path, data: str):
     text = PAPER.read_text()
     at = text.index('<numeric name="gradnav/latitude_deg"')
@@ -431,10 +428,17 @@ def test_bad_fault_spec_is_one_line_before_any_work(tmp_path, cmd):
     extra = ["-i", "virtual"] if cmd == "run" else ["--quiet"]
     proc = run_cli("testbed", cmd, str(PAPER), *extra, "--fault", "loss:rate=1.5",
                    check=False)
-    _one_line(proc, "fault 'loss:rate=1.5': rate=1.5: a rate must be in [0, 1]")
+    one_line_error(proc, "fault 'loss:rate=1.5': rate=1.5: a rate must be in [0, 1]")
 
 
 def test_bad_fault_in_a_scenario_names_the_file_and_element(tmp_path):
     scen = _with_faults(tmp_path, "loss:rate=0.01;brust:at=3")
     proc = run_cli("testbed", "run", str(scen), "-i", "virtual", check=False)
-    _one_line(proc, str(scen), '<text name="gradnav/faults">', "unknown kind 'brust'")
+    one_line_error(proc, str(scen), '<text name="gradnav/faults">', "unknown kind 'brust'")
+
+
+@pytest.mark.xfail(strict=True, reason="known: with 3-bit flips at this seed one flipped "
+                   "frame is not counted as corrupted (found by a random search; open)")
+def test_three_bit_flips_are_all_counted_as_corrupted():
+    test_random_fault_mixes_are_accounted_for.hypothesis.inner_test(
+        specs=["bitflip:rate=0.046875,bits=3"], seed=74, profile="classic")

@@ -505,15 +505,10 @@ def write_log(path, blocks) -> None:
 
 
 def listen_refuses(path, *needles: str, args=()) -> str:
-    from _support import run_cli
+    from _support import one_line_error, run_cli
 
     proc = run_cli("gradnav", "listen", "--log", str(path), "--quiet", *args, check=False)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    for n in needles:
-        assert n in lines[0], (n, lines[0])
-    return lines[0]
+    return one_line_error(proc, *needles)
 
 
 @pytest.fixture

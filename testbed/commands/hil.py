@@ -48,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
 
     from gradnav.profiles import profile_from_args
     from testbed.faults import parse_faults
-    from testbed.hil import print_table, run_hil, write_plots
+    from testbed.hil import run_hil
+    from testbed.report import print_table, write_plots
 
     parse_faults(args.fault)  # a bad --fault: one line, before the simulation
 
