@@ -51,7 +51,9 @@ def decades(lo: float, hi: float) -> tuple[float, ...]:
 
 SOURCES = (
     Source("noise", "noise_std", decades(1e-11, 1e-8), "m/s²", "white noise, each component"),
-    Source("biases", "bias_max", decades(1e-8, 1e-4), "m/s²",
+    # a bias difference over 1 m is a tensor error of bias/1 m: 1e-8 m/s^2 is 10 E already,
+    # four times the horizontal eigenvalue gap, so the sweep starts far lower
+    Source("biases", "bias_max", decades(1e-12, 1e-8), "m/s²",
            "constant biases, uniform in ±dose (not estimated by the arm model)"),
     Source("arm errors", "arm_error_m", decades(1e-5, 1e-1), "m",
            "ρ* − ρ, each arm (estimated)"),
@@ -60,9 +62,9 @@ SOURCES = (
     Source("misalignment", "misalignment_std_rad", decades(1e-10, 1e-6), "rad",
            "per-newtonmeter small rotations, σ"),
     Source("quantization", "quantization", decades(1e-11, 1e-8), "m/s²", "reading LSB"),
-    Source("U told", "anomaly_max", decades(1e-11, 1e-8), "s⁻²",
+    Source("U told", "anomaly_max", decades(1e-12, 1e-9), "s⁻²",
            "anomaly U, entries uniform in ±dose, in nav.toml", ("anomaly_known=yes",)),
-    Source("U not told", "anomaly_max", decades(1e-11, 1e-8), "s⁻²",
+    Source("U not told", "anomaly_max", decades(1e-12, 1e-9), "s⁻²",
            "anomaly U, entries uniform in ±dose, unknown", ("anomaly_known=no",)),
     Source("deflection", "deflection_arcsec", decades(0.1, 100.0), "″",
            "deflection of the vertical, both components"),
