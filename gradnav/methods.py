@@ -155,6 +155,39 @@ def make_epochs(cfg: NavConfig, model: ErrorModel, f: NDArray, y: NDArray,
                   model.q_from_readings(f[idx]), y[idx, 3:].reshape(len(idx), m, 3))
 
 
+def method_sigma(cfg: NavConfig, model: ErrorModel, theta: NDArray, cov_th: NDArray,
+                 mat_ref: NDArray, cov_body: NDArray, t_ref: float, t_end: float,
+                 hidden_u: bool = True) -> dict:
+    """The JSON ``sigma`` of an estimate whose attitude is ``C(t_end) = F C* Psi``.
+
+    Parameters
+    ----------
+    cfg : NavConfig
+        What the navigator is told.
+    model : ErrorModel
+        The error model whose coefficients' sigma is reported.
+    theta, cov_th : ndarray
+        The unknowns (p,) and their covariance (p, p).
+    mat_ref, cov_body : ndarray
+        C* = C(t_ref) and the covariance (3, 3) of its error rotation in body axes, rad.
+    t_ref, t_end : float
+        Time of C* and of the attitude reported, s.
+    hidden_u : bool
+        Add the turn of T_J's eigenframe by an anomaly of ``anomaly_sigma`` when U is
+        not known (False where the method estimated U itself).
+    """
+    f_end = earth_increment(np.array([t_end]), t_ref, cfg.earth_rate)[0]
+    a = f_end @ mat_ref
+    cov_j = a @ cov_body @ a.T
+    if hidden_u and cfg.U is None and cfg.anomaly_sigma > 0:
+        cov_j = cov_j + f_end @ anomaly_rotation_cov(cfg.t_j, cfg.anomaly_sigma) @ f_end.T
+    m = model.n_params
+    out: dict = attitude_sigma(cov_j)
+    out["delta_omega0"] = np.sqrt(np.maximum(np.diag(cov_th)[:3], 0.0))
+    out.update(model.sigma(theta[3:3 + m], cov_th[3:3 + m, 3:3 + m]))
+    return out
+
+
 @dataclass
 class MethodContext:
     """What a method estimates from, with the helpers the built-ins share.
@@ -281,18 +314,8 @@ class MethodContext:
             Add the turn of T_J's eigenframe by an anomaly of ``anomaly_sigma`` when U is
             not known (False where the method estimated U itself).
         """
-        f_end = earth_increment(np.array([self.cfg.t0_s + (self.n - 1) * self.h]), t_ref,
-                                self.cfg.earth_rate)[0]
-        a = f_end @ mat_ref
-        cov_j = a @ cov_body @ a.T
-        if hidden_u and self.cfg.U is None and self.cfg.anomaly_sigma > 0:
-            cov_j = cov_j + f_end @ anomaly_rotation_cov(self.cfg.t_j, self.cfg.anomaly_sigma) \
-                @ f_end.T
-        m = self.model.n_params
-        out: dict = attitude_sigma(cov_j)
-        out["delta_omega0"] = np.sqrt(np.maximum(np.diag(cov_th)[:3], 0.0))
-        out.update(self.model.sigma(theta[3:3 + m], cov_th[3:3 + m, 3:3 + m]))
-        return out
+        return method_sigma(self.cfg, self.model, theta, cov_th, mat_ref, cov_body, t_ref,
+                            self.cfg.t0_s + (self.n - 1) * self.h, hidden_u)
 
     def earth(self, t: NDArray) -> NDArray[np.float64]:
         """Earth-rotation increments F(t_k, t_0) (k, 3, 3) since ``t[0]``."""

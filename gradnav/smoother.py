@@ -249,6 +249,121 @@ def tensor_noise_covariance(arms: ArrayLike, sigma: float) -> NDArray[np.float64
     return sigma**2 * g @ g.T
 
 
+def unknown_scales(problem: Problem, free: NDArray, u_sd: NDArray
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Units and prior precisions of the smoothed fit's constant unknowns.
+
+    Parameters
+    ----------
+    problem : Problem
+        The matching problem.
+    free : ndarray of int
+        The estimated ones among Delta omega0 and c (all, or none when held).
+    u_sd : ndarray, shape (u,)
+        Prior 1 sigma of each anomaly coordinate, s^-2 (inf: none).
+
+    Returns
+    -------
+    sc : ndarray, shape (len(free) + 3 + u,)
+        The unit of each unknown (free constants, attitude, anomaly coordinates).
+    prior : ndarray, same shape
+        Prior precision in those units (0: none): the error model's tolerance on c.
+    """
+    nu = len(u_sd)
+    sc = np.concatenate([problem.scale[free], np.full(3, ATT_SCALE), np.full(nu, U_SCALE)])
+    tol_c = np.concatenate([np.full(3, np.inf), problem.model.tolerance])[free]
+    prior = np.concatenate([(sc[:len(free)] / tol_c) ** 2, np.zeros(3), (U_SCALE / u_sd) ** 2])
+    return sc, prior
+
+
+def estimate_reading_noise(problem: Problem, ep: Epochs, theta: NDArray) -> float:
+    """The readings' sigma (m/s^2) from the white part of the Laplace residual at theta.
+
+    ``var e1 = 2 sigma^2 sum 1/rho_i^2`` (module docstring); ``ep`` the measured samples.
+    """
+    e1 = problem.residuals(ep, theta)[:, 0]
+    inv = 1.0 / effective_arms(problem, problem.split(theta)[1])
+    return white_noise_rms(e1) / np.sqrt(2.0 * np.sum(inv**2))
+
+
+def noise_model(problem: Problem, theta: NDArray, reading_noise: float, h: float,
+                order: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The tensor rows' whitening and the walk's step covariance at theta.
+
+    Returns
+    -------
+    lw : ndarray, shape (6, 6)
+        Lower Cholesky factor of the inverse tensor noise covariance: rows ``L' r``.
+    q : ndarray, shape (3, 3)
+        Covariance of one sample's step of the walk, s^-2.
+    """
+    arms = effective_arms(problem, problem.split(theta)[1])
+    # Whitening: L L' = R^-1, rows L' r; constant over the record (body axes).
+    lw = np.linalg.cholesky(np.linalg.inv(tensor_noise_covariance(arms, reading_noise)))
+    q = rate_noise_covariance(arms, reading_noise) * h * h * walk_step_factor(order)
+    return lw, q
+
+
+def tensor_rows(problem: Problem, ep: Epochs, theta: NDArray, free: NDArray, sc: NDArray,
+                mat: NDArray, psi: NDArray, t_j_ref: NDArray, lw: NDArray, ub: NDArray,
+                u: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """The whitened, linearized tensor equations of every sample of ``ep``.
+
+    ``T_E*(t_k) - Psi_k' C*' (F_k' T_J F_k + U_k) C* Psi_k`` at the current unknowns,
+    with its derivatives in the units ``sc`` (:func:`unknown_scales`).
+
+    Parameters
+    ----------
+    problem : Problem
+        The matching problem.
+    ep : Epochs
+        The samples, omega* already less the current walk; k of them.
+    theta : ndarray, shape (p,)
+        Current Delta omega0, c[, k2, k3].
+    free : ndarray of int
+        Which of Delta omega0, c are unknowns.
+    sc : ndarray
+        Units of the unknowns (free constants, attitude, u).
+    mat : ndarray, shape (3, 3)
+        Current C*.
+    psi : ndarray, shape (k, 3, 3)
+        Psi(t_k, t0).
+    t_j_ref : ndarray, shape (k, 3, 3)
+        ``F_k' T_J F_k``, s^-2.
+    lw : ndarray, shape (6, 6)
+        Whitening (:func:`noise_model`).
+    ub : ndarray, shape (k, u, 3, 3)
+        ``F_k' B_j F_k`` of the anomaly basis (u may be 0).
+    u : ndarray, shape (u,)
+        Current anomaly coordinates, s^-2.
+
+    Returns
+    -------
+    r : ndarray, shape (k, 6)
+        Raw residuals (TRIU components), s^-2.
+    rw : ndarray, shape (k, 6)
+        Whitened right-hand sides (:func:`solve_linear`'s r).
+    jw : ndarray, shape (k, 6, 3)
+        Whitened sensitivity to the walk, per :data:`W_SCALE`.
+    jt : ndarray, shape (k, 6, len(sc))
+        Whitened sensitivity to the constants, per unit of ``sc``.
+    """
+    pt = np.swapaxes(psi, -1, -2)
+    gens = skew(np.eye(3))
+    t_c, _, w_c = problem.tensor(ep, theta)
+    dt = problem.tensor_jacobian(ep, w_c)  # (n, 3 + m, 3, 3); W enters like dw0
+    s_ref = mat.T @ (t_j_ref + np.einsum("kjab,j->kab", ub, u)) @ mat
+    r = (t_c - pt @ s_ref @ psi)[:, TRIU[0], TRIU[1]]
+    # C* = C0 exp(Phi(delta)): d(C*' S C*) = S Phi(delta) - Phi(delta) S.
+    d_att = -(pt[:, None] @ (s_ref[:, None] @ gens - gens @ s_ref[:, None]) @ psi[:, None])
+    d_u = -(pt[:, None] @ mat.T @ ub @ mat @ psi[:, None])
+    jt = np.concatenate([dt[:, free], d_att, d_u], axis=1)[:, :, TRIU[0], TRIU[1]]
+    jt = np.einsum("ab,kpb->kap", lw.T, jt * sc[None, :, None])
+    jw = np.einsum("ab,kpb->kap", lw.T, dt[:, :3, TRIU[0], TRIU[1]] * W_SCALE)
+    rw = -r @ lw
+    return r, rw, jw, jt
+
+
 def effective_arms(problem: Problem, c: NDArray) -> NDArray[np.float64]:
     """What the readings' differences are divided by in the corrected N, m (3,).
 
@@ -385,25 +500,16 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     nu = ub.shape[1]
     usd = np.full(nu, np.inf) if u_sd is None else np.asarray(u_sd, dtype=float)
     u = np.zeros(nu)
-    sc = np.concatenate([problem.scale[free], np.full(3, ATT_SCALE), np.full(nu, U_SCALE)])
-    tol_c = np.concatenate([np.full(3, np.inf), problem.model.tolerance])[free]
-    prior = np.concatenate([(sc[:len(free)] / tol_c) ** 2, np.zeros(3), (U_SCALE / usd) ** 2])
+    sc, prior = unknown_scales(problem, free, usd)
     nf = len(free)
     if reading_noise is None:
-        e1 = problem.residuals(ep.select(used), theta)[:, 0]
-        inv = 1.0 / effective_arms(problem, problem.split(theta)[1])
-        reading_noise = white_noise_rms(e1) / np.sqrt(2.0 * np.sum(inv**2))
-    pt = np.swapaxes(psi, -1, -2)
+        reading_noise = estimate_reading_noise(problem, ep.select(used), theta)
     mat = np.array(mat_ref0, dtype=float)
     walk = np.zeros((n, 3))
-    gens = skew(np.eye(3))
     iterations = 0
     converged = False
     for iterations in range(1, max_iterations + 1):  # noqa: B007 (reported)
-        arms = effective_arms(problem, problem.split(theta)[1])
-        # Whitening: L L' = R^-1, rows L' r; constant over the record (body axes).
-        lw = np.linalg.cholesky(np.linalg.inv(tensor_noise_covariance(arms, reading_noise)))
-        q = rate_noise_covariance(arms, reading_noise) * h * h * walk_step_factor(order)
+        lw, q = noise_model(problem, theta, reading_noise, h, order)
         q_inv = np.linalg.inv(q / W_SCALE**2)
         if step_var is not None:  # the steps across a bridged gap are less certain
             extra = np.asarray(step_var, dtype=float)
@@ -412,17 +518,8 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
             q_inv[steps] = np.linalg.inv((q + extra[steps, :, None] * np.eye(3))
                                          / W_SCALE**2)
         epw = Epochs(ep.t, ep.n_star, ep.omega_star - walk, ep.q, ep.r)
-        t_c, _, w_c = problem.tensor(epw, theta)
-        dt = problem.tensor_jacobian(epw, w_c)  # (n, 3 + m, 3, 3); W enters like dw0
-        s_ref = mat.T @ (t_j_ref + np.einsum("kjab,j->kab", ub, u)) @ mat
-        r = (t_c - pt @ s_ref @ psi)[:, TRIU[0], TRIU[1]]
-        # C* = C0 exp(Phi(delta)): d(C*' S C*) = S Phi(delta) - Phi(delta) S.
-        d_att = -(pt[:, None] @ (s_ref[:, None] @ gens - gens @ s_ref[:, None]) @ psi[:, None])
-        d_u = -(pt[:, None] @ mat.T @ ub @ mat @ psi[:, None])
-        jt = np.concatenate([dt[:, free], d_att, d_u], axis=1)[:, :, TRIU[0], TRIU[1]]
-        jt = np.einsum("ab,kpb->kap", lw.T, jt * sc[None, :, None])
-        jw = np.einsum("ab,kpb->kap", lw.T, dt[:, :3, TRIU[0], TRIU[1]] * W_SCALE)
-        rw = -r @ lw
+        r, rw, jw, jt = tensor_rows(problem, epw, theta, free, sc, mat, psi, t_j_ref, lw,
+                                    ub, u)
         jt[~used], jw[~used], rw[~used] = 0.0, 0.0, 0.0  # no measurement in a gap
         now = np.concatenate([theta[free], np.zeros(3), u]) / sc
         lin = solve_linear(jw, jt, rw, q_inv, -np.diff(walk, axis=0) / W_SCALE, prior, now)

@@ -1,0 +1,685 @@
+"""The online navigator: the smoothed fit as a square-root information filter.
+
+:class:`OnlineNavigator` answers at every sample with memory constant in the record's
+length, and at the end of a record gives the ``smoothed`` method's estimate
+(:mod:`gradnav.smoother`) to a small fraction of its sigma.
+
+The model is the smoothed fit's, unchanged: at every measured sample k the six
+whitened tensor components (:func:`gradnav.smoother.tensor_rows`, the same whitening,
+Jacobians and priors), and the rate walk ``W(t_(k+1)) = W(t_k) + d_k``,
+``d_k ~ N(0, Q)`` (Q from :func:`~gradnav.smoother.noise_model`, plus a bridge's
+estimated error spread over the steps across its gap, as
+:func:`~gradnav.smoother.bridge_step_var` does). The state is
+``x = (W_k, Delta omega0, c, delta, u)``: the walk at the current sample, the
+constants, the rotation vector of the correction of C* = C(t0) in body axes at t0, and
+the anomaly coordinates the smoothed fit would estimate. Its information is kept as an
+upper-triangular ``[R | z]`` (:class:`WalkSRIF`, Bierman's SRIF): each sample is one
+Householder QR of R, the walk's step rows and the sample's six rows, which eliminates
+``W_(k-1)``, so R stays (3 + p) x (3 + p). For a linear problem the constants and
+``W_n`` this gives at the last sample *are* the batch smoother's
+(:func:`gradnav.smoother.solve_linear`; tests/test_online.py checks it to rounding):
+the filter's marginal of a constant after the last sample is the smoother's.
+
+Start-up (status INITIALISING): the first ``init_s`` seconds are buffered and the batch
+``whole_record`` and ``smoothed`` methods run on them (:class:`~gradnav.methods.MethodContext`
+over the buffer), which gives the branch, the reading noise and a linearization point
+(Delta omega0, c, C*, the 10-s MAP). If they refuse, the buffer grows (x2) up to
+``max_init_s``; then the status is FAULT with the reason. The buffered samples then go
+through the filter, linearized at that point, and the buffer is dropped.
+
+Nonlinearity: after the start-up every block of ``block`` samples is linearized at the
+estimate so far, and after each block the reference moves to the new estimate
+(``x_ref <- x_ref + R^-1 z``, ``z <- 0``; the attitude increment is absorbed into
+C*, first order in the chart). Samples already absorbed keep the Jacobians of the
+point they were linearized at: the neglected second-order terms are those of the
+start-up error (a few arcmin of azimuth at 10 s) squared, ~1e-6 rad (0.2"), well below
+the end-of-record azimuth sigma (~0.25' = 15").
+
+omega* and r_j are integrated online (:class:`~gradnav.quadrature.OnlineIntegrator`,
+the navigator's own rates); gaps are bridged as :class:`~gradnav.navigator.Navigator`
+does (:func:`~gradnav.quadrature.bridge` over at most :data:`MAX_BRIDGE_WIDTH` samples
+each side, kept in a bounded look-back buffer); a gap longer than :data:`MAX_GAP`
+samples is a FAULT. Psi(t_k, t0) is integrated with the same kinematics
+(:func:`~gradnav.kinematics.integrate_attitude`) step by step, from the rates corrected
+with the estimate current when the step is integrated (the batch corrects them with
+one estimate for the whole record): the difference is the change of Delta omega0 over
+the record times its length, ~2e-10 s^-1 x 150 s = 3e-8 rad (0.006"), and the walk's
+share of Psi (< 0.003") is neglected as in the batch.
+
+Not done online: frozen-newtonmeter detection (:data:`gradnav.navigator.FROZEN_RUN`;
+a receiver's flagged samples still come as gaps), the noise level after the start-up
+(it scales every row alike, so only the reported sigma would change), and the paper's
+k2, k3 (held at the start-up values, as the batch fit does).
+
+The answer lags the newest sample by the quadrature's block (2s samples), the
+kinematics' step and ``block``; :attr:`NavSolution.sample` says which sample it is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import solve_triangular
+from scipy.linalg.lapack import dgeqrf
+from scipy.spatial.transform import Rotation
+
+from .errormodels import corrected, error_model
+from .exceptions import EstimationRefused, InputError
+from .kinematics import integrate_attitude
+from .matching import Epochs, Problem
+from .methods import MethodContext, WholeRecord, method_sigma
+from .navconfig import NavConfig
+from .orientation import earth_increment
+from .quadrature import Bridge, OnlineIntegrator, bridge, bridge_nodes, half_width
+from .smoother import (
+    W_SCALE,
+    Smoothed,
+    estimate_reading_noise,
+    noise_model,
+    tensor_rows,
+    unknown_scales,
+)
+from .solution import NavSolution, NavStatus
+from .tensor import check_readings, differences, vee
+
+__all__ = ["MAX_BRIDGE_WIDTH", "MAX_GAP", "OnlineNavigator", "WalkSRIF"]
+
+MAX_BRIDGE_WIDTH = 1000
+"""Present samples a bridge looks at on each side of a gap, at most (10 s at 100 Hz)."""
+MAX_GAP = 1000
+"""Longest gap bridged, samples; a longer one is a FAULT (nothing to bridge it with)."""
+_LOOKBACK = 2 * MAX_BRIDGE_WIDTH  # readings kept behind the integrator, for bridges
+
+
+class WalkSRIF:
+    """Square-root information filter for :func:`gradnav.smoother.solve_linear`'s problem.
+
+    Minimizes ``sum_k |r_k - Jw_k w_k - Jt_k theta|^2 + sum_k |w_(k+1) - w_k - m_k|^2_(Q_k^-1)
+    + sum_i P_i (theta_now_i + theta_i)^2`` with ``w_0 = 0``, one sample at a time:
+    ``|R x - z|^2`` over ``x = (w_k, theta)`` holds everything seen so far.
+
+    Parameters
+    ----------
+    p : int
+        Number of constants theta.
+    prior_precision : array_like, shape (p,), optional
+        P (0: none).
+    theta_now : array_like, shape (p,), optional
+        The constants' current values (zero if omitted).
+    """
+
+    def __init__(self, p: int, prior_precision: ArrayLike | None = None,
+                 theta_now: ArrayLike | None = None) -> None:
+        self.p = int(p)
+        sp = np.sqrt(np.zeros(p) if prior_precision is None
+                     else np.asarray(prior_precision, dtype=float))
+        now = np.zeros(p) if theta_now is None else np.asarray(theta_now, dtype=float)
+        # Before the first step w = w_0 = 0 is known: only theta's rows are kept.
+        self._r = np.diag(sp)
+        self._z = -sp * now
+        self.n = 0  # samples seen
+        np_ = 3 + self.p
+        # the general update's matrix, columns (w_(k-1), w_k, theta, z); the R part of a
+        # QR result is upper-triangular below its garbage (Householder vectors)
+        self._a = np.zeros((np_ + 9, np_ + 4), order="F")
+        self._up = np.triu(np.ones((np_, np_ + 1)))
+        self._s_last: NDArray | None = None
+
+    def update(self, rows: NDArray | None, s_step: NDArray | None = None,
+               m: NDArray | None = None) -> None:
+        """The next sample: the walk's step to it (not before sample 0), then its rows.
+
+        Parameters
+        ----------
+        rows : ndarray, shape (e, 3 + p + 1), or None
+            The sample's rows ``[Jw_k, Jt_k, r_k]`` (None: a missing sample, no rows).
+        s_step : ndarray, shape (3, 3)
+            Upper square root of the step's information, ``S'S = Q^-1`` (ignored at
+            sample 0).
+        m : ndarray, shape (3,), optional
+            The step's prior mean.
+        """
+        p, e = self.p, 0 if rows is None else len(rows)
+        np_ = 3 + p
+        if self.n == 0:  # w_0 = 0: the rows on theta alone
+            if e:
+                t = _qr_r(np.vstack([np.column_stack([self._r, self._z]), rows[:, 3:]]))
+                self._r, self._z = np.triu(t[:p, :p]), t[:p, p].copy()
+            self.n = 1
+            return
+        sm = np.zeros(3) if m is None else s_step @ m
+        if self.n == 1:  # the first step: w_1 = d_0, columns (w_1, theta, z)
+            blocks = [np.column_stack([np.zeros((p, 3)), self._r, self._z]),
+                      np.column_stack([s_step, np.zeros((3, p)), sm])]
+            if e:
+                blocks.append(rows)
+            t = _qr_r(np.vstack(blocks))
+            self._rz = t[:np_, :np_ + 1] * self._up
+            self.n = 2
+            return
+        # eliminating w_(k-1) keeps R (3 + p) square
+        a = self._a
+        a[:np_, :3] = self._rz[:, :3]
+        a[:np_, 6:] = self._rz[:, 3:]
+        if s_step is not self._s_last:
+            a[np_:np_ + 3, :3] = -s_step
+            a[np_:np_ + 3, 3:6] = s_step
+            self._s_last = s_step
+        a[np_:np_ + 3, -1] = sm
+        if e:
+            a[np_ + 3:np_ + 3 + e, 3:] = rows
+            t = _qr_r(a[:np_ + 3 + e])
+        else:
+            t = _qr_r(a[:np_ + 3])
+        self._rz = t[3:3 + np_, 3:] * self._up
+        self.n += 1
+
+    @property
+    def _rr(self) -> tuple[NDArray, NDArray]:
+        if self.n <= 1:
+            return self._r, self._z
+        return self._rz[:, :-1], self._rz[:, -1]
+
+    def estimate(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The least-squares (w_k, theta) of everything so far: (3,), (p,).
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            If the information is singular (too little seen yet).
+        """
+        r, z = self._rr
+        x = _tri_solve(r, z)
+        if self.n <= 1:
+            return np.zeros(3), x
+        return x[:3], x[3:]
+
+    def covariance(self) -> NDArray[np.float64]:
+        """Covariance of (w_k, theta), (3 + p, 3 + p) (w rows zero at sample 0)."""
+        r, _ = self._rr
+        rinv = _tri_solve(r, np.eye(len(r)))
+        cov = rinv @ rinv.T
+        if self.n <= 1:
+            out = np.zeros((3 + self.p, 3 + self.p))
+            out[3:, 3:] = cov
+            return out
+        return cov
+
+    def shift(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Move the origin to the estimate: returns it (as :meth:`estimate`), then z = 0."""
+        w, th = self.estimate()
+        if self.n <= 1:
+            self._z = np.zeros_like(self._z)
+        else:
+            self._rz[:, -1] = 0.0
+        return w, th
+
+
+def _qr_r(a: NDArray) -> NDArray[np.float64]:
+    """The triangular factor of a's Householder QR (upper part meaningful)."""
+    qr, _, _, info = dgeqrf(a)
+    if info:
+        raise np.linalg.LinAlgError(f"QR failed (LAPACK info {info})")
+    return qr
+
+
+def _tri_solve(r: NDArray, b: NDArray) -> NDArray[np.float64]:
+    if not np.all(np.isfinite(r)) or np.min(np.abs(np.diag(r))) <= 1e-12 * np.max(
+            np.abs(np.diag(r))):
+        raise np.linalg.LinAlgError("singular information (too little data yet)")
+    return solve_triangular(r, b)
+
+
+class OnlineNavigator:
+    """The navigator's live answer at every sample: a filter form of ``smoothed``.
+
+    Parameters
+    ----------
+    config : NavConfig
+        What the navigator is told (``nav.toml``).
+    init_s : float
+        Seconds of samples buffered for the start-up fit (module docstring).
+    max_init_s : float
+        The start-up buffer grows (x2) up to this while the start-up fit refuses.
+    align_arcmin : float
+        ALIGNING until the azimuth sigma is below this, arcmin; NAVIGATING after.
+    degraded_s : float
+        DEGRADED for this long after a missing sample, s.
+    block, max_block : int
+        Samples linearized together, at least and at most (whole kinematics steps): a
+        block is filtered as soon as ``block`` new samples are known (the answer's extra
+        lag when samples come one by one), and up to ``max_block`` at once when more
+        are (push_many of a record: the fixed cost of a block is then shared).
+
+    Raises
+    ------
+    InputError
+        For a configuration the online navigator cannot run (``fixed_theta`` aside,
+        which it does not take).
+    """
+
+    def __init__(self, config: NavConfig, init_s: float = 10.0, max_init_s: float = 40.0,
+                 align_arcmin: float = 10.0, degraded_s: float = 5.0, block: int = 16,
+                 max_block: int = 512) -> None:
+        self.cfg = config
+        self.h = config.sample_step_s
+        self.model = error_model(config.error_model, config.arms_m)
+        self.problem = Problem(self.model, config.t_j_invariants, config.extra_unknowns)
+        self.align_arcmin = float(align_arcmin)
+        self.max_init_s = float(max_init_s)
+        if not 0 < init_s <= max_init_s:
+            raise InputError(f"init_s: {init_s} must be in (0, max_init_s = {max_init_s}]")
+        self._init_n = int(round(init_s / self.h)) + 1
+        self._degraded_n = int(round(degraded_s / self.h))
+        m = self.model.n_params
+        self._ny = 3 + 3 * m
+        self._integ = OnlineIntegrator(np.concatenate([config.omega0, np.zeros(3 * m)]),
+                                       self.h, config.quadrature_order)
+        self._s = self._integ.s
+        self._step = step = 2 * half_width(config.kinematics_order)
+        self._block = step * max(1, -(-int(block) // step))
+        self._max_block = max(self._block, step * (int(max_block) // step))
+        self._closed = False
+        # the timeline: readings (bridged where missing) of samples [_base, _n)
+        cap = 2 * _LOOKBACK + 2 * MAX_BRIDGE_WIDTH + 4 * MAX_GAP
+        self._f = np.full((cap, 4, 3), np.nan)
+        self._p = np.zeros(cap, dtype=bool)  # measured
+        self._ok = np.zeros(cap, dtype=bool)  # measured or bridged
+        self._base = 0
+        self._n = 0
+        self._fed = 0  # samples handed to the integrator
+        self._released = 0  # samples whose integrals are known
+        self._last_missing = -1  # the last missing sample's index
+        self._extra: dict[int, NDArray] = {}  # walk step index -> extra variance (3,)
+        self.bridges_made = 0
+        # released, not yet filtered: readings, integrals, present (the first row is the
+        # last kinematics step end once the filter runs)
+        self._qf: list[NDArray] = []
+        self._qy: list[NDArray] = []
+        self._qp: list[NDArray] = []
+        self._q0 = 0  # sample index of the queue's first row
+        self._bridges: list[Bridge] = []  # those made during the start-up buffer
+        self.status = NavStatus.INITIALISING
+        self.fault: str | None = None
+        self._filter: WalkSRIF | None = None
+        self._k = -1  # the last filtered sample
+
+    # -- input -------------------------------------------------------------------------
+    @property
+    def n_samples(self) -> int:
+        """Sample indices so far, present or missing (the next sample's index)."""
+        return self._n
+
+    def push(self, t: float, specific_force: ArrayLike) -> None:
+        """Add one sample: time (s) and readings (4, 3) m/s^2."""
+        self.push_many(np.atleast_1d(np.asarray(t, dtype=float)),
+                       np.asarray(specific_force, dtype=float)[None])
+
+    def push_many(self, t: ArrayLike, specific_force: ArrayLike) -> None:
+        """Add samples: times (n,) s and readings (n, 4, 3) m/s^2, consecutive, in order.
+
+        Raises
+        ------
+        InputError
+            For a time that is not the next sample time (as :meth:`Navigator.push_many`).
+        """
+        if self._closed:
+            raise InputError("the record was finished: no more samples")
+        t = np.asarray(t, dtype=float).ravel()
+        f = check_readings(specific_force)
+        if len(t) != len(f):
+            raise ValueError(f"{len(t)} times for {len(f)} readings")
+        for a in range(0, len(t), MAX_GAP):  # bounded pieces: the buffer never grows
+            tt, ff = t[a:a + MAX_GAP], f[a:a + MAX_GAP]
+            expected = self.cfg.t0_s + (self._n + np.arange(len(tt))) * self.h
+            bad = np.flatnonzero(np.abs(tt - expected) > 1e-3 * self.h)
+            if len(bad):
+                k = bad[0]
+                raise InputError(f"sample {self._n + k}: time {float(tt[k]):.9g} s is not the "
+                                 f"next sample time {float(expected[k]):.9g} s (readings out "
+                                 "of order, or a gap not reported)")
+            i = self._grow(len(ff))
+            self._f[i:i + len(ff)] = ff
+            self._p[i:i + len(ff)] = True
+            self._ok[i:i + len(ff)] = True
+            self._advance()
+
+    def push_gap(self, count: int = 1, reason: str = "lost") -> None:
+        """Report ``count`` missing samples at the next indices (``reason`` for health)."""
+        del reason  # every kind of missing sample is the same to the filter
+        count = int(count)
+        if count < 1:
+            raise ValueError(f"a gap must have at least 1 sample, got {count}")
+        if count > MAX_GAP:
+            self._fail(f"a gap of {count} samples at sample {self._n}: longer than "
+                       f"{MAX_GAP}, cannot be bridged")
+            return
+        i = self._grow(count)
+        self._f[i:i + count] = np.nan
+        self._p[i:i + count] = False
+        self._ok[i:i + count] = False
+        self._last_missing = self._n - 1
+        self._advance()
+
+    def _grow(self, count: int) -> int:
+        """Room for ``count`` more samples; returns the row of the first."""
+        keep = min(self._released, self._fed - _LOOKBACK)
+        if self._n + count - self._base > len(self._p) and keep > self._base:
+            d, used = keep - self._base, self._n - self._base
+            for arr in (self._f, self._p, self._ok):
+                arr[:used - d] = arr[d:used]
+            self._base = keep
+        if self._n + count - self._base > len(self._p):
+            raise RuntimeError("online navigator buffer overflow (a bug: bounds broken)")
+        row = self._n - self._base
+        self._n += count
+        return row
+
+    def _advance(self, closing: bool = False) -> None:
+        """Bridge the gaps whose windows are complete, integrate what is known.
+
+        ``closing``: the record's end; bridge with the samples there are and flush.
+        """
+        if self.status == NavStatus.FAULT:
+            return
+        b0 = self._base
+        pos, certain = self._fed, self._n
+        while True:
+            miss = np.flatnonzero(~self._ok[pos - b0:certain - b0])
+            if not len(miss):
+                break
+            first = pos + int(miss[0])
+            nxt = np.flatnonzero(self._ok[first - b0:certain - b0])
+            if not len(nxt):  # the gap may still grow
+                break
+            count = int(nxt[0])
+            width = min(bridge_nodes(self._s, count), MAX_BRIDGE_WIDTH)
+            if first + count + width > certain and not closing:
+                break
+            if not self._bridge(first, count, width, certain):
+                self._fail(f"the gap at samples {first}..{first + count - 1} has too few "
+                           "measured samples around it to bridge")
+                return
+            pos = first + count
+        bad = np.flatnonzero(~self._ok[self._fed - b0:certain - b0])
+        frontier = self._fed + int(bad[0]) if len(bad) else certain
+        vals = np.empty((0, self._ny))
+        if frontier > self._fed:
+            f = self._f[self._fed - b0:frontier - b0]
+            rates = np.concatenate(
+                [vee(differences(f) / self.cfg.arms_m),
+                 vee(self.model.q_from_readings(f)).reshape(len(f), -1)], axis=1)
+            vals = self._integ.push_many(rates)
+            self._fed = frontier
+        if closing and self._fed > 2 * self._s:  # the samples after the last block
+            vals = np.concatenate([vals, self._integ.flush()])
+        if len(vals):
+            lo = self._released - b0
+            self._qf.append(self._f[lo:lo + len(vals)].copy())
+            self._qy.append(vals)
+            self._qp.append(self._p[lo:lo + len(vals)].copy())
+            self._released += len(vals)
+        if len(vals) or closing:
+            self._consume(closing)
+
+    def _bridge(self, first: int, count: int, width: int, limit: int) -> bool:
+        """Fill samples ``first .. first + count - 1`` (as :meth:`Navigator._bridge`)."""
+        order, b0 = self.cfg.quadrature_order, self._base
+        end = first + count
+        for _ in range(4):  # widen where too few samples in the window are present
+            lo, hi = max(b0, first - width), min(limit, end + width)
+            known = np.arange(lo, hi)[self._p[lo - b0:hi - b0]]
+            if len(known) >= order + 2 or (lo == b0 and hi == limit):
+                break
+            width *= 2
+        if len(known) < order + 2:
+            return False
+        f = self._f[known - b0]
+        rates = vee(differences(f) / self.cfg.arms_m)
+        filled, info = bridge(known, rates, np.arange(first, end), self.h, order,
+                              fill=f.reshape(len(f), 12))
+        self._f[first - b0:end - b0] = filled.reshape(count, 4, 3)
+        self._ok[first - b0:end - b0] = True
+        self.bridges_made += 1
+        if self.status == NavStatus.INITIALISING:
+            self._bridges.append(info)
+        # the walk's steps from the sample before the gap to the one after it
+        # (gradnav.smoother.bridge_step_var)
+        lo_s, hi_s = max(first - 1, 0), first + count
+        var = np.asarray(info.added_error[:3]) ** 2 / (hi_s - lo_s)
+        for j in range(lo_s, hi_s):
+            self._extra[j] = self._extra.get(j, 0.0) + var
+        return True
+
+    def _fail(self, why: str) -> None:
+        self.status = NavStatus.FAULT
+        self.fault = why
+        self._qf, self._qy, self._qp = [], [], []
+
+    # -- the estimator -----------------------------------------------------------------
+    def _queue(self) -> tuple[NDArray, NDArray, NDArray]:
+        f, y, p = (np.concatenate(q) for q in (self._qf, self._qy, self._qp))
+        self._qf, self._qy, self._qp = [f], [y], [p]
+        return f, y, p
+
+    def _consume(self, final: bool = False) -> None:
+        if self.status == NavStatus.FAULT:
+            return
+        n_q = sum(len(a) for a in self._qp)
+        if self._filter is None:
+            if self._q0 + n_q >= self._init_n or (final and n_q):
+                self._start(final)
+            return
+        # whole kinematics steps, at least `block` samples after the queue's first row
+        while n_q - 1 >= self._block:
+            f, y, p = self._queue()
+            b = min(n_q - 1, self._max_block) // self._step * self._step
+            self._filter_block(f[:b + 1], y[:b + 1], p[:b + 1])
+            self._qf, self._qy, self._qp = [f[b:]], [y[b:]], [p[b:]]
+            self._q0 += b
+            n_q -= b
+        if final and n_q > 1:  # the record's last samples: the kinematics' tail window
+            f, y, p = self._queue()
+            cf, cy, cp = self._ctx
+            self._psi_q = self._ctx_q
+            self._q0 -= len(cf) - 1
+            self._filter_block(np.concatenate([cf, f[1:]]), np.concatenate([cy, y[1:]]),
+                               np.concatenate([cp, p[1:]]), new_from=len(cf))
+            self._qf, self._qy, self._qp = [f[-1:]], [y[-1:]], [p[-1:]]
+            self._q0 += len(cf) - 1 + n_q - 1
+
+    def finish(self) -> NavSolution:
+        """End of the record: bridge what is pending, filter the last samples.
+
+        Gaps at the end are cut off (as :meth:`Navigator.result` does); after this the
+        navigator takes no more samples. Returns :meth:`solution`.
+        """
+        if not self._closed:
+            self._closed = True
+            self._advance(closing=True)
+        return self.solution()
+
+    def _start(self, final: bool = False) -> None:
+        """The start-up fit on the buffer; then the buffer through the filter."""
+        f, y, p = self._queue()
+        ctx = MethodContext(self.cfg, self.problem, f, y, present=p.copy(),
+                            bridges=list(self._bridges))
+        try:
+            ctx.results["whole_record"] = WholeRecord(self.cfg, self.problem).estimate(ctx)
+            start = ctx.results["whole_record"]
+            sm = Smoothed(self.cfg, self.problem)
+            try:
+                start = sm.estimate(ctx)
+            except EstimationRefused:
+                pass  # the whole-record fit is a linearization point too
+        except EstimationRefused as exc:
+            n_next = 2 * (self._init_n - 1) + 1
+            if final or (n_next - 1) * self.h > self.max_init_s + 1e-9:
+                self._fail(f"start-up fit refused on {len(f)} samples: "
+                           f"{str(exc).splitlines()[0]}")
+            else:
+                self._init_n = n_next
+            return
+        self.branch = start.branch
+        self._theta = start.match.theta.copy()
+        self._mat = start.mat_je_ref.copy()
+        basis, u_sd = sm.anomaly_unknowns()
+        self._basis, self._u = basis, np.zeros(len(basis))
+        self._hidden_u = len(basis) < 5
+        nc = 3 + self.model.n_params
+        self._free = np.arange(nc)
+        self._sc, prior = unknown_scales(self.problem, self._free, u_sd)
+        ep = ctx.epochs(np.flatnonzero(p))
+        self.reading_noise = float(estimate_reading_noise(self.problem, ep, self._theta))
+        self._lw, self._qstep = noise_model(self.problem, self._theta, self.reading_noise,
+                                            self.h, self.cfg.quadrature_order)
+        self._s_step = np.linalg.cholesky(np.linalg.inv(self._qstep / W_SCALE**2)).T
+        now = np.concatenate([self._theta[self._free], np.zeros(3), self._u]) / self._sc
+        self._filter = WalkSRIF(len(self._sc), prior, now)
+        self._w = np.zeros(3)
+        self._psi_q = np.array([1.0, 0.0, 0.0, 0.0])
+        self._bridges = []
+        # the buffer: whole kinematics steps at the start-up point, unshifted
+        nb = (len(f) - 1) // self._step * self._step
+        if nb < self._step:
+            self._fail(f"only {len(f)} samples: too few to estimate anything")
+            return
+        self._filter_block(f[:nb + 1], y[:nb + 1], p[:nb + 1], new_from=0, shift=False)
+        self._qf, self._qy, self._qp = [f[nb:]], [y[nb:]], [p[nb:]]
+        self._q0 = nb
+        self.status = NavStatus.ALIGNING
+        self._shift()
+        self._consume(final)
+
+    def _filter_block(self, f: NDArray, y: NDArray, p: NDArray, new_from: int = 1,
+                      shift: bool = True) -> None:
+        """Samples ``_q0 ..``: rows from ``new_from`` on are new; Psi from row 0's.
+
+        Row 0 is a kinematics step end whose Psi is :attr:`_psi_q`; the rows before
+        ``new_from`` are there for the kinematics only (filtered already).
+        """
+        cfg, m = self.cfg, self.model.n_params
+        n = len(f)
+        k = self._q0 + np.arange(n)
+        t = cfg.t0_s + k * self.h
+        ep = Epochs(t, differences(f) / cfg.arms_m, y[:, :3], self.model.q_from_readings(f),
+                    y[:, 3:].reshape(n, m, 3))
+        dw0, c, _ = self.problem.split(self._theta)
+        n_c, w_c = corrected(ep.n_star, ep.omega_star, ep.q, ep.r, dw0, c)
+        q = integrate_attitude(vee(n_c), w_c[0], self.h, cfg.kinematics_order,
+                               cfg.kinematics_variant, q0=self._psi_q)
+        # the last whole step, for the record's tail (finish)
+        last = (n - 1) // self._step * self._step
+        lo = last - self._step
+        if lo >= 0:
+            self._ctx = (f[lo:last + 1].copy(), y[lo:last + 1].copy(), p[lo:last + 1].copy())
+            self._ctx_q = q[lo]
+        self._psi_q = q[-1]
+        new = slice(new_from, n)
+        psi = Rotation.from_quat(q[new], scalar_first=True).as_matrix()
+        ep = ep.select(new)
+        fm = earth_increment(ep.t, cfg.t0_s, cfg.earth_rate)
+        ft = np.swapaxes(fm, -1, -2)
+        ub = ft[:, None] @ self._basis @ fm[:, None]
+        epw = Epochs(ep.t, ep.n_star, ep.omega_star - self._w, ep.q, ep.r)
+        _, rw, jw, jt = tensor_rows(self.problem, epw, self._theta, self._free, self._sc,
+                                    self._mat, psi, ft @ cfg.t_j @ fm, self._lw, ub, self._u)
+        rows = np.concatenate([jw, jt, rw[:, :, None]], axis=2)
+        present = p[new]
+        upd = self._filter.update
+        for i, kk in enumerate(k[new].tolist()):
+            s_step = self._s_step
+            if self._extra:
+                extra = self._extra.pop(kk - 1, None)
+                if extra is not None:
+                    s_step = np.linalg.cholesky(np.linalg.inv(
+                        (self._qstep + extra[:, None] * np.eye(3)) / W_SCALE**2)).T
+            upd(rows[i] if present[i] else None, s_step)
+        self._k = int(k[-1])
+        self._last = (ep.t[-1], psi[-1], fm[-1], ep.omega_star[-1], ep.r[-1])
+        if shift:
+            self._shift()
+
+    def _shift(self) -> None:
+        """Move the linearization point to the estimate (module docstring)."""
+        try:
+            w, x = self._filter.shift()
+        except np.linalg.LinAlgError:
+            return  # too little information yet: keep the point
+        nf = len(self._free)
+        xs = x * self._sc
+        self._w = self._w + w * W_SCALE
+        self._theta[self._free] += xs[:nf]
+        self._mat = self._mat @ Rotation.from_rotvec(xs[nf:nf + 3]).as_matrix()
+        self._u = self._u + xs[nf + 3:]
+
+    # -- output ------------------------------------------------------------------------
+    @property
+    def sample(self) -> int:
+        """The last sample the estimate refers to (-1 before the start-up)."""
+        return self._k
+
+    @property
+    def theta(self) -> NDArray[np.float64]:
+        """Delta omega0 (s^-1), c[, k2, k3] at the last filtered sample."""
+        return self._theta.copy()
+
+    @property
+    def mat_ref(self) -> NDArray[np.float64]:
+        """C* = C(t0), mat_je."""
+        return self._mat.copy()
+
+    @property
+    def walk(self) -> NDArray[np.float64]:
+        """W at the last filtered sample, s^-1."""
+        return self._w.copy()
+
+    @property
+    def covariance(self) -> NDArray[np.float64]:
+        """Covariance of (Delta omega0, c, attitude, u), as ``SmoothResult.cov``."""
+        cov = self._filter.covariance()[3:, 3:]
+        return cov * np.outer(self._sc, self._sc)
+
+    @property
+    def mat_je(self) -> NDArray[np.float64]:
+        """The attitude at the last filtered sample, ``C = F C* Psi`` (3, 3)."""
+        _, psi, fm, _, _ = self._last
+        return fm @ self._mat @ psi
+
+    @property
+    def rate(self) -> NDArray[np.float64]:
+        """Omega (s^-1) at the last filtered sample: ``omega* - Delta omega0 - r_j c_j - W``."""
+        _, _, _, w_star, r = self._last
+        dw0, c, _ = self.problem.split(self._theta)
+        return w_star - dw0 - c @ r - self._w
+
+    def sigma(self) -> dict:
+        """1 sigma of the current answer, as the methods' ``sigma`` (``method_sigma``)."""
+        nc = 3 + self.model.n_params
+        cov = self.covariance
+        p = self.problem.n_unknowns
+        cov_th = np.zeros((p, p))
+        cov_th[:nc, :nc] = cov[:nc, :nc]
+        t_end = self.cfg.t0_s + self._k * self.h
+        sig = method_sigma(self.cfg, self.model, self._theta, cov_th, self._mat,
+                           cov[nc:nc + 3, nc:nc + 3], self.cfg.t0_s, t_end, self._hidden_u)
+        if len(self._u):
+            sig["anomaly"] = self._u.tolist()
+            sig["anomaly_sigma"] = np.sqrt(np.diag(cov)[nc + 3:]).tolist()
+        return sig
+
+    def solution(self) -> NavSolution:
+        """The current answer (:class:`~gradnav.solution.NavSolution`)."""
+        if self._filter is None or self.status == NavStatus.FAULT:
+            return NavSolution(max(self._k, self._released - 1), self.status, 0.0, 0.0, 0.0)
+        sig = self.sigma()
+        az = sig["azimuth_arcmin"]
+        if self._k <= self._last_missing + self._degraded_n:
+            status = NavStatus.DEGRADED
+        elif self.status == NavStatus.ALIGNING and az < self.align_arcmin:
+            status = self.status = NavStatus.NAVIGATING
+        else:
+            status = self.status
+        return NavSolution.from_mat_je(self._k, status, self.mat_je,
+                                       sigma_vertical_arcsec=sig["vertical_arcsec"],
+                                       sigma_azimuth_arcmin=az, rate=self.rate)
