@@ -1,0 +1,172 @@
+"""The online navigator (gradnav.online) against the batch smoother and the truth."""
+
+import tracemalloc
+
+import numpy as np
+import pytest
+from _support import ROOT
+
+from gradnav.attitude import azimuth_error_arcmin, vertical_error_arcsec
+from gradnav.navconfig import from_dict
+from gradnav.navigator import estimate
+from gradnav.online import OnlineNavigator, WalkSRIF
+from gradnav.smoother import solve_linear
+from gradnav.solution import NavStatus
+
+
+def test_srif_equals_the_batch_linear_solution():
+    """A random linear walk problem with priors, step means and per-step Q: rounding only."""
+    rng = np.random.default_rng(4)
+    n, e, p = 60, 6, 5
+    jw = rng.normal(size=(n, e, 3))
+    jt = rng.normal(size=(n, e, p))
+    r = rng.normal(size=(n, e))
+    a = rng.normal(size=(n - 1, 3, 3))
+    q = a @ np.swapaxes(a, 1, 2) + 0.5 * np.eye(3)
+    m = rng.normal(size=(n - 1, 3))
+    prior = np.array([0.0, 2.0, 0.0, 0.5, 3.0])
+    now = rng.normal(size=p)
+    missing = {7, 30, 31}
+    r_in = r.copy()
+    jw_in, jt_in = jw.copy(), jt.copy()
+    for k in missing:  # missing samples: no rows (solve_linear: zero rows)
+        jw_in[k] = jt_in[k] = r_in[k] = 0.0
+    ref = solve_linear(jw_in, jt_in, r_in, np.linalg.inv(q), m, prior, now)
+    f = WalkSRIF(p, prior, now)
+    for k in range(n):
+        s = np.linalg.cholesky(np.linalg.inv(q[k - 1])).T if k else None
+        rows = None if k in missing else np.column_stack([jw[k], jt[k], r[k]])
+        f.update(rows, s, m[k - 1] if k else None)
+    w, theta = f.estimate()
+    np.testing.assert_allclose(theta, ref.theta, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(w, ref.w[-1], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(f.covariance()[3:, 3:], ref.theta_cov, rtol=1e-9, atol=1e-14)
+
+
+SEEDS = (0, 1, 2)
+
+
+@pytest.fixture(scope="module")
+def records():
+    """The §7 record (150 s) per seed: the batch smoothed fit and the online answer."""
+    from testbed.simulation import simulate
+
+    out = {}
+    for seed in SEEDS:
+        run = simulate(ROOT / "models" / "paper1993.xml", duration=150.0, seed=seed)
+        cfg = from_dict(run.nav, "run.nav")
+        batch = estimate(cfg, run.t, run.specific_force, methods=("whole_record", "smoothed"))
+        # at 10 s the azimuth sigma is already ~5' (seed 0): align at 2' to see ALIGNING
+        nav = OnlineNavigator(cfg, align_arcmin=2.0)
+        statuses = []
+        for a in range(0, len(run.t), 50):  # 0.5 s at a time, answer after each
+            nav.push_many(run.t[a:a + 50], run.specific_force[a:a + 50])
+            sol = nav.solution()
+            statuses.append((sol.sample, sol.status, sol.sigma_azimuth_arcmin))
+        nav.finish()
+        out[seed] = (run, batch, nav, statuses)
+    return out
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_end_of_record_matches_the_batch_smoothed_fit(records, seed):
+    run, batch, nav, _ = records[seed]
+    b = batch.methods["smoothed"]
+    sig = b.sigma
+    n = len(run.t)
+    assert nav.sample == n - 1 and nav.n_samples == n
+    online = nav.sigma()
+    # within half a sigma of the batch: the attitude at the last sample ...
+    assert vertical_error_arcsec(nav.mat_je, b.mat_je) < 0.5 * sig["vertical_arcsec"]
+    assert abs(azimuth_error_arcmin(nav.mat_je, b.mat_je)) < 0.5 * sig["azimuth_arcmin"]
+    # ... Delta omega0 and the coefficients
+    assert np.all(np.abs(nav.theta[:3] - b.delta_omega0) < 0.5 * sig["delta_omega0"])
+    rho = nav.model.report(nav.theta[3:6])["rho"]
+    assert np.all(np.abs(rho - b.coefficients["rho"]) < 0.5 * sig["rho_m"])
+    # the sigmas themselves agree (the noise level is the start-up's: a few %)
+    for key in ("vertical_arcsec", "azimuth_arcmin"):
+        assert online[key] == pytest.approx(sig[key], rel=0.1)
+    np.testing.assert_allclose(online["delta_omega0"], sig["delta_omega0"], rtol=0.1)
+    # against the truth within 3 of its own sigma
+    c_end = run.truth["mat_je"][-1]
+    assert vertical_error_arcsec(nav.mat_je, c_end) < 3 * online["vertical_arcsec"]
+    assert abs(azimuth_error_arcmin(nav.mat_je, c_end)) < 3 * online["azimuth_arcmin"]
+    assert np.all(np.abs(nav.theta[:3] - run.truth["delta_omega0"])
+                  < 3 * online["delta_omega0"])
+    rate_err = nav.rate - run.truth["omega"][-1]
+    assert np.all(np.abs(rate_err) < 3 * np.sqrt(online["delta_omega0"] ** 2 + 4e-20))
+
+
+def test_status_goes_initialising_aligning_navigating_and_sigma_shrinks(records):
+    _, _, nav, statuses = records[0]
+    kinds = [s for _, s, _ in statuses]
+    first = {st: kinds.index(st) for st in set(kinds)}
+    assert set(kinds) == {NavStatus.INITIALISING, NavStatus.ALIGNING, NavStatus.NAVIGATING}
+    assert first[NavStatus.INITIALISING] == 0
+    assert first[NavStatus.INITIALISING] < first[NavStatus.ALIGNING] < first[NavStatus.NAVIGATING]
+    # no going back once navigating
+    assert all(k == NavStatus.NAVIGATING for k in kinds[first[NavStatus.NAVIGATING]:])
+    az = np.array([a for _, s, a in statuses if s != NavStatus.INITIALISING])
+    assert az[0] > 2.0 > az[-1]
+    assert az[-1] < 0.1 * az[0]
+    # sigma shrinks: every 10 s smaller than 10 s before
+    every = az[::20]
+    assert np.all(np.diff(every) < 0)
+    samples = [k for k, _, _ in statuses]
+    assert np.all(np.diff(samples) >= 0)
+    assert nav.solution().status == NavStatus.NAVIGATING
+
+
+def test_a_gap_in_the_middle(records):
+    """A 30-sample burst at 60 s: DEGRADED for a while, the end still within 3 sigma."""
+    run, batch, _, _ = records[1]
+    cfg = from_dict(run.nav, "run.nav")
+    a, g = 6000, 30
+    nav = OnlineNavigator(cfg, degraded_s=5.0)
+    seen = []
+    for lo in range(0, len(run.t), 100):
+        hi = min(lo + 100, len(run.t))
+        if lo <= a < hi:
+            nav.push_many(run.t[lo:a], run.specific_force[lo:a])
+            nav.push_gap(g)
+            nav.push_many(run.t[a + g:hi], run.specific_force[a + g:hi])
+        else:
+            nav.push_many(run.t[lo:hi], run.specific_force[lo:hi])
+        sol = nav.solution()
+        seen.append((sol.sample, sol.status))
+    nav.finish()
+    degraded = [k for k, s in seen if s == NavStatus.DEGRADED]
+    assert degraded and min(degraded) < a + g + 200 and max(degraded) <= a + g + 500 + 100
+    assert seen[-1][1] == NavStatus.NAVIGATING
+    assert nav.bridges_made == 1
+    sig = nav.sigma()
+    c_end = run.truth["mat_je"][-1]
+    assert vertical_error_arcsec(nav.mat_je, c_end) < 3 * sig["vertical_arcsec"]
+    assert abs(azimuth_error_arcmin(nav.mat_je, c_end)) < 3 * sig["azimuth_arcmin"]
+    assert np.all(np.abs(nav.theta[:3] - run.truth["delta_omega0"]) < 3 * sig["delta_omega0"])
+    # and still close to the gap-free batch fit
+    b = batch.methods["smoothed"]
+    assert abs(azimuth_error_arcmin(nav.mat_je, b.mat_je)) < 0.5 * b.sigma["azimuth_arcmin"]
+
+
+def test_memory_is_constant_in_the_record_length(records):
+    """tracemalloc peak while pushing 30 s and 120 s after the start-up: no growth."""
+    run, _, _, _ = records[2]
+    cfg = from_dict(run.nav, "run.nav")
+    peaks = []
+    for seconds in (30, 120):
+        nav = OnlineNavigator(cfg)
+        start = 2000  # 20 s: the start-up is done
+        nav.push_many(run.t[:start], run.specific_force[:start])
+        end = start + seconds * 100
+        t, f = run.t[start:end].copy(), run.specific_force[start:end].copy()
+        tracemalloc.start()
+        base = tracemalloc.get_traced_memory()[0]
+        for lo in range(0, len(t), 100):
+            nav.push_many(t[lo:lo + 100], f[lo:lo + 100])
+        cur, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        peaks.append((cur - base, peak - base))
+    (c30, p30), (c120, p120) = peaks
+    assert abs(p120 - p30) < 200_000, peaks  # 90 s more would be ~60 MB at 7 KB a sample
+    assert abs(c120 - c30) < 100_000, peaks
