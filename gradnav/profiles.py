@@ -24,7 +24,12 @@ A package of your own adds one without editing gradnav::
     fast = "my_profiles:FAST"
 
 after which ``testbed run ... --profile fast`` streams it and ``gradnav listen --profile
-fast`` decodes it. The profile may reuse the packaged DBC with another selection of its
+fast`` decodes it.
+
+A profile also names its navigator messages (``nav_messages``: the frames of one
+navigator answer, :mod:`gradnav.navframes`): ``classic`` the eight 8-byte ``NAV_*``
+frames, ``fd`` the one 48-byte ``NAV_FD``. A profile without them (the default) carries
+readings only; asking it for navigator frames is an :class:`InputError`. The profile may reuse the packaged DBC with another selection of its
 messages, or bring its own DBC (other IDs, other Data IDs); the selection is checked
 (:meth:`gradnav.frames.FrameCodec.select`) when the profile is first used.
 """
@@ -47,6 +52,7 @@ if TYPE_CHECKING:  # the codec (cantools, numpy) loads when a profile is first u
     from numpy.typing import ArrayLike
 
     from .frames import FrameCodec, FrameSet, Layout, Reading, Sync
+    from .navframes import NavFrameSet
 
 __all__ = [
     "CLASSIC",
@@ -80,6 +86,10 @@ class FrameProfile:
         Default CAN FD data-phase bit rate, bit/s (used where the DBC sets BRS).
     description : str
         One line for listings.
+    nav_messages : sequence of str, optional
+        DBC names of the navigator messages of one epoch (:mod:`gradnav.navframes`),
+        the one carrying ``NavSampleIndex`` first; empty: the profile cannot carry a
+        navigator's answers.
 
     Notes
     -----
@@ -94,12 +104,15 @@ class FrameProfile:
     bitrate: int = BITRATE
     data_bitrate: int = DATA_BITRATE
     description: str = field(default="", compare=False)
+    nav_messages: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        if isinstance(self.readings, str) or not isinstance(self.readings, Sequence):
-            raise InputError(f"frame profile {self.name!r}: readings must be a sequence of "
-                             "DBC message names")
-        object.__setattr__(self, "readings", tuple(self.readings))
+        for what in ("readings", "nav_messages"):
+            names = getattr(self, what)
+            if isinstance(names, str) or not isinstance(names, Sequence):
+                raise InputError(f"frame profile {self.name!r}: {what} must be a sequence "
+                                 "of DBC message names")
+            object.__setattr__(self, what, tuple(names))
         if self.dbc is not None:
             object.__setattr__(self, "dbc", fspath(self.dbc))
         if not self.bitrate > 0 or not self.data_bitrate > 0:
@@ -117,6 +130,26 @@ class FrameProfile:
         """The selected messages, checked (see :meth:`FrameCodec.select`)."""
         try:
             return self.codec.select(self.sync, self.readings)
+        except InputError as exc:
+            raise InputError(f"frame profile {self.name!r}: {exc}") from None
+
+    @cached_property
+    def nav_frames(self) -> NavFrameSet:
+        """The navigator messages, checked (:func:`gradnav.navframes.nav_frame_set`).
+
+        Raises
+        ------
+        InputError
+            If the profile names none (it cannot carry navigator answers), or they are
+            inconsistent.
+        """
+        if not self.nav_messages:
+            raise InputError(f"frame profile {self.name!r} has no navigator messages "
+                             "(nav_messages): it cannot carry a navigator's answers")
+        from .navframes import nav_frame_set
+
+        try:
+            return nav_frame_set(self.codec.db, self.nav_messages, self.codec.source)
         except InputError as exc:
             raise InputError(f"frame profile {self.name!r}: {exc}") from None
 
@@ -168,11 +201,16 @@ class FrameProfile:
 _CLASSIC_READINGS = tuple(f"NM{k}_{a}" for k in range(4) for a in "XYZ")
 
 #: Classic CAN: ``SYNC`` + ``NM0_X`` .. ``NM3_Z`` (8 bytes each, E2E P01), 13 frames.
+#: The navigator's answer: ``NAV_STATUS`` (sample index, status) + 7 frames, 8 bytes each.
 CLASSIC = FrameProfile("classic", "SYNC", _CLASSIC_READINGS,
-                       description="classic CAN, one 8-byte frame per axis (E2E P01)")
-#: CAN FD: ``SYNC_FD`` + ``NM0_FD`` .. ``NM3_FD`` (24 bytes each, E2E P05), 5 frames.
+                       description="classic CAN, one 8-byte frame per axis (E2E P01)",
+                       nav_messages=("NAV_STATUS", "NAV_AZIMUTH", "NAV_PITCH", "NAV_ROLL",
+                                     "NAV_SIGMA", *(f"NAV_RATE_{a}" for a in "XYZ")))
+#: CAN FD: ``SYNC_FD`` + ``NM0_FD`` .. ``NM3_FD`` (24 bytes each, E2E P05), 5 frames;
+#: the navigator's answer in one 48-byte ``NAV_FD``.
 FD = FrameProfile("fd", "SYNC_FD", tuple(f"NM{k}_FD" for k in range(4)),
-                  description="CAN FD, one 24-byte frame per newtonmeter (E2E P05)")
+                  description="CAN FD, one 24-byte frame per newtonmeter (E2E P05)",
+                  nav_messages=("NAV_FD",))
 
 #: The frame profiles, from the entry-point group ``gradnav.frame_profiles``.
 PROFILES: Registry[FrameProfile] = Registry("gradnav.frame_profiles", "frame profile")

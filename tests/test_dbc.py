@@ -47,7 +47,9 @@ def test_cantools_dump_cli_shows_every_message():
     names = {line.split(":", 1)[1].strip() for line in proc.stdout.splitlines()
              if line.strip().startswith("Name:")}
     expected = {"SYNC", "SYNC_FD"} | {f"NM{k}_{a}" for k in range(4) for a in "XYZ"} | {
-        f"NM{k}_FD" for k in range(4)}
+        f"NM{k}_FD" for k in range(4)} | {"NAV_STATUS", "NAV_AZIMUTH", "NAV_PITCH", "NAV_ROLL",
+                                          "NAV_SIGMA", "NAV_RATE_X", "NAV_RATE_Y",
+                                          "NAV_RATE_Z", "NAV_FD"}
     assert names == expected
 
 
