@@ -434,6 +434,7 @@ class NavEncoder:
         Parameters
         ----------
         sol : NavSolution
+            The answer (quantized as :meth:`raw` says).
         timestamp : float
             Put on every returned message, s.
         channel : str or int, optional

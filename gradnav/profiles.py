@@ -24,14 +24,14 @@ A package of your own adds one without editing gradnav::
     fast = "my_profiles:FAST"
 
 after which ``testbed run ... --profile fast`` streams it and ``gradnav listen --profile
-fast`` decodes it.
+fast`` decodes it. The profile may reuse the packaged DBC with another selection of its
+messages, or bring its own DBC (other IDs, other Data IDs); the selection is checked
+(:meth:`gradnav.frames.FrameCodec.select`) when the profile is first used.
 
 A profile also names its navigator messages (``nav_messages``: the frames of one
 navigator answer, :mod:`gradnav.navframes`): ``classic`` the eight 8-byte ``NAV_*``
 frames, ``fd`` the one 48-byte ``NAV_FD``. A profile without them (the default) carries
-readings only; asking it for navigator frames is an :class:`InputError`. The profile may reuse the packaged DBC with another selection of its
-messages, or bring its own DBC (other IDs, other Data IDs); the selection is checked
-(:meth:`gradnav.frames.FrameCodec.select`) when the profile is first used.
+readings only; asking it for navigator frames is an :class:`InputError`.
 """
 
 from __future__ import annotations
