@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from importlib import resources
 
 import can
@@ -10,9 +11,11 @@ import cantools
 import crccheck.crc
 import numpy as np
 import pytest
+from _support import ROOT
 from cantools.autosar.end_to_end import compute_profile5_crc
 from scipy.spatial.transform import Rotation
 
+from gradnav.bustiming import message_time
 from gradnav.exceptions import InputError
 from gradnav.navframes import STATS_KEYS, NavDecoder, NavEncoder
 from gradnav.profiles import CLASSIC, FD, FrameProfile, get_profile
@@ -474,3 +477,14 @@ def test_registered_profiles_carry_navigator_answers():
     for name in PROFILES:
         assert get_profile(name).nav_frames is get_profile(name).nav_frames  # cached
     assert set(NavDecoder("fd").stats) == set(STATS_KEYS)
+
+
+def test_readme_bus_load_is_the_worst_case_at_10_hz():
+    rows = re.findall(r"^\| `(classic|fd)` \| `NAV_.*\| ([\d.]+) % \|$",
+                      (ROOT / "README.md").read_text(), re.M)
+    assert [name for name, _ in rows] == list(PROFILES)
+    for name, printed in rows:
+        profile = get_profile(name)
+        msgs = NavEncoder(profile).encode(NavSolution(1, NavStatus.NAVIGATING, 1.0, 2.0, 3.0))
+        load = 10 * sum(message_time(m, profile.bitrate, profile.data_bitrate) for m in msgs)
+        assert float(f"{100 * load:.2g}") == float(printed), (name, 100 * load)
