@@ -71,12 +71,11 @@ import numpy as np
 
 from .e2e import CRC_BYTES, E2EChecker, E2EStatus, crc_function
 from .exceptions import InputError
+from .profiles import DEFAULT, FrameProfile, get_profile
 from .solution import NavSolution, NavStatus
 
 if TYPE_CHECKING:
     from collections.abc import Callable
-
-    from .profiles import FrameProfile
 
 __all__ = ["NavDecoder", "NavEncoder", "NavFrameSet", "NavMessage", "nav_frame_set"]
 
@@ -349,7 +348,8 @@ class NavEncoder:
     Parameters
     ----------
     profile : str or FrameProfile
-        A frame profile with navigator messages (:attr:`FrameProfile.nav_messages`).
+        A frame profile with navigator messages (:attr:`FrameProfile.nav_messages`);
+        by default the default profile (``classic``).
     first_epoch : int
         Number of the first epoch (its counter is ``first_epoch mod M``).
 
@@ -359,10 +359,8 @@ class NavEncoder:
         If the profile has no navigator messages or its DBC's are inconsistent.
     """
 
-    def __init__(self, profile: str | FrameProfile = "classic", *, first_epoch: int = 0
+    def __init__(self, profile: str | FrameProfile = DEFAULT, *, first_epoch: int = 0
                  ) -> None:
-        from .profiles import get_profile
-
         self.profile = get_profile(profile)
         self.frames: NavFrameSet = self.profile.nav_frames
         #: Number of the next epoch encode makes.
@@ -526,9 +524,7 @@ class NavDecoder:
     * Accounting: ``frames == used + pending + dropped + sum of the rejections``.
     """
 
-    def __init__(self, profile: str | FrameProfile = "classic") -> None:
-        from .profiles import get_profile
-
+    def __init__(self, profile: str | FrameProfile = DEFAULT) -> None:
         self.profile = get_profile(profile)
         self.frames: NavFrameSet = self.profile.nav_frames
         self._by_id = {(m.extended, m.frame_id): m for m in self.frames.messages}
