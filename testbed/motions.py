@@ -15,7 +15,9 @@ name               motion
 Writing a law
 -------------
 A law is a class built from the scenario's parameters, ``Law(params)``, with one method,
-``simulate(world) -> (readings, trajectory)``. Most laws are prescribed: subclass
+``samples(world)``: a generator that steps the body, yields each sample's readings and
+returns the trajectory (``simulate(world) -> (readings, trajectory)`` collects it; a law
+that cannot step may override ``simulate`` instead). Most laws are prescribed: subclass
 :class:`Prescribed` and return the absolute rate law from :meth:`Prescribed.rate` (a
 :class:`testbed.truth.Motion`: ``omega(t)`` and ``omega_dot(t)``, body axes); the
 attitude is integrated to ~1e-13 and the sensors are read through ``mj_inverse``. A law
@@ -68,7 +70,7 @@ the travel (~1.5e-12 s^-2 per metre) is not modelled: keep the travel to metres.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Generator, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, ClassVar
@@ -108,6 +110,10 @@ class World:
         Called with ``(done, total)`` samples now and then.
     carriage : Carriage or None
         The pivot's translation law (None: :class:`Still`).
+    control : callable or None
+        A controller's torque on the body, ``control(t) -> (3,)`` N m in body axes, at
+        any time t of the current sample interval (:mod:`testbed.controllers`); only
+        laws that integrate dynamics take it.
     ball_qpos, ball_dof : int
         Addresses of the ball joint's quaternion in qpos and its rate in qvel (set
         from the model).
@@ -124,6 +130,7 @@ class World:
     sensor_names: tuple[str, ...]
     progress: Callable[[int, int], None] | None = None
     carriage: Carriage | None = None
+    control: Callable[[float], NDArray[np.float64]] | None = None
 
     def __post_init__(self) -> None:
         import mujoco
@@ -189,6 +196,10 @@ class MotionLaw:
     def simulate(self, world: World) -> tuple[NDArray[np.float64], truth.Trajectory]:
         """Move the body over ``world.t`` and read the sensors at every sample.
 
+        Collects :meth:`samples`; a law may override this instead when it cannot step
+        (then it runs whole before its first sample is handed out, and no controller
+        can act on it).
+
         Returns
         -------
         readings : ndarray, shape (n, 4, 3)
@@ -196,7 +207,43 @@ class MotionLaw:
         trajectory : testbed.truth.Trajectory
             The truth at the same samples.
         """
-        raise NotImplementedError
+        out = np.empty((len(world.t), 4, 3))
+        gen = self.samples(world)
+        i = 0
+        while True:
+            try:
+                out[i] = next(gen)
+            except StopIteration as stop:
+                return out, stop.value
+            i += 1
+
+    def samples(self, world: World) -> Generator[NDArray[np.float64], None, truth.Trajectory]:
+        """Step the body sample by sample: yield each sample's readings, return the truth.
+
+        The live testbed (:mod:`testbed.live`) pulls one sample at a time and streams it
+        before asking for the next, so whatever acts between samples
+        (:attr:`World.control`) acts on the steps that follow.
+
+        Yields
+        ------
+        ndarray, shape (4, 3)
+            Ideal specific force of nm0..nm3 at ``world.t[i]``, m/s^2.
+
+        Returns
+        -------
+        testbed.truth.Trajectory
+            The truth at every sample, once the last one is out.
+        """
+        if type(self).simulate is MotionLaw.simulate:
+            raise NotImplementedError(f"{type(self).__name__} defines neither samples() nor "
+                                      "simulate()")
+        if world.control is not None:
+            raise world.fail('<text name="gradnav/controller">', f"motion law "
+                             f"{type(self).__name__} cannot step live (it only simulates "
+                             "whole), so no controller can act on it")
+        readings, traj = self.simulate(world)
+        yield from readings
+        return traj
 
 
 class Prescribed(MotionLaw):
@@ -212,16 +259,18 @@ class Prescribed(MotionLaw):
         """The rate law, given C(t[0]) (3, 3) and u_J (3,), rad/s."""
         raise NotImplementedError
 
-    def simulate(self, world: World) -> tuple[NDArray[np.float64], truth.Trajectory]:
-        """Integrate the truth, then read the sensors at every sample (``mj_inverse``)."""
+    def samples(self, world: World) -> Generator[NDArray[np.float64], None, truth.Trajectory]:
+        """Integrate the truth, then read the sensors sample by sample (``mj_inverse``)."""
         import mujoco
 
+        if world.control is not None:
+            raise world.fail('<text name="gradnav/controller">', "a prescribed motion "
+                             "does not respond to torques: use motion \"dynamics\"")
         motion = self.rate(world.mat_je0, world.earth_rate)
         traj = truth.prescribed_trajectory(motion, world.mat_je0, world.earth_rate, world.t)
         track = world.pivot(world.t)
         model, data = world.model, world.data
         qb, vb = world.ball_qpos, world.ball_dof
-        out = np.empty((len(world.t), 4, 3))
         for i in range(len(world.t)):
             data.time = world.t[i]
             data.qpos[qb:qb + 4] = traj.quat_ie[i]
@@ -229,9 +278,9 @@ class Prescribed(MotionLaw):
             data.qacc[vb:vb + 3] = traj.omega_dot[i]
             world.set_pivot(track, i)
             mujoco.mj_inverse(model, data)
-            out[i] = world.read()
             world.tick(i)
-        return out, replace(traj, pivot=track)
+            yield world.read()
+        return replace(traj, pivot=track)
 
 
 class Sine(Prescribed):
@@ -278,8 +327,12 @@ class Dynamics(MotionLaw):
         "torque_frequency": ("num", 3, [0.0] * 3),
     }
 
-    def simulate(self, world: World) -> tuple[NDArray[np.float64], truth.Trajectory]:
-        """Step the body under MuJoCo and read the sensors every ``sample_step``."""
+    def samples(self, world: World) -> Generator[NDArray[np.float64], None, truth.Trajectory]:
+        """Step the body under MuJoCo and read the sensors every ``sample_step``.
+
+        A :attr:`World.control` torque (body axes, N m) adds to the wave torque at every
+        RK4 stage, at the stage's own time.
+        """
         import mujoco
 
         model, data = world.model, world.data
@@ -302,7 +355,6 @@ class Dynamics(MotionLaw):
         amp = np.asarray(self.params["torque_amplitude"])
         freq = np.asarray(self.params["torque_frequency"])
         n = len(world.t)
-        out = np.empty((n, 4, 3))
         omega = np.empty((n, 3))
         omega_dot = np.empty((n, 3))
         quat = np.empty((n, 4))
@@ -318,10 +370,13 @@ class Dynamics(MotionLaw):
             # step would lag the one the readings see, and omega would drift from
             # int(omega_dot).
             d.qfrc_applied[vb:vb + 3] = amp * np.sin(freq * d.time)
+            if control is not None:
+                d.qfrc_applied[vb:vb + 3] += control(d.time)
             if forces is not None:
                 d.qfrc_applied[forces.s] = forces(d, stages[round((d.time - world.t[0]) / half)])
 
-        torqued = bool(np.any(amp)) or world.moving
+        control = world.control
+        torqued = bool(np.any(amp)) or world.moving or control is not None
         if torqued:
             mujoco.set_mjcb_control(drive)
         try:
@@ -329,7 +384,7 @@ class Dynamics(MotionLaw):
                 for _ in range(per if i else 0):
                     mujoco.mj_step(model, data)
                 mujoco.mj_forward(model, data)
-                out[i] = world.read()
+                reading = world.read()
                 omega[i] = data.qvel[vb:vb + 3]
                 omega_dot[i] = data.qacc[vb:vb + 3]
                 quat[i] = data.qpos[qb:qb + 4]
@@ -338,14 +393,15 @@ class Dynamics(MotionLaw):
                     vel[i] = data.qvel[world.slide_dof]
                     acc[i] = data.qacc[world.slide_dof]
                 world.tick(i)
+                yield reading
         finally:
             if torqued:
                 mujoco.set_mjcb_control(None)
         t = world.t[0] + np.arange(n) * per * model.opt.timestep
         mat_ie = Rotation.from_quat(quat, scalar_first=True).as_matrix()
         mat_je = np.einsum("nji,njk->nik", truth.mat_ij(world.earth_rate, t), mat_ie)
-        return out, truth.Trajectory(t, quat, omega, omega_dot, mat_je,
-                                     truth.PivotTrack(pos, vel, acc))
+        return truth.Trajectory(t, quat, omega, omega_dot, mat_je,
+                                truth.PivotTrack(pos, vel, acc))
 
 
 class Carriage:

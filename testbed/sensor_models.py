@@ -84,7 +84,7 @@ class SensorErrors:
         )
 
     def apply(
-        self, ideal: NDArray[np.float64], seed: int
+        self, ideal: NDArray[np.float64], seed: int, noise: np.random.Generator | None = None
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """Turn ideal readings into measured ones.
 
@@ -94,6 +94,9 @@ class SensorErrors:
             Ideal specific force in the body-aligned site axes, m/s^2.
         seed : int
             Seed of the noise stream.
+        noise : numpy.random.Generator, optional
+            The noise stream to continue (``rng(seed, STREAM_NOISE)`` once, then handed
+            sample by sample: the draws are the same as one call over all samples).
 
         Returns
         -------
@@ -108,7 +111,8 @@ class SensorErrors:
         f = np.einsum("kji,nkj->nki", rot, ideal)
         f = f * (1.0 + self.scale) + self.bias
         if self.noise_std > 0:
-            f = f + rng(seed, STREAM_NOISE).normal(0.0, self.noise_std, f.shape)
+            gen = rng(seed, STREAM_NOISE) if noise is None else noise
+            f = f + gen.normal(0.0, self.noise_std, f.shape)
         if self.quantization > 0:
             f = np.round(f / self.quantization) * self.quantization
         saturated = np.zeros(f.shape, dtype=bool)

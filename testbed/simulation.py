@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -157,6 +158,12 @@ def initial_attitude(sc: scenario.Scenario) -> NDArray[np.float64]:
     return Rotation.from_euler(seq, sc["initial_euler_deg"], degrees=True).as_matrix()
 
 
+def _arms(model) -> NDArray[np.float64]:
+    """The arms (3,), m, from the compiled body-frame site positions (MuJoCo's own)."""
+    pos = model.site_pos[_sites(model)]
+    return np.array([np.linalg.norm(pos[i] - pos[0]) for i in (1, 2, 3)])
+
+
 def _sites(model) -> list[int]:
     import mujoco
 
@@ -193,134 +200,209 @@ def simulate(
     -------
     RunRecord
     """
-    import mujoco
-
-    path = Path(scenario_path)
-    sc = scenario.load(path, overrides)
-    p = sc.params
-    duration = p["duration"] if duration is None else duration
-    if duration is None or not np.isfinite(duration) or duration <= 0:
-        raise scenario.ScenarioError(
-            f"{path}: <numeric name=\"gradnav/duration\">: missing or not positive "
-            "(give --duration)"
-        )
-    h = p["sample_step"]
-    n = int(round(duration / h)) + 1
-    if n > MAX_SAMPLES:
-        raise scenario.ScenarioError(
-            f"{path}: duration {duration:g} s is {n} samples at {h} s, more than the "
-            f"{MAX_SAMPLES} one run holds in memory")
-    if n < 2:  # a record is a time series: one sample has no rate and no phases
-        raise scenario.ScenarioError(
-            f"{path}: duration {duration:g} s is shorter than one sample step ({h:g} s)")
-    if seed < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
-    t = np.arange(n) * h
-    fld = scenario_field(sc, seed)
-    model, data = compile_model(sc, fld)
-
+    run = Prepared.of(scenario_path, duration, seed, ideal, overrides)
     bar = None
     if progress is True:
         from rich.progress import Progress
 
         bar = Progress(transient=True)
-        task = bar.add_task(f"simulating {path.name}", total=n)
+        task = bar.add_task(f"simulating {run.path.name}", total=len(run.t))
         bar.start()
 
         def progress(i, total):  # noqa: F811
             bar.update(task, completed=i)
 
-    law = motions.MOTIONS.get(p["motion"])(p)
-    carriage = motions.CARRIAGES.get(p["carriage"])(p)
-    world = motions.World(path, model, data, fld.earth_rate, initial_attitude(sc), t,
-                          scenario.SITES, progress or None, carriage)
+    run.world.progress = progress or None
     try:
-        ideal_f, traj = law.simulate(world)
+        ideal_f, traj = run.law.simulate(run.world)
     finally:
         if bar is not None:
             bar.stop()
-    omega, omega_dot, mat_je = traj.omega, traj.omega_dot, traj.mat_je
-    pivot = traj.pivot
-    if pivot is None:
-        if world.moving:
+    readings, saturated = run.measure(ideal_f)
+    return run.record(readings, saturated, traj)
+
+
+@dataclass
+class Prepared:
+    """A scenario compiled and its errors drawn, before the first sample.
+
+    Both :func:`simulate` (the whole record at once) and the live testbed
+    (:class:`testbed.live.LiveWorld`, sample by sample) start here and end in
+    :meth:`record`, so the two give the same files for the same seed.
+
+    Attributes
+    ----------
+    path : Path
+    sc : testbed.scenario.Scenario
+    seed : int
+    ideal : bool
+    t : ndarray, shape (n,)
+        Sample times, s.
+    fld : testbed.field.Field
+    law : testbed.motions.MotionLaw
+    world : testbed.motions.World
+    errs : testbed.sensor_models.SensorErrors
+    arm_error, d_omega0 : ndarray, shape (3,)
+        What the navigator is told wrong: arm errors (m) and the initial-rate error (s^-1).
+    overrides : dict or None
+    """
+
+    path: Path
+    sc: scenario.Scenario
+    seed: int
+    ideal: bool
+    t: NDArray[np.float64]
+    fld: Field
+    law: motions.MotionLaw
+    world: motions.World
+    errs: sensor_models.SensorErrors
+    arm_error: NDArray[np.float64]
+    d_omega0: NDArray[np.float64]
+    overrides: dict[str, Any] | None = None
+
+    @classmethod
+    def of(cls, scenario_path: str | Path, duration: float | None = None, seed: int = 0,
+           ideal: bool = False, overrides: dict[str, Any] | None = None) -> Prepared:
+        """Load, check and compile the scenario; draw the sensor errors (see :func:`simulate`)."""
+        path = Path(scenario_path)
+        sc = scenario.load(path, overrides)
+        p = sc.params
+        duration = p["duration"] if duration is None else duration
+        if duration is None or not np.isfinite(duration) or duration <= 0:
             raise scenario.ScenarioError(
-                f"{path}: <text name=\"gradnav/carriage\">: motion law {p['motion']!r} "
-                "returns no pivot track, so it cannot ride a carriage")
-        pivot = motions.PivotTrack.still(len(t))
+                f"{path}: <numeric name=\"gradnav/duration\">: missing or not positive "
+                "(give --duration)"
+            )
+        h = p["sample_step"]
+        n = int(round(duration / h)) + 1
+        if n > MAX_SAMPLES:
+            raise scenario.ScenarioError(
+                f"{path}: duration {duration:g} s is {n} samples at {h} s, more than the "
+                f"{MAX_SAMPLES} one run holds in memory")
+        if n < 2:  # a record is a time series: one sample has no rate and no phases
+            raise scenario.ScenarioError(
+                f"{path}: duration {duration:g} s is shorter than one sample step ({h:g} s)")
+        if seed < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
+        t = np.arange(n) * h
+        fld = scenario_field(sc, seed)
+        model, data = compile_model(sc, fld)
+        law = motions.MOTIONS.get(p["motion"])(p)
+        carriage = motions.CARRIAGES.get(p["carriage"])(p)
+        world = motions.World(path, model, data, fld.earth_rate, initial_attitude(sc), t,
+                              scenario.SITES, None, carriage)
+        if ideal:
+            errs = sensor_models.SensorErrors.none()
+            arm_error = np.zeros(3)
+            d_omega0 = np.zeros(3)
+        else:
+            errs = sensor_models.SensorErrors.draw(
+                seed,
+                bias_max=p["bias_max"],
+                scale_factor_std=p["scale_factor_std"],
+                misalignment_std=p["misalignment_std_rad"],
+                noise_std=p["noise_std"],
+                quantization=p["quantization"],
+                saturation=p["saturation"],
+            )
+            arm_error = np.asarray(p["arm_error_m"], float)
+            lo, hi = p["omega0_error_range"]
+            g = sensor_models.rng(seed, sensor_models.STREAM_OMEGA0)
+            d_omega0 = g.uniform(lo, hi, 3) * g.choice([-1.0, 1.0], 3)
+        return cls(path, sc, seed, ideal, t, fld, law, world, errs, arm_error, d_omega0,
+                   overrides)
 
-    if ideal:
-        errs = sensor_models.SensorErrors.none()
-        arm_error = np.zeros(3)
-        d_omega0 = np.zeros(3)
-    else:
-        errs = sensor_models.SensorErrors.draw(
-            seed,
-            bias_max=p["bias_max"],
-            scale_factor_std=p["scale_factor_std"],
-            misalignment_std=p["misalignment_std_rad"],
-            noise_std=p["noise_std"],
-            quantization=p["quantization"],
-            saturation=p["saturation"],
-        )
-        arm_error = np.asarray(p["arm_error_m"], float)
-        lo, hi = p["omega0_error_range"]
-        g = sensor_models.rng(seed, sensor_models.STREAM_OMEGA0)
-        d_omega0 = g.uniform(lo, hi, 3) * g.choice([-1.0, 1.0], 3)
-    readings, saturated = errs.apply(ideal_f, seed)
-    if not ideal:
-        # The newtonmeters' digital output is the bus word (48 bits, LSB from the DBC),
-        # so readings.npz holds exactly what a receiver decodes.
-        readings, _, clipped = frames.quantize(readings)
-        saturated |= clipped
+    @property
+    def sample_step(self) -> float:
+        """h, s."""
+        return float(self.sc.params["sample_step"])
 
-    sites = _sites(model)
-    mujoco.mj_kinematics(model, data)
-    # Arms from the compiled body-frame site positions, so the truth is MuJoCo's own.
-    pos = model.site_pos[sites]
-    rho = np.array([np.linalg.norm(pos[i] - pos[0]) for i in (1, 2, 3)])
-    m0_from_o = pos[0] - model.jnt_pos[_ball(model)]
+    def measure(self, ideal_f: NDArray[np.float64], noise: np.random.Generator | None = None
+                ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """The newtonmeters' outputs for ideal readings (..., 4, 3): readings, saturated.
 
-    truth = {
-        "t": t,
-        "omega": omega,
-        "omega_dot": omega_dot,
-        "mat_je": mat_je,
-        "T_J": fld.T_J,
-        "T_normal": fld.T_normal,
-        "U": fld.U,
-        "rho": rho,
-        "m0_from_o": m0_from_o,
-        "pivot_pos": pivot.pos,
-        "pivot_vel": pivot.vel,
-        "pivot_acc": pivot.acc,
-        "bias": errs.bias,
-        "scale": errs.scale,
-        "misalignment": errs.misalignment,
-        "delta_omega0": d_omega0,
-        "gravity": fld.gravity,
-        "latitude_deg": np.float64(p["latitude_deg"]),
-        "height_m": np.float64(p["height_m"]),
-        "earth_rate": np.float64(np.linalg.norm(fld.earth_rate)),
-        "noise_std": np.float64(errs.noise_std),
-    }
-    nav = NavConfig(
-        latitude_deg=float(p["latitude_deg"]), height_m=float(p["height_m"]),
-        ellipsoid=p["ellipsoid"], U=fld.U if p["anomaly_known"] == "yes" else None,
-        arms_m=rho + arm_error, sample_step_s=float(h), t0_s=float(t[0]),
-        omega0=omega[0] + d_omega0, error_model=p["error_model"],
-        hint_mat_je=_compass_hint(p, mat_je[0]),
-        **phases_for(float(t[-1] - t[0])),
-    ).to_dict()
-    from gradnav import __version__
+        ``noise`` continues a noise stream sample by sample (see
+        :meth:`testbed.sensor_models.SensorErrors.apply`).
+        """
+        readings, saturated = self.errs.apply(ideal_f, self.seed, noise)
+        if not self.ideal:
+            # The newtonmeters' digital output is the bus word (48 bits, LSB from the
+            # DBC), so readings.npz holds exactly what a receiver decodes.
+            readings, _, clipped = frames.quantize(readings)
+            saturated |= clipped
+        return readings, saturated
 
-    meta = {
-        "scenario": str(path),
-        "scenario_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
-        "seed": seed,
-        "ideal": ideal,
-        "duration_s": float(t[-1]),
-        "overrides": {k: np.asarray(v).tolist() for k, v in (overrides or {}).items()},
-        "faults": p["faults"],  # the scenario's gradnav/faults specs (testbed.faults)
-        "versions": {"gradnav": __version__, "mujoco": mujoco.__version__},
-    }
-    return RunRecord(t, readings, saturated, h, truth, nav, meta)
+    def nav(self, omega0: NDArray[np.float64], mat_je0: NDArray[np.float64]) -> dict[str, Any]:
+        """What the navigator is told (``nav.toml`` as a dict).
+
+        Given the true rate (3,) and attitude (3, 3) at ``t[0]``: the prior rate is the
+        true one plus its drawn error, the arms the true ones plus theirs.
+        """
+        p, t, fld = self.sc.params, self.t, self.fld
+        return NavConfig(
+            latitude_deg=float(p["latitude_deg"]), height_m=float(p["height_m"]),
+            ellipsoid=p["ellipsoid"], U=fld.U if p["anomaly_known"] == "yes" else None,
+            arms_m=_arms(self.world.model) + self.arm_error,
+            sample_step_s=float(p["sample_step"]),
+            t0_s=float(t[0]), omega0=np.asarray(omega0) + self.d_omega0,
+            error_model=p["error_model"], hint_mat_je=_compass_hint(p, mat_je0),
+            **phases_for(float(t[-1] - t[0])),
+        ).to_dict()
+
+    def record(self, readings: NDArray[np.float64], saturated: NDArray[np.bool_],
+               traj) -> RunRecord:
+        """The run's record from the measured readings (n, 4, 3) and the trajectory."""
+        import mujoco
+
+        path, p, t, world = self.path, self.sc.params, self.t, self.world
+        model, data, fld, errs = world.model, world.data, self.fld, self.errs
+        omega, omega_dot, mat_je = traj.omega, traj.omega_dot, traj.mat_je
+        pivot = traj.pivot
+        if pivot is None:
+            if world.moving:
+                raise scenario.ScenarioError(
+                    f"{path}: <text name=\"gradnav/carriage\">: motion law {p['motion']!r} "
+                    "returns no pivot track, so it cannot ride a carriage")
+            pivot = motions.PivotTrack.still(len(t))
+        h = p["sample_step"]
+        mujoco.mj_kinematics(model, data)
+        rho = _arms(model)
+        m0_from_o = model.site_pos[_sites(model)[0]] - model.jnt_pos[_ball(model)]
+
+        truth = {
+            "t": t,
+            "omega": omega,
+            "omega_dot": omega_dot,
+            "mat_je": mat_je,
+            "T_J": fld.T_J,
+            "T_normal": fld.T_normal,
+            "U": fld.U,
+            "rho": rho,
+            "m0_from_o": m0_from_o,
+            "pivot_pos": pivot.pos,
+            "pivot_vel": pivot.vel,
+            "pivot_acc": pivot.acc,
+            "bias": errs.bias,
+            "scale": errs.scale,
+            "misalignment": errs.misalignment,
+            "delta_omega0": self.d_omega0,
+            "gravity": fld.gravity,
+            "latitude_deg": np.float64(p["latitude_deg"]),
+            "height_m": np.float64(p["height_m"]),
+            "earth_rate": np.float64(np.linalg.norm(fld.earth_rate)),
+            "noise_std": np.float64(errs.noise_std),
+        }
+        nav = self.nav(omega[0], mat_je[0])
+        from gradnav import __version__
+
+        meta = {
+            "scenario": str(path),
+            "scenario_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+            "seed": self.seed,
+            "ideal": self.ideal,
+            "duration_s": float(t[-1]),
+            "overrides": {k: np.asarray(v).tolist() for k, v in (self.overrides or {}).items()},
+            "faults": p["faults"],  # the scenario's gradnav/faults specs (testbed.faults)
+            "versions": {"gradnav": __version__, "mujoco": mujoco.__version__},
+        }
+        return RunRecord(t, readings, saturated, h, truth, nav, meta)
