@@ -1,4 +1,4 @@
-"""``gradnav``: the navigator's command line (listen to a bus, estimate attitude)."""
+"""``gradnav``: the navigator's command line (listen to a bus, estimate, navigate live)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import sys
 
 from gradnav.cliutil import build_parser, dispatch
 
-COMMANDS: tuple[str, ...] = ("listen", "estimate", "paper_table", "dbc")
+COMMANDS: tuple[str, ...] = ("listen", "estimate", "navigate", "paper_table", "dbc")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -207,6 +207,9 @@ class ChannelStats:
 class ReceiverStats:
     """Totals of a :class:`Receiver`; ``received == used + rejected + pending``.
 
+    ``navigator_frames`` counts the profile's navigator answers seen on the same bus
+    (:mod:`gradnav.navframes`): another node's known traffic, not received here.
+
     Times (``first_timestamp``, ``last_timestamp``) are the frames' own timestamps
     (kernel or log time), used only for rates, bus load and silence.
     ``bus_time_s`` sums the worst-case wire time of every received frame.
@@ -217,6 +220,7 @@ class ReceiverStats:
     received: int = 0
     used: int = 0
     pending: int = 0
+    navigator_frames: int = 0
     rejected: Counter[str] = field(default_factory=Counter)
     samples: int = 0
     missing_samples: int = 0
@@ -413,12 +417,19 @@ class Receiver:
         # a frame of each of a few IDs not in the DBC, for why_no_samples
         self._unknown: dict[tuple[bool, int], can.Message] = {}
         self._hot_std, self._hot_ext = self._hot_tables()
+        nav = self.profile.nav_frames.messages if self.profile.nav_messages else ()
+        self._nav_keys = {(m.frame_id, m.extended) for m in nav}
+        self._nav_ids = {m.frame_id for m in nav}
 
     # -- public --------------------------------------------------------------------
 
     def feed(self, msg: can.Message) -> list[Sample | Gap]:
         """Take one frame; return the samples and gaps it completes, in index order."""
         st = self.stats
+        if msg.arbitration_id in self._nav_ids and (msg.arbitration_id,
+                                                    msg.is_extended_id) in self._nav_keys:
+            st.navigator_frames += 1  # a navigator's answer on the shared bus: not ours
+            return []
         st.received += 1
         # the frame's own clock: rates, bus load and silences (_clock, inline: per frame)
         ts = msg.timestamp

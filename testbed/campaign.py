@@ -330,7 +330,8 @@ def execute(scenario: str, seed: int, duration: float | None, values: dict[str, 
         else:
             with tempfile.TemporaryDirectory(prefix="campaign-") as tmp:
                 run = run_hil(path, seed=seed, duration=duration, directory=tmp,
-                              overrides=overrides_for(path, values) or None, traffic_log=False)
+                              overrides=overrides_for(path, values) or None, traffic_log=False,
+                              dut="none")
             row.update(row_of(run.estimate))
             row["duration_s"] = float(run.meta["duration_s"])
     except InputError as exc:  # the run's own refusal: recorded, the campaign goes on

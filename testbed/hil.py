@@ -1,16 +1,27 @@
 """``testbed hil``: the whole hardware-in-the-loop run, from MJCF scenario to report.
 
-The world simulates the scenario and streams it on a CAN bus; the navigator receives
-the frames as real hardware would and estimates; the report compares with the truth.
+The world steps live (:class:`testbed.live.LiveWorld`): each sample is streamed on a CAN
+bus before the next is stepped. Between samples the testbed reads the bus: the answers
+of the device under test (the navigator frames of the DBC) are scored against the truth
+as they arrive (:class:`testbed.dut.LiveScore`), and a scenario's controller
+(:mod:`testbed.controllers`) acts on them. At the end of the record the batch estimator
+(every method of :mod:`gradnav.methods`) gives the end-of-record report beside it.
 
-* On python-can's in-process ``virtual`` bus (the default) the streamer runs in a
-  thread and the navigator in the main thread of one process, at full speed.
-* On SocketCAN (``-i socketcan -c vcan0``) the navigator is a separate process
-  (``gradnav estimate`` on the bus), as a navigation computer would be; the streamer
-  paces at the sample rate, and a third socket records the traffic as a candump log.
+The device under test (``dut``): ``builtin`` is gradnav's own online navigator
+(:class:`gradnav.navigate.BusNavigator`); ``external`` is whatever else speaks the DBC on
+the bus (the testbed only listens); ``none`` runs no live navigator.
+
+* On python-can's in-process ``virtual`` bus (the default) the world and the built-in
+  device run in a thread, the batch estimator in the main thread of one process, at
+  full speed.
+* On SocketCAN (``-i socketcan -c vcan0``) the built-in device is its own process
+  (``gradnav navigate``), and so is the batch estimator (``gradnav estimate``), as
+  navigation computers would be; the world paces at the sample rate, and another
+  socket records the traffic as a candump log.
 
 Either way the report is built from the same files: the estimator's JSON and history,
-the truth, and the traffic log replayed through a fresh receiver for the health plots.
+the live score, the truth, and the traffic log replayed through a fresh receiver for
+the health plots.
 """
 
 from __future__ import annotations
@@ -24,7 +35,7 @@ import threading
 import time
 import uuid
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +61,8 @@ class HilRun:
         Versions, seed, scenario and its hash, bus, wall time, stream statistics.
     directory : Path
         Where the files are.
+    live : dict
+        The live score of the device under test (``live.json``; empty without one).
     """
 
     estimate: dict[str, Any]
@@ -57,6 +70,7 @@ class HilRun:
     truth: dict[str, np.ndarray]
     meta: dict[str, Any]
     directory: Path
+    live: dict[str, Any] = field(default_factory=dict)
 
     @property
     def traffic(self) -> Path:
@@ -110,6 +124,13 @@ def _theta_text(theta: np.ndarray | None, labels: list[str]) -> str:
     return f"|Δω0| {dw:.3e} s⁻¹, {len(theta) - 3} coefficients ({', '.join(labels[3:6])}…)"
 
 
+DUTS = ("builtin", "external", "none")
+"""The devices under test ``testbed hil --dut`` knows (module docstring)."""
+
+#: After the last sample, how long the testbed still listens for answers, s.
+GRACE_S = 2.0
+
+
 def run_hil(
     scenario: str | Path,
     *,
@@ -125,8 +146,11 @@ def run_hil(
     overrides: dict[str, Any] | None = None,
     traffic_log: bool = True,
     faults: Sequence[str] = (),
+    dut: str = "builtin",
+    nav_rate_hz: float = 10.0,
+    batch: bool = True,
 ) -> HilRun:
-    """Simulate, stream, receive, estimate; return the run read back from its files.
+    """Step the world live, stream, score the device under test, estimate; read it back.
 
     Parameters
     ----------
@@ -134,7 +158,7 @@ def run_hil(
         MJCF scenario.
     interface, channel : str
         python-can bus; ``virtual`` runs in this process, ``socketcan`` runs the
-        estimator as a separate process on the same channel.
+        navigators as separate processes on the same channel.
     profile : FrameProfile or str
         Frame profile (a registered name or a value; default ``classic``).
     duration : float, optional
@@ -143,7 +167,7 @@ def run_hil(
         World seed.
     directory : str or Path, optional
         Where the run's files go (``run/``, ``traffic.log``, ``estimate.json``,
-        ``history.npz``); a temporary folder otherwise.
+        ``history.npz``, ``live.json``, ``live.npz``); a temporary folder otherwise.
     console : rich.console.Console, optional
         Shows progress when given.
     bitrate, data_bitrate : float, optional
@@ -156,47 +180,70 @@ def run_hil(
     faults : sequence of str
         Fault specs to inject (:mod:`testbed.faults`), after the scenario's own; the
         record goes to ``run/faults.json``.
+    dut : {"builtin", "external", "none"}
+        The device under test (module docstring).
+    nav_rate_hz : float
+        The rate the device answers at (the built-in one is run at it), Hz.
+    batch : bool
+        Also run the batch estimator for the end-of-record report (``estimate.json``).
 
     Returns
     -------
     HilRun
     """
     from gradnav import __version__
-    from testbed.simulation import simulate
+    from testbed.controllers import CONTROLLERS
+    from testbed.faults import injector_for
+    from testbed.live import LiveWorld
 
+    if dut not in DUTS:
+        raise InputError(f"--dut: {dut!r}: expected one of {', '.join(DUTS)}")
+    if not nav_rate_hz > 0:
+        raise InputError(f"--nav-rate: must be positive, got {nav_rate_hz}")
     t_start = time.monotonic()
     profile = get_profile(profile)
     scenario = Path(scenario)
     out = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="hil-"))
     out.mkdir(parents=True, exist_ok=True)
-    from testbed.faults import injector_for
-
-    sim = simulate(scenario, duration, seed, progress=console is not None, overrides=overrides)
-    sim.save(out / "run")
-    inj = injector_for(sim.meta.get("faults", ""), faults, seed=seed,
-                       sample_step=sim.sample_step, profile=profile)
     interface = interface or "virtual"
-    if interface == "virtual":
-        stats = _virtual(sim, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}", profile,
-                         console, bitrate, data_bitrate, traffic_log, inj)
-    else:
-        if channel is None:
-            raise BusError(f"-c CHANNEL is required with -i {interface}")
-        stats = _separate_processes(sim, out, interface, channel, profile, console, bitrate,
-                                    data_bitrate, inj)
+    if interface != "virtual" and channel is None:
+        raise BusError(f"-c CHANNEL is required with -i {interface}")
+
+    world = LiveWorld(scenario, duration, seed, overrides)
+    ctrl = CONTROLLERS.get(world.params["controller"])(world.params)
+    if ctrl.acts:
+        world.run.world.control = ctrl.torque
+    _write_nav(out / "run", world)
+    inj = injector_for(world.meta["faults"], faults, seed=seed,
+                       sample_step=world.sample_step, profile=profile)
+    live = _Live(world, ctrl, profile, nav_rate_hz, console)
+    from gradnav.navigate import single_threaded_blas
+
+    with single_threaded_blas():
+        if interface == "virtual":
+            stats = _virtual(world, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}",
+                             profile, console, bitrate, data_bitrate, traffic_log, inj, live,
+                             dut, batch)
+        else:
+            stats = _separate_processes(world, out, interface, channel, profile, console,
+                                        bitrate, data_bitrate, inj, live, dut, batch)
     if inj is not None:
         inj.save(out / "run")
+    live.save(out, dut)
     import mujoco
 
     meta = {
         "scenario": str(scenario),
         "scenario_sha256": hashlib.sha256(scenario.read_bytes()).hexdigest(),
         "seed": seed,
-        "overrides": sim.meta.get("overrides", {}),
-        "duration_s": float(sim.t[-1]),
+        "overrides": {k: np.asarray(v).tolist() for k, v in (overrides or {}).items()},
+        "duration_s": float(world.t[-1]),
         "interface": interface,
         "channel": channel,
         "profile": profile.name,
+        "dut": dut,
+        "nav_rate_hz": nav_rate_hz,
+        "controller": world.params["controller"],
         "versions": {"gradnav": __version__, "mujoco": mujoco.__version__,
                      "python": sys.version.split()[0]},
         "stream": stats,
@@ -207,20 +254,122 @@ def run_hil(
     return load_run(out)
 
 
+def _write_nav(run_dir: Path, world) -> None:
+    """``nav.toml`` before the first frame: the navigators read it as they start."""
+    import tomli_w
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    from gradnav.record import NAV
+
+    (run_dir / NAV).write_text("# What the navigator is told (never the truth): written by "
+                               "testbed hil\n" + tomli_w.dumps(world.nav()))
+
+
+class _Live:
+    """What happens between two samples.
+
+    The in-process device (if any) is polled, the answers on the bus are read and
+    scored, and the controller acts on them.
+    """
+
+    def __init__(self, world, ctrl, profile: FrameProfile, rate_hz: float, console) -> None:
+        from gradnav.navframes import NavDecoder
+        from testbed.dut import LiveScore
+
+        self.world, self.ctrl, self.h = world, ctrl, world.sample_step
+        self.decoder = NavDecoder(profile)
+        self.score = LiveScore(world.mat_je, self.h, rate_hz)
+        self.device = None  # an in-process BusNavigator, polled here
+        self.bus = None  # the testbed's listening socket
+        self.latest = None
+        self.k = -1
+
+    def listen(self, bus) -> None:
+        self.bus = bus
+
+    def after(self, k: int) -> None:
+        """Sample k went out."""
+        self.k = k
+        if self.device is not None:
+            self.device.poll()
+        self.drain()
+        self.ctrl.step(k * self.h)
+
+    def drain(self) -> None:
+        recv, feed = self.bus.recv, self.decoder.feed
+        while (msg := recv(0.0)) is not None:
+            sol = feed(msg)
+            if sol is not None:
+                self.score.add(sol, self.k, time.monotonic())
+                self.ctrl.observe(sol, self.k * self.h)
+                self.latest = sol
+
+    def finish(self, wait_s: float) -> None:
+        """The last sample went out: let the device answer it, listen ``wait_s`` more."""
+        if self.device is not None:
+            self.device.finish()
+        end = time.monotonic() + wait_s
+        while True:
+            self.drain()
+            if time.monotonic() >= end:
+                break
+            time.sleep(0.05)
+        self.score.decoder_stats = dict(self.decoder.stats)
+
+    def text(self) -> str:
+        """The live answer for the display."""
+        sol, a = self.latest, self.score.answers
+        if sol is None:
+            return "no answer yet"
+        line = f"{sol.status.name.lower()} (t {sol.sample * self.h:.1f} s)"
+        if a and np.isfinite(a[-1].azimuth):
+            line += (f": vertical {a[-1].vertical:.3g}″ (σ {a[-1].sigma_vertical:.2g}), "
+                     f"azimuth {a[-1].azimuth:+.3g}′ (σ {a[-1].sigma_azimuth:.2g})")
+        return line
+
+    def save(self, out: Path, dut: str) -> None:
+        """``live.json`` (the score) and ``live.npz`` (its series, the tilt, the commands)."""
+        streamed = self.world.done * self.h
+        summary = {"dut": dut, **self.score.summary(streamed),
+                   "controller": self.world.params["controller"]}
+        truth = self.world.stepped_mat_je()
+        tilt = np.degrees(np.arccos(np.clip(truth[:, 2, 2], -1.0, 1.0)))
+        series = {f"answer.{k}": v for k, v in self.score.series().items()}
+        series["truth.t"] = self.world.t[:self.world.done]
+        series["truth.tilt_deg"] = tilt
+        if self.ctrl.acts:
+            hist = self.ctrl.history()
+            series.update({f"control.{k}": v for k, v in hist.items()})
+            settle = float(self.world.params.get("level_settle_s", 0.0) or 0.0)
+            after = series["truth.t"] >= settle
+            summary["tilt"] = {"settle_s": settle,
+                               "max_deg_after_settle": float(tilt[after].max()) if after.any()
+                               else None,
+                               "rms_deg_after_settle": float(np.sqrt(np.mean(tilt[after] ** 2)))
+                               if after.any() else None,
+                               "engaged_fraction": float(np.mean(hist["engaged"]))
+                               if len(hist["engaged"]) else 0.0}
+        (out / "live.json").write_text(json.dumps(summary, indent=2) + "\n")
+        np.savez(out / "live.npz", **series)
+
+
 def load_run(directory: str | Path) -> HilRun:
     """Read a HIL run's files back."""
     from gradnav.record import TRUTH, read_npz, read_truth
 
     d = Path(directory)
     truth = read_truth(d / "run" / TRUTH)
-    history = read_npz(d / "history.npz")
-    return HilRun(json.loads((d / "estimate.json").read_text()), history, truth,
-                  json.loads((d / "meta.json").read_text()), d)
+    est = d / "estimate.json"
+    history = read_npz(d / "history.npz") if est.exists() else {}
+    live = json.loads((d / "live.json").read_text()) if (d / "live.json").exists() else {}
+    return HilRun(json.loads(est.read_text()) if est.exists() else {}, history, truth,
+                  json.loads((d / "meta.json").read_text()), d, live)
 
 
-def _virtual(sim, out: Path, channel: str, profile: FrameProfile, console, bitrate,
-             data_bitrate, traffic_log: bool = True, faults=None) -> dict:
-    """Streamer thread and navigator in this process, on python-can's virtual bus."""
+def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bitrate,
+             data_bitrate, traffic_log: bool, faults, live: _Live, dut: str,
+             batch: bool) -> dict:
+    """World, streamer and in-process device in a thread, batch navigator here."""
     import can
 
     from gradnav.navconfig import load as load_config
@@ -229,28 +378,36 @@ def _virtual(sim, out: Path, channel: str, profile: FrameProfile, console, bitra
     from testbed.streaming import stream
 
     cfg = load_config(out / "run" / "nav.toml")
-    nav = Navigator(cfg)
-    labels = nav.problem.labels
-    rx = Receiver(profile, sample_step=sim.sample_step, bitrate=bitrate,
+    nav = Navigator(cfg) if batch else None
+    rx = Receiver(profile, sample_step=world.sample_step, bitrate=bitrate,
                   data_bitrate=data_bitrate)
-    rx_bus = can.Bus(interface="virtual", channel=channel, fd=profile.fd)
-    tx_bus = can.Bus(interface="virtual", channel=channel, fd=profile.fd)
+    buses = [can.Bus(interface="virtual", channel=channel, fd=profile.fd) for _ in range(3)]
+    rx_bus, tx_bus, score_bus = buses
+    live.listen(score_bus)
+    if dut == "builtin":
+        from gradnav.navigate import BusNavigator
+
+        dev_bus = can.Bus(interface="virtual", channel=channel, fd=profile.fd)
+        buses.append(dev_bus)
+        live.device = BusNavigator(dev_bus, cfg, profile, rate_hz=live.score.rate_hz)
     result: dict[str, Any] = {}
 
     def send() -> None:
         try:
-            result["stats"] = stream(enumerate(sim.specific_force), tx_bus, profile=profile,
-                                     sample_step=sim.sample_step, pace="max",
+            result["stats"] = stream(iter(world), tx_bus, profile=profile,
+                                     sample_step=world.sample_step, pace="max",
                                      log=out / "traffic.log" if traffic_log else None,
-                                     bitrate=bitrate,
-                                     data_bitrate=data_bitrate, faults=faults)
+                                     bitrate=bitrate, data_bitrate=data_bitrate, faults=faults,
+                                     progress=lambda done, _n: live.after(done - 1))
+            live.finish(0.0 if dut != "external" else GRACE_S)
+            world.record().save(out / "run")
         except Exception as exc:  # handed to the main thread, which raises it
             result["error"] = exc
 
-    total = float(sim.t[-1])
-    display = _Display(console, f"testbed hil: {Path(sim.meta['scenario']).name} on "
-                       f"virtual {channel}", total)
-    sender = threading.Thread(target=send, name="hil-streamer", daemon=True)
+    total = float(world.t[-1])
+    display = _Display(console, f"testbed hil: {world.run.path.name} on virtual {channel}",
+                       total)
+    sender = threading.Thread(target=send, name="hil-world", daemon=True)
     try:
         with display, BusReader(rx_bus, rx) as reader:
             sender.start()
@@ -259,28 +416,34 @@ def _virtual(sim, out: Path, channel: str, profile: FrameProfile, console, bitra
                 for ev in reader.events(idle=1.0):
                     st = rx.stats
                     if st.last_index is not None:
-                        t = st.last_index * sim.sample_step
-                        span = max(t, sim.sample_step)
+                        t = st.last_index * world.sample_step
+                        span = max(t, world.sample_step)
                         display.update(**{
                             "simulated time": f"{t:7.2f} / {total:.2f} s",
                             "frames": f"{st.received} received, {st.rejected_total} rejected",
                             "samples": f"{st.samples}, {st.missing_samples} missing",
                             "bus load": f"{100 * st.bus_time_s / span:.1f} %",
-                            "estimate (paper, online)": _theta_text(nav.latest_theta, labels),
+                            f"navigator ({dut}, live)": live.text(),
                         })
                     yield ev
 
-            feed_events(nav, events())
+            if nav is not None:
+                feed_events(nav, events())
+            else:
+                for _ in events():
+                    pass
             sender.join()
-            display.update(force=True, **{"estimate": "solving (whole record and paper)…"})
-            res = nav.result()
+            if nav is not None:
+                display.update(force=True, **{"estimate": "solving (whole record and paper)…"})
+                res = nav.result()
     finally:
-        tx_bus.shutdown()
-        rx_bus.shutdown()
+        for b in buses:
+            b.shutdown()
     if "error" in result:
         raise result["error"]
-    res.add_receiver(rx.stats.to_dict())
-    _write_estimate(out, res)
+    if nav is not None:
+        res.add_receiver(rx.stats.to_dict())
+        _write_estimate(out, res)
     return _stream_dict(result["stats"])
 
 
@@ -297,76 +460,114 @@ def _stream_dict(st) -> dict:
             if isinstance(v, int | float | bool | str)}
 
 
-def _separate_processes(sim, out: Path, interface: str, channel: str, profile: FrameProfile,
-                        console,
-                        bitrate, data_bitrate, faults=None) -> dict:
-    """The navigator as its own process on the bus; the streamer here, in real time."""
-    import can
-
-    from testbed.streaming import stream
-
-    gradnav = Path(sys.executable).with_name("gradnav")
-    cmd = [str(gradnav), "estimate", "-i", interface, "-c", channel,
-           "--nav", str(out / "run" / "nav.toml"), "--truth", str(out / "run"),
-           "--json", str(out / "estimate.json"), "--history", str(out / "history.npz"),
-           "--idle", "3", "--profile", profile.name]
-    est = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+def _start(cmd: list[str], what: str, interface: str, channel: str) -> subprocess.Popen:
+    """Start a navigator process and wait for its "listening on" line."""
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     ready = threading.Event()
-    err_lines: list[str] = []
+    proc.err_lines = []  # type: ignore[attr-defined]
 
     def pump() -> None:
-        for line in est.stderr:
-            err_lines.append(line)
+        for line in proc.stderr:
+            proc.err_lines.append(line)  # type: ignore[attr-defined]
             if "listening on" in line:
                 ready.set()
 
     threading.Thread(target=pump, daemon=True).start()
     deadline = time.monotonic() + 60
     while not ready.wait(0.1):
-        if est.poll() is not None or time.monotonic() > deadline:
-            est.kill()
-            why = "".join(err_lines).strip().splitlines()
-            raise BusError(f"gradnav estimate did not start on {interface} {channel}: "
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            why = "".join(proc.err_lines).strip().splitlines()  # type: ignore[attr-defined]
+            raise BusError(f"{what} did not start on {interface} {channel}: "
                            + (why[-1] if why else "no output"))
+    return proc
 
-    # The capture: a third socket on the bus, as candump would be.
+
+def _finish(proc: subprocess.Popen, what: str, timeout: float) -> None:
+    """Wait for a navigator process; its refusal is one line, its crash a traceback."""
+    try:
+        proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise GradnavError(f"{what} did not finish within {timeout:g} s") from None
+    lines = proc.err_lines  # type: ignore[attr-defined]
+    if proc.returncode == 2:  # its input was refused: one line, the user's to act on
+        why = "".join(lines).strip().splitlines()
+        raise InputError(why[-1] if why else f"{what} refused its input")
+    if proc.returncode != 0:  # a crash: keep its traceback for whoever debugs it
+        raise GradnavError(f"{what} failed ({proc.returncode}):\n"
+                           + "".join(lines)[-3000:].strip())
+
+
+def _separate_processes(world, out: Path, interface: str, channel: str, profile: FrameProfile,
+                        console, bitrate, data_bitrate, faults, live: _Live, dut: str,
+                        batch: bool) -> dict:
+    """The navigators as their own processes on the bus; the world here, in real time."""
+    import can
+
+    from testbed.streaming import stream
+
+    gradnav = str(Path(sys.executable).with_name("gradnav"))
+    bus_args = ["-i", interface, "-c", channel, "--profile", profile.name]
+    nav_toml = str(out / "run" / "nav.toml")
+    procs: dict[str, subprocess.Popen] = {}
+    try:
+        if batch:
+            procs["gradnav estimate"] = _start(
+                [gradnav, "estimate", *bus_args, "--nav", nav_toml, "--truth", str(out / "run"),
+                 "--json", str(out / "estimate.json"), "--history", str(out / "history.npz"),
+                 "--idle", "3"], "gradnav estimate", interface, channel)
+        if dut == "builtin":
+            procs["gradnav navigate"] = _start(
+                [gradnav, "navigate", *bus_args, "--nav", nav_toml, "--idle", "3", "--quiet",
+                 "--rate", repr(live.score.rate_hz), "--json", str(out / "navigate.json")],
+                "gradnav navigate", interface, channel)
+    except BaseException:
+        for p in procs.values():
+            p.kill()
+        raise
+
+    # The capture: another socket on the bus, as candump would be; and the scorer's.
     cap_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
     logger = can.Logger(str(out / "traffic.log"))
     notifier = can.Notifier(cap_bus, [logger], timeout=0.05)
     tx_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
-    total = float(sim.t[-1])
-    display = _Display(console, f"testbed hil: {Path(sim.meta['scenario']).name} on "
-                       f"{interface} {channel} (estimator pid {est.pid})", total)
+    score_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd,
+                        receive_own_messages=False)
+    live.listen(score_bus)
+    total = float(world.t[-1])
+    pids = ", ".join(f"{k.split()[1]} pid {p.pid}" for k, p in procs.items())
+    display = _Display(console, f"testbed hil: {world.run.path.name} on {interface} "
+                       f"{channel} ({pids or 'no navigator process'})", total)
     t0 = time.monotonic()
 
     def progress(done: int, n: int | None) -> None:
+        live.after(done - 1)
         display.update(**{
-            "simulated time": f"{done * sim.sample_step:7.2f} / {total:.2f} s",
+            "simulated time": f"{done * world.sample_step:7.2f} / {total:.2f} s",
             "wall time": f"{time.monotonic() - t0:7.2f} s (real-time pace)",
             "samples sent": f"{done}",
-            "estimator": "running" if est.poll() is None else f"exited {est.returncode}",
+            f"navigator ({dut}, live)": live.text(),
+            **{k: "running" if p.poll() is None else f"exited {p.returncode}"
+               for k, p in procs.items()},
         })
 
     try:
         with display:
-            st = stream(enumerate(sim.specific_force), tx_bus, profile=profile,
-                        sample_step=sim.sample_step, pace="realtime", progress=progress,
-                        bitrate=bitrate, data_bitrate=data_bitrate, faults=faults)
+            st = stream(iter(world), tx_bus, profile=profile, sample_step=world.sample_step,
+                        pace="realtime", progress=progress, bitrate=bitrate,
+                        data_bitrate=data_bitrate, faults=faults)
+            world.record().save(out / "run")
+            live.finish(GRACE_S)
             display.update(force=True, estimator="solving (whole record and paper)…")
-            try:
-                stdout, _ = est.communicate(timeout=600)
-            except subprocess.TimeoutExpired:
-                est.kill()
-                raise GradnavError("gradnav estimate did not finish within 600 s") from None
+            for what, p in procs.items():
+                _finish(p, what, 600)
     finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
         notifier.stop()
         logger.stop()
-        cap_bus.shutdown()
-        tx_bus.shutdown()
-    if est.returncode == 2:  # its input was refused: one line, the user's to act on
-        why = "".join(err_lines).strip().splitlines()
-        raise InputError(why[-1] if why else "gradnav estimate refused its input")
-    if est.returncode != 0:  # a crash: keep its traceback for whoever debugs it
-        raise GradnavError(f"gradnav estimate failed ({est.returncode}):\n"
-                           + "".join(err_lines)[-3000:].strip())
+        for b in (cap_bus, tx_bus, score_bus):
+            b.shutdown()
     return _stream_dict(st)

@@ -357,6 +357,60 @@ def budget(path: Path, *, curves: dict[str, dict[str, tuple]], units: dict[str, 
     return _save(plt, fig, path, title or "Error budget")
 
 
+def live_errors(path: Path, *, t: ArrayLike, vertical: ArrayLike, azimuth: ArrayLike,
+                sigma_vertical: ArrayLike, sigma_azimuth: ArrayLike,
+                batch: dict[str, tuple[float, float]] | None = None, title: str = "") -> Path:
+    """The live answers' errors against time, with their 1 sigma (log scales).
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    t : array_like, shape (k,)
+        The sample time each answer refers to, s.
+    vertical, azimuth : array_like, shape (k,)
+        Its errors, arcsec and arcmin (signed; NaN without an attitude).
+    sigma_vertical, sigma_azimuth : array_like, shape (k,)
+        Its stated 1 sigma, arcsec and arcmin.
+    batch : dict of (float, float), optional
+        Per batch method, its end-of-record errors (arcsec, arcmin), as dashed lines.
+    title : str
+        The figure's title.
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    for ax, err, sig, unit, col in ((axes[0], vertical, sigma_vertical, "arcsec", 0),
+                                    (axes[1], np.abs(np.asarray(azimuth)), sigma_azimuth,
+                                     "arcmin", 1)):
+        ax.semilogy(t, err, ".", ms=2.5, label="|error| of the live answer")
+        ax.semilogy(t, sig, "-", lw=1, label="its stated 1σ")
+        for name, figs in (batch or {}).items():
+            ax.axhline(abs(figs[col]), ls="--", lw=0.8, color="0.4")
+            ax.annotate(f"{name} (batch, end)", (0, abs(figs[col])), fontsize=8,
+                        xycoords=("axes fraction", "data"), va="bottom")
+        ax.set_ylabel(f"{'vertical' if col == 0 else 'azimuth'} [{unit}]")
+        ax.legend(loc="upper right", fontsize=8)
+    axes[1].set_xlabel("sample time of the answer [s]")
+    return _save(plt, fig, path, title)
+
+
+def tilt(path: Path, *, t: ArrayLike, tilt_deg: ArrayLike, control_t: ArrayLike,
+         engaged: ArrayLike, settle_s: float, title: str = "") -> Path:
+    """The platform's true tilt against time, and when the controller was engaged."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.semilogy(t, np.maximum(np.asarray(tilt_deg) * 3600, 1e-3), lw=1, label="true tilt")
+    ax.set_ylabel("tilt [arcsec]")
+    ax.set_xlabel("t [s]")
+    off = ~np.asarray(engaged, dtype=bool)
+    if off.any():
+        ax.fill_between(control_t, 0, 1, where=off, transform=ax.get_xaxis_transform(),
+                        color="tab:red", alpha=0.12, label="controller passive (no answer)")
+    ax.axvline(settle_s, ls=":", color="0.4", label="settling ends")
+    ax.legend(loc="upper right", fontsize=8)
+    return _save(plt, fig, path, title)
+
+
 # -- the results table ---------------------------------------------------------------
 
 
@@ -401,7 +455,7 @@ def print_table(run: HilRun, console) -> None:
 
     from gradnav.methods import METHODS
 
-    for method in run.estimate["methods"]:
+    for method in run.estimate.get("methods", {}):
         title = METHODS.get(method).title or method
         tab = Table(title=f"{title}: {Path(run.meta['scenario']).name}, seed "
                     f"{run.meta['seed']}, {run.meta['duration_s']:.0f} s")
@@ -413,11 +467,49 @@ def print_table(run: HilRun, console) -> None:
         console.print(tab)
     for method, why in run.estimate.get("refused", {}).items():
         console.print(Text(f"{method} method refused: {why}"))
+    if run.live:
+        console.print(Text(live_text(run.live)))
+    if not run.estimate:
+        return
     h = run.estimate["health"]
     console.print(Text(f"bus: {h.get('received', 0)} frames received, {h.get('used', 0)} used, "
                   f"{h.get('missing_samples', 0)} samples missing; condition number "
                   f"{run.estimate['condition_number']:.3g}; branch: "
                   f"{run.estimate['branch_rule']}"))
+
+
+def live_text(live: dict) -> str:
+    """The live score in a few lines (:meth:`testbed.dut.LiveScore.summary`)."""
+    head = f"device under test ({live.get('dut')}): {live['verdict']}"
+    if live["verdict"] != "answered":
+        return f"{head}: {live.get('why', '')}"
+
+    def at(key: str) -> str:
+        v = live.get(key)
+        return "never" if v is None else f"{v:.1f} s"
+
+    last = live["last"]
+    lines = [head,
+             f"  first answer {live['first_answer_s']:.2f} s, first attitude "
+             f"{live['first_attitude_s']:.2f} s, azimuth within 10′ from "
+             f"{at('time_to_10_arcmin_s')}, within 1′ from {at('time_to_1_arcmin_s')}",
+             f"  last answer (t {last['t']:.2f} s): vertical {last['vertical_arcsec']:.3g}″ "
+             f"(σ {last['sigma_vertical_arcsec']:.2g}″), azimuth {last['azimuth_arcmin']:+.3g}′ "
+             f"(σ {last['sigma_azimuth_arcmin']:.2g}′)",
+             f"  {live['answers']} answers, {live['missing_answers']} missing of "
+             f"{live['expected_answers']}; latency median {live['latency_s']['median']:.2f} s, "
+             f"max {live['latency_s']['max']:.2f} s"]
+    if "within_3_sigma" in live:
+        w = live["within_3_sigma"]
+        lines.append(f"  within 3σ: vertical {100 * w['vertical']:.0f} %, azimuth "
+                     f"{100 * w['azimuth']:.0f} % of the answers")
+    if "tilt" in live and live["tilt"]["max_deg_after_settle"] is not None:
+        tl = live["tilt"]
+        lines.append(f"  platform tilt after {tl['settle_s']:g} s: max "
+                     f"{tl['max_deg_after_settle'] * 3600:.3g}″, RMS "
+                     f"{tl['rms_deg_after_settle'] * 3600:.3g}″; controller engaged "
+                     f"{100 * tl['engaged_fraction']:.0f} % of the samples")
+    return "\n".join(lines)
 
 
 # -- plots ------------------------------------------------------------------------------
@@ -458,7 +550,7 @@ def write_plots(run: HilRun) -> list[Path]:
     """Write the report's PNGs into the run directory; return their paths."""
     d, h, tr, e = run.directory, run.history, run.truth, run.estimate
     name = f"{Path(run.meta['scenario']).name}, seed {run.meta['seed']}"
-    paths = []
+    paths: list[Path] = []
     mat_true = tr["mat_je"]
     h_step = float(tr["t"][1] - tr["t"][0])
     if "paper.epoch_t" in h:
@@ -504,6 +596,29 @@ def write_plots(run: HilRun) -> list[Path]:
             segment_ends=h["paper.steps_t"],
             paper=(1e-10, paper_c) if paper_c else None,
             title=f"Convergence of the paper's linearize-and-refine matching ({name})"))
+    live_file = d / "live.npz"
+    if live_file.exists():
+        from gradnav.record import read_npz
+
+        lv = read_npz(live_file)
+        if len(lv.get("answer.t", ())) and np.isfinite(lv["answer.azimuth_arcmin"]).any():
+            batch = {m: (x["vertical_arcsec"], x["azimuth_arcmin"])
+                     for m, x in e.get("errors", {}).items() if m == e.get("method")}
+            paths.append(live_errors(
+                d / "live_error.png", t=lv["answer.t"], vertical=lv["answer.vertical_arcsec"],
+                azimuth=lv["answer.azimuth_arcmin"],
+                sigma_vertical=lv["answer.sigma_vertical_arcsec"],
+                sigma_azimuth=lv["answer.sigma_azimuth_arcmin"], batch=batch,
+                title=f"The live answer of the device under test ({run.live.get('dut')}, "
+                      f"{name})"))
+        if "control.t" in lv:
+            paths.append(tilt(
+                d / "tilt.png", t=lv["truth.t"], tilt_deg=lv["truth.tilt_deg"],
+                control_t=lv["control.t"], engaged=lv["control.engaged"],
+                settle_s=float(run.live.get("tilt", {}).get("settle_s", 0.0)),
+                title=f"Closed loop: the platform's true tilt ({name})"))
+    if not e:
+        return paths
     hs = health_series(run.traffic, run.meta["profile"], h_step)
     paths.append(bus_health(
         d / "bus_health.png", t=hs["t"], bus_load=hs["bus_load"],

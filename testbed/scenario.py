@@ -19,6 +19,9 @@ name                              kind   meaning (default)
 ``motion``                        text   a motion law of :data:`testbed.motions.MOTIONS`
 ``carriage``                      text   a carriage law of :data:`testbed.motions.CARRIAGES`
                                          that translates the pivot (``none``)
+``controller``                    text   a controller of
+                                         :data:`testbed.controllers.CONTROLLERS` acting
+                                         on the navigator's answers (``none``)
 ``hint_heading_error_deg``        num    the navigator is told a branch hint: C(0) turned
                                          by this about the vertical, as a compass would
                                          give it (none: no hint)
@@ -91,6 +94,7 @@ _SCHEMA: dict[str, tuple[str, int | None, Any]] = {
     "gravity_disturbance": ("num", 1, 0.0),
     "motion": ("text", None, None),
     "carriage": ("text", None, "none"),
+    "controller": ("text", None, "none"),
     "hint_heading_error_deg": ("num", None, []),
     "initial_euler_seq": ("text", None, ""),
     "initial_euler_deg": ("num", None, []),
@@ -152,9 +156,10 @@ def _fail(path: Path, what: str, why: str) -> ScenarioError:
 
 def _registries() -> dict[str, Registry]:
     """The scenario parameters that name a law, and the registry of each."""
+    from testbed.controllers import CONTROLLERS
     from testbed.motions import CARRIAGES, MOTIONS
 
-    return {"motion": MOTIONS, "carriage": CARRIAGES}
+    return {"motion": MOTIONS, "carriage": CARRIAGES, "controller": CONTROLLERS}
 
 
 def _law(path: Path, raw: dict[str, Any], overrides: dict[str, Any], key: str,

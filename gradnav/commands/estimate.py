@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from gradnav.cliutil import add_bus_arguments, bus_config, bus_given, open_bus, positive_float
-from gradnav.exceptions import InputError, LogError
+from gradnav.exceptions import InputError, LogError, RecordError
 from gradnav.record import check_output_file, read_readings, read_truth
 
 
@@ -78,7 +78,13 @@ def run(args: argparse.Namespace) -> int:
     for out in (args.json, args.history):
         if out is not None:
             check_output_file(out)
-    truth = read_truth(args.truth / TRUTH) if args.truth is not None else None
+    truth = None
+    if args.truth is not None:
+        if source == "bus":  # a live rig writes its truth as the record ends: read it then
+            if not args.truth.is_dir():
+                raise RecordError(f"{args.truth}: --truth: not a directory")
+        else:
+            truth = read_truth(args.truth / TRUTH)
     cfg = load(args.nav)
     if args.extra_unknowns:
         cfg = cfg.replace(extra_unknowns=True)
@@ -110,6 +116,8 @@ def run(args: argparse.Namespace) -> int:
     if partial:
         res.health["record_complete"] = False
         print(f"note: {args.readings} is {partial}", file=sys.stderr)
+    if args.truth is not None and truth is None:
+        truth = read_truth(args.truth / TRUTH)
     if truth is not None and len(truth["mat_je"]) < res.n_samples:
         raise InputError(f"{args.truth / TRUTH}: mat_je: {len(truth['mat_je'])} samples, "
                          f"fewer than the {res.n_samples} estimated: not this record's truth")

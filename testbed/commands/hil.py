@@ -32,6 +32,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--report", type=Path, metavar="DIR",
                    help="write report.json, the traffic log and the plots here")
     p.add_argument("--quiet", action="store_true", help="no live progress")
+    from testbed.hil import DUTS
+
+    p.add_argument("--dut", choices=DUTS, default="builtin",
+                   help="the navigator under test, scored live: gradnav's online navigator "
+                   "(builtin, the default; its own process on SocketCAN), any other process "
+                   "that speaks the DBC's navigator frames (external), or none; exit status "
+                   "3 when it gave no answer with an attitude")
+    p.add_argument("--nav-rate", type=positive_float, default=10.0, metavar="HZ",
+                   help="the rate the device under test answers at, Hz (default 10)")
     from testbed.faults import add_fault_argument
 
     add_fault_argument(p)
@@ -70,15 +79,17 @@ def run(args: argparse.Namespace) -> int:
     run_ = run_hil(args.scenario, interface=interface, channel=channel, profile=profile,
                    duration=args.duration, seed=args.seed, directory=out,
                    console=None if args.quiet else console, bitrate=bitrate,
-                   data_bitrate=data_bitrate, faults=args.fault)
+                   data_bitrate=data_bitrate, faults=args.fault, dut=args.dut,
+                   nav_rate_hz=args.nav_rate)
     console.print()
     print_table(run_, console)
     if args.report is not None:
         plots = write_plots(run_)
-        report = {**run_.estimate, "run": run_.meta,
+        report = {**run_.estimate, "run": run_.meta, "live": run_.live,
                   "files": {"traffic": "traffic.log", "plots": [p.name for p in plots],
                             "run": "run/"}}
         (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
         console.print(f"report written to {out}/ (report.json, traffic.log, "
                       f"{', '.join(p.name for p in plots)})")
-    return 0
+    # the device under test failed its run: a status a CI job can act on
+    return 3 if run_.live and run_.live.get("verdict") != "answered" and args.dut != "none" else 0

@@ -1,0 +1,158 @@
+"""The built-in navigator as a device on the bus: readings in, navigator frames out.
+
+:class:`BusNavigator` is what ``gradnav navigate`` runs: a :class:`~gradnav.receiver.Receiver`
+turns the readings' frames into samples, the recursive navigator
+(:class:`~gradnav.online.OnlineNavigator`) takes each one, and every ``1 / rate_hz`` of
+*sample time* the current answer goes back on the same bus as the navigator frames of
+the DBC (:class:`~gradnav.navframes.NavEncoder`), from the first sample on (initialising
+until it has an attitude). Its memory is constant in the record's length.
+
+The testbed scores it as it scores any other device (:mod:`testbed.dut`); on the
+in-process bus it is polled between the world's samples (:meth:`BusNavigator.poll`), on
+SocketCAN it is its own process (:meth:`BusNavigator.serve`).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING
+
+from .navconfig import NavConfig
+from .navigator import feed_events
+from .profiles import DEFAULT, FrameProfile, get_profile
+from .solution import NavSolution
+
+if TYPE_CHECKING:
+    import can
+
+__all__ = ["BusNavigator", "single_threaded_blas"]
+
+
+def single_threaded_blas():
+    """A context in which BLAS runs on one thread.
+
+    The navigator's linear algebra is on matrices of ~16 x 16, sample by sample: BLAS
+    threads only add their hand-offs, ~6x the work on a loaded two-core machine
+    (measured on a QR and a triangular solve of that size).
+    """
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+class BusNavigator:
+    """The online navigator on a bus.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        Where the readings arrive and the answers go (not shut down here).
+    config : NavConfig
+        What the navigator is told.
+    profile : FrameProfile or str
+        The frame profile of readings and answers.
+    rate_hz : float
+        Answers per second of sample time (10 by default).
+    """
+
+    def __init__(self, bus: can.BusABC, config: NavConfig,
+                 profile: FrameProfile | str = DEFAULT, rate_hz: float = 10.0) -> None:
+        from .navframes import NavEncoder
+        from .online import OnlineNavigator
+        from .receiver import Receiver
+
+        if not rate_hz > 0:
+            raise ValueError(f"rate_hz: must be positive, got {rate_hz}")
+        self.bus = bus
+        self.profile = get_profile(profile)
+        self.receiver = Receiver(self.profile, sample_step=config.sample_step_s)
+        self.every = max(1, round(1.0 / (rate_hz * config.sample_step_s)))
+        # its estimate moves a block of samples at a time: no longer than an answer's period
+        self.navigator = OnlineNavigator(config, block=min(16, self.every))
+        self.encoder = NavEncoder(self.profile)
+        self.published = 0
+        self.last: NavSolution | None = None
+        self._next = 0  # the timeline index at which the next answer is due
+
+    def handle(self, msg: can.Message) -> None:
+        """Take one frame: feed what it completes, answer when an answer is due."""
+        events = self.receiver.feed(msg)
+        if events:
+            feed_events(self.navigator, events)
+            self._answer_if_due()
+
+    def _answer_if_due(self) -> None:
+        nav = self.navigator
+        n = nav.n_samples
+        if n < self._next:
+            return
+        if self.last is not None and self.last.has_attitude and nav.sample <= self.last.sample:
+            return  # the filter has not moved on: nothing new to say (and sigma is not free)
+        sol = nav.solution()
+        # an answer names a newer sample than the last (a receiver takes a repeated one
+        # for a replay): when the estimate has not moved on yet, answer at the next sample
+        if self.last is not None and sol.sample <= self.last.sample:
+            return
+        self.publish(sol)
+        self._next = (n // self.every + 1) * self.every
+
+    def publish(self, sol: NavSolution | None = None) -> NavSolution:
+        """Send an answer (the current one if omitted) now; return it."""
+        if sol is None:
+            sol = self.navigator.solution()
+        for msg in self.encoder.encode(sol):
+            self.bus.send(msg)
+        self.published += 1
+        self.last = sol
+        return sol
+
+    def poll(self) -> int:
+        """Take every frame waiting on the bus without blocking; return how many."""
+        n = 0
+        recv = self.bus.recv
+        while (msg := recv(0.0)) is not None:
+            self.handle(msg)
+            n += 1
+        return n
+
+    def finish(self) -> NavSolution | None:
+        """The stream ended: hand out what the receiver holds, answer for the last sample."""
+        feed_events(self.navigator, self.receiver.flush())
+        sol = self.navigator.finish()
+        if self.last is not None and sol.sample <= self.last.sample:
+            return None
+        return self.publish(sol)
+
+    def serve(self, idle_s: float = 3.0, first_s: float | None = None,
+              on_answer=None) -> None:
+        """Run on the bus until no frame came for ``idle_s`` after the first one.
+
+        Parameters
+        ----------
+        idle_s : float
+            Stop after this long without a frame, s (once frames have come).
+        first_s : float, optional
+            Give up waiting for the first frame after this long, s (None: wait).
+        on_answer : callable, optional
+            Called with each published :class:`~gradnav.solution.NavSolution`.
+        """
+        start = last = time.monotonic()
+        seen = False
+        while True:
+            msg = self.bus.recv(0.05)
+            now = time.monotonic()
+            if msg is None:
+                if seen and now - last > idle_s:
+                    break
+                if not seen and first_s is not None and now - start > first_s:
+                    break
+                continue
+            seen, last = True, now
+            before = self.published
+            self.handle(msg)
+            if on_answer is not None and self.published > before:
+                on_answer(self.last)
+        if seen:
+            sol = self.finish()
+            if on_answer is not None and sol is not None:
+                on_answer(sol)
