@@ -77,7 +77,15 @@ from .solution import NavSolution, NavStatus
 if TYPE_CHECKING:
     from collections.abc import Callable
 
-__all__ = ["NavDecoder", "NavEncoder", "NavFrameSet", "NavMessage", "nav_frame_set"]
+__all__ = [
+    "QUANTITIES",
+    "STATS_KEYS",
+    "NavDecoder",
+    "NavEncoder",
+    "NavFrameSet",
+    "NavMessage",
+    "nav_frame_set",
+]
 
 INDEX = "NavSampleIndex"
 STATUS = "Status"
@@ -283,9 +291,13 @@ def nav_frame_set(db: cantools.database.Database, names: Sequence[str],
                                  "a range")
             if q in signals:
                 raise InputError(f"{where}: signal {q!r} is carried twice")
-            signals[q] = _Signal(q, float(s.scale), float(s.offset),
-                                 round((s.minimum - s.offset) / s.scale),
-                                 round((s.maximum - s.offset) / s.scale))
+            lo, hi = (round((v - s.offset) / s.scale) for v in (s.minimum, s.maximum))
+            bits = (-(1 << s.length - 1), (1 << s.length - 1) - 1) if s.is_signed else (
+                0, (1 << s.length) - 1)
+            if not bits[0] <= lo <= hi <= bits[1]:
+                raise InputError(f"{where}: signal {q!r}: range [{s.minimum}|{s.maximum}] "
+                                 f"does not fit its {s.length} bits")
+            signals[q] = _Signal(q, float(s.scale), float(s.offset), lo, hi)
             if q == STATUS:
                 status_raw = _status_table(s, where)
         head = INDEX in carried

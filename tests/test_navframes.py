@@ -473,6 +473,17 @@ def test_head_must_be_sent_first(tmp_path):
         NavDecoder(profile)
 
 
+def test_range_must_fit_the_bits(tmp_path):
+    wide = tmp_path / "wide.dbc"
+    wide.write_text(DBC.read_text().replace(" SG_ Status : 12|4@1+ (1,0) [0|4]",
+                                            " SG_ Status : 12|4@1+ (1,0) [0|40]"))
+    profile = FrameProfile("w", CLASSIC.sync, CLASSIC.readings, dbc=wide,
+                           nav_messages=CLASSIC_NAV)
+    with pytest.raises(InputError, match=r"message NAV_STATUS: signal 'Status': range "
+                       r"\[0\|40\] does not fit its 4 bits"):
+        NavEncoder(profile)
+
+
 def test_registered_profiles_carry_navigator_answers():
     for name in PROFILES:
         assert get_profile(name).nav_frames is get_profile(name).nav_frames  # cached
