@@ -558,6 +558,13 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
                         pace="realtime", progress=progress, bitrate=bitrate,
                         data_bitrate=data_bitrate, faults=faults)
             world.record().save(out / "run")
+            # the built-in device answers until its stream has been idle for its --idle:
+            # listen while it runs (a device behind real time still has answers to give)
+            dev = procs.get("gradnav navigate")
+            deadline = time.monotonic() + 120
+            while dev is not None and dev.poll() is None and time.monotonic() < deadline:
+                live.drain()
+                time.sleep(0.05)
             live.finish(GRACE_S)
             display.update(force=True, estimator="solving (whole record and paper)…")
             for what, p in procs.items():

@@ -85,3 +85,14 @@ def test_hil_on_socketcan_in_separate_processes(vcan, tmp_path):
     report = check_report(out, 30.0, "socketcan", 3)
     # Real-time pace: the run took at least the simulated time.
     assert report["run"]["stream"]["elapsed_s"] >= 30.0
+    # The built-in navigator answered live from its own process (gradnav navigate),
+    # every 0.1 s, within its sigma of the truth at the end.
+    live = report["live"]
+    nav = json.loads((out / "navigate.json").read_text())
+    assert live["verdict"] == "answered" and live["dut"] == "builtin"
+    assert nav["answers"] == live["answers"] >= 0.85 * live["expected_answers"]
+    assert live["decoder"]["bad_crc"] == 0 and live["first_attitude_s"] < 12.0
+    last = live["last"]
+    assert last["t"] > 29.5 and last["vertical_arcsec"] < 3 * last["sigma_vertical_arcsec"]
+    assert abs(last["azimuth_arcmin"]) < 3 * last["sigma_azimuth_arcmin"]
+    assert (out / "live_error.png").stat().st_size > 20_000

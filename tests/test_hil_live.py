@@ -9,18 +9,16 @@ frames (the online answer at the end of the record matches it), the truth's own 
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import threading
 
-import can
-import cantools
 import numpy as np
 import pytest
 from _support import ROOT, run_cli
+from fixed_device import FixedDevice
 from scipy.spatial.transform import Rotation
 
-from gradnav.frames import packaged_dbc
-from gradnav.navframes import NavEncoder
-from gradnav.solution import NavSolution, NavStatus
 from testbed.hil import run_hil
 
 PAPER = ROOT / "models" / "paper1993.xml"
@@ -28,71 +26,67 @@ PLATFORM = ROOT / "models" / "level_platform.xml"
 ARCSEC = np.pi / 180 / 3600
 
 
-class FixedDevice(threading.Thread):
-    """A navigator that answers a fixed attitude for every 10th SYNC it reads.
-
-    It reads the SYNC with cantools and the DBC (as any device would) and answers with
-    the packaged encoder: its frames are checked against cantools in test_navframes.
-    """
-
-    def __init__(self, channel: str, mat_je: np.ndarray, stop: threading.Event) -> None:
-        super().__init__(daemon=True)
-        self.bus = can.Bus(interface="virtual", channel=channel)
-        self.db = cantools.database.load_file(packaged_dbc())
-        self.sync = self.db.get_message_by_name("SYNC")
-        self.enc = NavEncoder("classic")
-        self.mat, self.stop = mat_je, stop
-        self.answered = 0
-
-    def run(self) -> None:
-        try:
-            while not self.stop.is_set():
-                msg = self.bus.recv(0.05)
-                if msg is None or msg.arbitration_id != self.sync.frame_id:
-                    continue
-                k = self.sync.decode(msg.data)["SampleIndex"]
-                if k % 10:
-                    continue
-                sol = NavSolution.from_mat_je(k, NavStatus.NAVIGATING, self.mat,
-                                              sigma_vertical_arcsec=10.0,
-                                              sigma_azimuth_arcmin=20.0)
-                for frame in self.enc.encode(sol):
-                    self.bus.send(frame)
-                self.answered += 1
-        finally:
-            self.bus.shutdown()
-
-
 def test_an_external_device_is_scored_with_the_errors_its_fixed_attitude_implies(tmp_path):
     # the body held fixed on the Earth: the truth is C(0) at every sample, so a device
     # answering C(0) turned by 20" of tilt and 30' of heading errs by that, every time
     channel = "live-external"
     mat0 = Rotation.from_euler("ZYX", [60.0, -1.0, -2.0], degrees=True).as_matrix()
-    turn = (Rotation.from_rotvec([20 * ARCSEC, 0, 0])
-            * Rotation.from_rotvec([0, 0, -30 * 60 * ARCSEC])).as_matrix()
     stop = threading.Event()
-    dev = FixedDevice(channel, turn @ mat0, stop)
+    dev = FixedDevice("virtual", channel, fixed_answer(mat0), stop)
     dev.start()
     try:
         run = run_hil(PAPER, channel=channel, duration=3.0, directory=tmp_path, dut="external",
-                      batch=False, overrides={"motion": "earth_fixed",
-                                              "initial_euler_seq": "ZYX",
-                                              "initial_euler_deg": [60.0, -1.0, -2.0]})
+                      batch=False, overrides=EARTH_FIXED)
     finally:
         stop.set()
         dev.join(5)
-    truth = np.load(tmp_path / "run" / "truth.npz")["mat_je"]
+    check_fixed_device_score(tmp_path, run.live, mat0, dev.answered)
+
+
+EARTH_FIXED = {"motion": "earth_fixed", "initial_euler_seq": "ZYX",
+               "initial_euler_deg": [60.0, -1.0, -2.0]}
+
+
+def fixed_answer(mat0: np.ndarray) -> np.ndarray:
+    """C(0) turned by 20" of tilt and 30' of heading (heading grows toward east)."""
+    return (Rotation.from_rotvec([20 * ARCSEC, 0, 0])
+            * Rotation.from_rotvec([0, 0, -30 * 60 * ARCSEC])).as_matrix() @ mat0
+
+
+def check_fixed_device_score(d, live: dict, mat0: np.ndarray, answered: int | None) -> None:
+    truth = np.load(d / "run" / "truth.npz")["mat_je"]
     np.testing.assert_allclose(truth, np.broadcast_to(mat0, truth.shape), atol=1e-12)
-    live = json.loads((tmp_path / "live.json").read_text())
-    assert live == run.live and live["verdict"] == "answered"
-    assert live["answers"] == dev.answered > 20
-    series = np.load(tmp_path / "live.npz")
+    assert json.loads((d / "live.json").read_text()) == live
+    assert live["verdict"] == "answered"
+    assert live["answers"] > 20 and (answered is None or live["answers"] == answered)
+    series = np.load(d / "live.npz")
     np.testing.assert_allclose(series["answer.vertical_arcsec"], 20.0, atol=0.02)
     np.testing.assert_allclose(series["answer.azimuth_arcmin"], 30.0, atol=0.01)
     assert live["last"]["sigma_azimuth_arcmin"] == pytest.approx(20.0, abs=0.01)
     assert live["within_3_sigma"] == {"vertical": 1.0, "azimuth": 1.0}
     assert live["time_to_10_arcmin_s"] is None  # 30' never gets within 10'
     assert live["missing_answers"] == 0
+
+
+@pytest.mark.socketcan
+@pytest.mark.slow
+def test_an_external_device_process_is_scored_on_socketcan(vcan, tmp_path):
+    """The device is its own process on the real bus, the world paced in real time."""
+    mat0 = Rotation.from_euler("ZYX", EARTH_FIXED["initial_euler_deg"], degrees=True).as_matrix()
+    np.save(tmp_path / "answer.npy", fixed_answer(mat0))
+    dev = subprocess.Popen([sys.executable, str(ROOT / "tests" / "fixed_device.py"),
+                            "socketcan", vcan, str(tmp_path / "answer.npy"), "20"],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "listening" in dev.stdout.readline()
+        run = run_hil(PAPER, interface="socketcan", channel=vcan, duration=8.0,
+                      directory=tmp_path / "r", dut="external", batch=False,
+                      overrides=EARTH_FIXED)
+    finally:
+        dev.terminate()
+        dev.wait(10)
+    assert run.meta["stream"]["elapsed_s"] >= 8.0  # real time
+    check_fixed_device_score(tmp_path / "r", run.live, mat0, None)
 
 
 def test_a_device_that_never_answers_ends_the_run_with_its_verdict(tmp_path):
