@@ -298,3 +298,154 @@ def integrate_attitude(
         rel = qmul(qconj(p[0])[None], p[1:]) / np.sum(p[0] ** 2)
         out[last + 1 :] = qmul(q[None], rel)
     return out
+
+
+# -- the online path: the same numbers at a small fixed cost per call -------------------
+
+
+def _product_maps() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The quaternion product as constant linear maps, (4, 16) and (3, 16).
+
+    ``qmul(a, b) = L(a) b`` with ``L(a) = (a @ LEFT).reshape(4, 4)``, and
+    ``qmul(p, (0, v)) = R(v) p`` with ``R(v) = (v @ RIGHT).reshape(4, 4)``, read off
+    :func:`qmul` itself.
+    """
+    eye = np.eye(4)
+    left = np.stack([qmul(e, eye).T for e in eye]).reshape(4, 16)  # row i: L(e_i)
+    right = np.stack([qmul(eye, e).T for e in eye[1:]]).reshape(3, 16)  # row i: R(e_(i+1))
+    return left, right
+
+
+_LEFT, _RIGHT = _product_maps()
+
+
+def _qmul_fast(a: NDArray, b: NDArray) -> NDArray[np.float64]:
+    """:func:`qmul` to rounding (a 4 x 4 matrix product: fewer array operations)."""
+    la = (a @ _LEFT).reshape(a.shape[:-1] + (4, 4))
+    return (la @ b[..., None])[..., 0]
+
+
+_NEGLIGIBLE = 2.0**-64
+"""What the online series' dropped terms may add, at most (a 64th of half an ulp of 1)."""
+
+
+def _series_coefficients(a: NDArray, reach: float) -> NDArray[np.float64]:
+    """:func:`_series`'s quaternion coefficients p_k, (b, _SERIES_TERMS + 1, 4).
+
+    The same recursion, ``(k+1) p_(k+1) = 1/2 sum_m p_(k-m) (x) (0, a_m)``, with the
+    products as 4 x 4 matrices on p side by side: one matrix-vector product a term
+    (p_j = 0 for j < 0 pads the first terms). It stops (the rest zero) once the terms
+    left cannot add :data:`_NEGLIGIBLE` at ``|tau| <= reach``: with ``t_j = |p_j|
+    reach^j`` and ``alpha = sum_m |a_m| reach^(m+1)``, ``t_(k+1) <= alpha / (2 (k+1))
+    max_(m < deg) t_(k-m)``, so once ``k + 1 > alpha`` every ``deg`` terms at least halve
+    the largest of the last ``deg``, W, and all the rest sum to at most ``2 deg W``.
+    """
+    nb, deg = a.shape[0], a.shape[1]
+    # [R(a_(deg-1)) .. R(a_0)] side by side, (b, 4, 4 deg): pairs with p_(k-deg+1) .. p_k
+    mats = (a[:, ::-1] @ _RIGHT).reshape(nb, deg, 4, 4)
+    big = np.ascontiguousarray(mats.transpose(0, 2, 1, 3)).reshape(nb, 4, 4 * deg)
+    pz = np.zeros((nb, deg - 1 + _SERIES_TERMS + 1, 4))  # p_j at j + deg - 1
+    pz[:, deg - 1, 0] = 1.0
+    alpha = float(np.max(np.linalg.norm(a, axis=-1) @ reach ** np.arange(1.0, deg + 1)))
+    sizes = [0.0] * (deg - 1) + [1.0]  # t_j bounds, |p| <= 2 max|component|
+    new = np.empty((nb, 4, 1))
+    for k in range(_SERIES_TERMS):
+        np.matmul(big, pz[:, k:k + deg].reshape(nb, 4 * deg, 1), out=new)
+        new *= 0.5 / (k + 1)
+        pz[:, k + deg] = new[..., 0]
+        sizes.append(2.0 * max(new.max(), -new.min()) * reach ** (k + 1))
+        if k + 1 > alpha and 2 * deg * max(sizes[-deg:]) < _NEGLIGIBLE:
+            break
+    return pz[:, deg - 1:]
+
+
+def _series_fast(a: NDArray, taus: ArrayLike) -> NDArray[np.float64]:
+    """:func:`_series` to rounding: p at ``taus``, shape (b, len(taus), 4)."""
+    taus = np.asarray(taus, float)
+    powers = taus[:, None] ** np.arange(_SERIES_TERMS + 1)
+    return powers @ _series_coefficients(a, float(np.max(np.abs(taus))))
+
+
+def _relative(p: NDArray) -> NDArray[np.float64]:
+    """``conj(p_0) (x) p_j / |p_0|^2`` for p of shape (b, t, 4): rotations from node 0."""
+    start = p[:, :1]
+    return _qmul_fast(qconj(start), p[:, 1:]) / np.sum(start * start, axis=-1)[..., None]
+
+
+def _chain(q: NDArray, dq: NDArray) -> NDArray[np.float64]:
+    """The chain of steps ``q <- q (x) dq_b``, normalized: q at each start and the end, (b + 1, 4).
+
+    In Python floats (a handful of steps a call: the array machinery would cost more).
+    """
+    out = np.empty((len(dq) + 1, 4))
+    a0, a1, a2, a3 = (float(x) for x in q)
+    out[0] = a0, a1, a2, a3
+    for b, (b0, b1, b2, b3) in enumerate(dq.tolist()):
+        c0 = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
+        c1 = a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2
+        c2 = a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1
+        c3 = a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0
+        nrm = (c0 * c0 + c1 * c1 + c2 * c2 + c3 * c3) ** 0.5
+        a0, a1, a2, a3 = c0 / nrm, c1 / nrm, c2 / nrm, c3 / nrm
+        out[b + 1] = a0, a1, a2, a3
+    return out
+
+
+def integrate_attitude_steps(
+    omega_dot: ArrayLike,
+    omega0: ArrayLike,
+    h: float,
+    order: int = 6,
+    variant: str = "panov",
+    q0: ArrayLike = (1.0, 0.0, 0.0, 0.0),
+) -> NDArray[np.float64]:
+    """:func:`integrate_attitude` to rounding, at a small fixed cost per call.
+
+    For the online navigator, which integrates a few steps at a time from the last
+    step end (``q0``, ``omega0`` there): the same steps, inner nodes and tail, with one
+    power series per step for all its nodes (:func:`_series_coefficients`: the products
+    as 4 x 4 matrices), the step rotations of the same variant (:func:`_step_panov`,
+    :func:`_step_taylor`, or the series' end for the others) and the chain of steps in
+    Python floats. Parameters and result as :func:`integrate_attitude`.
+    """
+    if variant not in VARIANTS:
+        raise ValueError(
+            f"kinematics variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
+    s = half_width(order)
+    wd = np.asarray(omega_dot, dtype=float)
+    n = wd.shape[0]
+    if wd.ndim != 2 or wd.shape[1] != 3:
+        raise ValueError(f"omega_dot must have shape (n, 3), got {wd.shape}")
+    if n < 2 * s + 1:
+        raise ValueError(f"need at least {2 * s + 1} samples for order {order}, got {n}")
+    from .quadrature import integrate
+
+    nb = (n - 1) // (2 * s)
+    idx = 2 * s * np.arange(nb)[:, None] + np.arange(2 * s + 1)
+    omega_nodes = integrate(wd, h, omega0, order)  # the tail's anchor too
+    a = taylor_coefficients(wd[idx], omega_nodes[: 2 * s * nb : 2 * s], 0, h, s)
+    rel = _relative(_series_fast(h * a, np.arange(2 * s + 1) - float(s)))  # (nb, 2s, 4)
+    if variant == "panov" and s == 2:
+        dq = _step_panov(a, h, s)
+    elif variant == "taylor":
+        dq = _step_taylor(a, h, s)
+    elif variant == "increments":
+        coef = np.linalg.solve(_increment_matrix(s), angle_increments(a, h, s))
+        dq = _relative(_series_fast(coef, [-float(s), float(s)]))[:, 0]
+    else:  # panov for s = 3: the series of the step's own polynomial
+        dq = rel[:, -1]
+    q = np.asarray(q0, float) / np.linalg.norm(q0)
+    ends = _chain(q, dq)
+    out = np.empty((n, 4))
+    steps = out[: 2 * s * nb].reshape(nb, 2 * s, 4)
+    steps[:, 0] = ends[:-1]
+    steps[:, 1:] = _qmul_fast(ends[:-1, None], rel[:, :-1])
+    out[2 * s * nb] = ends[-1]
+    m = n - 1 - 2 * s * nb
+    if m:  # the tail: last 2s+1 samples as the window, anchored at the last step end
+        last = 2 * s * nb
+        at = taylor_coefficients(wd[None, n - 2 * s - 1 :], omega_nodes[last][None],
+                                 2 * s - m, h, s)
+        p = _series_fast(h * at, np.arange(2 * s - m, 2 * s + 1) - float(s))
+        out[last + 1 :] = _qmul_fast(ends[-1][None], _relative(p)[0])
+    return out

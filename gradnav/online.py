@@ -38,37 +38,52 @@ the end-of-record azimuth sigma (~0.25' = 15").
 omega* and r_j are integrated online (:class:`~gradnav.quadrature.OnlineIntegrator`,
 the navigator's own rates); gaps are bridged as :class:`~gradnav.navigator.Navigator`
 does (:func:`~gradnav.quadrature.bridge` over at most :data:`MAX_BRIDGE_WIDTH` samples
-each side, kept in a bounded look-back buffer); a gap longer than :data:`MAX_GAP`
-samples is a FAULT. Psi(t_k, t0) is integrated with the same kinematics
-(:func:`~gradnav.kinematics.integrate_attitude`) step by step, from the rates corrected
+each side, kept in a bounded look-back buffer); a run of missing samples longer than
+:data:`MAX_GAP` is a FAULT. A frozen newtonmeter is found as the batch navigator finds
+it (:data:`gradnav.navigator.FROZEN_RUN` bit-identical readings while another's change):
+its samples are missing measurements from its first repeat, bridged, and the status
+DEGRADED; so every sample is held back FROZEN_RUN samples before it is integrated.
+:attr:`OnlineNavigator.health` counts what was missing, by the reason given to
+:meth:`~OnlineNavigator.push_gap`, the frozen newtonmeters, the bridges and the fault.
+
+Psi(t_k, t0) is integrated with the same kinematics, a few steps a call
+(:func:`~gradnav.kinematics.integrate_attitude_steps`: the numbers of
+:func:`~gradnav.kinematics.integrate_attitude` to rounding at a small fixed cost),
+from the rates corrected
 with the estimate current when the step is integrated (the batch corrects them with
 one estimate for the whole record): the difference is the change of Delta omega0 over
 the record times its length, ~2e-10 s^-1 x 150 s = 3e-8 rad (0.006"), and the walk's
 share of Psi (< 0.003") is neglected as in the batch.
 
-Not done online: frozen-newtonmeter detection (:data:`gradnav.navigator.FROZEN_RUN`;
-a receiver's flagged samples still come as gaps), the noise level after the start-up
-(it scales every row alike, so only the reported sigma would change), and the paper's
-k2, k3 (held at the start-up values, as the batch fit does).
+Not done online: the noise level after the start-up (it scales every row alike, so
+only the reported sigma would change), and the paper's k2, k3 (held at the start-up
+values, as the batch fit does).
 
-The answer lags the newest sample by the quadrature's block (2s samples), the
+Cost: a block has a fixed cost (the kinematics, the rows, the shift: ~1 ms) besides
+its per-sample one (the SRIF's QR, ~15 us), so samples pushed one at a time are taken
+in ``block`` at a time (the default, 32 samples, keeps ``gradnav navigate`` above
+100x real time; benchmarks/bench_online.py measures it).
+
+The answer lags the newest sample by FROZEN_RUN, the quadrature's block (2s samples), the
 kinematics' step and ``block``; :attr:`NavSolution.sample` says which sample it is.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import solve_triangular
-from scipy.linalg.lapack import dgeqrf
+from scipy.linalg.lapack import dgeqrf, dtrtri, dtrtrs
 from scipy.spatial.transform import Rotation
 
 from .errormodels import corrected, error_model
 from .exceptions import EstimationRefused, InputError
-from .kinematics import integrate_attitude
+from .kinematics import integrate_attitude_steps
 from .matching import Epochs, Problem
 from .methods import MethodContext, WholeRecord, method_sigma
 from .navconfig import NavConfig
+from .navigator import FROZEN_RUN
 from .orientation import earth_increment
 from .quadrature import Bridge, OnlineIntegrator, bridge, bridge_nodes, half_width
 from .smoother import (
@@ -197,7 +212,7 @@ class WalkSRIF:
     def covariance(self) -> NDArray[np.float64]:
         """Covariance of (w_k, theta), (3 + p, 3 + p) (w rows zero at sample 0)."""
         r, _ = self._rr
-        rinv = _tri_solve(r, np.eye(len(r)))
+        rinv = _tri_solve(r)
         cov = rinv @ rinv.T
         if self.n <= 1:
             out = np.zeros((3 + self.p, 3 + self.p))
@@ -223,11 +238,19 @@ def _qr_r(a: NDArray) -> NDArray[np.float64]:
     return qr
 
 
-def _tri_solve(r: NDArray, b: NDArray) -> NDArray[np.float64]:
-    if not np.all(np.isfinite(r)) or np.min(np.abs(np.diag(r))) <= 1e-12 * np.max(
-            np.abs(np.diag(r))):
+def _tri_solve(r: NDArray, b: NDArray | None = None) -> NDArray[np.float64]:
+    """``R^-1 b`` for upper-triangular R, or ``R^-1`` when b is None.
+
+    LAPACK's dtrtrs and dtrtri directly: scipy's solve_triangular with a matrix right-hand
+    side goes through a threaded BLAS whose start-up costs milliseconds on a busy host.
+    """
+    d = np.abs(np.diag(r))
+    if not np.all(np.isfinite(r)) or np.min(d) <= 1e-12 * np.max(d):
         raise np.linalg.LinAlgError("singular information (too little data yet)")
-    return solve_triangular(r, b)
+    x, info = dtrtri(r) if b is None else dtrtrs(r, b)
+    if info:
+        raise np.linalg.LinAlgError(f"triangular solve failed (LAPACK info {info})")
+    return x
 
 
 class OnlineNavigator:
@@ -250,6 +273,19 @@ class OnlineNavigator:
         block is filtered as soon as ``block`` new samples are known (the answer's extra
         lag when samples come one by one), and up to ``max_block`` at once when more
         are (push_many of a record: the fixed cost of a block is then shared).
+        :meth:`push` holds samples back until ``block`` of them are pending or the
+        answer is asked for (any property or :meth:`solution`): the work is done a
+        block at a time either way.
+
+    Attributes
+    ----------
+    status : NavStatus
+        INITIALISING, ALIGNING, NAVIGATING or FAULT (DEGRADED is :meth:`solution`'s, for
+        a while after a missing sample).
+    fault : str or None
+        Why the status is FAULT.
+    health : dict
+        What is missing and what was done about it (:attr:`health`).
 
     Raises
     ------
@@ -259,7 +295,7 @@ class OnlineNavigator:
     """
 
     def __init__(self, config: NavConfig, init_s: float = 10.0, max_init_s: float = 40.0,
-                 align_arcmin: float = 10.0, degraded_s: float = 5.0, block: int = 16,
+                 align_arcmin: float = 1.0, degraded_s: float = 5.0, block: int = 32,
                  max_block: int = 512) -> None:
         self.cfg = config
         self.h = config.sample_step_s
@@ -280,6 +316,7 @@ class OnlineNavigator:
         self._block = step * max(1, -(-int(block) // step))
         self._max_block = max(self._block, step * (int(max_block) // step))
         self._closed = False
+        self._t_j, self._u_j = config.t_j, config.earth_rate  # computed properties
         # the timeline: readings (bridged where missing) of samples [_base, _n)
         cap = 2 * _LOOKBACK + 2 * MAX_BRIDGE_WIDTH + 4 * MAX_GAP
         self._f = np.full((cap, 4, 3), np.nan)
@@ -291,7 +328,22 @@ class OnlineNavigator:
         self._released = 0  # samples whose integrals are known
         self._last_missing = -1  # the last missing sample's index
         self._extra: dict[int, NDArray] = {}  # walk step index -> extra variance (3,)
-        self.bridges_made = 0
+        self._bridges_made = 0
+        # push()'s samples not yet taken in (at most a block)
+        self._pend_f = np.empty((self._block, 4, 3))
+        self._pend = 0
+        # health: missing samples by reason (frozen ones counted as found), the runs of
+        # missing samples among the certain ones, the newtonmeters flagged or frozen
+        self._missing_kinds: dict[str, int] = {}
+        self._certain = 0  # samples whose presence is final (FROZEN_RUN behind the newest)
+        self._lost = 0  # missing among them
+        self._gaps = 0  # runs of missing samples among them
+        self._certain_last_ok = True  # whether the last certain sample is present
+        self._flagged: set[int] = set()
+        # frozen detection (as Navigator._check_frozen): the last reading, the repeats
+        self._fz_last = np.full((4, 3), np.nan)
+        self._fz_run = np.zeros(4, dtype=int)
+        self._frozen_nm: set[int] = set()
         # released, not yet filtered: readings, integrals, present (the first row is the
         # last kinematics step end once the filter runs)
         self._qf: list[NDArray] = []
@@ -299,21 +351,45 @@ class OnlineNavigator:
         self._qp: list[NDArray] = []
         self._q0 = 0  # sample index of the queue's first row
         self._bridges: list[Bridge] = []  # those made during the start-up buffer
-        self.status = NavStatus.INITIALISING
-        self.fault: str | None = None
+        self._status = NavStatus.INITIALISING
+        self._fault: str | None = None
         self._filter: WalkSRIF | None = None
         self._k = -1  # the last filtered sample
+        self._answer: tuple[tuple, NavSolution] | None = None  # solution()'s, by state
 
     # -- input -------------------------------------------------------------------------
     @property
     def n_samples(self) -> int:
         """Sample indices so far, present or missing (the next sample's index)."""
-        return self._n
+        return self._n + self._pend
 
     def push(self, t: float, specific_force: ArrayLike) -> None:
-        """Add one sample: time (s) and readings (4, 3) m/s^2."""
-        self.push_many(np.atleast_1d(np.asarray(t, dtype=float)),
-                       np.asarray(specific_force, dtype=float)[None])
+        """Add one sample: time (s) and readings (4, 3) m/s^2 (as :meth:`push_many`).
+
+        Checked at once; taken in when a block is pending or the answer is asked for.
+        """
+        if self._closed:
+            raise InputError("the record was finished: no more samples")
+        f = np.asarray(specific_force, dtype=float)
+        if f.shape != (4, 3):
+            raise ValueError(f"readings must have shape (4, 3), got {f.shape}")
+        if not np.isfinite(f).all():
+            raise ValueError("readings contain NaN or infinite values")
+        k = self._n + self._pend
+        expected = self.cfg.t0_s + k * self.h
+        if not abs(float(t) - expected) <= 1e-3 * self.h:
+            raise InputError(f"sample {k}: time {float(t):.9g} s is not the next sample time "
+                             f"{expected:.9g} s (readings out of order, or a gap not reported)")
+        self._pend_f[self._pend] = f
+        self._pend += 1
+        if self._pend == len(self._pend_f):
+            self._flush()
+
+    def _flush(self) -> None:
+        """Take in push()'s pending samples."""
+        if self._pend:
+            n, self._pend = self._pend, 0
+            self._take(self._pend_f[:n])
 
     def push_many(self, t: ArrayLike, specific_force: ArrayLike) -> None:
         """Add samples: times (n,) s and readings (n, 4, 3) m/s^2, consecutive, in order.
@@ -322,36 +398,64 @@ class OnlineNavigator:
         ------
         InputError
             For a time that is not the next sample time (as :meth:`Navigator.push_many`).
+        ValueError
+            For malformed readings.
         """
         if self._closed:
             raise InputError("the record was finished: no more samples")
+        self._flush()
         t = np.asarray(t, dtype=float).ravel()
         f = check_readings(specific_force)
         if len(t) != len(f):
             raise ValueError(f"{len(t)} times for {len(f)} readings")
+        expected = self.cfg.t0_s + (self._n + np.arange(len(t))) * self.h
+        bad = np.flatnonzero(np.abs(t - expected) > 1e-3 * self.h)
+        if len(bad):
+            k = bad[0]
+            raise InputError(f"sample {self._n + k}: time {float(t[k]):.9g} s is not the "
+                             f"next sample time {float(expected[k]):.9g} s (readings out "
+                             "of order, or a gap not reported)")
         for a in range(0, len(t), MAX_GAP):  # bounded pieces: the buffer never grows
-            tt, ff = t[a:a + MAX_GAP], f[a:a + MAX_GAP]
-            expected = self.cfg.t0_s + (self._n + np.arange(len(tt))) * self.h
-            bad = np.flatnonzero(np.abs(tt - expected) > 1e-3 * self.h)
-            if len(bad):
-                k = bad[0]
-                raise InputError(f"sample {self._n + k}: time {float(tt[k]):.9g} s is not the "
-                                 f"next sample time {float(expected[k]):.9g} s (readings out "
-                                 "of order, or a gap not reported)")
-            i = self._grow(len(ff))
-            self._f[i:i + len(ff)] = ff
-            self._p[i:i + len(ff)] = True
-            self._ok[i:i + len(ff)] = True
-            self._advance()
+            self._take(f[a:a + MAX_GAP])
 
-    def push_gap(self, count: int = 1, reason: str = "lost") -> None:
-        """Report ``count`` missing samples at the next indices (``reason`` for health)."""
-        del reason  # every kind of missing sample is the same to the filter
+    def _take(self, f: NDArray) -> None:
+        """Checked readings (j <= MAX_GAP, 4, 3) of the next samples into the timeline."""
+        if self._status == NavStatus.FAULT:
+            self._n += len(f)  # counted, nothing more
+            return
+        i = self._grow(len(f))
+        self._f[i:i + len(f)] = f
+        self._p[i:i + len(f)] = True
+        self._ok[i:i + len(f)] = True
+        self._check_frozen(self._n - len(f), f)
+        self._advance()
+
+    def push_gap(self, count: int = 1, reason: str = "lost",
+                 newtonmeters: Sequence[int] = ()) -> None:
+        """Report ``count`` missing samples at the next indices.
+
+        Parameters
+        ----------
+        count : int
+            Samples missing.
+        reason : str
+            ``lost`` (not received), ``invalid`` or ``saturated`` (flagged): counted by
+            reason in :attr:`health`.
+        newtonmeters : sequence of int
+            The newtonmeters whose readings were flagged (listed in :attr:`health`).
+        """
         count = int(count)
         if count < 1:
             raise ValueError(f"a gap must have at least 1 sample, got {count}")
+        self._flush()
+        self._missing_kinds[reason] = self._missing_kinds.get(reason, 0) + count
+        self._flagged.update(int(k) for k in newtonmeters)
+        if self._status == NavStatus.FAULT:
+            self._n += count
+            return
         if count > MAX_GAP:
-            self._fail(f"a gap of {count} samples at sample {self._n}: longer than "
+            self._n += count
+            self._fail(f"a gap of {count} samples at sample {self._n - count}: longer than "
                        f"{MAX_GAP}, cannot be bridged")
             return
         i = self._grow(count)
@@ -360,6 +464,42 @@ class OnlineNavigator:
         self._ok[i:i + count] = False
         self._last_missing = self._n - 1
         self._advance()
+
+    def _check_frozen(self, start: int, f: NDArray) -> None:
+        """Samples ``start ..`` (readings f): a frozen newtonmeter's are missing.
+
+        As :meth:`gradnav.navigator.Navigator._check_frozen`: a newtonmeter whose three
+        readings repeat bit for bit for :data:`~gradnav.navigator.FROZEN_RUN` samples
+        while another's change is missing from its first repeat until it changes.
+        """
+        prev = np.concatenate([self._fz_last[None], f[:-1]])
+        same = np.all(f == prev, axis=2)  # (j, 4)
+        self._fz_last = f[-1].copy()
+        if not same.any():
+            self._fz_run[:] = 0
+            return
+        b0, run = self._base, self._fz_run
+        for i in range(len(f)):
+            row = same[i]
+            if row.all():  # the world, not one sensor, stands still: tells nothing
+                continue
+            run = np.where(row, run + 1, 0)
+            k = start + i
+            frozen = np.flatnonzero(run >= FROZEN_RUN)
+            if len(frozen):
+                lo = k  # from the first repeat of a newly frozen one, else this sample
+                for nm in frozen.tolist():
+                    first = k - int(run[nm]) + 1  # its first repeat
+                    if run[nm] == FROZEN_RUN:
+                        self._frozen_nm.add(nm)
+                        lo = min(lo, first)
+                newly = int(np.count_nonzero(self._p[lo - b0:k + 1 - b0]))
+                self._missing_kinds["frozen"] = self._missing_kinds.get("frozen", 0) + newly
+                self._p[lo - b0:k + 1 - b0] = False
+                self._ok[lo - b0:k + 1 - b0] = False
+                self._f[lo - b0:k + 1 - b0] = np.nan
+                self._last_missing = max(self._last_missing, k)
+        self._fz_run = run
 
     def _grow(self, count: int) -> int:
         """Room for ``count`` more samples; returns the row of the first."""
@@ -380,10 +520,25 @@ class OnlineNavigator:
 
         ``closing``: the record's end; bridge with the samples there are and flush.
         """
-        if self.status == NavStatus.FAULT:
+        if self._status == NavStatus.FAULT:
             return
         b0 = self._base
-        pos, certain = self._fed, self._n
+        # samples within FROZEN_RUN of the newest may still turn out frozen
+        certain = self._n if closing else max(self._n - FROZEN_RUN, self._certain)
+        if certain > self._certain:
+            self._count_missing(self._p[self._certain - b0:certain - b0])
+            self._certain = certain
+        if self._n and not self._ok[self._n - 1 - b0]:
+            ok = np.flatnonzero(self._ok[self._fed - b0:self._n - b0])
+            run = self._n - (self._fed + int(ok[-1]) + 1 if len(ok) else self._fed)
+            if run > MAX_GAP:
+                frozen = np.flatnonzero(self._fz_run >= FROZEN_RUN).tolist()
+                why = (f"newtonmeter {', '.join(map(str, frozen))} frozen" if frozen
+                       else "samples missing")
+                self._fail(f"{why} for {run} samples up to sample {self._n - 1}: longer "
+                           f"than {MAX_GAP}, cannot be bridged")
+                return
+        pos = self._fed
         while True:
             miss = np.flatnonzero(~self._ok[pos - b0:certain - b0])
             if not len(miss):
@@ -422,6 +577,17 @@ class OnlineNavigator:
         if len(vals) or closing:
             self._consume(closing)
 
+    def _count_missing(self, present: NDArray) -> None:
+        """Health's counters over newly certain samples (``present`` (j,) bool)."""
+        if present.all():
+            self._certain_last_ok = True
+            return
+        miss = ~present
+        self._lost += int(np.count_nonzero(miss))
+        prev = np.concatenate([[self._certain_last_ok], present[:-1]])
+        self._gaps += int(np.count_nonzero(miss & prev))
+        self._certain_last_ok = bool(present[-1])
+
     def _bridge(self, first: int, count: int, width: int, limit: int) -> bool:
         """Fill samples ``first .. first + count - 1`` (as :meth:`Navigator._bridge`)."""
         order, b0 = self.cfg.quadrature_order, self._base
@@ -440,8 +606,8 @@ class OnlineNavigator:
                               fill=f.reshape(len(f), 12))
         self._f[first - b0:end - b0] = filled.reshape(count, 4, 3)
         self._ok[first - b0:end - b0] = True
-        self.bridges_made += 1
-        if self.status == NavStatus.INITIALISING:
+        self._bridges_made += 1
+        if self._status == NavStatus.INITIALISING:
             self._bridges.append(info)
         # the walk's steps from the sample before the gap to the one after it
         # (gradnav.smoother.bridge_step_var)
@@ -452,8 +618,8 @@ class OnlineNavigator:
         return True
 
     def _fail(self, why: str) -> None:
-        self.status = NavStatus.FAULT
-        self.fault = why
+        self._status = NavStatus.FAULT
+        self._fault = why
         self._qf, self._qy, self._qp = [], [], []
 
     # -- the estimator -----------------------------------------------------------------
@@ -463,7 +629,7 @@ class OnlineNavigator:
         return f, y, p
 
     def _consume(self, final: bool = False) -> None:
-        if self.status == NavStatus.FAULT:
+        if self._status == NavStatus.FAULT:
             return
         n_q = sum(len(a) for a in self._qp)
         if self._filter is None:
@@ -495,6 +661,7 @@ class OnlineNavigator:
         navigator takes no more samples. Returns :meth:`solution`.
         """
         if not self._closed:
+            self._flush()
             self._closed = True
             self._advance(closing=True)
         return self.solution()
@@ -547,7 +714,7 @@ class OnlineNavigator:
         self._filter_block(f[:nb + 1], y[:nb + 1], p[:nb + 1], new_from=0, shift=False)
         self._qf, self._qy, self._qp = [f[nb:]], [y[nb:]], [p[nb:]]
         self._q0 = nb
-        self.status = NavStatus.ALIGNING
+        self._status = NavStatus.ALIGNING
         self._shift()
         self._consume(final)
 
@@ -566,8 +733,8 @@ class OnlineNavigator:
                     y[:, 3:].reshape(n, m, 3))
         dw0, c, _ = self.problem.split(self._theta)
         n_c, w_c = corrected(ep.n_star, ep.omega_star, ep.q, ep.r, dw0, c)
-        q = integrate_attitude(vee(n_c), w_c[0], self.h, cfg.kinematics_order,
-                               cfg.kinematics_variant, q0=self._psi_q)
+        q = integrate_attitude_steps(vee(n_c), w_c[0], self.h, cfg.kinematics_order,
+                                     cfg.kinematics_variant, q0=self._psi_q)
         # the last whole step, for the record's tail (finish)
         last = (n - 1) // self._step * self._step
         lo = last - self._step
@@ -578,12 +745,12 @@ class OnlineNavigator:
         new = slice(new_from, n)
         psi = Rotation.from_quat(q[new], scalar_first=True).as_matrix()
         ep = ep.select(new)
-        fm = earth_increment(ep.t, cfg.t0_s, cfg.earth_rate)
+        fm = earth_increment(ep.t, cfg.t0_s, self._u_j)
         ft = np.swapaxes(fm, -1, -2)
         ub = ft[:, None] @ self._basis @ fm[:, None]
         epw = Epochs(ep.t, ep.n_star, ep.omega_star - self._w, ep.q, ep.r)
         _, rw, jw, jt = tensor_rows(self.problem, epw, self._theta, self._free, self._sc,
-                                    self._mat, psi, ft @ cfg.t_j @ fm, self._lw, ub, self._u)
+                                    self._mat, psi, ft @ self._t_j @ fm, self._lw, ub, self._u)
         rows = np.concatenate([jw, jt, rw[:, :, None]], axis=2)
         present = p[new]
         upd = self._filter.update
@@ -615,40 +782,92 @@ class OnlineNavigator:
 
     # -- output ------------------------------------------------------------------------
     @property
+    def status(self) -> NavStatus:
+        """INITIALISING, ALIGNING, NAVIGATING or FAULT (:meth:`solution` adds DEGRADED)."""
+        self._flush()
+        if self._status == NavStatus.ALIGNING:
+            self.solution()  # the switch to NAVIGATING is the answer's
+        return self._status
+
+    @property
+    def fault(self) -> str | None:
+        """Why the status is FAULT (None otherwise)."""
+        self._flush()
+        return self._fault
+
+    @property
+    def bridges_made(self) -> int:
+        """Gaps bridged so far."""
+        self._flush()
+        return self._bridges_made
+
+    @property
+    def health(self) -> dict:
+        """What is missing and what was done about it, so far.
+
+        ``lost_samples``: missing samples (lost, flagged or frozen) among those whose
+        presence is final (all but the newest :data:`~gradnav.navigator.FROZEN_RUN`
+        before :meth:`finish`); ``gap_count``: runs of them; ``missing_by_kind``: samples
+        by the reason :meth:`push_gap` was given, and ``frozen`` (found by the
+        navigator); ``bridges``: gaps bridged; ``flagged_newtonmeters``,
+        ``frozen_newtonmeters``: indices (0..3) ever flagged by the receiver or found
+        frozen; ``frozen_now``: those frozen at the newest sample; ``fault``: the FAULT's
+        reason or None.
+        """
+        self._flush()
+        return {
+            "lost_samples": self._lost,
+            "gap_count": self._gaps,
+            "missing_by_kind": dict(self._missing_kinds),
+            "bridges": self._bridges_made,
+            "flagged_newtonmeters": sorted(self._flagged),
+            "frozen_newtonmeters": sorted(self._frozen_nm),
+            "frozen_now": np.flatnonzero(self._fz_run >= FROZEN_RUN).tolist(),
+            "fault": self._fault,
+        }
+
+    @property
     def sample(self) -> int:
         """The last sample the estimate refers to (-1 before the start-up)."""
+        self._flush()
         return self._k
 
     @property
     def theta(self) -> NDArray[np.float64]:
         """Delta omega0 (s^-1), c[, k2, k3] at the last filtered sample."""
+        self._flush()
         return self._theta.copy()
 
     @property
     def mat_ref(self) -> NDArray[np.float64]:
         """C* = C(t0), mat_je."""
+        self._flush()
         return self._mat.copy()
 
     @property
     def walk(self) -> NDArray[np.float64]:
         """W at the last filtered sample, s^-1."""
+        self._flush()
         return self._w.copy()
 
     @property
     def covariance(self) -> NDArray[np.float64]:
         """Covariance of (Delta omega0, c, attitude, u), as ``SmoothResult.cov``."""
+        self._flush()
         cov = self._filter.covariance()[3:, 3:]
         return cov * np.outer(self._sc, self._sc)
 
     @property
     def mat_je(self) -> NDArray[np.float64]:
         """The attitude at the last filtered sample, ``C = F C* Psi`` (3, 3)."""
+        self._flush()
         _, psi, fm, _, _ = self._last
         return fm @ self._mat @ psi
 
     @property
     def rate(self) -> NDArray[np.float64]:
         """Omega (s^-1) at the last filtered sample: ``omega* - Delta omega0 - r_j c_j - W``."""
+        self._flush()
         _, _, _, w_star, r = self._last
         dw0, c, _ = self.problem.split(self._theta)
         return w_star - dw0 - c @ r - self._w
@@ -669,17 +888,25 @@ class OnlineNavigator:
         return sig
 
     def solution(self) -> NavSolution:
-        """The current answer (:class:`~gradnav.solution.NavSolution`)."""
-        if self._filter is None or self.status == NavStatus.FAULT:
-            return NavSolution(max(self._k, self._released - 1), self.status, 0.0, 0.0, 0.0)
+        """The current answer (:class:`~gradnav.solution.NavSolution`).
+
+        The same object again while nothing new was filtered (asked at the publishing
+        rate, it is computed once a block).
+        """
+        self._flush()
+        if self._filter is None or self._status == NavStatus.FAULT:
+            return NavSolution(max(self._k, self._released - 1), self._status, 0.0, 0.0, 0.0)
+        degraded = self._k <= self._last_missing + self._degraded_n
+        key = (self._k, self._status, degraded)
+        if self._answer is not None and self._answer[0] == key:
+            return self._answer[1]
         sig = self.sigma()
         az = sig["azimuth_arcmin"]
-        if self._k <= self._last_missing + self._degraded_n:
-            status = NavStatus.DEGRADED
-        elif self.status == NavStatus.ALIGNING and az < self.align_arcmin:
-            status = self.status = NavStatus.NAVIGATING
-        else:
-            status = self.status
-        return NavSolution.from_mat_je(self._k, status, self.mat_je,
-                                       sigma_vertical_arcsec=sig["vertical_arcsec"],
-                                       sigma_azimuth_arcmin=az, rate=self.rate)
+        if self._status == NavStatus.ALIGNING and az < self.align_arcmin:
+            self._status = NavStatus.NAVIGATING
+        status = NavStatus.DEGRADED if degraded else self._status
+        sol = NavSolution.from_mat_je(self._k, status, self.mat_je,
+                                      sigma_vertical_arcsec=sig["vertical_arcsec"],
+                                      sigma_azimuth_arcmin=az, rate=self.rate)
+        self._answer = ((self._k, self._status, degraded), sol)
+        return sol

@@ -103,3 +103,32 @@ def test_bad_input():
         integrate_attitude(np.zeros((9, 3)), np.zeros(3), 0.1, 6, "euler")
     with pytest.raises(ValueError, match="at least 7 samples"):
         integrate_attitude(np.zeros((5, 3)), np.zeros(3), 0.1, 8)
+
+
+@pytest.mark.parametrize("order", (6, 8))
+@pytest.mark.parametrize("variant", kin.VARIANTS)
+def test_the_online_steps_are_integrate_attitude_to_rounding(variant, order):
+    """integrate_attitude_steps: the same numbers, whole and a few steps a call.
+
+    The §6 motion (|omega| up to 0.9 s^-1) at 100 Hz and, with large rates, at 10 Hz;
+    records that end inside a step (the tail); and the online use: blocks of whole
+    steps, each from the last one's end (q0) and omega there (the quadrature's).
+    """
+    from gradnav.kinematics import integrate_attitude_steps
+
+    s = order // 2 - 1
+    for h, n in ((0.01, 4 * s * 25 + 1), (0.01, 4 * s * 3 + 2), (0.1, 4 * s * 5 + 2 * s - 1)):
+        t = 0.3 + np.arange(n) * h
+        q0 = np.array([0.6, -0.3, 0.5, 0.4])
+        ref = integrate_attitude(wd(t), w(t[0]), h, order, variant, q0=q0)
+        got = integrate_attitude_steps(wd(t), w(t[0]), h, order, variant, q0=q0)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=2e-15)
+    # block by block (whole steps of 2s samples; the last block has the tail)
+    t = 0.3 + np.arange(4 * s * 25 + 3) * 0.01
+    ref = integrate_attitude(wd(t), w(t[0]), 0.01, order, variant)
+    omega = integrate(wd(t), 0.01, w(t[0]), order)
+    q, lo = np.array([1.0, 0, 0, 0]), 0
+    for hi in (2 * s * 3, 2 * s * 4, 2 * s * 11, 2 * s * 40, len(t) - 1):
+        got = integrate_attitude_steps(wd(t[lo:hi + 1]), omega[lo], 0.01, order, variant, q0=q)
+        np.testing.assert_allclose(got, ref[lo:hi + 1], rtol=0, atol=4e-15)
+        q, lo = got[-1], hi

@@ -56,8 +56,7 @@ def records():
         run = simulate(ROOT / "models" / "paper1993.xml", duration=150.0, seed=seed)
         cfg = from_dict(run.nav, "run.nav")
         batch = estimate(cfg, run.t, run.specific_force, methods=("whole_record", "smoothed"))
-        # at 10 s the azimuth sigma is already ~5' (seed 0): align at 2' to see ALIGNING
-        nav = OnlineNavigator(cfg, align_arcmin=2.0)
+        nav = OnlineNavigator(cfg)  # ALIGNING until 1' of azimuth (~5' at 10 s)
         statuses = []
         for a in range(0, len(run.t), 50):  # 0.5 s at a time, answer after each
             nav.push_many(run.t[a:a + 50], run.specific_force[a:a + 50])
@@ -107,7 +106,7 @@ def test_status_goes_initialising_aligning_navigating_and_sigma_shrinks(records)
     # no going back once navigating
     assert all(k == NavStatus.NAVIGATING for k in kinds[first[NavStatus.NAVIGATING]:])
     az = np.array([a for _, s, a in statuses if s != NavStatus.INITIALISING])
-    assert az[0] > 2.0 > az[-1]
+    assert az[0] > 1.0 > az[-1]
     assert az[-1] < 0.1 * az[0]
     # sigma shrinks: every 10 s smaller than 10 s before
     every = az[::20]
