@@ -2,17 +2,22 @@
 
     .venv/bin/python benchmarks/bench_online.py [--duration 150] [--long 3600] [--seed 0]
 
-The §7 record (``--duration`` s) fed in pieces of 1 s (``push_many``) and sample by
-sample (``push``, as the CAN receiver feeds it), then ``finish()``: x real time. Then a
-long record (``--long`` s, the same scenario simulated that long) fed in 1 s pieces,
-timed, and again under tracemalloc: the navigator's peak traced memory after 10 %% of
-the record and after all of it (constant memory: the two agree), and the process's
-ru_maxrss.
+The §7 record (``--duration`` s) fed three ways, then ``finish()``: in pieces of 1 s
+(``push_many``), sample by sample (``push``, as the CAN receiver feeds it), and sample
+by sample with the answer asked for at 10 Hz (``solution()``, as ``gradnav navigate``
+publishes it): x real time by the wall clock and by the process's CPU time (on a
+shared host the CPU figure is the one that says what the navigator costs; the load
+average is printed), and the answer's lag (newest sample minus the answer's) at 10 Hz.
+Then a long record (``--long`` s, the same scenario simulated that long) in 1 s pieces
+and sample by sample at 10 Hz, timed, and again in pieces under tracemalloc: the
+navigator's peak traced memory after 10 %% of the record and after all of it
+(constant memory: the two agree), and the process's ru_maxrss.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import time
 import tracemalloc
@@ -22,19 +27,39 @@ from gradnav.navconfig import from_dict
 from gradnav.online import OnlineNavigator
 
 SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
+ANSWER_HZ = 10.0  # gradnav navigate's default publishing rate
 
 
-def _feed(cfg, t, f, piece: int) -> tuple[float, OnlineNavigator]:
+def _feed(cfg, t, f, piece: int, answer_every: int = 0) -> tuple[float, float, list,
+                                                                     OnlineNavigator]:
+    """Wall and CPU seconds to feed and finish; the lags (samples) of the answers asked."""
     nav = OnlineNavigator(cfg)
-    t0 = time.perf_counter()
+    lags = []
+    w0, c0 = time.perf_counter(), time.process_time()
     if piece == 1:
         for k in range(len(t)):
             nav.push(t[k], f[k])
+            if answer_every and k % answer_every == answer_every - 1:
+                lags.append(k - nav.solution().sample)
     else:
         for lo in range(0, len(t), piece):
             nav.push_many(t[lo:lo + piece], f[lo:lo + piece])
     nav.finish()
-    return time.perf_counter() - t0, nav
+    return time.perf_counter() - w0, time.process_time() - c0, lags, nav
+
+
+def _report(span: float, label: str, wall: float, cpu: float, lags: list,
+            nav: OnlineNavigator) -> None:
+    sol = nav.solution()
+    lag = ""
+    if lags:
+        h = nav.cfg.sample_step_s
+        after = lags[len(lags) // 10:]  # the start-up's answers lag by its buffer
+        lag = (f", answer lag {sum(after) / len(after) * h:.2f} s mean, "
+               f"{max(after) * h:.2f} s max")
+    print(f"{span:.0f} s record, {label}: {wall:.2f} s, {span / wall:.0f}x real time "
+          f"(CPU {cpu:.2f} s, {span / cpu:.0f}x){lag}; status {sol.status.name}, "
+          f"sigma {sol.sigma_vertical_arcsec:.3f}\" {sol.sigma_azimuth_arcmin:.3f}'")
 
 
 def main(argv=None) -> int:
@@ -45,23 +70,24 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from testbed.simulation import simulate
 
+    load = " ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"load average {load} on {os.cpu_count()} CPUs")
     run = simulate(SCENARIO, duration=a.duration, seed=a.seed)
     cfg = from_dict(run.nav, "run.nav")
     span = run.t[-1] - run.t[0]
     per_s = int(round(1.0 / cfg.sample_step_s))
-    for label, piece in (("push_many (1 s pieces)", per_s), ("push (sample by sample)", 1)):
-        el, nav = _feed(cfg, run.t, run.specific_force, piece)
-        sol = nav.solution()
-        print(f"{span:.0f} s record, {label}: {el:.2f} s, {span / el:.0f}x real time "
-              f"(status {sol.status.name}, sigma {sol.sigma_vertical_arcsec:.3f}\" "
-              f"{sol.sigma_azimuth_arcmin:.3f}')")
+    every = int(round(per_s / ANSWER_HZ))
+    ways = (("push_many (1 s pieces)", per_s, 0), ("push (sample by sample)", 1, 0),
+            (f"push + solution() at {ANSWER_HZ:.0f} Hz", 1, every))
+    for label, piece, ans in ways:
+        _report(span, label, *_feed(cfg, run.t, run.specific_force, piece, ans))
     t_sim = time.perf_counter()
     run = simulate(SCENARIO, duration=a.long, seed=a.seed)
     t_sim = time.perf_counter() - t_sim
     span = run.t[-1] - run.t[0]
-    el, nav = _feed(cfg, run.t, run.specific_force, per_s)
-    print(f"{span:.0f} s record (simulated in {t_sim:.0f} s): {el:.1f} s, "
-          f"{span / el:.0f}x real time, {len(run.t)} samples")
+    print(f"{span:.0f} s record: {len(run.t)} samples, simulated in {t_sim:.0f} s")
+    for label, piece, ans in (ways[0], ways[2]):
+        _report(span, label, *_feed(cfg, run.t, run.specific_force, piece, ans))
     nav = OnlineNavigator(cfg)
     n, tenth = len(run.t), len(run.t) // 10
     tracemalloc.start()

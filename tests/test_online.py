@@ -1,5 +1,6 @@
 """The online navigator (gradnav.online) against the batch smoother and the truth."""
 
+import copy
 import tracemalloc
 
 import numpy as np
@@ -9,7 +10,7 @@ from _support import ROOT
 from gradnav.attitude import azimuth_error_arcmin, vertical_error_arcsec
 from gradnav.navconfig import from_dict
 from gradnav.navigator import estimate
-from gradnav.online import OnlineNavigator, WalkSRIF
+from gradnav.online import MAX_GAP, OnlineNavigator, WalkSRIF
 from gradnav.smoother import solve_linear
 from gradnav.solution import NavStatus
 
@@ -169,3 +170,139 @@ def test_memory_is_constant_in_the_record_length(records):
     (c30, p30), (c120, p120) = peaks
     assert abs(p120 - p30) < 200_000, peaks  # 90 s more would be ~60 MB at 7 KB a sample
     assert abs(c120 - c30) < 100_000, peaks
+
+
+def test_push_one_at_a_time_is_push_many_a_block_at_a_time(records):
+    """push() checks each sample at once and takes them in a block at a time."""
+    from gradnav.exceptions import InputError
+
+    run = records[0][0]
+    cfg = from_dict(run.nav, "run.nav")
+    n = 3001
+    one, blocks = OnlineNavigator(cfg), OnlineNavigator(cfg)
+    for k in range(n):
+        one.push(run.t[k], run.specific_force[k])
+    assert one.n_samples == n
+    with pytest.raises(InputError, match=f"sample {n}: time"):
+        one.push(run.t[n + 1], run.specific_force[n + 1])  # sample n skipped
+    with pytest.raises(ValueError, match="shape"):
+        one.push(run.t[n], run.specific_force[n, :3])
+    step = 32  # the default block
+    for lo in range(0, n // step * step, step):
+        blocks.push_many(run.t[lo:lo + step], run.specific_force[lo:lo + step])
+    blocks.push_many(run.t[n // step * step:n], run.specific_force[n // step * step:n])
+    assert one.sample == blocks.sample > n - 60
+    np.testing.assert_array_equal(one.mat_je, blocks.mat_je)
+    np.testing.assert_array_equal(one.theta, blocks.theta)
+    assert one.solution() is one.solution()  # nothing new: the same answer
+
+
+def _online_health(cfg, run, pieces):
+    """Feed ``pieces`` (("samples", lo, hi) | ("gap", count, reason, nms)) online and batch.
+
+    Returns the online navigator, its (sample, status) after each piece, and the batch
+    Navigator's health for the same input (the oracle of the counts).
+    """
+    from gradnav.navigator import Navigator
+
+    nav, batch = OnlineNavigator(cfg, degraded_s=5.0), Navigator(cfg, methods=("whole_record",))
+    seen = []
+    for piece in pieces:
+        if piece[0] == "gap":
+            _, count, reason, nms = piece
+            nav.push_gap(count, reason, nms)
+            batch.push_gap(count, reason, nms)
+            continue
+        _, lo, hi = piece
+        for a in range(lo, hi, 100):
+            b = min(a + 100, hi)
+            nav.push_many(run.t[a:b], run.specific_force[a:b])
+            batch.push_many(run.t[a:b], run.specific_force[a:b])
+            sol = nav.solution()
+            seen.append((sol.sample, sol.status))
+    nav.finish()
+    return nav, seen, batch.result().health
+
+
+def test_gap_reasons_are_kept_in_health(records):
+    """Lost, invalid and saturated samples: counted by reason, as the batch navigator does."""
+    run, batch, _, _ = records[1]
+    cfg = from_dict(run.nav, "run.nav")
+    n = len(run.t)
+    pieces = [("samples", 0, 4000), ("gap", 2, "lost", ()), ("samples", 4002, 6000),
+              ("gap", 3, "invalid", (1,)), ("samples", 6003, 9000),
+              ("gap", 1, "saturated", (1, 3)), ("samples", 9001, n)]
+    nav, seen, oracle = _online_health(cfg, run, pieces)
+    h = nav.health
+    assert h["missing_by_kind"] == oracle["missing_by_kind"] == {
+        "lost": 2, "invalid": 3, "saturated": 1}
+    assert h["lost_samples"] == oracle["lost_samples"] == 6
+    assert h["gap_count"] == oracle["gap_count"] == 3
+    assert h["bridges"] == nav.bridges_made == 3
+    assert h["flagged_newtonmeters"] == [1, 3]
+    assert h["frozen_newtonmeters"] == [] and h["fault"] is None
+    assert any(s == NavStatus.DEGRADED for _, s in seen)
+    assert seen[-1][1] == NavStatus.NAVIGATING
+    b = batch.methods["smoothed"]
+    assert abs(azimuth_error_arcmin(nav.mat_je, b.mat_je)) < 0.5 * b.sigma["azimuth_arcmin"]
+
+
+def test_a_frozen_newtonmeter_is_missing_measurements(records):
+    """Newtonmeter 2 repeats its reading for 39 samples at 70 s: found, bridged, DEGRADED."""
+    run, batch, _, _ = records[2]
+    cfg = from_dict(run.nav, "run.nav")
+    a, reps = 7000, 39
+    frozen = copy.deepcopy(run)
+    frozen.specific_force = run.specific_force.copy()
+    frozen.specific_force[a + 1:a + 1 + reps, 2] = run.specific_force[a, 2]
+    nav, seen, oracle = _online_health(cfg, frozen, [("samples", 0, len(run.t))])
+    h = nav.health
+    assert h["frozen_newtonmeters"] == [2] and h["frozen_now"] == []
+    assert h["missing_by_kind"] == oracle["missing_by_kind"] == {"frozen": reps}
+    assert h["lost_samples"] == oracle["lost_samples"] == reps
+    assert h["gap_count"] == oracle["gap_count"] == 1
+    assert h["bridges"] == 1 and h["fault"] is None
+    assert oracle["newtonmeters"][2]["degraded"]
+    degraded = [k for k, s in seen if s == NavStatus.DEGRADED]
+    # from when it is found (the answer lags the newest sample by up to a piece)
+    assert degraded and a - 100 < min(degraded) < a + reps + 200
+    assert max(degraded) <= a + reps + 500 + 100
+    assert seen[-1][1] == NavStatus.NAVIGATING
+    sig, c_end = nav.sigma(), run.truth["mat_je"][-1]
+    assert vertical_error_arcsec(nav.mat_je, c_end) < 3 * sig["vertical_arcsec"]
+    assert abs(azimuth_error_arcmin(nav.mat_je, c_end)) < 3 * sig["azimuth_arcmin"]
+    b = batch.methods["smoothed"]
+    assert abs(azimuth_error_arcmin(nav.mat_je, b.mat_je)) < 0.5 * b.sigma["azimuth_arcmin"]
+
+
+def test_what_cannot_be_bridged_is_a_fault_with_its_reason(records):
+    run = records[0][0]
+    cfg = from_dict(run.nav, "run.nav")
+    t, f = run.t, run.specific_force
+    # one gap reported longer than MAX_GAP
+    nav = OnlineNavigator(cfg)
+    nav.push_many(t[:1500], f[:1500])
+    nav.push_gap(MAX_GAP + 1)
+    assert nav.status == NavStatus.FAULT == nav.solution().status
+    assert f"a gap of {MAX_GAP + 1} samples at sample 1500" in nav.health["fault"]
+    k = 1500 + MAX_GAP + 1
+    nav.push_many(t[k:k + 10], f[k:k + 10])  # counted, nothing more
+    assert nav.n_samples == k + 10 and nav.status == NavStatus.FAULT
+    # many short gaps in a row, longer than MAX_GAP in all
+    nav = OnlineNavigator(cfg)
+    nav.push_many(t[:1500], f[:1500])
+    for _ in range(MAX_GAP):
+        nav.push_gap(1)
+    assert nav.status == NavStatus.ALIGNING
+    nav.push_gap(1, "invalid", (0,))
+    assert nav.status == NavStatus.FAULT
+    assert f"samples missing for {MAX_GAP + 1} samples" in nav.fault
+    assert nav.health["missing_by_kind"] == {"lost": MAX_GAP, "invalid": 1}
+    # a newtonmeter frozen for longer than that
+    g = f[:3000].copy()
+    g[1001:, 0] = g[1000, 0]
+    nav = OnlineNavigator(cfg)
+    nav.push_many(t[:3000], g)
+    assert nav.status == NavStatus.FAULT
+    assert nav.fault.startswith("newtonmeter 0 frozen for")
+    assert nav.health["frozen_now"] == [0] == nav.health["frozen_newtonmeters"]
