@@ -39,6 +39,9 @@ global order 2s + 2 (6 for s = 2, 8 for s = 3), as convergence tests prove:
 
 Attitude at the inner nodes of a step (needed to average at every sample) comes from
 the power series of the step's polynomial for every variant.
+
+:func:`integrate_attitude_steps` gives the same numbers to rounding at a small fixed
+cost per call, for the online navigator, which integrates a few steps at a time.
 """
 
 from __future__ import annotations

@@ -61,8 +61,9 @@ values, as the batch fit does).
 
 Cost: a block has a fixed cost (the kinematics, the rows, the shift: ~1 ms) besides
 its per-sample one (the SRIF's QR, ~15 us), so samples pushed one at a time are taken
-in ``block`` at a time (the default, 32 samples, keeps ``gradnav navigate`` above
-100x real time; benchmarks/bench_online.py measures it).
+in ``block`` at a time (the default, 32 samples: pushed one at a time and answering
+at 10 Hz, ~110x real time of CPU, the answer 0.26 s behind on average;
+benchmarks/bench_online.py measures it).
 
 The answer lags the newest sample by FROZEN_RUN, the quadrature's block (2s samples), the
 kinematics' step and ``block``; :attr:`NavSolution.sample` says which sample it is.
