@@ -67,8 +67,9 @@ class BusNavigator:
         self.profile = get_profile(profile)
         self.receiver = Receiver(self.profile, sample_step=config.sample_step_s)
         self.every = max(1, round(1.0 / (rate_hz * config.sample_step_s)))
-        # its estimate moves a block of samples at a time: no longer than an answer's period
-        self.navigator = OnlineNavigator(config, block=min(16, self.every))
+        # its estimate moves a block of whole kinematics steps at a time (6 samples at
+        # order 6): half an answer's period, so that every due answer has a newer sample
+        self.navigator = OnlineNavigator(config, block=max(1, self.every // 2))
         self.encoder = NavEncoder(self.profile)
         self.published = 0
         self.last: NavSolution | None = None
@@ -90,8 +91,10 @@ class BusNavigator:
             return  # the filter has not moved on: nothing new to say (and sigma is not free)
         sol = nav.solution()
         # an answer names a newer sample than the last (a receiver takes a repeated one
-        # for a replay): when the estimate has not moved on yet, answer at the next sample
-        if self.last is not None and sol.sample <= self.last.sample:
+        # for a replay): when the estimate has not moved on yet, answer at the next
+        # sample; before its first sample is through (held back to spot a frozen
+        # newtonmeter) it has nothing to name
+        if sol.sample < 0 or (self.last is not None and sol.sample <= self.last.sample):
             return
         self.publish(sol)
         self._next = (n // self.every + 1) * self.every
@@ -119,7 +122,7 @@ class BusNavigator:
         """The stream ended: hand out what the receiver holds, answer for the last sample."""
         feed_events(self.navigator, self.receiver.flush())
         sol = self.navigator.finish()
-        if self.last is not None and sol.sample <= self.last.sample:
+        if sol.sample < 0 or (self.last is not None and sol.sample <= self.last.sample):
             return None
         return self.publish(sol)
 

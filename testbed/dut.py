@@ -15,7 +15,9 @@ The score (:meth:`LiveScore.summary`) says what a HIL engineer asks first:
 * time to 10' and to 1' of azimuth: from when on the azimuth error stays below;
 * the last answer's errors, its sigma, and how often the errors were within 3 sigma;
 * latency: the answer's sample against the sample being streamed when it arrived, s;
-* missing answers: epochs expected at the device's rate that never came.
+* missing answers: epochs expected at the device's rate that never came (its measured
+  rate beside), and of those, how many it sent but the bus lost (counter jumps,
+  incomplete epochs).
 
 The verdict never waits for the device: the run lasts the scenario's duration (plus a
 short grace for the last answers), whatever the device does.
@@ -130,6 +132,10 @@ class LiveScore:
         first = s["arrival_t"][0]
         out["expected_answers"] = max(expected - int(math.floor(first * self.rate_hz)), distinct)
         out["missing_answers"] = out["expected_answers"] - distinct
+        span = float(s["t"].max() - s["t"].min())
+        out["answer_rate_hz"] = (distinct - 1) / span if span > 0 else None
+        st = self.decoder_stats
+        out["lost_on_the_bus"] = int(st.get("epochs_skipped", 0)) + int(st.get("incomplete", 0))
         if not att.any():
             out["verdict"] = "no attitude"
             out["why"] = f"{n} answers, all initialising or in fault"

@@ -413,7 +413,14 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
             sender.start()
 
             def events():
-                for ev in reader.events(idle=1.0):
+                quiet = 0  # polls without frames since the world thread ended
+                for ev in reader.events():
+                    if ev is None:
+                        # the world may pause for seconds (a device's start-up fit):
+                        # the stream ends only when its thread has, and the bus is quiet
+                        quiet = quiet + 1 if not sender.is_alive() else 0
+                        if quiet >= 4:
+                            return
                     st = rx.stats
                     if st.last_index is not None:
                         t = st.last_index * world.sample_step
@@ -433,6 +440,8 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
                 for _ in events():
                     pass
             sender.join()
+            if "error" in result:  # the world's failure first: what follows depends on it
+                raise result["error"]
             if nav is not None:
                 display.update(force=True, **{"estimate": "solving (whole record and paper)…"})
                 res = nav.result()

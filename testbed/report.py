@@ -496,9 +496,10 @@ def live_text(live: dict) -> str:
              f"  last answer (t {last['t']:.2f} s): vertical {last['vertical_arcsec']:.3g}″ "
              f"(σ {last['sigma_vertical_arcsec']:.2g}″), azimuth {last['azimuth_arcmin']:+.3g}′ "
              f"(σ {last['sigma_azimuth_arcmin']:.2g}′)",
-             f"  {live['answers']} answers, {live['missing_answers']} missing of "
-             f"{live['expected_answers']}; latency median {live['latency_s']['median']:.2f} s, "
-             f"max {live['latency_s']['max']:.2f} s"]
+             f"  {live['answers']} answers ({live['answer_rate_hz'] or 0:.1f} Hz), "
+             f"{live['missing_answers']} missing of {live['expected_answers']} "
+             f"({live['lost_on_the_bus']} lost on the bus); latency median "
+             f"{live['latency_s']['median']:.2f} s, max {live['latency_s']['max']:.2f} s"]
     if "within_3_sigma" in live:
         w = live["within_3_sigma"]
         lines.append(f"  within 3σ: vertical {100 * w['vertical']:.0f} %, azimuth "
