@@ -45,6 +45,23 @@ STAGE_RETRIES = (1.0, 2.0, 0.5, 4.0)
 """Factors on the continuation's stage times, tried in turn (:func:`solve_lsq`)."""
 
 
+CHUNK = 4096
+"""Samples per block where per-sample terms are formed: the Jacobians of a whole record
+(360 000 samples in 1 h at 100 Hz) never exist at once, only their products do."""
+
+
+def chunks(n: int, size: int = CHUNK) -> list[slice]:
+    """Consecutive slices covering ``range(n)``, each of ~``size`` and none of 1 (n >= 2).
+
+    Near-equal parts: a part of one sample would make numpy drop an axis of length 1
+    and reorder its loops, so that a block's per-sample values could differ in rounding
+    from the same samples' values in a larger block.
+    """
+    parts = max(1, -(-n // size))
+    edges = (np.arange(parts + 1) * n) // parts
+    return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
 MAX_NOISE_RATIO = 10.0
 """Refuse a fit whose trace residual is this many times its own white-noise level..."""
 
@@ -176,6 +193,12 @@ class Problem:
 
     def residuals(self, ep: Epochs, theta: NDArray) -> NDArray[np.float64]:
         """Scaled residuals (e1, e2, e3) per epoch, shape (k, 3), s^-2."""
+        out = np.empty((len(ep), 3))
+        for sl in chunks(len(ep)):  # the corrected tensors of a block at a time
+            out[sl] = self._residuals(ep.select(sl), theta)
+        return out
+
+    def _residuals(self, ep: Epochs, theta: NDArray) -> NDArray[np.float64]:
         t_c, _, _ = self.tensor(ep, theta)
         _, _, k = self.split(theta)
         inv = invariants(t_c)
@@ -194,6 +217,12 @@ class Problem:
 
     def jacobian(self, ep: Epochs, theta: NDArray) -> NDArray[np.float64]:
         """D residuals / d theta, shape (k, 3, n_unknowns)."""
+        out = np.empty((len(ep), 3, self.n_unknowns))
+        for sl in chunks(len(ep)):  # dT_c/dtheta (k, 3 + m, 3, 3) of a block at a time
+            out[sl] = self._jacobian(ep.select(sl), theta)
+        return out
+
+    def _jacobian(self, ep: Epochs, theta: NDArray) -> NDArray[np.float64]:
         t_c, _, w_c = self.tensor(ep, theta)
         dt = self.tensor_jacobian(ep, w_c)
         tr_dt = np.trace(dt, axis1=-2, axis2=-1)

@@ -53,6 +53,7 @@ from .matching import (
     MatchResult,
     PiecewiseSolver,
     Problem,
+    chunks,
     solve_lsq,
     white_noise_rms,
 )
@@ -153,6 +154,19 @@ def make_epochs(cfg: NavConfig, model: ErrorModel, f: NDArray, y: NDArray,
     m = model.n_params
     return Epochs(cfg.t0_s + idx * cfg.sample_step_s, d / cfg.arms_m, y[idx, :3],
                   model.q_from_readings(f[idx]), y[idx, 3:].reshape(len(idx), m, 3))
+
+
+def tensor_jacobian6(problem: Problem, ep: Epochs, w_c: NDArray) -> NDArray[np.float64]:
+    """dT_c/dtheta on the six TRIU components, shape (k, 6, n_unknowns) (k2, k3: zero).
+
+    :meth:`gradnav.matching.Problem.tensor_jacobian` a block of epochs at a time
+    (:func:`gradnav.matching.chunks`): its (k, 3 + m, 3, 3) never exists whole.
+    """
+    out = np.zeros((len(ep), 6, problem.n_unknowns))
+    for sl in chunks(len(ep)):
+        dt = problem.tensor_jacobian(ep.select(sl), w_c[sl])
+        out[sl, :, :dt.shape[1]] = np.swapaxes(dt[:, :, TRIU[0], TRIU[1]], 1, 2)
+    return out
 
 
 @dataclass
@@ -509,10 +523,7 @@ class Paper(Method):
                            residual_tensor_map(t_last, prob.norm), sigma6,
                            q * cx.epoch_every, prob.prior_precision)
         lam, vec = np.linalg.eigh(t_c)
-        dt6 = prob.tensor_jacobian(ep_avg, w_c)[:, :, TRIU[0], TRIU[1]]
-        dt6 = np.concatenate([np.swapaxes(dt6, 1, 2),
-                              np.zeros((len(ep_avg), 6, prob.n_unknowns - dt6.shape[1]))],
-                             axis=2)
+        dt6 = tensor_jacobian6(prob, ep_avg, w_c)
         cov_b = averaged_eigen_cov(np.swapaxes(vec, -1, -2), lam.mean(axis=0), psi @ vec,
                                    dt6, cov_th, sigma6, q * cx.epoch_every, q * i_star)
         return cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_avg.t[0]))
@@ -531,7 +542,7 @@ class WholeRecord(Method):
         cx, cfg = context, self.cfg
         ep_all = cx.epochs(np.arange(cx.n))
         used = cx.present  # the equations at missing samples are absent
-        ep_fit = ep_all.select(used)
+        ep_fit = ep_all if np.all(used) else ep_all.select(used)  # (a copy only if needed)
         if cx.fixed_theta is not None:
             match = cx.fixed(ep_fit)
         else:
@@ -556,10 +567,7 @@ class WholeRecord(Method):
         weak = poorly_observed(data_information(jac, g, sigma6, q), self.problem.labels,
                                self.problem.tolerance)
         lam, vec = np.linalg.eigh(t_e_mean)
-        dt6 = self.problem.tensor_jacobian(ep_all, w_c)[:, :, TRIU[0], TRIU[1]]
-        dt6 = np.concatenate([np.swapaxes(dt6, 1, 2),
-                              np.zeros((cx.n, 6, self.problem.n_unknowns - dt6.shape[1]))],
-                             axis=2)
+        dt6 = tensor_jacobian6(self.problem, ep_all, w_c)
         cov_b = averaged_eigen_cov(vec.T @ psi, lam, np.broadcast_to(vec, (cx.n, 3, 3)),
                                    dt6, cov_th, sigma6, q)
         sig = cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_all.t[0]))

@@ -528,6 +528,7 @@ class Navigator:
         integ = copy.deepcopy(self._integ)
         tail = integ.flush()
         y = np.concatenate(self._y + ([tail] if len(tail) else []))
+        self._y = [y[:self._n_y]]  # one buffer, not the pieces and their concatenation
         return f, y
 
     def _epochs(self, idx: NDArray) -> Epochs:

@@ -205,8 +205,10 @@ class OnlineIntegrator:
                 self.y = vals[-1].copy()
                 self._released += len(vals)
                 out.append(vals)
-            self._buf = list(buf[2 * self.s * nb :])
-            self._window = list(np.concatenate([np.array(self._window), ydots])[-(2 * self.s + 1):])
+            # copies: a list of row views would keep the whole block's buffers alive
+            self._buf = list(buf[2 * self.s * nb :].copy())
+            self._window = list(
+                np.concatenate([np.array(self._window), ydots])[-(2 * self.s + 1):].copy())
         return np.concatenate(out) if out else np.empty((0, self.y.size))
 
     def flush(self) -> NDArray[np.float64]:

@@ -61,7 +61,7 @@ from scipy.spatial.transform import Rotation
 
 from .errormodels import corrected
 from .exceptions import ConvergenceError, IllConditionedError
-from .matching import Epochs, MatchResult, Problem, fit_quality, white_noise_rms
+from .matching import Epochs, MatchResult, Problem, chunks, fit_quality, white_noise_rms
 from .methods import Method, MethodContext, MethodResult
 from .quadrature import half_width, partial_weights
 from .tensor import check_arms, skew, sym
@@ -96,6 +96,108 @@ class LinearSolution:
     theta_cov: NDArray[np.float64]
 
 
+class NormalEquations:
+    """The normal equations of :func:`solve_linear`'s problem, assembled block by block.
+
+    The per-sample blocks ``Jw_k' Jw_k`` (3, 3), ``Jw_k' Jt_k`` (3, p) and ``Jw_k' r_k``
+    (3,) are stored, the constants' ``sum Jt_k' Jt_k`` (p, p) and ``sum Jt_k' r_k`` (p,)
+    summed: O(n (12 + 3 p)) floats whatever the rows per sample, so a caller may form
+    the whitened rows of a few thousand samples at a time (:meth:`add`) and drop them.
+
+    Parameters
+    ----------
+    n : int
+        Samples (>= 2).
+    p : int
+        Constant unknowns.
+    """
+
+    def __init__(self, n: int, p: int) -> None:
+        if n < 2:
+            raise ValueError(f"need at least 2 samples, got {n}")
+        self.n, self.p = int(n), int(p)
+        self.a_diag = np.zeros((n, 3, 3))
+        self.b = np.zeros((n, 3, p))
+        self.g_w = np.zeros((n, 3))
+        self.c = np.zeros((p, p))
+        self.g_t = np.zeros(p)
+
+    def add(self, start: int, jw: ArrayLike, jt: ArrayLike, r: ArrayLike) -> None:
+        """Add the whitened rows of samples ``start .. start + k - 1``.
+
+        Parameters
+        ----------
+        start : int
+            Index of the first of these samples.
+        jw : array_like, shape (k, e, 3)
+            The rows' sensitivity to w (:func:`solve_linear`).
+        jt : array_like, shape (k, e, p)
+            Their sensitivity to the constants.
+        r : array_like, shape (k, e)
+            Their right-hand sides.
+        """
+        jw, jt, r = (np.asarray(a, dtype=float) for a in (jw, jt, r))
+        sl = slice(start, start + len(jw))
+        if sl.stop > self.n or jt.shape[2] != self.p:
+            raise ValueError(f"rows of samples {start}..{sl.stop - 1} with {jt.shape[2]} "
+                             f"constants do not fit {self.n} samples and {self.p} constants")
+        self.a_diag[sl] = np.einsum("kei,kej->kij", jw, jw)
+        self.b[sl] = np.einsum("kei,kej->kij", jw, jt)
+        self.g_w[sl] = np.einsum("kei,ke->ki", jw, r)
+        self.c += np.einsum("kei,kej->ij", jt, jt)
+        self.g_t += np.einsum("kei,ke->i", jt, r)
+
+    def solve(self, q_inv: ArrayLike, m: ArrayLike | None = None,
+              prior_precision: ArrayLike | None = None,
+              theta_now: ArrayLike | None = None) -> LinearSolution:
+        """Solve with the walk's prior steps (:func:`solve_linear`'s other parameters)."""
+        n, p = self.n, self.p
+        qi = np.broadcast_to(np.asarray(q_inv, dtype=float), (n - 1, 3, 3))
+        mm = np.zeros((n - 1, 3)) if m is None else np.asarray(m, dtype=float)
+        c, g_t = self.c, self.g_t
+        if prior_precision is not None:
+            pp = np.asarray(prior_precision, dtype=float)
+            c = c + np.diag(pp)
+            if theta_now is not None:
+                g_t = g_t - pp * np.asarray(theta_now, dtype=float)
+        # Upper banded storage over w_1..w_(n-1) (bandwidth 5: the 3x3 blocks and the
+        # -Q^-1 off-diagonal ones). A = blockdiag(Jw'Jw) + the walk's tridiagonal (w_k
+        # is in steps k-1 and k).
+        nw = 3 * (n - 1)
+        ab = np.zeros((6, nw), order="F")  # LAPACK's order: factored in place, no copy
+        for i in range(3):
+            for j in range(i, 3):
+                col = ab[5 + i - j, j::3]
+                col[:] = self.a_diag[1:, i, j] + qi[:, i, j]
+                col[:-1] += qi[1:, i, j]
+        for i in range(3):
+            for j in range(3):
+                ab[5 + i - (3 + j), 3 + j::3] = -qi[1:, i, j]
+        # Right-hand sides in Fortran order, solved in place: [g_w | B].
+        rhs = np.empty((nw, 1 + p), order="F")
+        # Prior step rows: d/dw_k of |w_(k+1) - w_k - m_k|^2 puts Q^-1 (m_(k-1) - m_k) here.
+        qm = np.einsum("kij,kj->ki", qi, mm)
+        g_w = self.g_w[1:] + qm
+        g_w[:-1] -= qm[1:]
+        rhs[:, 0] = g_w.reshape(nw)
+        del g_w, qm
+        bf = self.b[1:].reshape(nw, p)
+        rhs[:, 1:] = bf
+        sol = solveh_banded(ab, rhs, overwrite_ab=True, overwrite_b=True)
+        del ab, rhs
+        ainv_g, ainv_b = sol[:, 0], sol[:, 1:]
+        if p:
+            schur = c - bf.T @ ainv_b
+            fac = cho_factor(0.5 * (schur + schur.T))
+            theta = cho_solve(fac, g_t - bf.T @ ainv_g)
+            cov = cho_solve(fac, np.eye(p))
+        else:  # the walk alone (constants held)
+            theta, cov = np.empty(0), np.empty((0, 0))
+        w = np.zeros((n, 3))
+        w[1:] = (ainv_g - ainv_b @ theta).reshape(n - 1, 3)
+        return LinearSolution(w, theta, cov)
+
+
 def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
                  m: ArrayLike | None = None, prior_precision: ArrayLike | None = None,
                  theta_now: ArrayLike | None = None) -> LinearSolution:
@@ -105,7 +207,8 @@ def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
     Gaussian prior of mean 0 on the constants' values, theta being their increment)
 
     ``d_k = w_(k+1) - w_k`` (k = 0..n-2) with ``w_0 = 0`` fixed: a random walk with
-    step covariance Q and prior step means m, observed through whitened rows.
+    step covariance Q and prior step means m, observed through whitened rows. The
+    same as :class:`NormalEquations` with all rows added at once.
 
     Parameters
     ----------
@@ -134,53 +237,11 @@ def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
     numpy.linalg.LinAlgError
         If the constants are not determined (singular Schur complement).
     """
-    jw, jt, r = (np.asarray(a, dtype=float) for a in (jw, jt, r))
+    jt = np.asarray(jt, dtype=float)
     n, _, p = jt.shape
-    if n < 2:
-        raise ValueError(f"need at least 2 samples, got {n}")
-    qi = np.broadcast_to(np.asarray(q_inv, dtype=float), (n - 1, 3, 3))
-    mm = np.zeros((n - 1, 3)) if m is None else np.asarray(m, dtype=float)
-    # Normal matrix over w_1..w_(n-1): A = blockdiag(Jw'Jw) + the walk's tridiagonal
-    # (w_k is in steps k-1 and k).
-    a_diag = np.einsum("kei,kej->kij", jw, jw)[1:]
-    a_diag += qi
-    a_diag[:-1] += qi[1:]
-    g_w = np.einsum("kei,ke->ki", jw, r)[1:]
-    # Prior step rows: d/dw_k of |w_(k+1) - w_k - m_k|^2 puts Q^-1 (m_(k-1) - m_k) here.
-    qm = np.einsum("kij,kj->ki", qi, mm)
-    g_w += qm
-    g_w[:-1] -= qm[1:]
-    b = np.einsum("kei,kej->kij", jw, jt)[1:]  # (n-1, 3, p)
-    c = np.einsum("kei,kej->ij", jt, jt)
-    g_t = np.einsum("kei,ke->i", jt, r)
-    if prior_precision is not None:
-        pp = np.asarray(prior_precision, dtype=float)
-        c = c + np.diag(pp)
-        if theta_now is not None:
-            g_t = g_t - pp * np.asarray(theta_now, dtype=float)
-    # Upper banded storage (bandwidth 5: the 3x3 blocks and the -Q^-1 off-diagonal ones).
-    nw = 3 * (n - 1)
-    ab = np.zeros((6, nw))
-    for i in range(3):
-        for j in range(i, 3):
-            ab[5 + i - j, 3 * np.arange(n - 1) + j] = a_diag[:, i, j]
-    for i in range(3):
-        for j in range(3):
-            ab[5 + i - (3 + j), 3 * np.arange(1, n - 1) + j] = -qi[1:, i, j]
-    rhs = np.concatenate([g_w.reshape(nw, 1), b.reshape(nw, p)], axis=1)
-    sol = solveh_banded(ab, rhs)
-    ainv_g, ainv_b = sol[:, 0], sol[:, 1:]
-    bf = b.reshape(nw, p)
-    if p:
-        schur = c - bf.T @ ainv_b
-        fac = cho_factor(0.5 * (schur + schur.T))
-        theta = cho_solve(fac, g_t - bf.T @ ainv_g)
-        cov = cho_solve(fac, np.eye(p))
-    else:  # the walk alone (constants held)
-        theta, cov = np.empty(0), np.empty((0, 0))
-    w = np.zeros((n, 3))
-    w[1:] = (ainv_g - ainv_b @ theta).reshape(n - 1, 3)
-    return LinearSolution(w, theta, cov)
+    ne = NormalEquations(n, p)
+    ne.add(0, jw, jt, r)
+    return ne.solve(q_inv, m, prior_precision, theta_now)
 
 
 def rate_noise_covariance(arms: ArrayLike, sigma: float) -> NDArray[np.float64]:
@@ -390,13 +451,15 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     prior = np.concatenate([(sc[:len(free)] / tol_c) ** 2, np.zeros(3), (U_SCALE / usd) ** 2])
     nf = len(free)
     if reading_noise is None:
-        e1 = problem.residuals(ep.select(used), theta)[:, 0]
+        idx_used = np.flatnonzero(used)
+        e1 = np.concatenate([problem.residuals(ep.select(idx_used[sl]), theta)[:, 0]
+                             for sl in chunks(len(idx_used))])
         inv = 1.0 / effective_arms(problem, problem.split(theta)[1])
         reading_noise = white_noise_rms(e1) / np.sqrt(2.0 * np.sum(inv**2))
-    pt = np.swapaxes(psi, -1, -2)
     mat = np.array(mat_ref0, dtype=float)
     walk = np.zeros((n, 3))
     gens = skew(np.eye(3))
+    p = nf + 3 + nu
     iterations = 0
     converged = False
     for iterations in range(1, max_iterations + 1):  # noqa: B007 (reported)
@@ -411,22 +474,36 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
             q_inv = np.broadcast_to(q_inv, (n - 1, 3, 3)).copy()
             q_inv[steps] = np.linalg.inv((q + extra[steps, :, None] * np.eye(3))
                                          / W_SCALE**2)
-        epw = Epochs(ep.t, ep.n_star, ep.omega_star - walk, ep.q, ep.r)
-        t_c, _, w_c = problem.tensor(epw, theta)
-        dt = problem.tensor_jacobian(epw, w_c)  # (n, 3 + m, 3, 3); W enters like dw0
-        s_ref = mat.T @ (t_j_ref + np.einsum("kjab,j->kab", ub, u)) @ mat
-        r = (t_c - pt @ s_ref @ psi)[:, TRIU[0], TRIU[1]]
-        # C* = C0 exp(Phi(delta)): d(C*' S C*) = S Phi(delta) - Phi(delta) S.
-        d_att = -(pt[:, None] @ (s_ref[:, None] @ gens - gens @ s_ref[:, None]) @ psi[:, None])
-        d_u = -(pt[:, None] @ mat.T @ ub @ mat @ psi[:, None])
-        jt = np.concatenate([dt[:, free], d_att, d_u], axis=1)[:, :, TRIU[0], TRIU[1]]
-        jt = np.einsum("ab,kpb->kap", lw.T, jt * sc[None, :, None])
-        jw = np.einsum("ab,kpb->kap", lw.T, dt[:, :3, TRIU[0], TRIU[1]] * W_SCALE)
-        rw = -r @ lw
-        jt[~used], jw[~used], rw[~used] = 0.0, 0.0, 0.0  # no measurement in a gap
+        # The rows of a few thousand samples at a time (CHUNK): only their normal
+        # equations' blocks are kept, O(n) but not O(n e p).
+        ne = NormalEquations(n, p)
+        ss, n_ss = 0.0, 0  # the whitened residuals' sum of squares (the rms)
+        for sl in chunks(n):
+            ok = used[sl]
+            epw = Epochs(ep.t[sl], ep.n_star[sl], ep.omega_star[sl] - walk[sl], ep.q[sl],
+                         ep.r[sl])
+            t_c, _, w_c = problem.tensor(epw, theta)
+            dt = problem.tensor_jacobian(epw, w_c)  # (k, 3 + m, 3, 3); W enters like dw0
+            ps, pt, ubk = psi[sl], np.swapaxes(psi[sl], -1, -2), ub[sl]
+            s_ref = mat.T @ (t_j_ref[sl] + np.einsum("kjab,j->kab", ubk, u)) @ mat
+            r = (t_c - pt @ s_ref @ ps)[:, TRIU[0], TRIU[1]]
+            # C* = C0 exp(Phi(delta)): d(C*' S C*) = S Phi(delta) - Phi(delta) S.
+            d_att = -(pt[:, None] @ (s_ref[:, None] @ gens - gens @ s_ref[:, None])
+                      @ ps[:, None])
+            d_u = -(pt[:, None] @ mat.T @ ubk @ mat @ ps[:, None])
+            jt = np.concatenate([dt[:, free], d_att, d_u], axis=1)[:, :, TRIU[0], TRIU[1]]
+            jt = np.einsum("ab,kpb->kap", lw.T, jt * sc[None, :, None])
+            jw = np.einsum("ab,kpb->kap", lw.T, dt[:, :3, TRIU[0], TRIU[1]] * W_SCALE)
+            rw = -r @ lw
+            jt[~ok], jw[~ok], rw[~ok] = 0.0, 0.0, 0.0  # no measurement in a gap
+            ne.add(sl.start, jw, jt, rw)
+            ss += float(np.sum(rw[ok] ** 2))
+            n_ss += rw[ok].size
+            del epw, t_c, w_c, dt, s_ref, r, d_att, d_u, jt, jw, rw
         now = np.concatenate([theta[free], np.zeros(3), u]) / sc
-        lin = solve_linear(jw, jt, rw, q_inv, -np.diff(walk, axis=0) / W_SCALE, prior, now)
-        walk = walk + lin.w * W_SCALE
+        lin = ne.solve(q_inv, -np.diff(walk, axis=0) / W_SCALE, prior, now)
+        del ne
+        walk += lin.w * W_SCALE
         theta[free] += lin.theta[:nf] * sc[:nf]
         mat = mat @ Rotation.from_rotvec(lin.theta[nf:nf + 3] * ATT_SCALE).as_matrix()
         u = u + lin.theta[nf + 3:] * U_SCALE
@@ -435,7 +512,7 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
             converged = True
             break
     # At convergence the last step is ~0: its normal matrix is the solution's.
-    rms = float(np.sqrt(np.mean((r[used] @ lw) ** 2)))
+    rms = float(np.sqrt(ss / n_ss))
     cov = np.zeros((nc + 3 + nu, nc + 3 + nu))
     idx = np.concatenate([free, nc + np.arange(3 + nu)])
     cov[np.ix_(idx, idx)] = lin.theta_cov * np.outer(sc, sc)

@@ -91,6 +91,10 @@ def _qdot(q: tuple, w: tuple) -> tuple:
     )
 
 
+TRUTH_BLOCK = 4096
+"""Samples whose substep rates :func:`integrate_attitude` evaluates at once."""
+
+
 def integrate_attitude(
     motion: Motion, q0: NDArray, t: NDArray, substeps: int = 10
 ) -> NDArray[np.float64]:
@@ -119,26 +123,30 @@ def integrate_attitude(
     if n == 1:
         return out
     dt = (t[1] - t[0]) / substeps
-    # omega at every half substep, evaluated once, vectorized.
-    grid = t[0] + 0.5 * dt * np.arange(2 * substeps * (n - 1) + 1)
-    w = [tuple(row) for row in motion.omega(grid).tolist()]
     q = tuple(out[0])
-    k = 0
-    for i in range(1, n):
-        for _ in range(substeps):
-            wa, wm, wb = w[k], w[k + 1], w[k + 2]
-            k1 = _qdot(q, wa)
-            k2 = _qdot(tuple(a + 0.5 * dt * b for a, b in zip(q, k1, strict=True)), wm)
-            k3 = _qdot(tuple(a + 0.5 * dt * b for a, b in zip(q, k2, strict=True)), wm)
-            k4 = _qdot(tuple(a + dt * b for a, b in zip(q, k3, strict=True)), wb)
-            q = tuple(
-                a + dt / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
-                for a, b1, b2, b3, b4 in zip(q, k1, k2, k3, k4, strict=True)
-            )
-            k += 2
-        norm = sum(c * c for c in q) ** 0.5
-        q = tuple(c / norm for c in q)
-        out[i] = q
+    # omega at every half substep, vectorized, for a block of samples at a time: as
+    # Python floats the whole record's would take ~5 KB a sample (1.7 GB for 1 h).
+    per = 2 * substeps
+    for lo in range(1, n, TRUTH_BLOCK):
+        hi = min(lo + TRUTH_BLOCK, n)
+        grid = t[0] + 0.5 * dt * np.arange(per * (lo - 1), per * (hi - 1) + 1)
+        w = [tuple(row) for row in motion.omega(grid).tolist()]
+        k = 0
+        for i in range(lo, hi):
+            for _ in range(substeps):
+                wa, wm, wb = w[k], w[k + 1], w[k + 2]
+                k1 = _qdot(q, wa)
+                k2 = _qdot(tuple(a + 0.5 * dt * b for a, b in zip(q, k1, strict=True)), wm)
+                k3 = _qdot(tuple(a + 0.5 * dt * b for a, b in zip(q, k2, strict=True)), wm)
+                k4 = _qdot(tuple(a + dt * b for a, b in zip(q, k3, strict=True)), wb)
+                q = tuple(
+                    a + dt / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
+                    for a, b1, b2, b3, b4 in zip(q, k1, k2, k3, k4, strict=True)
+                )
+                k += 2
+            norm = sum(c * c for c in q) ** 0.5
+            q = tuple(c / norm for c in q)
+            out[i] = q
     return out
 
 

@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     for out in (args.json, args.history):
         if out is not None:
             check_output_file(out)
-    truth = read_truth(args.truth / TRUTH) if args.truth is not None else None
+    truth = _report_truth(read_truth(args.truth / TRUTH)) if args.truth is not None else None
     cfg = load(args.nav)
     if args.extra_unknowns:
         cfg = cfg.replace(extra_unknowns=True)
@@ -90,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
     rx = None
     if readings is not None:
         nav.push_many(*readings)
+        del readings  # the navigator holds its own copy
     else:
         from gradnav.profiles import profile_from_args
         from gradnav.receiver import Receiver
@@ -120,6 +121,17 @@ def run(args: argparse.Namespace) -> int:
     if args.history is not None:
         np.savez(args.history, **res.history())
     return 0
+
+
+def _report_truth(truth: dict) -> dict:
+    """What the errors need of a ``truth.npz``: ``mat_je`` (n, 3, 3) and the constants.
+
+    The other time series (rates, the pivot's track: ~120 bytes a sample) are dropped
+    before the estimate, whose memory they would add to.
+    """
+    n = len(truth["mat_je"])
+    return {k: v for k, v in truth.items()
+            if k == "mat_je" or not (np.ndim(v) and len(v) == n and n > 4)}
 
 
 def _partial(directory: Path) -> str | None:
