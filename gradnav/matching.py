@@ -50,14 +50,16 @@ CHUNK = 4096
 (360 000 samples in 1 h at 100 Hz) never exist at once, only their products do."""
 
 
-def chunks(n: int, size: int = CHUNK) -> list[slice]:
+def chunks(n: int, size: int | None = None) -> list[slice]:
     """Consecutive slices covering ``range(n)``, each of ~``size`` and none of 1 (n >= 2).
+
+    ``size`` is :data:`CHUNK` if omitted (read at the call: a test may change it).
 
     Near-equal parts: a part of one sample would make numpy drop an axis of length 1
     and reorder its loops, so that a block's per-sample values could differ in rounding
     from the same samples' values in a larger block.
     """
-    parts = max(1, -(-n // size))
+    parts = max(1, min(-(-n // (CHUNK if size is None else size)), n // 2))
     edges = (np.arange(parts + 1) * n) // parts
     return [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
 

@@ -262,16 +262,18 @@ class MethodContext:
                                self.cfg.kinematics_variant)
         return Rotation.from_quat(q, scalar_first=True).as_matrix()
 
-    def noise(self, theta: NDArray) -> tuple[float, NDArray, NDArray]:
+    def noise(self, theta: NDArray, ep: Epochs | None = None) -> tuple[float, NDArray, NDArray]:
         """Reading noise (m/s^2), a tensor's noise cov (6, 6) and the walk's step cov (3, 3).
 
         The noise from the white part of the Laplace residual at ``theta``
-        (``var e1 = 2 sigma^2 sum 1/rho^2``), the rest from it and the arms
-        (:mod:`gradnav.smoother`); the walk's step is one sample's.
+        (``var e1 = 2 sigma^2 sum 1/rho^2``) over every sample (``ep``: their epochs,
+        if the caller has them), the rest from it and the arms (:mod:`gradnav.smoother`);
+        the walk's step is one sample's.
         """
         from .smoother import rate_noise_covariance, tensor_noise_covariance, walk_step_factor
 
-        ep = self.epochs(np.arange(self.n))
+        if ep is None:
+            ep = self.epochs(np.arange(self.n))
         arms = self.model.effective_arms(self.problem.split(theta)[1])
         e1 = self.problem.residuals(ep, theta)[:, 0]
         sigma = white_noise_rms(e1) / np.sqrt(2.0 * np.sum(1.0 / arms**2))
@@ -559,21 +561,28 @@ class WholeRecord(Method):
         sub = cx.measured(np.arange(0, cx.n, cx.epoch_every))
         br = cx.branch(cand, f_mat[sub], psi[sub], cx.f[sub, 0], n_c[sub])
         c_star = cand[br.index]
-        # sigma: theta from the fit's sandwich, C* from the averaged tensor's eigenframe
-        _, sigma6, q = cx.noise(match.theta)
+        mat_end, t_ref = f_mat[-1] @ c_star @ psi[-1], float(ep_all.t[0])
+        # sigma: theta from the fit's sandwich, C* from the averaged tensor's eigenframe.
+        # Each per-sample array is dropped once used (a 1 h record: 26 MB per 3x3).
+        del n_c, f_mat
+        lam, vec = np.linalg.eigh(t_e_mean)
+        rot = vec.T @ psi
+        del psi
+        _, sigma6, q = cx.noise(match.theta, ep_all)
+        dt6 = tensor_jacobian6(self.problem, ep_all, w_c)
         jac = self.problem.jacobian(ep_all, match.theta)
+        del ep_all, ep_fit, w_c
         g = residual_tensor_map(t_c, self.problem.norm)
+        del t_c
         cov_th = theta_cov(jac, g, sigma6, q, self.problem.prior_precision)
         weak = poorly_observed(data_information(jac, g, sigma6, q), self.problem.labels,
                                self.problem.tolerance)
-        lam, vec = np.linalg.eigh(t_e_mean)
-        dt6 = tensor_jacobian6(self.problem, ep_all, w_c)
-        cov_b = averaged_eigen_cov(vec.T @ psi, lam, np.broadcast_to(vec, (cx.n, 3, 3)),
+        del jac, g
+        cov_b = averaged_eigen_cov(rot, lam, np.broadcast_to(vec, (cx.n, 3, 3)),
                                    dt6, cov_th, sigma6, q)
-        sig = cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_all.t[0]))
+        sig = cx.sigma(match.theta, cov_th, c_star, cov_b, t_ref)
         sig["poorly_observed"] = weak
-        return MethodResult(self.name, match, cx.model.report(c),
-                            f_mat[-1] @ c_star @ psi[-1], float(ep_all.t[0]), c_star, br,
+        return MethodResult(self.name, match, cx.model.report(c), mat_end, t_ref, c_star, br,
                             sigma=sig)
 
 

@@ -561,24 +561,29 @@ class Smoothed(Method):
         dw0, c, _ = problem.split(start.match.theta)
         n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
         psi = cx.psi(n_c, w_c)
+        del n_c, w_c  # per-sample arrays are dropped once used (1 h: 26 MB per 3x3)
         f_mat = cx.earth(ep_all.t)
+        f_end = f_mat[-1]
         ft = np.swapaxes(f_mat, -1, -2)
         basis, u_sd = self.anomaly_unknowns()
+        t_j_ref = ft @ self.cfg.t_j @ f_mat
+        u_basis = (ft[:, None] @ basis @ f_mat[:, None]) if len(basis) else None
+        del f_mat, ft
         try:
-            sm = smooth(problem, ep_all, start.match.theta, start.mat_je_ref, psi,
-                        ft @ self.cfg.t_j @ f_mat,
+            sm = smooth(problem, ep_all, start.match.theta, start.mat_je_ref, psi, t_j_ref,
                         self.cfg.quadrature_order, fixed_theta=cx.fixed_theta is not None,
                         present=cx.present, step_var=bridge_step_var(cx.bridges, cx.n),
-                        u_basis=(ft[:, None] @ basis @ f_mat[:, None]) if len(basis) else None,
-                        u_sd=u_sd)
+                        u_basis=u_basis, u_sd=u_sd)
         except np.linalg.LinAlgError as exc:  # a singular block: refuse this method only
             raise IllConditionedError(f"smoothed fit: singular system ({exc})") from None
+        del psi, t_j_ref, u_basis
         if not sm.converged:
             raise ConvergenceError(f"smoothed fit did not converge in {sm.iterations} "
                                    "Gauss-Newton steps")
         dw0, c, _ = problem.split(sm.theta)
         n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
         psi_end = cx.psi(n_c, w_c)[-1]  # the walk's share of Psi is < 0.003" (module doc)
+        del n_c, w_c
         ep_w = Epochs(ep_all.t, ep_all.n_star, ep_all.omega_star - sm.walk, ep_all.q, ep_all.r)
         nc = 3 + problem.model.n_params
         sd = np.sqrt(np.diag(sm.cov)[:nc])
@@ -586,7 +591,8 @@ class Smoothed(Method):
         if np.all(sd > 0):
             ev = np.linalg.eigvalsh(sm.cov[:nc, :nc] / np.outer(sd, sd))
             cond = float(np.sqrt(ev[-1] / ev[0]))
-        ep_w = ep_w.select(cx.present)
+        if not np.all(cx.present):  # (a copy only if needed)
+            ep_w = ep_w.select(cx.present)
         rms = np.sqrt(np.mean(problem.residuals(ep_w, sm.theta) ** 2, axis=0))
         e1_rms, e1_white = fit_quality(problem, ep_w, sm.theta)
         match = MatchResult(sm.theta, problem.labels, cond, rms, 6 * len(ep_w), "smoothed",
@@ -600,7 +606,7 @@ class Smoothed(Method):
             sig["anomaly"] = sm.u.tolist()
             sig["anomaly_sigma"] = np.sqrt(np.diag(sm.cov)[nc + 3:]).tolist()
         return MethodResult(self.name, match, problem.model.report(c),
-                            f_mat[-1] @ sm.mat_ref @ psi_end, float(ep_all.t[0]), sm.mat_ref,
+                            f_end @ sm.mat_ref @ psi_end, float(ep_all.t[0]), sm.mat_ref,
                             start.branch, sigma=sig)
 
     def anomaly_unknowns(self) -> tuple[NDArray, NDArray]:

@@ -3,9 +3,11 @@
 import numpy as np
 import pytest
 
+from gradnav.matching import chunks
 from gradnav.quadrature import integrate
 from gradnav.smoother import (
     TRIU,
+    NormalEquations,
     rate_noise_covariance,
     solve_linear,
     tensor_noise_covariance,
@@ -64,6 +66,60 @@ def test_banded_solution_equals_dense_least_squares():
     sol0 = solve_linear(jw, jt[:, :, :0], r, np.linalg.inv(q), m)
     w0, _, _ = _dense(jw, jt[:, :, :0], r, q, m)
     np.testing.assert_allclose(sol0.w[1:], w0, rtol=1e-10, atol=1e-12)
+
+
+def test_chunks_cover_the_record_in_order_with_no_single_sample():
+    for n, size in ((2, 4096), (4096, 4096), (4097, 4096), (10_000, 3), (9, 2)):
+        parts = chunks(n, size)
+        idx = np.concatenate([np.arange(n)[sl] for sl in parts])
+        np.testing.assert_array_equal(idx, np.arange(n))
+        assert min(sl.stop - sl.start for sl in parts) >= 2
+        assert max(sl.stop - sl.start for sl in parts) <= max(size, 3)
+    assert [(sl.start, sl.stop) for sl in chunks(4097, 4096)] == [(0, 2048), (2048, 4097)]
+
+
+def test_normal_equations_assembled_in_blocks_equal_all_rows_at_once():
+    """The smoother's block-by-block assembly solves the very problem of solve_linear.
+
+    Random rows (6 per sample, 9 constants), a step covariance per step, prior step
+    means, a prior on the constants: the same solution, to ~1e-12 relative, whether the
+    rows come in blocks of 2, 37 or 100 samples, in any order of the blocks, or all at
+    once; and all at once equals the dense least-squares oracle.
+    """
+    rng = np.random.default_rng(4)
+    n, e, p = 257, 6, 9
+    jw, jt, r = (rng.normal(size=(n, e, 3)), rng.normal(size=(n, e, p)),
+                 rng.normal(size=(n, e)))
+    a = rng.normal(size=(n - 1, 3, 3))
+    q_inv = a @ np.swapaxes(a, 1, 2) + 0.5 * np.eye(3)
+    m = rng.normal(size=(n - 1, 3))
+    pp, now = rng.uniform(0.0, 1.0, p), rng.normal(size=p)
+    whole = solve_linear(jw, jt, r, q_inv, m, pp, now)
+    for size in (2, 37, 100):
+        parts = chunks(n, size)
+        for order in (parts, parts[::-1]):
+            ne = NormalEquations(n, p)
+            for sl in order:
+                ne.add(sl.start, jw[sl], jt[sl], r[sl])
+            sol = ne.solve(q_inv, m, pp, now)
+            np.testing.assert_allclose(sol.theta, whole.theta, rtol=1e-12,
+                                       atol=1e-12 * np.abs(whole.theta).max())
+            np.testing.assert_allclose(sol.w, whole.w, rtol=1e-12,
+                                       atol=1e-12 * np.abs(whole.w).max())
+            np.testing.assert_allclose(sol.theta_cov, whole.theta_cov, rtol=1e-12,
+                                       atol=1e-12 * np.abs(whole.theta_cov).max())
+    # the oracle: no prior on the constants, one step covariance
+    q = np.linalg.inv(q_inv[0])
+    w_d, theta_d, cov_d = _dense(jw, jt, r, q, m)
+    ne = NormalEquations(n, p)
+    for sl in chunks(n, 37):
+        ne.add(sl.start, jw[sl], jt[sl], r[sl])
+    sol = ne.solve(q_inv[0], m)
+    np.testing.assert_allclose(sol.theta, theta_d, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(sol.w[1:], w_d, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(sol.theta_cov, cov_d, rtol=1e-9, atol=1e-14)
+    with pytest.raises(ValueError, match="do not fit"):
+        ne.add(n - 1, jw[:2], jt[:2], r[:2])
 
 
 def test_covariance_matches_the_monte_carlo_scatter():
@@ -187,3 +243,29 @@ def test_smoothed_repairs_the_biases_case():
     assert abs(s["azimuth_arcmin"]) < 0.1 * abs(w["azimuth_arcmin"])
     assert abs(s["azimuth_arcmin"]) < 1.0
     assert np.abs(s["bias"]).max() < np.abs(w["bias"]).max() / 3
+
+
+def test_smoothed_fit_is_the_same_whatever_the_block_size(world80, monkeypatch):
+    """The record's Jacobians formed a block of samples at a time (gradnav.matching.CHUNK)
+    give the same estimates, to rounding, as in one block (80 s: 8001 samples; blocks of
+    997 and the default 4096 against one of 10^6)."""
+    import gradnav.matching
+    from gradnav.navconfig import from_dict, phases_for
+    from gradnav.navigator import estimate
+
+    run, default = world80
+    cfg = from_dict(run.nav, "run.nav").replace(**phases_for(80.0))
+    out = {}
+    for size in (997, 10**6):
+        monkeypatch.setattr(gradnav.matching, "CHUNK", size)
+        out[size] = estimate(cfg, run.t, run.specific_force,
+                             methods=("whole_record", "smoothed"))
+    for res in (default, out[997]):
+        for name in ("whole_record", "smoothed"):
+            a, b = res.methods[name], out[10**6].methods[name]
+            np.testing.assert_allclose(a.match.theta, b.match.theta, rtol=1e-10,
+                                       atol=1e-12 * np.abs(b.match.theta).max())
+            # attitude to 1e-12 rad (the errors are ~1e-7 rad)
+            np.testing.assert_allclose(a.mat_je, b.mat_je, rtol=0, atol=1e-12)
+            for key in ("vertical_arcsec", "azimuth_arcmin"):
+                assert a.sigma[key] == pytest.approx(b.sigma[key], rel=1e-9)
