@@ -53,6 +53,7 @@ from .matching import (
     MatchResult,
     PiecewiseSolver,
     Problem,
+    chunks,
     solve_lsq,
     white_noise_rms,
 )
@@ -188,6 +189,19 @@ def method_sigma(cfg: NavConfig, model: ErrorModel, theta: NDArray, cov_th: NDAr
     return out
 
 
+def tensor_jacobian6(problem: Problem, ep: Epochs, w_c: NDArray) -> NDArray[np.float64]:
+    """dT_c/dtheta on the six TRIU components, shape (k, 6, n_unknowns) (k2, k3: zero).
+
+    :meth:`gradnav.matching.Problem.tensor_jacobian` a block of epochs at a time
+    (:func:`gradnav.matching.chunks`): its (k, 3 + m, 3, 3) never exists whole.
+    """
+    out = np.zeros((len(ep), 6, problem.n_unknowns))
+    for sl in chunks(len(ep)):
+        dt = problem.tensor_jacobian(ep.select(sl), w_c[sl])
+        out[sl, :, :dt.shape[1]] = np.swapaxes(dt[:, :, TRIU[0], TRIU[1]], 1, 2)
+    return out
+
+
 @dataclass
 class MethodContext:
     """What a method estimates from, with the helpers the built-ins share.
@@ -281,16 +295,18 @@ class MethodContext:
                                self.cfg.kinematics_variant)
         return Rotation.from_quat(q, scalar_first=True).as_matrix()
 
-    def noise(self, theta: NDArray) -> tuple[float, NDArray, NDArray]:
+    def noise(self, theta: NDArray, ep: Epochs | None = None) -> tuple[float, NDArray, NDArray]:
         """Reading noise (m/s^2), a tensor's noise cov (6, 6) and the walk's step cov (3, 3).
 
         The noise from the white part of the Laplace residual at ``theta``
-        (``var e1 = 2 sigma^2 sum 1/rho^2``), the rest from it and the arms
-        (:mod:`gradnav.smoother`); the walk's step is one sample's.
+        (``var e1 = 2 sigma^2 sum 1/rho^2``) over every sample (``ep``: their epochs,
+        if the caller has them), the rest from it and the arms (:mod:`gradnav.smoother`);
+        the walk's step is one sample's.
         """
         from .smoother import rate_noise_covariance, tensor_noise_covariance, walk_step_factor
 
-        ep = self.epochs(np.arange(self.n))
+        if ep is None:
+            ep = self.epochs(np.arange(self.n))
         arms = self.model.effective_arms(self.problem.split(theta)[1])
         e1 = self.problem.residuals(ep, theta)[:, 0]
         sigma = white_noise_rms(e1) / np.sqrt(2.0 * np.sum(1.0 / arms**2))
@@ -532,10 +548,7 @@ class Paper(Method):
                            residual_tensor_map(t_last, prob.norm), sigma6,
                            q * cx.epoch_every, prob.prior_precision)
         lam, vec = np.linalg.eigh(t_c)
-        dt6 = prob.tensor_jacobian(ep_avg, w_c)[:, :, TRIU[0], TRIU[1]]
-        dt6 = np.concatenate([np.swapaxes(dt6, 1, 2),
-                              np.zeros((len(ep_avg), 6, prob.n_unknowns - dt6.shape[1]))],
-                             axis=2)
+        dt6 = tensor_jacobian6(prob, ep_avg, w_c)
         cov_b = averaged_eigen_cov(np.swapaxes(vec, -1, -2), lam.mean(axis=0), psi @ vec,
                                    dt6, cov_th, sigma6, q * cx.epoch_every, q * i_star)
         return cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_avg.t[0]))
@@ -554,7 +567,7 @@ class WholeRecord(Method):
         cx, cfg = context, self.cfg
         ep_all = cx.epochs(np.arange(cx.n))
         used = cx.present  # the equations at missing samples are absent
-        ep_fit = ep_all.select(used)
+        ep_fit = ep_all if np.all(used) else ep_all.select(used)  # (a copy only if needed)
         if cx.fixed_theta is not None:
             match = cx.fixed(ep_fit)
         else:
@@ -571,24 +584,28 @@ class WholeRecord(Method):
         sub = cx.measured(np.arange(0, cx.n, cx.epoch_every))
         br = cx.branch(cand, f_mat[sub], psi[sub], cx.f[sub, 0], n_c[sub])
         c_star = cand[br.index]
-        # sigma: theta from the fit's sandwich, C* from the averaged tensor's eigenframe
-        _, sigma6, q = cx.noise(match.theta)
+        mat_end, t_ref = f_mat[-1] @ c_star @ psi[-1], float(ep_all.t[0])
+        # sigma: theta from the fit's sandwich, C* from the averaged tensor's eigenframe.
+        # Each per-sample array is dropped once used (a 1 h record: 26 MB per 3x3).
+        del n_c, f_mat
+        lam, vec = np.linalg.eigh(t_e_mean)
+        rot = vec.T @ psi
+        del psi
+        _, sigma6, q = cx.noise(match.theta, ep_all)
+        dt6 = tensor_jacobian6(self.problem, ep_all, w_c)
         jac = self.problem.jacobian(ep_all, match.theta)
+        del ep_all, ep_fit, w_c
         g = residual_tensor_map(t_c, self.problem.norm)
+        del t_c
         cov_th = theta_cov(jac, g, sigma6, q, self.problem.prior_precision)
         weak = poorly_observed(data_information(jac, g, sigma6, q), self.problem.labels,
                                self.problem.tolerance)
-        lam, vec = np.linalg.eigh(t_e_mean)
-        dt6 = self.problem.tensor_jacobian(ep_all, w_c)[:, :, TRIU[0], TRIU[1]]
-        dt6 = np.concatenate([np.swapaxes(dt6, 1, 2),
-                              np.zeros((cx.n, 6, self.problem.n_unknowns - dt6.shape[1]))],
-                             axis=2)
-        cov_b = averaged_eigen_cov(vec.T @ psi, lam, np.broadcast_to(vec, (cx.n, 3, 3)),
+        del jac, g
+        cov_b = averaged_eigen_cov(rot, lam, np.broadcast_to(vec, (cx.n, 3, 3)),
                                    dt6, cov_th, sigma6, q)
-        sig = cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_all.t[0]))
+        sig = cx.sigma(match.theta, cov_th, c_star, cov_b, t_ref)
         sig["poorly_observed"] = weak
-        return MethodResult(self.name, match, cx.model.report(c),
-                            f_mat[-1] @ c_star @ psi[-1], float(ep_all.t[0]), c_star, br,
+        return MethodResult(self.name, match, cx.model.report(c), mat_end, t_ref, c_star, br,
                             sigma=sig)
 
 

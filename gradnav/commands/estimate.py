@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
             if not args.truth.is_dir():
                 raise RecordError(f"{args.truth}: --truth: not a directory")
         else:
-            truth = read_truth(args.truth / TRUTH)
+            truth = _report_truth(read_truth(args.truth / TRUTH))
     cfg = load(args.nav)
     if args.extra_unknowns:
         cfg = cfg.replace(extra_unknowns=True)
@@ -96,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
     rx = None
     if readings is not None:
         nav.push_many(*readings)
+        del readings  # the navigator holds its own copy
     else:
         from gradnav.profiles import profile_from_args
         from gradnav.receiver import Receiver
@@ -117,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         res.health["record_complete"] = False
         print(f"note: {args.readings} is {partial}", file=sys.stderr)
     if args.truth is not None and truth is None:
-        truth = read_truth(args.truth / TRUTH)
+        truth = _report_truth(read_truth(args.truth / TRUTH))
     if truth is not None and len(truth["mat_je"]) < res.n_samples:
         raise InputError(f"{args.truth / TRUTH}: mat_je: {len(truth['mat_je'])} samples, "
                          f"fewer than the {res.n_samples} estimated: not this record's truth")
@@ -128,6 +129,17 @@ def run(args: argparse.Namespace) -> int:
     if args.history is not None:
         np.savez(args.history, **res.history())
     return 0
+
+
+def _report_truth(truth: dict) -> dict:
+    """What the errors need of a ``truth.npz``: ``mat_je`` (n, 3, 3) and the constants.
+
+    The other time series (rates, the pivot's track: ~120 bytes a sample) are dropped
+    before the estimate, whose memory they would add to.
+    """
+    n = len(truth["mat_je"])
+    return {k: v for k, v in truth.items()
+            if k == "mat_je" or not (np.ndim(v) and len(v) == n and n > 4)}
 
 
 def _partial(directory: Path) -> str | None:
