@@ -403,6 +403,9 @@ class Prepared:
             "duration_s": float(t[-1]),
             "overrides": {k: np.asarray(v).tolist() for k, v in (self.overrides or {}).items()},
             "faults": p["faults"],  # the scenario's gradnav/faults specs (testbed.faults)
+            # a controller acts only when the world steps live beside a navigator
+            "controller": p["controller"],
+            "closed_loop": world.control is not None,
             "versions": {"gradnav": __version__, "mujoco": mujoco.__version__},
         }
         return RunRecord(t, readings, saturated, h, truth, nav, meta)

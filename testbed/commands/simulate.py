@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from gradnav.cliutil import positive_float, seed
@@ -37,4 +38,8 @@ def run(args) -> int:
     r = simulate(args.scenario, args.duration, args.seed, args.ideal, not args.quiet)
     out = r.save(args.out)
     print(f"{len(r.t)} samples ({r.t[-1]:.2f} s at {r.sample_step} s) written to {out}/")
+    if r.meta["controller"] != "none":
+        print(f"note: {args.scenario}: its controller {r.meta['controller']!r} acts on a "
+              "navigator's answers; simulated open loop (testbed hil closes the loop)",
+              file=sys.stderr)
     return 0
