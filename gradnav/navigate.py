@@ -15,6 +15,7 @@ SocketCAN it is its own process (:meth:`BusNavigator.serve`).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from .navconfig import NavConfig
@@ -25,7 +26,10 @@ from .solution import NavSolution
 if TYPE_CHECKING:
     import can
 
-__all__ = ["BusNavigator", "single_threaded_blas"]
+__all__ = ["DEFAULT_RATE_HZ", "BusNavigator", "single_threaded_blas"]
+
+DEFAULT_RATE_HZ = 10.0
+"""Answers a second of sample time, unless told otherwise (``--rate``, ``--nav-rate``)."""
 
 
 def single_threaded_blas():
@@ -56,7 +60,8 @@ class BusNavigator:
     """
 
     def __init__(self, bus: can.BusABC, config: NavConfig,
-                 profile: FrameProfile | str = DEFAULT, rate_hz: float = 10.0) -> None:
+                 profile: FrameProfile | str = DEFAULT,
+                 rate_hz: float = DEFAULT_RATE_HZ) -> None:
         from .navframes import NavEncoder
         from .online import OnlineNavigator
         from .receiver import Receiver
@@ -75,26 +80,34 @@ class BusNavigator:
         self.last: NavSolution | None = None
         self._next = 0  # the timeline index at which the next answer is due
 
-    def handle(self, msg: can.Message) -> None:
-        """Take one frame: feed what it completes, answer when an answer is due."""
-        events = self.receiver.feed(msg)
+    def handle(self, msg: can.Message) -> bool:
+        """Take one frame: feed what it completes, answer when an answer is due.
+
+        Returns whether the frame was the readings' (not another node's, such as a
+        navigator answer: those are not ours and keep no stream alive).
+        """
+        rx = self.receiver
+        before = rx.stats.received
+        events = rx.feed(msg)
         if events:
             feed_events(self.navigator, events)
             self._answer_if_due()
+        return rx.stats.received > before
 
     def _answer_if_due(self) -> None:
         nav = self.navigator
         n = nav.n_samples
         if n < self._next:
             return
-        if self.last is not None and self.last.has_attitude and nav.sample <= self.last.sample:
-            return  # the filter has not moved on: nothing new to say (and sigma is not free)
-        sol = nav.solution()
-        # an answer names a newer sample than the last (a receiver takes a repeated one
+        # An answer names a newer sample than the last (a receiver takes a repeated one
         # for a replay): when the estimate has not moved on yet, answer at the next
         # sample; before its first sample is through (held back to spot a frozen
-        # newtonmeter) it has nothing to name
-        if sol.sample < 0 or (self.last is not None and sol.sample <= self.last.sample):
+        # newtonmeter) it has nothing to name. The filter's own sample is checked first:
+        # its sigma is not free.
+        if self.last is not None and self.last.has_attitude and nav.sample <= self.last.sample:
+            return
+        sol = nav.solution()
+        if not self._newer(sol):
             return
         self.publish(sol)
         self._next = (n // self.every + 1) * self.every
@@ -122,20 +135,22 @@ class BusNavigator:
         """The stream ended: hand out what the receiver holds, answer for the last sample."""
         feed_events(self.navigator, self.receiver.flush())
         sol = self.navigator.finish()
-        if sol.sample < 0 or (self.last is not None and sol.sample <= self.last.sample):
-            return None
-        return self.publish(sol)
+        return self.publish(sol) if self._newer(sol) else None
+
+    def _newer(self, sol: NavSolution) -> bool:
+        return sol.sample >= 0 and (self.last is None or sol.sample > self.last.sample)
 
     def serve(self, idle_s: float = 3.0, first_s: float | None = None,
-              on_answer=None) -> None:
-        """Run on the bus until no frame came for ``idle_s`` after the first one.
+              on_answer: Callable[[NavSolution], None] | None = None) -> None:
+        """Run on the bus until no reading frame came for ``idle_s`` after the first one.
 
         Parameters
         ----------
         idle_s : float
-            Stop after this long without a frame, s (once frames have come).
+            Stop after this long without a reading frame, s (once they have come; other
+            nodes' frames, another navigator's answers, do not count).
         first_s : float, optional
-            Give up waiting for the first frame after this long, s (None: wait).
+            Give up waiting for the first reading frame after this long, s (None: wait).
         on_answer : callable, optional
             Called with each published :class:`~gradnav.solution.NavSolution`.
         """
@@ -150,9 +165,11 @@ class BusNavigator:
                 if not seen and first_s is not None and now - start > first_s:
                     break
                 continue
-            seen, last = True, now
             before = self.published
-            self.handle(msg)
+            if self.handle(msg):
+                seen, last = True, now
+            elif seen and now - last > idle_s:  # only other nodes' frames for idle_s
+                break
             if on_answer is not None and self.published > before:
                 on_answer(self.last)
         if seen:

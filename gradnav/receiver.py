@@ -1100,8 +1100,9 @@ class BusReader:
         until : float, optional
             Stop at this ``time.monotonic()`` instant.
         idle : float, optional
-            Stop after this many seconds without a frame, counted from the first
-            frame (a listener may start long before its sender).
+            Stop after this many seconds without a frame of the stream, counted from
+            the first (a listener may start long before its sender); other nodes'
+            frames on the bus (a navigator's answers) do not count.
 
         Yields
         ------
@@ -1116,6 +1117,7 @@ class BusReader:
         """
         self.start()
         feed = self.receiver.feed
+        st = self.receiver.stats
         t0 = time.monotonic()
         end = until if until is not None else (t0 + duration if duration is not None else None)
         last: float | None = None
@@ -1130,9 +1132,14 @@ class BusReader:
             if got is None:
                 err = self._error
                 raise can.CanOperationError(f"bus receive failed: {err}") from err
-            last = time.monotonic()
+            before = st.received
             self.max_backlog = max(self.max_backlog, len(got))
             for msg in got:
                 out = feed(msg)
                 if out:  # most frames complete nothing
                     yield from out
+            now = time.monotonic()
+            if st.received > before:  # another node's frames (answers) keep no stream alive
+                last = now
+            elif idle is not None and last is not None and now - last > idle:
+                return

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,7 +67,8 @@ class NavSolution:
     rate: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
 
     @classmethod
-    def from_mat_je(cls, sample: int, status: NavStatus, mat_je: NDArray, **kw) -> NavSolution:
+    def from_mat_je(cls, sample: int, status: NavStatus, mat_je: NDArray,
+                    **kw: Any) -> NavSolution:
         """The answer for attitude ``mat_je`` (3, 3) at ``sample``; ``kw`` the other fields."""
         az, pitch, roll = (float(v) for v in euler_from_mat_je(check_rotation(mat_je)))
         return cls(sample, NavStatus(status), az, pitch, roll, **kw)

@@ -143,8 +143,8 @@ class Level(Controller):
     come from the wanted closed-loop natural frequency and damping and the platform's
     inertia about its pivot (``level_inertia``): Kp = I w^2, Kd = 2 zeta I w.
 
-    Fallback: when the last answer with an attitude is older than
-    ``level_timeout_s`` (the navigator stopped, or only sends faults), the command goes
+    Fallback: when the newest answer with an attitude names a sample older than
+    ``level_timeout_s`` (the navigator stopped, lags, or only sends faults), the command goes
     to zero (passive: the platform then drifts with the waves), and it resumes on the
     next good answer.
 
@@ -175,15 +175,21 @@ class Level(Controller):
         self.earth_rate = earth_rate_j(math.radians(float(params["latitude_deg"])),
                                        params["ellipsoid"])
         self.last: NavSolution | None = None
-        self.last_at = -math.inf
+        self.last_at = -math.inf  # time of the sample the newest answer names, s
+        self.h = float(params["sample_step"])
 
     def observe(self, sol: NavSolution, now: float) -> None:
         """Keep the newest answer with an attitude."""
         if sol.has_attitude and (self.last is None or sol.sample >= self.last.sample):
-            self.last, self.last_at = sol, now
+            self.last = sol
+            self.last_at = sol.sample * self.h
 
     def step(self, now: float) -> None:
-        """PD on the newest answer, or zero when it is too old."""
+        """PD on the newest answer, or zero when the attitude it names is too old.
+
+        The age is that of the sample the answer names, not of its arrival: a navigator
+        that keeps answering about ever older samples is as good as a silent one.
+        """
         engaged = self.last is not None and now - self.last_at <= self.timeout
         u = np.zeros(3)
         if engaged:

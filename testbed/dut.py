@@ -14,7 +14,9 @@ The score (:meth:`LiveScore.summary`) says what a HIL engineer asks first:
 * time to the first answer, and to the first with an attitude;
 * time to 10' and to 1' of azimuth: from when on the azimuth error stays below;
 * the last answer's errors, its sigma, and how often the errors were within 3 sigma;
-* latency: the answer's sample against the sample being streamed when it arrived, s;
+* latency: the answer's sample against the sample being streamed when it arrived, s of
+  sample time, and from when its sample went out to when it arrived, s of wall clock
+  (the one that counts in real time, on SocketCAN);
 * missing answers: epochs expected at the device's rate that never came (its measured
   rate beside), and of those, how many it sent but the bus lost (counter jumps,
   incomplete epochs).
@@ -34,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gradnav.attitude import azimuth_error_arcmin, vertical_error_arcsec
+from gradnav.navigate import DEFAULT_RATE_HZ
 from gradnav.solution import NavSolution, NavStatus
 
 __all__ = ["AZIMUTH_MARKS_ARCMIN", "LiveScore"]
@@ -52,6 +55,7 @@ class _Answer:
     azimuth: float
     sigma_vertical: float
     sigma_azimuth: float
+    angles: tuple[float, float, float]  # azimuth, pitch, roll as answered, deg
 
 
 @dataclass
@@ -67,11 +71,16 @@ class LiveScore:
         h, s.
     rate_hz : float
         The rate the device is expected to answer at (for the missing count), Hz.
+    sent_at : ndarray, shape (n,), optional
+        When each sample went out (``time.monotonic()``; NaN before): an answer's
+        wall-clock latency is from there (the arrival sample cannot say it for answers
+        that come after the last sample went out).
     """
 
     truth: Callable[[int], NDArray[np.float64]]
     sample_step: float
-    rate_hz: float = 10.0
+    rate_hz: float = DEFAULT_RATE_HZ
+    sent_at: NDArray[np.float64] | None = None
     answers: list[_Answer] = field(default_factory=list)
     future: int = 0
     """Answers naming a sample not yet streamed (a device cannot know it): not scored."""
@@ -89,7 +98,8 @@ class LiveScore:
             vert = float(vertical_error_arcsec(est, true))
             az = float(azimuth_error_arcmin(est, true))
         self.answers.append(_Answer(sol.sample, arrival, wall, int(sol.status), vert, az,
-                                    sol.sigma_vertical_arcsec, sol.sigma_azimuth_arcmin))
+                                    sol.sigma_vertical_arcsec, sol.sigma_azimuth_arcmin,
+                                    (sol.azimuth_deg, sol.pitch_deg, sol.roll_deg)))
 
     def series(self) -> dict[str, NDArray]:
         """Every scored answer as arrays (for the plot and ``live.npz``)."""
@@ -98,10 +108,13 @@ class LiveScore:
             "t": np.array([x.sample for x in a], dtype=float) * self.sample_step,
             "arrival_t": np.array([x.arrival for x in a], dtype=float) * self.sample_step,
             "status": np.array([x.status for x in a], dtype=int),
+            "latency_wall_s": np.array([x.wall - self.sent_at[x.sample]
+                                        if self.sent_at is not None else np.nan for x in a]),
             "vertical_arcsec": np.array([x.vertical for x in a]),
             "azimuth_arcmin": np.array([x.azimuth for x in a]),
             "sigma_vertical_arcsec": np.array([x.sigma_vertical for x in a]),
             "sigma_azimuth_arcmin": np.array([x.sigma_azimuth for x in a]),
+            "angles_deg": np.array([x.angles for x in a], dtype=float).reshape(-1, 3),
         }
 
     def summary(self, streamed_s: float) -> dict[str, Any]:
@@ -117,15 +130,24 @@ class LiveScore:
                                                  zip(*np.unique(s["status"], return_counts=True),
                                                      strict=True)}}
         if n == 0:
-            out["verdict"] = "no answer" if frames == 0 else "garbage"
-            out["why"] = ("not one navigator frame in "
-                          f"{streamed_s:.1f} s" if frames == 0 else
-                          f"{frames} navigator frames, none in a complete epoch that passed "
-                          "its E2E checks")
+            if frames == 0:
+                out["verdict"], out["why"] = "no answer", \
+                    f"not one navigator frame in {streamed_s:.1f} s"
+            elif self.future:
+                out["verdict"], out["why"] = "future samples", \
+                    f"{self.future} answers, every one for a sample not yet streamed"
+            else:
+                out["verdict"], out["why"] = "garbage", \
+                    f"{frames} navigator frames, none in a complete epoch that passed its " \
+                    "E2E checks"
             return out
         out["first_answer_s"] = float(s["arrival_t"][0])
         lat = s["arrival_t"] - s["t"]
         out["latency_s"] = {"median": float(np.median(lat)), "max": float(np.max(lat))}
+        wall = s["latency_wall_s"][np.isfinite(s["latency_wall_s"])]
+        if len(wall):
+            out["latency_wall_s"] = {"median": float(np.median(wall)),
+                                     "max": float(np.max(wall))}
         expected = int(math.floor(streamed_s * self.rate_hz))
         # epochs: distinct samples answered for, against the rate's count from the first
         distinct = len(np.unique(s["t"]))

@@ -37,12 +37,20 @@ import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gradnav.exceptions import BusError, GradnavError, InputError
+from gradnav.exceptions import BusError, EstimationRefused, GradnavError, InputError
+from gradnav.navigate import DEFAULT_RATE_HZ
 from gradnav.profiles import DEFAULT, FrameProfile, get_profile
+
+if TYPE_CHECKING:
+    import can
+    from rich.console import Console
+
+    from testbed.controllers import Controller
+    from testbed.live import LiveWorld
 
 
 @dataclass
@@ -101,6 +109,7 @@ class _Display:
         return tab
 
     def update(self, force: bool = False, **fields: str) -> None:
+        """Set ``fields`` (label: text); redraw at most 4 times a second unless ``force``."""
         self.fields.update(fields)
         if self._live is not None and (force or time.monotonic() >= self._next):
             self._live.update(self._render(), refresh=True)
@@ -147,7 +156,7 @@ def run_hil(
     traffic_log: bool = True,
     faults: Sequence[str] = (),
     dut: str = "builtin",
-    nav_rate_hz: float = 10.0,
+    nav_rate_hz: float = DEFAULT_RATE_HZ,
     batch: bool = True,
 ) -> HilRun:
     """Step the world live, stream, score the device under test, estimate; read it back.
@@ -251,10 +260,12 @@ def run_hil(
         "wall_time_s": time.monotonic() - t_start,
     }
     (out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
+    if live.refused is not None:  # the batch estimate refused: one line, exit 2
+        raise live.refused
     return load_run(out)
 
 
-def _write_nav(run_dir: Path, world) -> None:
+def _write_nav(run_dir: Path, world: LiveWorld) -> None:
     """``nav.toml`` before the first frame: the navigators read it as they start."""
     import tomli_w
 
@@ -272,32 +283,54 @@ class _Live:
     scored, and the controller acts on them.
     """
 
-    def __init__(self, world, ctrl, profile: FrameProfile, rate_hz: float, console) -> None:
+    #: Frames read at most per call of :meth:`drain`: a babbling device cannot stall the
+    #: world (the rest wait for the next sample).
+    MAX_DRAIN = 20_000
+
+    def __init__(self, world: LiveWorld, ctrl: Controller, profile: FrameProfile,
+                 rate_hz: float, console: Console | None) -> None:
         from gradnav.navframes import NavDecoder
         from testbed.dut import LiveScore
 
         self.world, self.ctrl, self.h = world, ctrl, world.sample_step
         self.decoder = NavDecoder(profile)
-        self.score = LiveScore(world.mat_je, self.h, rate_hz)
+        # when each sample went out, wall clock: an answer's latency is from there
+        self.sent = np.full(len(world.t), np.nan)
+        self.score = LiveScore(world.mat_je, self.h, rate_hz, sent_at=self.sent)
         self.device = None  # an in-process BusNavigator, polled here
-        self.bus = None  # the testbed's listening socket
+        self.bus: can.BusABC | None = None  # the testbed's listening socket
+        self.discard: can.BusABC | None = None  # a socket whose frames nobody reads
         self.latest = None
         self.k = -1
+        self.refused: InputError | None = None  # the batch estimate's refusal
 
-    def listen(self, bus) -> None:
-        self.bus = bus
+    def listen(self, bus: can.BusABC, discard: can.BusABC | None = None) -> None:
+        """Score the answers on ``bus``; empty ``discard`` as it goes.
+
+        A virtual bus's queue has no bound: the streamer's own socket, never read,
+        would keep every answer.
+        """
+        self.bus, self.discard = bus, discard
 
     def after(self, k: int) -> None:
         """Sample k went out."""
         self.k = k
+        self.sent[k] = time.monotonic()
         if self.device is not None:
             self.device.poll()
         self.drain()
+        if self.discard is not None:
+            while self.discard.recv(0.0) is not None:
+                pass
         self.ctrl.step(k * self.h)
 
     def drain(self) -> None:
+        """Read and score the answers waiting (at most :attr:`MAX_DRAIN` frames)."""
         recv, feed = self.bus.recv, self.decoder.feed
-        while (msg := recv(0.0)) is not None:
+        for _ in range(self.MAX_DRAIN):
+            msg = recv(0.0)
+            if msg is None:
+                return
             sol = feed(msg)
             if sol is not None:
                 self.score.add(sol, self.k, time.monotonic())
@@ -314,6 +347,7 @@ class _Live:
             if time.monotonic() >= end:
                 break
             time.sleep(0.05)
+        self.decoder.flush()  # an epoch still open is incomplete
         self.score.decoder_stats = dict(self.decoder.stats)
 
     def text(self) -> str:
@@ -383,7 +417,7 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
                   data_bitrate=data_bitrate)
     buses = [can.Bus(interface="virtual", channel=channel, fd=profile.fd) for _ in range(3)]
     rx_bus, tx_bus, score_bus = buses
-    live.listen(score_bus)
+    live.listen(score_bus, discard=tx_bus)
     if dut == "builtin":
         from gradnav.navigate import BusNavigator
 
@@ -444,10 +478,15 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
                 raise result["error"]
             if nav is not None:
                 display.update(force=True, **{"estimate": "solving (whole record and paper)…"})
-                res = nav.result()
+                try:
+                    res = nav.result()
+                except EstimationRefused as exc:  # the live score is kept: raised later
+                    live.refused = exc
+                    nav = None
     finally:
         for b in buses:
             b.shutdown()
+        sender.join(10)  # a failed main thread: the world's next send fails, it ends
     if "error" in result:
         raise result["error"]
     if nav is not None:
@@ -469,37 +508,53 @@ def _stream_dict(st) -> dict:
             if isinstance(v, int | float | bool | str)}
 
 
-def _start(cmd: list[str], what: str, interface: str, channel: str) -> subprocess.Popen:
+@dataclass
+class _Process:
+    """A navigator process and its stderr, read by one thread (never by two)."""
+
+    proc: subprocess.Popen
+    lines: list[str]
+    pump: threading.Thread
+
+    def kill(self) -> None:
+        self.proc.kill()
+        self.proc.wait()
+
+
+def _start(cmd: list[str], what: str, interface: str, channel: str) -> _Process:
     """Start a navigator process and wait for its "listening on" line."""
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     ready = threading.Event()
-    proc.err_lines = []  # type: ignore[attr-defined]
+    lines: list[str] = []
 
     def pump() -> None:
         for line in proc.stderr:
-            proc.err_lines.append(line)  # type: ignore[attr-defined]
+            lines.append(line)
             if "listening on" in line:
                 ready.set()
 
-    threading.Thread(target=pump, daemon=True).start()
+    p = _Process(proc, lines, threading.Thread(target=pump, daemon=True))
+    p.pump.start()
     deadline = time.monotonic() + 60
     while not ready.wait(0.1):
         if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
-            why = "".join(proc.err_lines).strip().splitlines()  # type: ignore[attr-defined]
+            p.kill()
+            why = "".join(lines).strip().splitlines()
             raise BusError(f"{what} did not start on {interface} {channel}: "
                            + (why[-1] if why else "no output"))
-    return proc
+    return p
 
 
-def _finish(proc: subprocess.Popen, what: str, timeout: float) -> None:
+def _finish(p: _Process, what: str, timeout: float) -> None:
     """Wait for a navigator process; its refusal is one line, its crash a traceback."""
+    proc = p.proc
     try:
-        proc.communicate(timeout=timeout)
+        proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
-        proc.kill()
+        p.kill()
         raise GradnavError(f"{what} did not finish within {timeout:g} s") from None
-    lines = proc.err_lines  # type: ignore[attr-defined]
+    p.pump.join(5)  # its stderr to the end
+    lines = p.lines
     if proc.returncode == 2:  # its input was refused: one line, the user's to act on
         why = "".join(lines).strip().splitlines()
         raise InputError(why[-1] if why else f"{what} refused its input")
@@ -519,7 +574,7 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
     gradnav = str(Path(sys.executable).with_name("gradnav"))
     bus_args = ["-i", interface, "-c", channel, "--profile", profile.name]
     nav_toml = str(out / "run" / "nav.toml")
-    procs: dict[str, subprocess.Popen] = {}
+    procs: dict[str, _Process] = {}
     try:
         if batch:
             procs["gradnav estimate"] = _start(
@@ -529,6 +584,7 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
         if dut == "builtin":
             procs["gradnav navigate"] = _start(
                 [gradnav, "navigate", *bus_args, "--nav", nav_toml, "--idle", "3", "--quiet",
+                 "--wait", "60",
                  "--rate", repr(live.score.rate_hz), "--json", str(out / "navigate.json")],
                 "gradnav navigate", interface, channel)
     except BaseException:
@@ -543,9 +599,9 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
     tx_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
     score_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd,
                         receive_own_messages=False)
-    live.listen(score_bus)
+    live.listen(score_bus)  # the kernel bounds a socket's queue: tx_bus needs no draining
     total = float(world.t[-1])
-    pids = ", ".join(f"{k.split()[1]} pid {p.pid}" for k, p in procs.items())
+    pids = ", ".join(f"{k.split()[1]} pid {p.proc.pid}" for k, p in procs.items())
     display = _Display(console, f"testbed hil: {world.run.path.name} on {interface} "
                        f"{channel} ({pids or 'no navigator process'})", total)
     t0 = time.monotonic()
@@ -557,7 +613,7 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
             "wall time": f"{time.monotonic() - t0:7.2f} s (real-time pace)",
             "samples sent": f"{done}",
             f"navigator ({dut}, live)": live.text(),
-            **{k: "running" if p.poll() is None else f"exited {p.returncode}"
+            **{k: "running" if p.proc.poll() is None else f"exited {p.proc.returncode}"
                for k, p in procs.items()},
         })
 
@@ -571,16 +627,19 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
             # listen while it runs (a device behind real time still has answers to give)
             dev = procs.get("gradnav navigate")
             deadline = time.monotonic() + 120
-            while dev is not None and dev.poll() is None and time.monotonic() < deadline:
+            while dev is not None and dev.proc.poll() is None and time.monotonic() < deadline:
                 live.drain()
                 time.sleep(0.05)
             live.finish(GRACE_S)
             display.update(force=True, estimator="solving (whole record and paper)…")
             for what, p in procs.items():
-                _finish(p, what, 600)
+                try:
+                    _finish(p, what, 600)
+                except InputError as exc:  # a refusal: the live score is kept, raised later
+                    live.refused = exc
     finally:
         for p in procs.values():
-            if p.poll() is None:
+            if p.proc.poll() is None:
                 p.kill()
         notifier.stop()
         logger.stop()

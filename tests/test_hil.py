@@ -95,4 +95,5 @@ def test_hil_on_socketcan_in_separate_processes(vcan, tmp_path):
     last = live["last"]
     assert last["t"] > 29.5 and last["vertical_arcsec"] < 3 * last["sigma_vertical_arcsec"]
     assert abs(last["azimuth_arcmin"]) < 3 * last["sigma_azimuth_arcmin"]
+    assert live["latency_wall_s"]["median"] < 0.5  # real time: from its sample going out
     assert (out / "live_error.png").stat().st_size > 20_000

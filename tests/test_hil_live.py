@@ -19,11 +19,12 @@ from _support import ROOT, run_cli
 from fixed_device import FixedDevice
 from scipy.spatial.transform import Rotation
 
+from gradnav.attitude import ARCSEC, azimuth_error_arcmin, vertical_error_arcsec
+from gradnav.solution import NavSolution, NavStatus
 from testbed.hil import run_hil
 
 PAPER = ROOT / "models" / "paper1993.xml"
 PLATFORM = ROOT / "models" / "level_platform.xml"
-ARCSEC = np.pi / 180 / 3600
 
 
 def test_an_external_device_is_scored_with_the_errors_its_fixed_attitude_implies(tmp_path):
@@ -103,46 +104,83 @@ def test_the_builtin_online_answer_ends_where_the_batch_smoothed_fit_does(tmp_pa
     run = run_hil(PAPER, duration=60.0, seed=1, directory=tmp_path)
     live = run.live
     assert live["verdict"] == "answered"
-    assert live["first_answer_s"] < 0.1 and live["first_attitude_s"] < 12.0
+    # sample 0 is named once the 10 samples held back behind it are in
+    assert live["first_answer_s"] <= 0.15 and live["first_attitude_s"] < 12.0
     assert live["decoder"]["bad_crc"] == live["decoder"]["stale"] == 0
+    # ten answers a second, none missing, 0.1-0.2 s behind the stream (in process, the
+    # world waits for the device: this is deterministic)
+    assert live["answer_rate_hz"] == pytest.approx(10.0, abs=0.05)
+    assert live["missing_answers"] == 0 and live["lost_on_the_bus"] == 0
+    assert 0.1 <= live["latency_s"]["median"] <= 0.2 and live["latency_s"]["max"] <= 0.2
     last = live["last"]
     assert last["t"] == pytest.approx(60.0)
-    batch = run.estimate["errors"]["smoothed"]
-    sig = run.estimate["methods"]["smoothed"]["sigma"]
-    # the same answer, to half a sigma (the batch's), and within 3 sigma of the truth
-    assert abs(last["vertical_arcsec"] - batch["vertical_arcsec"]) < 0.5 * sig["vertical_arcsec"]
-    assert abs(last["azimuth_arcmin"] - batch["azimuth_arcmin"]) < 0.5 * sig["azimuth_arcmin"]
+    # the last answer's attitude against the batch smoothed fit's, both at the last
+    # sample: the same to half the batch's sigma
+    series = np.load(tmp_path / "live.npz")
+    az, pitch, roll = series["answer.angles_deg"][-1]
+    mat_live = NavSolution(0, NavStatus.NAVIGATING, az, pitch, roll).mat_je
+    batch = run.estimate["methods"]["smoothed"]
+    mat_batch = np.array(batch["mat_je"])
+    sig = batch["sigma"]
+    assert vertical_error_arcsec(mat_live, mat_batch) < 0.5 * sig["vertical_arcsec"]
+    assert abs(azimuth_error_arcmin(mat_live, mat_batch)) < 0.5 * sig["azimuth_arcmin"]
+    # and within 3 sigma of the truth
     assert last["vertical_arcsec"] < 3 * last["sigma_vertical_arcsec"]
     assert abs(last["azimuth_arcmin"]) < 3 * last["sigma_azimuth_arcmin"]
-    assert live["missing_answers"] <= 0.15 * live["expected_answers"]
-    assert (tmp_path / "live.npz").exists()
 
 
 @pytest.fixture(scope="module")
 def platform_runs(tmp_path_factory):
     out = {}
-    for dut in ("builtin", "none"):
-        d = tmp_path_factory.mktemp(f"platform-{dut}")
-        out[dut] = run_hil(PLATFORM, duration=60.0, seed=0, directory=d, dut=dut, batch=False)
+    for name, dut, faults in (("builtin", "builtin", ()), ("none", "none", ()),
+                              ("outage", "builtin", ("burst:at=35s,for=10s",))):
+        d = tmp_path_factory.mktemp(f"platform-{name}")
+        out[name] = run_hil(PLATFORM, duration=60.0, seed=0, directory=d, dut=dut,
+                            batch=False, faults=faults)
     return out
+
+
+def true_tilt_arcsec(run) -> tuple[np.ndarray, np.ndarray]:
+    """The truth's tilt (angle of body z from up), from truth.npz: t (n,), tilt (n,)."""
+    truth = np.load(run.directory / "run" / "truth.npz")
+    up_in_body = truth["mat_je"][:, 2, :]  # the row of C that maps body axes to up
+    tilt = np.degrees(np.arctan2(np.hypot(up_in_body[:, 0], up_in_body[:, 1]),
+                                 up_in_body[:, 2])) * 3600
+    return truth["t"], tilt
 
 
 def test_the_closed_loop_holds_the_platform_level_with_the_navigator(platform_runs):
     run = platform_runs["builtin"]
-    tilt = run.live["tilt"]
-    truth = np.load(run.directory / "run" / "truth.npz")
-    t, mat = truth["t"], truth["mat_je"]
-    true_tilt = np.degrees(np.arccos(np.clip(mat[:, 2, 2], -1, 1)))
-    after = t >= tilt["settle_s"]
-    assert tilt["max_deg_after_settle"] == pytest.approx(true_tilt[after].max())
-    # held within 10' once settled; the navigator answered (the controller engaged)
-    assert true_tilt[after].max() < 10 / 60
-    assert tilt["engaged_fraction"] > 0.5
+    t, tilt = true_tilt_arcsec(run)
+    settle = run.live["tilt"]["settle_s"]
+    after = t >= settle
+    assert run.live["tilt"]["max_deg_after_settle"] * 3600 == pytest.approx(tilt[after].max())
+    # held within 5' once settled (220" measured: deterministic in process), and the
+    # navigator answered within its sigma all along while the loop acted on it
+    assert tilt[after].max() < 300
+    assert run.live["tilt"]["engaged_fraction"] > 0.8
+    assert run.live["within_3_sigma"] == {"vertical": 1.0, "azimuth": 1.0}
 
 
 def test_without_a_navigator_the_controller_falls_back_and_the_platform_drifts(platform_runs):
     run = platform_runs["none"]
     assert run.live["verdict"] == "no answer"
     assert run.live["tilt"]["engaged_fraction"] == 0.0
-    # the waves tilt it far past the closed loop's bound
-    assert run.live["tilt"]["max_deg_after_settle"] > 0.5
+    t, tilt = true_tilt_arcsec(run)
+    assert tilt[t >= run.live["tilt"]["settle_s"]].max() > 0.5 * 3600  # far past 300"
+
+
+def test_when_the_navigator_stops_answering_the_controller_falls_back(platform_runs):
+    """Every frame lost from 35 s to 45 s: the navigator has nothing to answer about."""
+    run = platform_runs["outage"]
+    d = np.load(run.directory / "live.npz")
+    ct, engaged = d["control.t"], d["control.engaged"]
+    # held before; passive once its newest attitude is older than 1 s (level_timeout_s)
+    assert engaged[(ct >= 30) & (ct < 35)].all()
+    assert not engaged[(ct >= 36.1) & (ct < 45)].any()
+    t, tilt = true_tilt_arcsec(run)
+    assert tilt[(t >= 30) & (t < 35)].max() < 300
+    assert tilt[(t >= 36) & (t < 46)].max() > 300  # the waves take over
+    # no answer names a sample inside the outage
+    answered = d["answer.t"][np.isfinite(d["answer.azimuth_arcmin"])]
+    assert not np.any((answered > 35.0) & (answered < 45.0))

@@ -115,7 +115,7 @@ def test_level_controller_pushes_back_against_roll_and_pitch_and_falls_back_when
 
     params = {"level_inertia": [10.0, 20.0, 30.0], "level_frequency": 0.5,
               "level_damping": 0.7, "level_timeout_s": 1.0, "actuator_lag_s": 0.1,
-              "latitude_deg": 45.0, "ellipsoid": "GRS80"}
+              "latitude_deg": 45.0, "ellipsoid": "GRS80", "sample_step": 0.01}
     ctrl = CONTROLLERS.get("level")(params)
     assert isinstance(ctrl, Level)
     # body rolled +0.01 rad about x, pitched up 0.02 rad (body x 0.02 above the horizon)

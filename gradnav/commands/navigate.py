@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 from gradnav.cliutil import add_bus_arguments, open_bus, positive_float
+from gradnav.navigate import DEFAULT_RATE_HZ
 from gradnav.profiles import add_profile_argument, profile_from_args
 from gradnav.record import check_output_file
 
@@ -30,7 +31,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     add_profile_argument(p)
     p.add_argument("--nav", type=Path, required=True, metavar="NAV.toml",
                    help="what the navigator is told (a run's nav.toml)")
-    p.add_argument("--rate", type=positive_float, default=10.0, metavar="HZ",
+    p.add_argument("--rate", type=positive_float, default=DEFAULT_RATE_HZ, metavar="HZ",
                    help="answers per second of sample time (default 10)")
     p.add_argument("--idle", type=positive_float, default=3.0, metavar="S",
                    help="stop S seconds after the last frame (default 3)")

@@ -39,7 +39,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "(builtin, the default; its own process on SocketCAN), any other process "
                    "that speaks the DBC's navigator frames (external), or none; exit status "
                    "3 when it gave no answer with an attitude")
-    p.add_argument("--nav-rate", type=positive_float, default=10.0, metavar="HZ",
+    from gradnav.navigate import DEFAULT_RATE_HZ
+
+    p.add_argument("--nav-rate", type=positive_float, default=DEFAULT_RATE_HZ, metavar="HZ",
                    help="the rate the device under test answers at, Hz (default 10)")
     from testbed.faults import add_fault_argument
 

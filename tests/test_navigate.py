@@ -1,0 +1,109 @@
+"""``gradnav navigate`` and its bus side: answers never keep a stream alive.
+
+A navigator that publishes on a timer (as a board does) shares the bus with the
+readings: a listener's ``--idle`` must count only the readings' frames, or it would
+never end while the board runs.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import can
+import numpy as np
+from _support import ROOT, one_line_error, run_cli
+
+from gradnav.navconfig import from_dict
+from gradnav.navframes import NavEncoder
+from gradnav.navigate import BusNavigator
+from gradnav.receiver import BusReader, Receiver
+from gradnav.solution import NavSolution, NavStatus
+from testbed.simulation import simulate
+
+
+class Babbler(threading.Thread):
+    """Answers at 50 Hz, whatever it hears, until stopped."""
+
+    def __init__(self, channel: str, stop: threading.Event) -> None:
+        super().__init__(daemon=True)
+        self.bus = can.Bus(interface="virtual", channel=channel)
+        self.enc, self.stop = NavEncoder("classic"), stop
+        self.sent = 0
+
+    def run(self) -> None:
+        try:
+            k = 0
+            while not self.stop.is_set():
+                for msg in self.enc.encode(NavSolution.from_mat_je(k, NavStatus.NAVIGATING,
+                                                                   np.eye(3))):
+                    self.bus.send(msg)
+                self.sent += 1
+                k += 1
+                time.sleep(0.02)
+        finally:
+            self.bus.shutdown()
+
+
+def stream_readings(channel: str, n: int = 50) -> None:
+    from testbed.streaming import stream
+
+    run = simulate(ROOT / "models" / "paper1993.xml", duration=(n - 1) * 0.01, seed=0)
+    with can.Bus(interface="virtual", channel=channel) as bus:
+        stream(enumerate(run.specific_force), bus, sample_step=0.01, pace="max")
+
+
+def test_a_listeners_idle_ends_while_a_navigator_keeps_answering():
+    channel = "idle-babbler"
+    stop = threading.Event()
+    rx_bus = can.Bus(interface="virtual", channel=channel)
+    babbler = Babbler(channel, stop)
+    babbler.start()
+    try:
+        rx = Receiver("classic")
+        with BusReader(rx_bus, rx) as reader:
+            stream_readings(channel)
+            t0 = time.monotonic()
+            events = [ev for ev in reader.events(duration=10.0, idle=0.5) if ev is not None]
+            waited = time.monotonic() - t0
+    finally:
+        stop.set()
+        babbler.join(5)
+        rx_bus.shutdown()
+    assert len(events) == 50 and waited < 3.0, waited  # not the 10 s duration
+    assert rx.stats.navigator_frames > 0 and rx.stats.received == 13 * 50
+    assert babbler.sent > 10
+
+
+def test_gradnav_navigates_idle_ends_while_another_navigator_keeps_answering():
+    channel = "serve-babbler"
+    run = simulate(ROOT / "models" / "paper1993.xml", duration=0.5, seed=0)
+    stop = threading.Event()
+    bus = can.Bus(interface="virtual", channel=channel)
+    babbler = Babbler(channel, stop)
+    babbler.start()
+    done = threading.Event()
+
+    def serve() -> None:
+        BusNavigator(bus, from_dict(run.nav), "classic").serve(idle_s=0.5)
+        done.set()
+
+    server = threading.Thread(target=serve, daemon=True)
+    try:
+        server.start()
+        time.sleep(0.2)
+        stream_readings(channel)
+        assert done.wait(5.0), "gradnav navigate kept serving on another node's answers"
+    finally:
+        stop.set()
+        babbler.join(5)
+        server.join(5)
+        bus.shutdown()
+
+
+def test_navigate_refuses_a_bad_nav_file_in_one_line(tmp_path):
+    bad = tmp_path / "nav.toml"
+    bad.write_text("[estimat]\nx = 1\n")
+    proc = run_cli("gradnav", "navigate", "-i", "virtual", "-c", "x", "--nav", str(bad),
+                   check=False)
+    one_line_error(proc, str(bad), "estimat")
