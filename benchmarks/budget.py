@@ -57,9 +57,11 @@ SOURCES = (
            "constant biases, uniform in ±dose (not estimated by the arm model)"),
     Source("arm errors", "arm_error_m", decades(1e-5, 1e-1), "m",
            "ρ* − ρ, each arm (estimated)"),
-    Source("scale factors", "scale_factor_std", decades(1e-10, 1e-6), "",
+    # both turn the common g (9.8 m/s^2) into a difference error: 1e-10 is ~1 E already
+    # (every method refused there in a first run), so the sweep starts far lower
+    Source("scale factors", "scale_factor_std", decades(1e-14, 1e-10), "",
            "per-axis scale errors, σ"),
-    Source("misalignment", "misalignment_std_rad", decades(1e-10, 1e-6), "rad",
+    Source("misalignment", "misalignment_std_rad", decades(1e-14, 1e-10), "rad",
            "per-newtonmeter small rotations, σ"),
     Source("quantization", "quantization", decades(1e-11, 1e-8), "m/s²", "reading LSB"),
     Source("U told", "anomaly_max", decades(1e-12, 1e-9), "s⁻²",
