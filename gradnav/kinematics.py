@@ -228,6 +228,21 @@ def _step_panov(a: NDArray, h: float, s: int) -> NDArray[np.float64]:
     return np.concatenate([np.sqrt(1 - np.sum(f * f, axis=-1))[:, None], f], axis=-1)
 
 
+def _checked(omega_dot: ArrayLike, order: int, variant: str) -> tuple[NDArray, int, int]:
+    """omega_dot as floats (n, 3), the rule's half width s and n, after the checks."""
+    if variant not in VARIANTS:
+        raise ValueError(
+            f"kinematics variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
+    s = half_width(order)
+    wd = np.asarray(omega_dot, dtype=float)
+    n = wd.shape[0]
+    if wd.ndim != 2 or wd.shape[1] != 3:
+        raise ValueError(f"omega_dot must have shape (n, 3), got {wd.shape}")
+    if n < 2 * s + 1:
+        raise ValueError(f"need at least {2 * s + 1} samples for order {order}, got {n}")
+    return wd, s, n
+
+
 def integrate_attitude(
     omega_dot: ArrayLike,
     omega0: ArrayLike,
@@ -258,16 +273,7 @@ def integrate_attitude(
     ndarray, shape (n, 4)
         Psi(t_k) as unit quaternions, scalar first (body-to-reference at t0 times q0).
     """
-    if variant not in VARIANTS:
-        raise ValueError(
-            f"kinematics variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
-    s = half_width(order)
-    wd = np.asarray(omega_dot, dtype=float)
-    n = wd.shape[0]
-    if wd.ndim != 2 or wd.shape[1] != 3:
-        raise ValueError(f"omega_dot must have shape (n, 3), got {wd.shape}")
-    if n < 2 * s + 1:
-        raise ValueError(f"need at least {2 * s + 1} samples for order {order}, got {n}")
+    wd, s, n = _checked(omega_dot, order, variant)
     step = {"taylor": _step_taylor, "increments": _step_increments, "panov": _step_panov}[variant]
     nb = (n - 1) // (2 * s)
     idx = 2 * s * np.arange(nb)[:, None] + np.arange(2 * s + 1)
@@ -411,16 +417,7 @@ def integrate_attitude_steps(
     :func:`_step_taylor`, or the series' end for the others) and the chain of steps in
     Python floats. Parameters and result as :func:`integrate_attitude`.
     """
-    if variant not in VARIANTS:
-        raise ValueError(
-            f"kinematics variant must be one of {', '.join(VARIANTS)}, got {variant!r}")
-    s = half_width(order)
-    wd = np.asarray(omega_dot, dtype=float)
-    n = wd.shape[0]
-    if wd.ndim != 2 or wd.shape[1] != 3:
-        raise ValueError(f"omega_dot must have shape (n, 3), got {wd.shape}")
-    if n < 2 * s + 1:
-        raise ValueError(f"need at least {2 * s + 1} samples for order {order}, got {n}")
+    wd, s, n = _checked(omega_dot, order, variant)
     from .quadrature import integrate
 
     nb = (n - 1) // (2 * s)
