@@ -348,13 +348,19 @@ def budget(path: Path, *, curves: dict[str, dict[str, tuple]], units: dict[str, 
         ax.set_title(src, fontsize=10)
         ax.set_xlabel(f"dose [{units.get(src) or '1'}]")
         ax.set_ylabel("median error")
-    for ax in list(axes.flat)[len(sources):]:
+    spare = list(axes.flat)[len(sources):]
+    for ax in spare:
         ax.axis("off")
     handles, labels = next(iter(axes.flat)).get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), fontsize=9,
-               bbox_to_anchor=(0.5, 0.0))
-    fig.subplots_adjust(bottom=0.12)
-    return _save(plt, fig, path, title or "Error budget")
+    if spare:  # the legend in the grid's empty cell: clear of every axis label
+        spare[0].legend(handles, labels, loc="center", fontsize=9)
+        return _save(plt, fig, path, title or "Error budget")
+    fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), fontsize=9)
+    fig.suptitle(title or "Error budget")
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def live_errors(path: Path, *, t: ArrayLike, vertical: ArrayLike, azimuth: ArrayLike,
