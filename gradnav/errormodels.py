@@ -390,13 +390,19 @@ class Calibration(ErrorModel):
                 + [f"{b}{i + 1}{ax[m]}{ax[n]}" for b in "GH" for i in range(3)
                    for m in range(3) for n in range(3)])
 
+    budget_scale: float = 1.0
+    """The calibration's budget (beta, G and H off its diagonal) as a multiple of
+    :attr:`BUDGET`: a gradiometer calibrated better than hull_waves' sensors sets it
+    below 1 (:attr:`tolerance`; the arm lengths, which a motion excites, keep theirs)."""
+
     @property
     def tolerance(self) -> NDArray[np.float64]:
-        """:attr:`BUDGET` per coefficient (63,)."""
-        h = np.full((3, 3, 3), self.BUDGET["H"])
+        """:attr:`BUDGET` per coefficient (63,), all but ``H_diag`` times :attr:`budget_scale`."""
+        k = float(self.budget_scale)
+        h = np.full((3, 3, 3), k * self.BUDGET["H"])
         h[:, np.arange(3), np.arange(3)] = self.BUDGET["H_diag"]
-        return np.concatenate([np.full(9, self.BUDGET["beta"]),
-                               np.full(27, self.BUDGET["G"]), h.ravel()])
+        return np.concatenate([np.full(9, k * self.BUDGET["beta"]),
+                               np.full(27, k * self.BUDGET["G"]), h.ravel()])
 
     def q_matrices(self, d: ArrayLike) -> NDArray[np.float64]:
         """Not defined from the differences alone: Q needs a_0 (:meth:`q_from_readings`)."""

@@ -70,10 +70,13 @@ from .registry import Registry
 from .sigma import (
     TRIU,
     anomaly_rotation_cov,
+    attitude_budget,
     attitude_sigma,
     averaged_eigen_cov,
+    averaged_eigen_sensitivity,
     data_information,
     poorly_observed,
+    refuse_unexcited,
     residual_tensor_map,
     theta_cov,
 )
@@ -178,7 +181,7 @@ def method_sigma(cfg: NavConfig, model: ErrorModel, theta: NDArray, cov_th: NDAr
         not known (False where the method estimated U itself).
     """
     f_end = earth_increment(np.array([t_end]), t_ref, cfg.earth_rate)[0]
-    a = f_end @ mat_ref
+    a = f_end @ mat_ref  # body axes at t_ref to ENU at t_end
     cov_j = a @ cov_body @ a.T
     if hidden_u and cfg.U is None and cfg.anomaly_sigma > 0:
         cov_j = cov_j + f_end @ anomaly_rotation_cov(cfg.t_j, cfg.anomaly_sigma) @ f_end.T
@@ -332,6 +335,11 @@ class MethodContext:
         """
         return method_sigma(self.cfg, self.model, theta, cov_th, mat_ref, cov_body, t_ref,
                             self.cfg.t0_s + (self.n - 1) * self.h, hidden_u)
+
+    def end_axes(self, mat_ref: NDArray, t_ref: float) -> NDArray[np.float64]:
+        """Body axes at ``t_ref`` (C* = ``mat_ref``) to ENU at the last sample, (3, 3)."""
+        t_end = self.cfg.t0_s + (self.n - 1) * self.h
+        return earth_increment(np.array([t_end]), t_ref, self.cfg.earth_rate)[0] @ mat_ref
 
     def earth(self, t: NDArray) -> NDArray[np.float64]:
         """Earth-rotation increments F(t_k, t_0) (k, 3, 3) since ``t[0]``."""
@@ -578,19 +586,16 @@ class WholeRecord(Method):
         psi = cx.psi(n_c, w_c)
         t_c = tensor_estimate(n_c, w_c)
         f_mat = cx.earth(ep_all.t)
+        t_ref = float(ep_all.t[0])
         t_e_mean = np.mean((psi @ t_c @ np.swapaxes(psi, -1, -2))[used], axis=0)
         t_j_mean = np.mean((np.swapaxes(f_mat, -1, -2) @ cfg.t_j @ f_mat)[used], axis=0)
         cand = branches(t_j_mean, t_e_mean)
-        sub = cx.measured(np.arange(0, cx.n, cx.epoch_every))
-        br = cx.branch(cand, f_mat[sub], psi[sub], cx.f[sub, 0], n_c[sub])
-        c_star = cand[br.index]
-        mat_end, t_ref = f_mat[-1] @ c_star @ psi[-1], float(ep_all.t[0])
-        # sigma: theta from the fit's sandwich, C* from the averaged tensor's eigenframe.
-        # Each per-sample array is dropped once used (a 1 h record: 26 MB per 3x3).
-        del n_c, f_mat
+        # sigma: theta from the fit's sandwich, C* from the averaged tensor's eigenframe;
+        # first, as an unexcited combination makes the branch rule fail too, so the
+        # refusal names the cause. Each per-sample array is dropped once used (1 h: 26 MB
+        # per 3x3).
         lam, vec = np.linalg.eigh(t_e_mean)
         rot = vec.T @ psi
-        del psi
         _, sigma6, q = cx.noise(match.theta, ep_all)
         dt6 = tensor_jacobian6(self.problem, ep_all, w_c)
         jac = self.problem.jacobian(ep_all, match.theta)
@@ -598,13 +603,26 @@ class WholeRecord(Method):
         g = residual_tensor_map(t_c, self.problem.norm)
         del t_c
         cov_th = theta_cov(jac, g, sigma6, q, self.problem.prior_precision)
-        weak = poorly_observed(data_information(jac, g, sigma6, q), self.problem.labels,
-                               self.problem.tolerance)
+        info = data_information(jac, g, sigma6, q)
         del jac, g
-        cov_b = averaged_eigen_cov(rot, lam, np.broadcast_to(vec, (cx.n, 3, 3)),
-                                   dt6, cov_th, sigma6, q)
+        to_body = np.broadcast_to(vec, (cx.n, 3, 3))
+        # the branches differ by half turns about T's eigenaxes: the tilt and the azimuth
+        # of an error rotation are the same on each (to the eigenaxes' tilt)
+        sens = cx.end_axes(cand[0], t_ref) @ averaged_eigen_sensitivity(rot, lam, to_body,
+                                                                         dt6)
+        weak = poorly_observed(info, self.problem.labels, self.problem.tolerance,
+                               sensitivity=sens)
+        budget = attitude_budget(info, self.problem.prior_precision, sens)
+        refuse_unexcited(weak, budget, "whole record")
+        sub = cx.measured(np.arange(0, cx.n, cx.epoch_every))
+        br = cx.branch(cand, f_mat[sub], psi[sub], cx.f[sub, 0], n_c[sub])
+        c_star = cand[br.index]
+        mat_end = f_mat[-1] @ c_star @ psi[-1]
+        del n_c, f_mat, psi
+        cov_b = averaged_eigen_cov(rot, lam, to_body, dt6, cov_th, sigma6, q)
         sig = cx.sigma(match.theta, cov_th, c_star, cov_b, t_ref)
         sig["poorly_observed"] = weak
+        sig["budget_scale_needed"] = budget["budget_scale_needed"]
         return MethodResult(self.name, match, cx.model.report(c), mat_end, t_ref, c_star, br,
                             sigma=sig)
 

@@ -25,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .attitude import ARCMIN, ARCSEC
+from .exceptions import EstimationRefused
 from .tensor import cofactors
 
 TRIU = np.triu_indices(3)
@@ -131,8 +132,18 @@ def data_information(jac: NDArray, g: NDArray, sigma6: NDArray,
     jg = np.einsum("kep,kes->kps", js, g)
     white = np.einsum("kps,st,kqt->pq", jg, sigma6, jg)
     walk = walk_sum_cov(np.einsum("kep,kei->kpi", js, jac[..., :3]), q_step)
-    mid = white + walk
-    info = h @ np.linalg.pinv(0.5 * (mid + mid.T), rcond=1e-13) @ h
+    mid = 0.5 * (white + walk + (white + walk).T)
+    # On the range of H only: a combination the residuals do not depend on (H's null
+    # space, e.g. a bias the motion does not excite) has no information at all, where a
+    # pseudo-inverse of the middle would leave it rounding noise of either sign, ~1e-8
+    # of the largest eigenvalue: enough to hide its error budget (posterior_cov).
+    hv, u = np.linalg.eigh(0.5 * (h + h.T))
+    r = u[:, hv > 1e-12 * hv[-1]]
+    hr = r.T @ h @ r
+    mv, mu = np.linalg.eigh(r.T @ mid @ r)
+    keep = mv > 1e-13 * mv[-1]
+    half = hr @ mu[:, keep] / np.sqrt(mv[keep])
+    info = r @ (half @ half.T) @ r.T
     return info * np.outer(sc, sc)
 
 
@@ -161,16 +172,65 @@ def theta_cov(jac: NDArray, g: NDArray, sigma6: NDArray, q_step: NDArray,
         combined with the prior where the data leave a combination undetermined.
     """
     info = data_information(jac, g, sigma6, q_step)
-    if prior_precision is not None:
-        info = info + np.diag(np.asarray(prior_precision, dtype=float))
-    d = np.sqrt(np.diag(info))
+    pp = np.zeros(len(info)) if prior_precision is None else np.asarray(prior_precision,
+                                                                        dtype=float)
+    return posterior_cov(info, pp)
+
+
+def posterior_cov(info: NDArray, prior_precision: NDArray) -> NDArray[np.float64]:
+    """``(I_data + diag(P))^-1``, positive semi-definite, (p, p).
+
+    An unknown with a prior is scaled by its prior sigma, one without by its own data
+    information: a combination the data do not see then keeps its prior variance. (A
+    scaling by the diagonal alone leaves such a combination ~1e-20 of the largest
+    eigenvalue wherever its coefficients are each well seen: a pseudo-inverse then
+    drops it, and its prior, which is what the attitude's sigma needs, is lost.)
+
+    Parameters
+    ----------
+    info : ndarray, shape (p, p)
+        The data's information, theta^-2.
+    prior_precision : ndarray, shape (p,)
+        P (0: none), theta^-2.
+    """
+    pp = np.asarray(prior_precision, dtype=float)
+    data = 0.5 * (info + info.T)
+    d = np.where(pp > 0, np.sqrt(pp), np.sqrt(np.abs(np.diag(data))))
     d[d == 0] = 1.0
-    cov = np.linalg.pinv(0.5 * (info + info.T) / np.outer(d, d), rcond=1e-15)
-    return cov / np.outer(d, d)
+    ev, vec = np.linalg.eigh(data / np.outer(d, d))
+    # the data's information is never negative: rounding's negative eigenvalues are 0
+    total = (vec * np.maximum(ev, 0.0)) @ vec.T + np.diag((pp > 0).astype(float))
+    ev, vec = np.linalg.eigh(0.5 * (total + total.T))
+    keep = ev > 1e-15 * ev[-1]  # the data's rank deficiency without a prior (pinv's)
+    inv = np.zeros_like(ev)
+    inv[keep] = 1.0 / ev[keep]
+    return (vec * inv) @ vec.T / np.outer(d, d)
+
+
+LINEAR_LIMIT = 0.01
+"""Largest attitude effect (rad) of an unexcited combination at its tolerance that a
+first-order sigma describes: beyond it the estimate is refused (:class:`UnexcitedError`)."""
+
+
+class UnexcitedError(EstimationRefused):
+    """An unexcited coefficient combination turns the attitude beyond first order.
+
+    Its error budget alone does (:data:`LINEAR_LIMIT`): the motion does not excite it.
+
+    Attributes
+    ----------
+    combinations : list of dict
+        :func:`poorly_observed`'s entries, the attitude effects among them.
+    """
+
+    def __init__(self, message: str, combinations: list[dict]) -> None:
+        super().__init__(message)
+        self.combinations = combinations
 
 
 def poorly_observed(info: NDArray, labels: list[str], tolerance: NDArray,
-                    ratio: float = 0.5, top: int = 3) -> list[dict]:
+                    ratio: float = 0.5, top: int = 3,
+                    sensitivity: NDArray | None = None) -> list[dict]:
     """Combinations of the coefficients that the data determine worse than their budget.
 
     The data's information ``info`` (p, p) in units of the tolerances (the error
@@ -189,6 +249,10 @@ def poorly_observed(info: NDArray, labels: list[str], tolerance: NDArray,
         Data sigma over tolerance above which a combination is "poorly observed".
     top : int
         Components named per combination.
+    sensitivity : ndarray, shape (3, p), optional
+        The attitude's error rotation (ENU, rad) per unit theta: each combination then
+        also gets its effect on the attitude at its posterior sigma (the budget where
+        the data see nothing), ``vertical_arcsec`` and ``azimuth_arcmin``.
 
     Returns
     -------
@@ -208,8 +272,93 @@ def poorly_observed(info: NDArray, labels: list[str], tolerance: NDArray,
         v = vec[:, k]
         big = np.argsort(-np.abs(v))[:top]
         text = " ".join(f"{v[j]:+.2f} {labels[idx[j]]}" for j in big)
-        out.append({"combination": text, "data_sigma": float(sd), "tolerance": 1.0})
+        entry = {"combination": text, "data_sigma": float(sd), "tolerance": 1.0}
+        if sensitivity is not None:
+            post = 1.0 / np.sqrt(1.0 + 1.0 / sd**2)  # tolerance units
+            e = np.asarray(sensitivity)[:, idx] @ (t * v) * post
+            vert, az = float(np.hypot(e[0], e[1])), float(abs(e[2]))
+            entry.update(vertical_arcsec=vert / ARCSEC, azimuth_arcmin=az / ARCMIN)
+        out.append(entry)
     return out
+
+
+def attitude_budget(info: NDArray, prior_precision: NDArray, sensitivity: NDArray,
+                    target: tuple[float, float] = (1.0, 1.0)) -> dict:
+    """What the error budget (the prior) leaves of the attitude, and the budget it needs.
+
+    Parameters
+    ----------
+    info : ndarray, shape (p, p)
+        The data's information about theta (:func:`data_information`), theta^-2.
+    prior_precision : ndarray, shape (p,)
+        The error budget's precision (0: none), theta^-2.
+    sensitivity : ndarray, shape (3, p)
+        The attitude's error rotation (ENU, rad) per unit theta.
+    target : (float, float)
+        Vertical (arcsec) and azimuth (arcmin) sigma to reach.
+
+    Returns
+    -------
+    dict
+        ``vertical_arcsec``, ``azimuth_arcmin``: the attitude's sigma from theta's
+        posterior at the budget (noise and budget); ``budget_scale_needed``: the largest
+        factor k <= 1 on the budget's sigma with which that sigma is within ``target``
+        (where the data see a combination, shrinking its budget does not help: then k
+        is the one at which the budget pins it below what the data give).
+    """
+    pp = np.asarray(prior_precision, dtype=float)
+    sens = np.asarray(sensitivity, dtype=float)
+
+    def att(k: float) -> tuple[float, float]:
+        c = sens @ posterior_cov(info, pp / k**2) @ sens.T
+        return (float(np.sqrt(max(c[0, 0] + c[1, 1], 0.0))) / ARCSEC,
+                float(np.sqrt(max(c[2, 2], 0.0))) / ARCMIN)
+
+    def ok(k: float) -> bool:
+        v, az = att(k)
+        return v <= target[0] and az <= target[1]
+
+    lo, hi = -16.0, 0.0  # log10 k, bisected
+    if ok(1.0):
+        lo = 0.0
+    else:
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if ok(10.0**mid) else (lo, mid)
+    v, az = att(1.0)
+    return {"vertical_arcsec": v, "azimuth_arcmin": az, "budget_scale_needed": 10.0**lo}
+
+
+def refuse_unexcited(weak: list[dict], budget: dict, what: str) -> None:
+    """Refuse (:class:`UnexcitedError`) where the budget alone leaves no first-order attitude.
+
+    Where the attitude's sigma at the error budget (:func:`attitude_budget`) is above
+    :data:`LINEAR_LIMIT`. The message names the unexcited combination that turns the
+    attitude most (:func:`poorly_observed` with a sensitivity), its effect, and the
+    factor on the budget the calibration must reach for 1 arcsec / 1 arcmin.
+    """
+    if max(budget["vertical_arcsec"] * ARCSEC, budget["azimuth_arcmin"] * ARCMIN) <= LINEAR_LIMIT:
+        return
+    named = [w for w in weak if "vertical_arcsec" in w]
+    worst = (max(named, key=lambda e: max(e["vertical_arcsec"] * ARCSEC,
+                                          e["azimuth_arcmin"] * ARCMIN)) if named else None)
+    which = (f"{len(weak)} coefficient combination(s), worst [{worst['combination']}] "
+             f"({worst['vertical_arcsec']:.3g}\" vertical / {worst['azimuth_arcmin']:.3g}' "
+             "azimuth at its budget)" if worst else "some coefficient combinations")
+    raise UnexcitedError(
+        f"{what}: the motion does not excite {which}; at the error budget the attitude's "
+        f"sigma is {budget['vertical_arcsec']:.3g}\" / {budget['azimuth_arcmin']:.3g}', "
+        "beyond first order: the calibration must be known to "
+        f"{budget['budget_scale_needed']:.2g} of its budget for 1\" / 1'", weak)
+
+
+def averaged_eigen_sensitivity(rot: NDArray, lam: NDArray, to_body: NDArray,
+                               dt6: NDArray) -> NDArray[np.float64]:
+    """The averaged attitude's error rotation per unit theta, (3, p).
+
+    :func:`averaged_eigen_cov`'s parameters; rad per theta unit, in the averaged axes.
+    """
+    return (to_body @ eigen_rotation(rot, lam) / len(rot) @ dt6).sum(axis=0)
 
 
 def averaged_eigen_cov(rot: NDArray, lam: NDArray, to_body: NDArray, dt6: NDArray,
@@ -241,7 +390,7 @@ def averaged_eigen_cov(rot: NDArray, lam: NDArray, to_body: NDArray, dt6: NDArra
     a = to_body @ eigen_rotation(rot, lam) / len(rot)
     white = np.einsum("kis,st,kjt->ij", a, sigma6, a)
     ad = a @ dt6  # (k, 3, p)
-    m = ad.sum(axis=0)
+    m = ad.sum(axis=0)  # averaged_eigen_sensitivity
     cov = white + m @ cov_th @ m.T + walk_sum_cov(ad[..., :3], q_step)
     if walk_offset is not None:
         s = ad[..., :3].sum(axis=0)
