@@ -127,6 +127,15 @@ class ErrorModel:
         """
         return np.full(self.n_params, np.inf)
 
+    @property
+    def budget_scaled(self) -> NDArray[np.bool_]:
+        """Which coefficients a better calibration's budget scales (m,) (every budgeted one).
+
+        The coefficients whose budget alone must keep the attitude in the fits' linear
+        range (:func:`gradnav.sigma.attitude_budget`).
+        """
+        return np.isfinite(self.tolerance)
+
     def truth(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
         """The true coefficients c from the world's truth (``truth.npz`` as a mapping).
 
@@ -403,6 +412,13 @@ class Calibration(ErrorModel):
         h[:, np.arange(3), np.arange(3)] = self.BUDGET["H_diag"]
         return np.concatenate([np.full(9, k * self.BUDGET["beta"]),
                                np.full(27, k * self.BUDGET["G"]), h.ravel()])
+
+    @property
+    def budget_scaled(self) -> NDArray[np.bool_]:
+        """All but the diagonal of H (the arm lengths, which a motion excites, as in §7)."""
+        keep = np.ones(self.n_params, dtype=bool)
+        keep[36 + np.array([9 * i + 4 * m for i in range(3) for m in range(3)])] = False
+        return keep
 
     def q_matrices(self, d: ArrayLike) -> NDArray[np.float64]:
         """Not defined from the differences alone: Q needs a_0 (:meth:`q_from_readings`)."""

@@ -46,7 +46,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from .errormodels import ErrorModel, corrected
-from .exceptions import EstimationRefused, InputError
+from .exceptions import EstimationRefused, IllConditionedError, InputError
 from .kinematics import integrate_attitude
 from .matching import (
     Epochs,
@@ -69,6 +69,7 @@ from .quadrature import half_width
 from .registry import Registry
 from .sigma import (
     TRIU,
+    UnexcitedError,
     anomaly_rotation_cov,
     attitude_budget,
     attitude_sigma,
@@ -503,7 +504,13 @@ class Paper(Method):
         if cx.fixed_theta is not None:
             match = cx.fixed(ep_est)
         else:
-            match = copy.deepcopy(self._solver).finish(ep_est)
+            try:
+                match = copy.deepcopy(self._solver).finish(ep_est)
+            except IllConditionedError as exc:
+                if (type(exc) is not IllConditionedError  # not converged, too short: other
+                        or "condition number" not in str(exc)):  # causes
+                    raise
+                raise self._unexcited(cx, ep_est, exc) from None
         # t*: the last epoch of the estimation phase that is also a kinematics step end
         s_k = half_width(cfg.kinematics_order)
         step = np.lcm(every, 2 * s_k)
@@ -541,6 +548,29 @@ class Paper(Method):
         return MethodResult(self.name, match, coef, f_end @ c_star @ psi[-1], float(t[0]),
                             c_star, br, t[rel], epoch_c, aligned[:, br.index],
                             np.linalg.eigvalsh(t_c), sig)
+
+    def _unexcited(self, cx: MethodContext, ep: Epochs,
+                   exc: IllConditionedError) -> IllConditionedError:
+        """The refusal naming the combinations the motion does not excite, if any.
+
+        The segments are solved without the error model's budget, so where a model has
+        one and a combination is unexcited (:func:`poorly_observed` over the estimation
+        phase, at the last solved segment's unknowns) the refusal names it.
+        """
+        prob = self.problem
+        if not np.any(prob.prior_precision > 0):
+            return exc
+        theta = self._solver.theta
+        _, sigma6, q = cx.noise(theta, ep)
+        info = data_information(prob.jacobian(ep, theta),
+                                residual_tensor_map(prob.tensor(ep, theta)[0], prob.norm),
+                                sigma6, q * cx.epoch_every)
+        weak = poorly_observed(info, prob.labels, prob.tolerance)
+        if not weak:
+            return exc
+        return UnexcitedError(f"{exc}: the motion does not excite {len(weak)} coefficient "
+                              f"combination(s), worst [{weak[0]['combination']}], which "
+                              "the paper's segments solve without the error budget", weak)
 
     def _sigma(self, cx: MethodContext, match: MatchResult, ep_est: Epochs, ep_avg: Epochs,
                t_c: NDArray, w_c: NDArray, psi: NDArray, i_star: int,
@@ -612,7 +642,10 @@ class WholeRecord(Method):
                                                                          dt6)
         weak = poorly_observed(info, self.problem.labels, self.problem.tolerance,
                                sensitivity=sens)
-        budget = attitude_budget(info, self.problem.prior_precision, sens)
+        pp = self.problem.prior_precision.copy()
+        m = cx.model.n_params
+        pp[3:3 + m][~cx.model.budget_scaled] = 0.0  # what a calibration does not scale
+        budget = attitude_budget(pp, sens)
         refuse_unexcited(weak, budget, "whole record")
         sub = cx.measured(np.arange(0, cx.n, cx.epoch_every))
         br = cx.branch(cand, f_mat[sub], psi[sub], cx.f[sub, 0], n_c[sub])

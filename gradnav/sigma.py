@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .attitude import ARCMIN, ARCSEC
-from .exceptions import EstimationRefused
+from .exceptions import IllConditionedError
 from .tensor import cofactors
 
 TRIU = np.triu_indices(3)
@@ -198,13 +198,21 @@ def posterior_cov(info: NDArray, prior_precision: NDArray) -> NDArray[np.float64
     d = np.where(pp > 0, np.sqrt(pp), np.sqrt(np.abs(np.diag(data))))
     d[d == 0] = 1.0
     ev, vec = np.linalg.eigh(data / np.outer(d, d))
-    # the data's information is never negative: rounding's negative eigenvalues are 0
-    total = (vec * np.maximum(ev, 0.0)) @ vec.T + np.diag((pp > 0).astype(float))
-    ev, vec = np.linalg.eigh(0.5 * (total + total.T))
-    keep = ev > 1e-15 * ev[-1]  # the data's rank deficiency without a prior (pinv's)
+    ev = np.maximum(ev, 0.0)  # the data's information is never negative (rounding's is)
+    # The prior is the identity (or 0) here; next to a data eigenvalue of 1e20 a sum
+    # would lose it, so the posterior is the data's inverse on the well-seen directions
+    # (the prior changes them by ~1/e) and the exact inverse on the rest.
+    seen = ev > 1e8
     inv = np.zeros_like(ev)
-    inv[keep] = 1.0 / ev[keep]
-    return (vec * inv) @ vec.T / np.outer(d, d)
+    inv[seen] = 1.0 / ev[seen]
+    cov = (vec[:, seen] * inv[seen]) @ vec[:, seen].T
+    rest = vec[:, ~seen]
+    small = np.diag(ev[~seen]) + rest.T @ np.diag((pp > 0).astype(float)) @ rest
+    sv, su = np.linalg.eigh(0.5 * (small + small.T))
+    keep = sv > 1e-12  # the data's rank deficiency without a prior (pinv's)
+    ru = rest @ su[:, keep]
+    cov = cov + (ru / sv[keep]) @ ru.T
+    return cov / np.outer(d, d)
 
 
 LINEAR_LIMIT = 0.01
@@ -212,7 +220,7 @@ LINEAR_LIMIT = 0.01
 first-order sigma describes: beyond it the estimate is refused (:class:`UnexcitedError`)."""
 
 
-class UnexcitedError(EstimationRefused):
+class UnexcitedError(IllConditionedError):
     """An unexcited coefficient combination turns the attitude beyond first order.
 
     Its error budget alone does (:data:`LINEAR_LIMIT`): the motion does not excite it.
@@ -221,11 +229,16 @@ class UnexcitedError(EstimationRefused):
     ----------
     combinations : list of dict
         :func:`poorly_observed`'s entries, the attitude effects among them.
+    budget_scale_needed : float or None
+        The factor on the error budget the calibration must reach for 1 arcsec / 1
+        arcmin (:func:`attitude_budget`), where the refusing method could compute it.
     """
 
-    def __init__(self, message: str, combinations: list[dict]) -> None:
+    def __init__(self, message: str, combinations: list[dict],
+                 budget_scale_needed: float | None = None) -> None:
         super().__init__(message)
         self.combinations = combinations
+        self.budget_scale_needed = budget_scale_needed
 
 
 def poorly_observed(info: NDArray, labels: list[str], tolerance: NDArray,
@@ -282,14 +295,17 @@ def poorly_observed(info: NDArray, labels: list[str], tolerance: NDArray,
     return out
 
 
-def attitude_budget(info: NDArray, prior_precision: NDArray, sensitivity: NDArray,
+def attitude_budget(prior_precision: NDArray, sensitivity: NDArray,
                     target: tuple[float, float] = (1.0, 1.0)) -> dict:
-    """What the error budget (the prior) leaves of the attitude, and the budget it needs.
+    """What the error budget alone (the prior, no data) does to the attitude.
+
+    The fits start at c = 0 and are linearized there: they are in their linear range
+    only where every error the budget allows turns the attitude by little. Where the
+    data see every combination that would not matter, but a combination the motion
+    does not excite stays wherever the start and the budget put it.
 
     Parameters
     ----------
-    info : ndarray, shape (p, p)
-        The data's information about theta (:func:`data_information`), theta^-2.
     prior_precision : ndarray, shape (p,)
         The error budget's precision (0: none), theta^-2.
     sensitivity : ndarray, shape (3, p)
@@ -300,56 +316,48 @@ def attitude_budget(info: NDArray, prior_precision: NDArray, sensitivity: NDArra
     Returns
     -------
     dict
-        ``vertical_arcsec``, ``azimuth_arcmin``: the attitude's sigma from theta's
-        posterior at the budget (noise and budget); ``budget_scale_needed``: the largest
-        factor k <= 1 on the budget's sigma with which that sigma is within ``target``
-        (where the data see a combination, shrinking its budget does not help: then k
-        is the one at which the budget pins it below what the data give).
+        ``vertical_arcsec``, ``azimuth_arcmin``: the attitude's sigma from the budget
+        alone; ``budget_scale_needed``: the factor k <= 1 on the budget's sigma with
+        which that is within ``target`` (it scales with k).
     """
     pp = np.asarray(prior_precision, dtype=float)
     sens = np.asarray(sensitivity, dtype=float)
-
-    def att(k: float) -> tuple[float, float]:
-        c = sens @ posterior_cov(info, pp / k**2) @ sens.T
-        return (float(np.sqrt(max(c[0, 0] + c[1, 1], 0.0))) / ARCSEC,
-                float(np.sqrt(max(c[2, 2], 0.0))) / ARCMIN)
-
-    def ok(k: float) -> bool:
-        v, az = att(k)
-        return v <= target[0] and az <= target[1]
-
-    lo, hi = -16.0, 0.0  # log10 k, bisected
-    if ok(1.0):
-        lo = 0.0
-    else:
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if ok(10.0**mid) else (lo, mid)
-    v, az = att(1.0)
-    return {"vertical_arcsec": v, "azimuth_arcmin": az, "budget_scale_needed": 10.0**lo}
+    var = np.divide(1.0, pp, out=np.zeros_like(pp), where=pp > 0)
+    c = (sens * var) @ sens.T
+    v = float(np.sqrt(max(c[0, 0] + c[1, 1], 0.0))) / ARCSEC
+    az = float(np.sqrt(max(c[2, 2], 0.0))) / ARCMIN
+    need = min(1.0, target[0] / v if v > 0 else 1.0, target[1] / az if az > 0 else 1.0)
+    return {"vertical_arcsec": v, "azimuth_arcmin": az, "budget_scale_needed": need}
 
 
 def refuse_unexcited(weak: list[dict], budget: dict, what: str) -> None:
     """Refuse (:class:`UnexcitedError`) where the budget alone leaves no first-order attitude.
 
-    Where the attitude's sigma at the error budget (:func:`attitude_budget`) is above
-    :data:`LINEAR_LIMIT`. The message names the unexcited combination that turns the
+    Where the motion leaves a combination poorly observed (``weak``) and the error
+    budget alone turns the attitude by more than :data:`LINEAR_LIMIT`
+    (:func:`attitude_budget`): the fit's linearization at c = 0 does not hold there,
+    and its sigma would not describe its error (on hull_waves: tens of degrees against
+    a first-order sigma of ~0.3 deg). The message names the unexcited combination that turns the
     attitude most (:func:`poorly_observed` with a sensitivity), its effect, and the
     factor on the budget the calibration must reach for 1 arcsec / 1 arcmin.
     """
-    if max(budget["vertical_arcsec"] * ARCSEC, budget["azimuth_arcmin"] * ARCMIN) <= LINEAR_LIMIT:
+    def turn(e: dict) -> float:
+        return max(e["vertical_arcsec"] * ARCSEC, e["azimuth_arcmin"] * ARCMIN)
+
+    if not weak or turn(budget) <= LINEAR_LIMIT:
         return
     named = [w for w in weak if "vertical_arcsec" in w]
-    worst = (max(named, key=lambda e: max(e["vertical_arcsec"] * ARCSEC,
-                                          e["azimuth_arcmin"] * ARCMIN)) if named else None)
+    worst = max(named, key=turn) if named else None
     which = (f"{len(weak)} coefficient combination(s), worst [{worst['combination']}] "
              f"({worst['vertical_arcsec']:.3g}\" vertical / {worst['azimuth_arcmin']:.3g}' "
              "azimuth at its budget)" if worst else "some coefficient combinations")
     raise UnexcitedError(
-        f"{what}: the motion does not excite {which}; at the error budget the attitude's "
-        f"sigma is {budget['vertical_arcsec']:.3g}\" / {budget['azimuth_arcmin']:.3g}', "
+        f"{what}: the attitude is ill-conditioned: the motion does not excite {which}; "
+        "the error budget alone turns the attitude by "
+        f"{budget['vertical_arcsec']:.3g}\" / {budget['azimuth_arcmin']:.3g}', "
         "beyond first order: the calibration must be known to "
-        f"{budget['budget_scale_needed']:.2g} of its budget for 1\" / 1'", weak)
+        f"{budget['budget_scale_needed']:.2g} of its budget for 1\" / 1'", weak,
+        budget["budget_scale_needed"])
 
 
 def averaged_eigen_sensitivity(rot: NDArray, lam: NDArray, to_body: NDArray,
