@@ -64,7 +64,7 @@ def _cfg(run, anomaly: bool):
     from gradnav.navconfig import from_dict
 
     cfg = from_dict(run.nav, "hull_waves").replace(
-        estimation_s=DURATION - 10.0, segments_s=(7.68, 15.36, DURATION - 10.0))
+        estimation_s=DURATION - 10.0, segments_s=(7.68, DURATION - 10.0))
     return cfg.replace(anomaly_sigma=ANOMALY_SIGMA) if anomaly else cfg
 
 
