@@ -17,6 +17,16 @@ sums, O(n)). The averaged-tensor attitude turns by ``delta T_ij / (lambda_i -
 lambda_j)`` about the third eigenaxis (:func:`eigen_rotation`) for each error of the
 tensor: the same white noise and walk, the errors of theta carried through (3.5), and,
 when the anomaly is not known, a prior U of ``anomaly_sigma`` on the J side.
+
+An error model's budget (its ``tolerance``) is a prior: a combination the motion does
+not excite keeps it in theta's covariance (:func:`data_information` has no information
+on the Jacobian's null space, :func:`posterior_cov` keeps the prior there), and so
+enters the attitude's sigma. Where the budget alone turns the attitude beyond first
+order (:data:`LINEAR_LIMIT`; hull_waves: a calibration budget of ~1e-6 against a tensor
+whose horizontal eigenvalues differ by 2.6e-9 s^-2) the fit, linearized at c = 0, is
+not in its linear range and no first-order sigma describes its error: the method
+refuses (:class:`UnexcitedError`), naming the combinations (:func:`poorly_observed`)
+and the factor on the budget that would do (:func:`attitude_budget`).
 """
 
 from __future__ import annotations
