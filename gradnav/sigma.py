@@ -17,6 +17,16 @@ sums, O(n)). The averaged-tensor attitude turns by ``delta T_ij / (lambda_i -
 lambda_j)`` about the third eigenaxis (:func:`eigen_rotation`) for each error of the
 tensor: the same white noise and walk, the errors of theta carried through (3.5), and,
 when the anomaly is not known, a prior U of ``anomaly_sigma`` on the J side.
+
+An error model's budget (its ``tolerance``) is a prior: a combination the motion does
+not excite keeps it in theta's covariance (:func:`data_information` has no information
+on the Jacobian's null space, :func:`posterior_cov` keeps the prior there), and so
+enters the attitude's sigma. Where the budget alone turns the attitude beyond first
+order (:data:`LINEAR_LIMIT`; hull_waves: a calibration budget of ~1e-6 against a tensor
+whose horizontal eigenvalues differ by 2.6e-9 s^-2) the fit, linearized at c = 0, is
+not in its linear range and no first-order sigma describes its error: the method
+refuses (:class:`UnexcitedError`), naming the combinations (:func:`poorly_observed`)
+and the factor on the budget that would do (:func:`attitude_budget`).
 """
 
 from __future__ import annotations
@@ -25,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .attitude import ARCMIN, ARCSEC
+from .exceptions import IllConditionedError
 from .tensor import cofactors
 
 TRIU = np.triu_indices(3)
@@ -131,8 +142,18 @@ def data_information(jac: NDArray, g: NDArray, sigma6: NDArray,
     jg = np.einsum("kep,kes->kps", js, g)
     white = np.einsum("kps,st,kqt->pq", jg, sigma6, jg)
     walk = walk_sum_cov(np.einsum("kep,kei->kpi", js, jac[..., :3]), q_step)
-    mid = white + walk
-    info = h @ np.linalg.pinv(0.5 * (mid + mid.T), rcond=1e-13) @ h
+    mid = 0.5 * (white + walk + (white + walk).T)
+    # On the range of H only: a combination the residuals do not depend on (H's null
+    # space, e.g. a bias the motion does not excite) has no information at all, where a
+    # pseudo-inverse of the middle would leave it rounding noise of either sign, ~1e-8
+    # of the largest eigenvalue: enough to hide its error budget (posterior_cov).
+    hv, u = np.linalg.eigh(0.5 * (h + h.T))
+    r = u[:, hv > 1e-12 * hv[-1]]
+    hr = r.T @ h @ r
+    mv, mu = np.linalg.eigh(r.T @ mid @ r)
+    keep = mv > 1e-13 * mv[-1]
+    half = hr @ mu[:, keep] / np.sqrt(mv[keep])
+    info = r @ (half @ half.T) @ r.T
     return info * np.outer(sc, sc)
 
 
@@ -161,16 +182,78 @@ def theta_cov(jac: NDArray, g: NDArray, sigma6: NDArray, q_step: NDArray,
         combined with the prior where the data leave a combination undetermined.
     """
     info = data_information(jac, g, sigma6, q_step)
-    if prior_precision is not None:
-        info = info + np.diag(np.asarray(prior_precision, dtype=float))
-    d = np.sqrt(np.diag(info))
+    pp = np.zeros(len(info)) if prior_precision is None else np.asarray(prior_precision,
+                                                                        dtype=float)
+    return posterior_cov(info, pp)
+
+
+def posterior_cov(info: NDArray, prior_precision: NDArray) -> NDArray[np.float64]:
+    """``(I_data + diag(P))^-1``, positive semi-definite, (p, p).
+
+    An unknown with a prior is scaled by its prior sigma, one without by its own data
+    information: a combination the data do not see then keeps its prior variance. (A
+    scaling by the diagonal alone leaves such a combination ~1e-20 of the largest
+    eigenvalue wherever its coefficients are each well seen: a pseudo-inverse then
+    drops it, and its prior, which is what the attitude's sigma needs, is lost.)
+
+    Parameters
+    ----------
+    info : ndarray, shape (p, p)
+        The data's information, theta^-2.
+    prior_precision : ndarray, shape (p,)
+        P (0: none), theta^-2.
+    """
+    pp = np.asarray(prior_precision, dtype=float)
+    data = 0.5 * (info + info.T)
+    d = np.where(pp > 0, np.sqrt(pp), np.sqrt(np.abs(np.diag(data))))
     d[d == 0] = 1.0
-    cov = np.linalg.pinv(0.5 * (info + info.T) / np.outer(d, d), rcond=1e-15)
+    ev, vec = np.linalg.eigh(data / np.outer(d, d))
+    ev = np.maximum(ev, 0.0)  # the data's information is never negative (rounding's is)
+    # The prior is the identity (or 0) here; next to a data eigenvalue of 1e20 a sum
+    # would lose it, so the posterior is the data's inverse on the well-seen directions
+    # (the prior changes them by ~1/e) and the exact inverse on the rest.
+    seen = ev > 1e8
+    inv = np.zeros_like(ev)
+    inv[seen] = 1.0 / ev[seen]
+    cov = (vec[:, seen] * inv[seen]) @ vec[:, seen].T
+    rest = vec[:, ~seen]
+    small = np.diag(ev[~seen]) + rest.T @ np.diag((pp > 0).astype(float)) @ rest
+    sv, su = np.linalg.eigh(0.5 * (small + small.T))
+    keep = sv > 1e-12  # the data's rank deficiency without a prior (pinv's)
+    ru = rest @ su[:, keep]
+    cov = cov + (ru / sv[keep]) @ ru.T
     return cov / np.outer(d, d)
 
 
+LINEAR_LIMIT = 0.01
+"""Largest attitude effect (rad) of an unexcited combination at its tolerance that a
+first-order sigma describes: beyond it the estimate is refused (:class:`UnexcitedError`)."""
+
+
+class UnexcitedError(IllConditionedError):
+    """An unexcited coefficient combination turns the attitude beyond first order.
+
+    Its error budget alone does (:data:`LINEAR_LIMIT`): the motion does not excite it.
+
+    Attributes
+    ----------
+    combinations : list of dict
+        :func:`poorly_observed`'s entries, the attitude effects among them.
+    budget_scale_needed : float or None
+        The factor on the error budget the calibration must reach for 1 arcsec / 1
+        arcmin (:func:`attitude_budget`), where the refusing method could compute it.
+    """
+
+    def __init__(self, message: str, combinations: list[dict],
+                 budget_scale_needed: float | None = None) -> None:
+        super().__init__(message)
+        self.combinations = combinations
+        self.budget_scale_needed = budget_scale_needed
+
+
 def poorly_observed(info: NDArray, labels: list[str], tolerance: NDArray,
-                    ratio: float = 0.5, top: int = 3) -> list[dict]:
+                    ratio: float = 0.5, top: int = 3,
+                    sensitivity: NDArray | None = None) -> list[dict]:
     """Combinations of the coefficients that the data determine worse than their budget.
 
     The data's information ``info`` (p, p) in units of the tolerances (the error
@@ -189,6 +272,10 @@ def poorly_observed(info: NDArray, labels: list[str], tolerance: NDArray,
         Data sigma over tolerance above which a combination is "poorly observed".
     top : int
         Components named per combination.
+    sensitivity : ndarray, shape (3, p), optional
+        The attitude's error rotation (ENU, rad) per unit theta: each combination then
+        also gets its effect on the attitude at its posterior sigma (the budget where
+        the data see nothing), ``vertical_arcsec`` and ``azimuth_arcmin``.
 
     Returns
     -------
@@ -208,8 +295,88 @@ def poorly_observed(info: NDArray, labels: list[str], tolerance: NDArray,
         v = vec[:, k]
         big = np.argsort(-np.abs(v))[:top]
         text = " ".join(f"{v[j]:+.2f} {labels[idx[j]]}" for j in big)
-        out.append({"combination": text, "data_sigma": float(sd), "tolerance": 1.0})
+        entry = {"combination": text, "data_sigma": float(sd), "tolerance": 1.0}
+        if sensitivity is not None:
+            post = 1.0 / np.sqrt(1.0 + 1.0 / sd**2)  # tolerance units
+            e = np.asarray(sensitivity)[:, idx] @ (t * v) * post
+            vert, az = float(np.hypot(e[0], e[1])), float(abs(e[2]))
+            entry.update(vertical_arcsec=vert / ARCSEC, azimuth_arcmin=az / ARCMIN)
+        out.append(entry)
     return out
+
+
+def attitude_budget(prior_precision: NDArray, sensitivity: NDArray,
+                    target: tuple[float, float] = (1.0, 1.0)) -> dict:
+    """What the error budget alone (the prior, no data) does to the attitude.
+
+    The fits start at c = 0 and are linearized there: they are in their linear range
+    only where every error the budget allows turns the attitude by little. Where the
+    data see every combination that would not matter, but a combination the motion
+    does not excite stays wherever the start and the budget put it.
+
+    Parameters
+    ----------
+    prior_precision : ndarray, shape (p,)
+        The error budget's precision (0: none), theta^-2.
+    sensitivity : ndarray, shape (3, p)
+        The attitude's error rotation (ENU, rad) per unit theta.
+    target : (float, float)
+        Vertical (arcsec) and azimuth (arcmin) sigma to reach.
+
+    Returns
+    -------
+    dict
+        ``vertical_arcsec``, ``azimuth_arcmin``: the attitude's sigma from the budget
+        alone; ``budget_scale_needed``: the factor k <= 1 on the budget's sigma with
+        which that is within ``target`` (it scales with k).
+    """
+    pp = np.asarray(prior_precision, dtype=float)
+    sens = np.asarray(sensitivity, dtype=float)
+    var = np.divide(1.0, pp, out=np.zeros_like(pp), where=pp > 0)
+    c = (sens * var) @ sens.T
+    v = float(np.sqrt(max(c[0, 0] + c[1, 1], 0.0))) / ARCSEC
+    az = float(np.sqrt(max(c[2, 2], 0.0))) / ARCMIN
+    need = min(1.0, target[0] / v if v > 0 else 1.0, target[1] / az if az > 0 else 1.0)
+    return {"vertical_arcsec": v, "azimuth_arcmin": az, "budget_scale_needed": need}
+
+
+def refuse_unexcited(weak: list[dict], budget: dict, what: str) -> None:
+    """Refuse (:class:`UnexcitedError`) where the budget alone leaves no first-order attitude.
+
+    Where the motion leaves a combination poorly observed (``weak``) and the error
+    budget alone turns the attitude by more than :data:`LINEAR_LIMIT`
+    (:func:`attitude_budget`): the fit's linearization at c = 0 does not hold there,
+    and its sigma would not describe its error (on hull_waves: tens of degrees against
+    a first-order sigma of ~0.3 deg). The message names the unexcited combination that turns the
+    attitude most (:func:`poorly_observed` with a sensitivity), its effect, and the
+    factor on the budget the calibration must reach for 1 arcsec / 1 arcmin.
+    """
+    def turn(e: dict) -> float:
+        return max(e["vertical_arcsec"] * ARCSEC, e["azimuth_arcmin"] * ARCMIN)
+
+    if not weak or turn(budget) <= LINEAR_LIMIT:
+        return
+    named = [w for w in weak if "vertical_arcsec" in w]
+    worst = max(named, key=turn) if named else None
+    which = (f"{len(weak)} coefficient combination(s), worst [{worst['combination']}] "
+             f"({worst['vertical_arcsec']:.3g}\" vertical / {worst['azimuth_arcmin']:.3g}' "
+             "azimuth at its budget)" if worst else "some coefficient combinations")
+    raise UnexcitedError(
+        f"{what}: the attitude is ill-conditioned: the motion does not excite {which}; "
+        "the error budget alone turns the attitude by "
+        f"{budget['vertical_arcsec']:.3g}\" / {budget['azimuth_arcmin']:.3g}', "
+        "beyond first order: the calibration must be known to "
+        f"{budget['budget_scale_needed']:.2g} of its budget for 1\" / 1'", weak,
+        budget["budget_scale_needed"])
+
+
+def averaged_eigen_sensitivity(rot: NDArray, lam: NDArray, to_body: NDArray,
+                               dt6: NDArray) -> NDArray[np.float64]:
+    """The averaged attitude's error rotation per unit theta, (3, p).
+
+    :func:`averaged_eigen_cov`'s parameters; rad per theta unit, in the averaged axes.
+    """
+    return (to_body @ eigen_rotation(rot, lam) / len(rot) @ dt6).sum(axis=0)
 
 
 def averaged_eigen_cov(rot: NDArray, lam: NDArray, to_body: NDArray, dt6: NDArray,
@@ -241,7 +408,7 @@ def averaged_eigen_cov(rot: NDArray, lam: NDArray, to_body: NDArray, dt6: NDArra
     a = to_body @ eigen_rotation(rot, lam) / len(rot)
     white = np.einsum("kis,st,kjt->ij", a, sigma6, a)
     ad = a @ dt6  # (k, 3, p)
-    m = ad.sum(axis=0)
+    m = ad.sum(axis=0)  # averaged_eigen_sensitivity
     cov = white + m @ cov_th @ m.T + walk_sum_cov(ad[..., :3], q_step)
     if walk_offset is not None:
         s = ad[..., :3].sum(axis=0)
