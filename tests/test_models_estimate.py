@@ -1,4 +1,5 @@
-"""``gradnav estimate`` on every scenario in models/: it estimates, or refuses naming why."""
+"""``gradnav estimate`` on every scenario in models/: it estimates within 3 sigma of the
+truth, or refuses naming why."""
 
 import json
 from pathlib import Path
@@ -32,10 +33,13 @@ def test_estimate_estimates_or_names_the_cause(scenario, tmp_path, capsys):
         assert rc == 2 and "\n" not in err and any(c in err for c in CAUSES), err
         return
     d = json.loads(out.read_text())
-    for name, m in d["methods"].items():  # every estimate reports its sigma
+    for name, m in d["methods"].items():  # every estimate reports its sigma, honestly
         s = m["sigma"]
         assert s["vertical_arcsec"] > 0 and s["azimuth_arcmin"] > 0
         assert np.all(np.asarray(s["delta_omega0"]) > 0)
         assert set(d["errors"][name]) >= {k for k in s if k in d["errors"][name]}
+        err = d["errors"][name]
+        assert err["vertical_arcsec"] <= 3 * s["vertical_arcsec"], (name, err, s)
+        assert abs(err["azimuth_arcmin"]) <= 3 * s["azimuth_arcmin"], (name, err, s)
     for name, why in d["refused"].items():  # a method that refused names why
         assert any(c in why for c in CAUSES), (name, why)
