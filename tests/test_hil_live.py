@@ -131,11 +131,13 @@ def test_the_builtin_online_answer_ends_where_the_batch_smoothed_fit_does(tmp_pa
 
 @pytest.fixture(scope="module")
 def platform_runs(tmp_path_factory):
+    """Two closed-loop runs: the built-in navigator, whose frames are all lost from 45 s
+    to 55 s (it holds the platform until then), and no navigator at all."""
     out = {}
-    for name, dut, faults in (("builtin", "builtin", ()), ("none", "none", ()),
-                              ("outage", "builtin", ("burst:at=35s,for=10s",))):
+    for name, dut, duration, faults in (("builtin", "builtin", 60.0, ("burst:at=45s,for=10s",)),
+                                        ("none", "none", 40.0, ())):
         d = tmp_path_factory.mktemp(f"platform-{name}")
-        out[name] = run_hil(PLATFORM, duration=60.0, seed=0, directory=d, dut=dut,
+        out[name] = run_hil(PLATFORM, duration=duration, seed=0, directory=d, dut=dut,
                             batch=False, faults=faults)
     return out
 
@@ -152,13 +154,13 @@ def true_tilt_arcsec(run) -> tuple[np.ndarray, np.ndarray]:
 def test_the_closed_loop_holds_the_platform_level_with_the_navigator(platform_runs):
     run = platform_runs["builtin"]
     t, tilt = true_tilt_arcsec(run)
-    settle = run.live["tilt"]["settle_s"]
-    after = t >= settle
-    assert run.live["tilt"]["max_deg_after_settle"] * 3600 == pytest.approx(tilt[after].max())
-    # held within 5' once settled (220" measured: deterministic in process), and the
-    # navigator answered within its sigma all along while the loop acted on it
-    assert tilt[after].max() < 300
-    assert run.live["tilt"]["engaged_fraction"] > 0.8
+    held = (t >= run.live["tilt"]["settle_s"]) & (t < 45.0)
+    # held within 5' once settled (203-220" measured: deterministic in process), and
+    # the navigator answered within its sigma all along while the loop acted on it
+    assert tilt[held].max() < 300
+    d = np.load(run.directory / "live.npz")
+    ct, engaged = d["control.t"], d["control.engaged"]
+    assert engaged[(ct >= 10.5) & (ct < 45)].all()
     assert run.live["within_3_sigma"] == {"vertical": 1.0, "azimuth": 1.0}
 
 
@@ -167,20 +169,20 @@ def test_without_a_navigator_the_controller_falls_back_and_the_platform_drifts(p
     assert run.live["verdict"] == "no answer"
     assert run.live["tilt"]["engaged_fraction"] == 0.0
     t, tilt = true_tilt_arcsec(run)
-    assert tilt[t >= run.live["tilt"]["settle_s"]].max() > 0.5 * 3600  # far past 300"
+    after = t >= run.live["tilt"]["settle_s"]
+    assert run.live["tilt"]["max_deg_after_settle"] * 3600 == pytest.approx(tilt[after].max())
+    assert tilt[after].max() > 0.5 * 3600  # far past 300"
 
 
 def test_when_the_navigator_stops_answering_the_controller_falls_back(platform_runs):
-    """Every frame lost from 35 s to 45 s: the navigator has nothing to answer about."""
-    run = platform_runs["outage"]
+    """Every frame lost from 45 s to 55 s: the navigator has nothing to answer about."""
+    run = platform_runs["builtin"]
     d = np.load(run.directory / "live.npz")
     ct, engaged = d["control.t"], d["control.engaged"]
-    # held before; passive once its newest attitude is older than 1 s (level_timeout_s)
-    assert engaged[(ct >= 30) & (ct < 35)].all()
-    assert not engaged[(ct >= 36.1) & (ct < 45)].any()
+    # passive once its newest attitude is older than 1 s (level_timeout_s)
+    assert not engaged[(ct >= 46.1) & (ct < 55)].any()
     t, tilt = true_tilt_arcsec(run)
-    assert tilt[(t >= 30) & (t < 35)].max() < 300
-    assert tilt[(t >= 36) & (t < 46)].max() > 300  # the waves take over
+    assert tilt[(t >= 46) & (t < 56)].max() > 300  # the waves take over
     # no answer names a sample inside the outage
     answered = d["answer.t"][np.isfinite(d["answer.azimuth_arcmin"])]
-    assert not np.any((answered > 35.0) & (answered < 45.0))
+    assert not np.any((answered > 45.0) & (answered < 55.0))
