@@ -47,7 +47,6 @@ from gradnav.profiles import DEFAULT, FrameProfile, get_profile
 
 if TYPE_CHECKING:
     import can
-    from rich.console import Console
 
     from testbed.controllers import Controller
     from testbed.live import LiveWorld
@@ -223,9 +222,9 @@ def run_hil(
     if ctrl.acts:
         world.run.world.control = ctrl.torque
     _write_nav(out / "run", world)
-    inj = injector_for(world.meta["faults"], faults, seed=seed,
+    inj = injector_for(world.params["faults"], faults, seed=seed,
                        sample_step=world.sample_step, profile=profile)
-    live = _Live(world, ctrl, profile, nav_rate_hz, console)
+    live = _Live(world, ctrl, profile, nav_rate_hz)
     from gradnav.navigate import single_threaded_blas
 
     with single_threaded_blas():
@@ -288,7 +287,7 @@ class _Live:
     MAX_DRAIN = 20_000
 
     def __init__(self, world: LiveWorld, ctrl: Controller, profile: FrameProfile,
-                 rate_hz: float, console: Console | None) -> None:
+                 rate_hz: float) -> None:
         from gradnav.navframes import NavDecoder
         from testbed.dut import LiveScore
 

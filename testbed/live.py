@@ -48,8 +48,8 @@ class LiveWorld:
         ``dynamics`` law takes one); see :attr:`testbed.motions.World.control`.
 
     Iterating gives ``(k, readings (4, 3))``, the measured specific force of sample k
-    (what :func:`testbed.streaming.stream` takes); :attr:`saturated` holds the last
-    sample's flags.
+    (what :func:`testbed.streaming.stream` takes); the saturation flags are in
+    :meth:`record`.
     """
 
     def __init__(self, scenario_path: str | Path, duration: float | None = None, seed: int = 0,
@@ -77,11 +77,6 @@ class LiveWorld:
     def sample_step(self) -> float:
         """h, s."""
         return self.run.sample_step
-
-    @property
-    def meta(self) -> dict[str, Any]:
-        """What the scenario says before the first step (its faults, its path)."""
-        return {"scenario": str(self.run.path), "faults": self.run.sc.params["faults"]}
 
     @property
     def params(self) -> dict[str, Any]:
@@ -145,11 +140,6 @@ class LiveWorld:
             k = self._done - 1
             yield k, self._readings[k]
             more = self._pull()
-
-    @property
-    def saturated(self) -> NDArray[np.bool_]:
-        """The last stepped sample's saturation flags (4, 3)."""
-        return self._saturated[max(self._done - 1, 0)]
 
     def record(self) -> RunRecord:
         """The whole run's record, once every sample is stepped."""
