@@ -547,6 +547,17 @@ class NavDecoder:
         #: Counts, keys :data:`STATS_KEYS`.
         self.stats: dict[str, int] = dict.fromkeys(STATS_KEYS, 0)
 
+    @property
+    def can_filters(self) -> list[dict[str, int | bool]]:
+        """python-can receive filters that pass the profile's navigator frames only.
+
+        Given to ``can.Bus(can_filters=...)``, SocketCAN filters in the kernel: a scorer
+        on a bus loaded with readings then never wakes for them, so a busy host cannot
+        overflow its socket's queue with frames it would ignore.
+        """
+        return [{"can_id": m.frame_id, "can_mask": 0x1FFFFFFF if m.extended else 0x7FF,
+                 "extended": bool(m.extended)} for m in self.frames.messages]
+
     def _reject(self, reason: str) -> None:
         self.stats[reason] += 1
 

@@ -596,8 +596,10 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
     logger = can.Logger(str(out / "traffic.log"))
     notifier = can.Notifier(cap_bus, [logger], timeout=0.05)
     tx_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
+    # filtered in the kernel: the scorer shares a process with the paced world, and a
+    # loaded host must not overflow its queue with the readings it would ignore
     score_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd,
-                        receive_own_messages=False)
+                        receive_own_messages=False, can_filters=live.decoder.can_filters)
     live.listen(score_bus)  # the kernel bounds a socket's queue: tx_bus needs no draining
     total = float(world.t[-1])
     pids = ", ".join(f"{k.split()[1]} pid {p.proc.pid}" for k, p in procs.items())

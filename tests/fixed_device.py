@@ -1,9 +1,11 @@
 """A device under test for the tests: a navigator that answers a fixed attitude.
 
-For every 10th SYNC it reads (decoded with cantools and the DBC, as any device would) it
-answers, with the packaged encoder (checked against cantools in test_navframes), the
-same attitude with sigma 10" / 20'. It runs as a thread on the in-process bus or, as a
-script, as its own process on a real one::
+Once per 10 samples, on the first SYNC of each ten it reads (decoded with cantools and
+the DBC, as any device would; the kernel filters out every other frame, as a real board's
+acceptance filter does), it answers, with the packaged encoder (checked against cantools
+in test_navframes), the same attitude with sigma 10" / 20'. A SYNC lost to a busy host
+delays that answer by a sample; it does not lose it. It runs as a thread on the
+in-process bus or, as a script, as its own process on a real one::
 
     python fixed_device.py socketcan vcan0 answer.npy SECONDS
 """
@@ -28,11 +30,14 @@ class FixedDevice(threading.Thread):
     def __init__(self, interface: str, channel: str, mat_je: np.ndarray,
                  stop: threading.Event) -> None:
         super().__init__(daemon=True)
-        self.bus = can.Bus(interface=interface, channel=channel)
         self.sync = cantools.database.load_file(packaged_dbc()).get_message_by_name("SYNC")
+        self.bus = can.Bus(interface=interface, channel=channel, can_filters=[
+            {"can_id": self.sync.frame_id, "extended": self.sync.is_extended_frame,
+             "can_mask": 0x1FFFFFFF if self.sync.is_extended_frame else 0x7FF}])
         self.enc = NavEncoder("classic")
         self.mat, self.stop = mat_je, stop
         self.answered = 0
+        self._tens = -1  # the last ten samples answered for
 
     def run(self) -> None:
         try:
@@ -41,8 +46,9 @@ class FixedDevice(threading.Thread):
                 if msg is None or msg.arbitration_id != self.sync.frame_id:
                     continue
                 k = self.sync.decode(msg.data)["SampleIndex"]
-                if k % 10:
+                if k // 10 == self._tens:
                     continue
+                self._tens = k // 10
                 sol = NavSolution.from_mat_je(k, NavStatus.NAVIGATING, self.mat,
                                               sigma_vertical_arcsec=10.0,
                                               sigma_azimuth_arcmin=20.0)

@@ -499,3 +499,24 @@ def test_readme_bus_load_is_the_worst_case_at_10_hz():
         msgs = NavEncoder(profile).encode(NavSolution(1, NavStatus.NAVIGATING, 1.0, 2.0, 3.0))
         load = 10 * sum(message_time(m, profile.bitrate, profile.data_bitrate) for m in msgs)
         assert float(f"{100 * load:.2g}") == float(printed), (name, 100 * load)
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_can_filters_pass_exactly_the_navigator_frames_of_the_profile(db, profile):
+    # python-can applies the filters itself on the virtual bus: what comes through is what
+    # the kernel lets through on SocketCAN. The oracle: the DBC's NAV_* names of the profile.
+    names = CLASSIC_NAV if profile == "classic" else ("NAV_FD",)
+    dec = NavDecoder(profile)
+    channel = f"navfilters-{profile}"
+    with can.Bus(interface="virtual", channel=channel, can_filters=dec.can_filters) as rx, \
+            can.Bus(interface="virtual", channel=channel) as tx:
+        for m in db.messages:
+            tx.send(can.Message(arbitration_id=m.frame_id, is_extended_id=m.is_extended_frame,
+                                is_fd=m.length > 8, data=bytes(m.length)))
+        # the same IDs as extended frames are other frames: they must not pass
+        tx.send(can.Message(arbitration_id=db.get_message_by_name(names[0]).frame_id,
+                            is_extended_id=True, data=bytes(8)))
+        got = []
+        while (msg := rx.recv(0.2)) is not None:
+            got.append(db.get_message_by_frame_id(msg.arbitration_id).name)
+    assert sorted(got) == sorted(names)
