@@ -6,7 +6,7 @@ For each seed k, ``models/hull_waves.xml`` as it is (120 s) with the default met
 each refusal's cause, the unexcited combination the whole-record fit names and the
 factor on the calibration budget it reports for 1" / 1' (``budget_scale_needed``).
 Then the same seed with the world's biases, scale factors and misalignments scaled by
-that factor and the navigator told the scaled budget (``Calibration.budget_scale``)
+that factor and the navigator told the scaled budget (``[estimate] budget_scale``)
 and the hidden anomaly's size (``anomaly_sigma`` = 3e-10 / sqrt 3, the sigma of the
 world's uniform +-3e-10 entries): every method's errors at the last sample with its
 1 sigma, and the largest |error| / sigma. Prints the README's table.
@@ -43,14 +43,12 @@ def _estimate(run, scale: float | None) -> tuple[dict, float | None]:
 
     cfg = from_dict(run.nav, SCENARIO.stem)
     if scale is not None:
-        cfg = cfg.replace(anomaly_sigma=ANOMALY_SIGMA)
+        cfg = cfg.replace(anomaly_sigma=ANOMALY_SIGMA, budget_scale=scale)
     out: dict = {}
     factor = None
     methods = default_methods()
     for group in ([m for m in methods if m == "paper"], [m for m in methods if m != "paper"]):
         nav = Navigator(cfg, group)
-        if scale is not None:
-            nav.model.budget_scale = scale
         nav.push_many(run.t, run.specific_force)
         try:
             res = nav.result()

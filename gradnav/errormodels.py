@@ -78,6 +78,9 @@ class ErrorModel:
     symbol: ClassVar[str] = "c"
     unit: ClassVar[str] = ""
     paper_figure: ClassVar[str | None] = None
+    budget_scale: float = 1.0
+    """The budget as a multiple of the model's own (``[estimate] budget_scale``): a model
+    with a budget scales :attr:`tolerance` where :attr:`budget_scaled` by it."""
 
     def __init__(self, arms: ArrayLike) -> None:
         self.arms = check_arms(arms)
@@ -399,10 +402,8 @@ class Calibration(ErrorModel):
                 + [f"{b}{i + 1}{ax[m]}{ax[n]}" for b in "GH" for i in range(3)
                    for m in range(3) for n in range(3)])
 
-    budget_scale: float = 1.0
-    """The calibration's budget (beta, G and H off its diagonal) as a multiple of
-    :attr:`BUDGET`: a gradiometer calibrated better than hull_waves' sensors sets it
-    below 1 (:attr:`tolerance`; the arm lengths, which a motion excites, keep theirs)."""
+    # budget_scale: beta, G and H off its diagonal as a multiple of BUDGET (a gradiometer
+    # calibrated better than hull_waves' sensors: below 1); the arm lengths keep theirs
 
     @property
     def tolerance(self) -> NDArray[np.float64]:
@@ -492,15 +493,26 @@ ERROR_MODELS: Registry[type[ErrorModel]] = Registry("gradnav.error_models", "err
 """The error models, by name: :class:`ErrorModel` subclasses (entry points)."""
 
 
-def error_model(name: str, arms: ArrayLike) -> ErrorModel:
+def error_model(name: str, arms: ArrayLike, budget_scale: float = 1.0) -> ErrorModel:
     """The registered error model ``name`` for the told arms rho* (3,) m.
+
+    ``budget_scale`` multiplies the model's a priori budget (:attr:`ErrorModel.budget_scale`,
+    ``[estimate] budget_scale`` of ``nav.toml``).
 
     Raises
     ------
     UnknownNameError
         If no model is registered as ``name`` (the message lists the registered ones).
+    ValueError
+        For a ``budget_scale`` other than 1 on a model that has no budget to scale.
     """
-    return ERROR_MODELS.get(name)(arms)
+    model = ERROR_MODELS.get(name)(arms)
+    if budget_scale != 1.0:
+        if not model.budget_scaled.any():
+            raise ValueError(f"error model {name!r} has no a priori budget to scale "
+                             f"(budget_scale = {budget_scale:g})")
+        model.budget_scale = float(budget_scale)
+    return model
 
 
 def corrected(

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .earth import ELLIPSOIDS, earth_rate_j, normal_tensor_71
-from .errormodels import ERROR_MODELS
+from .errormodels import ERROR_MODELS, ErrorModel, error_model
 from .exceptions import ConfigError
 from .kinematics import VARIANTS
 
@@ -154,6 +154,10 @@ class NavConfig:
     error_model: str = _entry("estimate", _registered_model,
                               "a registered error model (gradnav.error_models)",
                               "arm_lengths")
+    budget_scale: float = _entry(
+        "estimate", _number(positive=True),
+        "the error model's a priori budget as a multiple of its own (a better-calibrated "
+        "instrument: below 1)", 1.0)
     extra_unknowns: bool = _entry("estimate", _flag, "k2, k3 absorb an unknown anomaly",
                                   False)
     invariants_use_anomaly: bool = _entry(
@@ -199,6 +203,19 @@ class NavConfig:
         """The tensor whose invariants are matched (4.2)."""
         return self.t_j if self.invariants_use_anomaly else self.t_normal
 
+    def build_error_model(self) -> ErrorModel:
+        """The told error model, its budget scaled by :attr:`budget_scale`.
+
+        Raises
+        ------
+        ConfigError
+            For a ``budget_scale`` on a model that has no budget to scale.
+        """
+        try:
+            return error_model(self.error_model, self.arms_m, self.budget_scale)
+        except ValueError as exc:
+            raise ConfigError(f"{self.source}: [estimate] budget_scale: {exc}") from None
+
     @property
     def earth_rate(self) -> NDArray[np.float64]:
         """u_J, rad/s."""
@@ -241,7 +258,10 @@ class NavConfig:
                     values[f.name] = f.metadata["check"](sec[key])
                 except _Bad as exc:
                     raise ConfigError(f"{where}: {exc}") from None
-        return cls(**values, source=source)
+        cfg = cls(**values, source=source)
+        if cfg.budget_scale != 1.0:
+            cfg.build_error_model()  # refused here: a scale on a model with no budget
+        return cfg
 
     @classmethod
     def from_toml(cls, src: str | Path, source: str | None = None) -> NavConfig:

@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
-from .errormodels import ErrorModel, error_model
+from .errormodels import ErrorModel
 from .exceptions import ConfigError, EstimationRefused, InputError
 from .matching import Epochs, Problem
 from .methods import (
@@ -289,7 +289,7 @@ class Navigator:
         self.cfg = config
         self.methods = tuple(default_methods() if methods is None else methods)
         self.h = config.sample_step_s
-        self.model = error_model(config.error_model, config.arms_m)
+        self.model = config.build_error_model()
         ratio = config.epoch_step_s / self.h
         self.epoch_every = int(round(ratio))
         if abs(ratio - self.epoch_every) > 1e-6 or self.epoch_every < 1:

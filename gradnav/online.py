@@ -78,7 +78,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.linalg.lapack import dgeqrf, dtrtri, dtrtrs
 from scipy.spatial.transform import Rotation
 
-from .errormodels import corrected, error_model
+from .errormodels import corrected
 from .exceptions import EstimationRefused, InputError
 from .kinematics import integrate_attitude_steps
 from .matching import Epochs, Problem
@@ -300,7 +300,7 @@ class OnlineNavigator:
                  max_block: int = 512) -> None:
         self.cfg = config
         self.h = config.sample_step_s
-        self.model = error_model(config.error_model, config.arms_m)
+        self.model = config.build_error_model()
         self.problem = Problem(self.model, config.t_j_invariants, config.extra_unknowns)
         self.align_arcmin = float(align_arcmin)
         self.max_init_s = float(max_init_s)

@@ -366,7 +366,8 @@ def refuse_unexcited(weak: list[dict], budget: dict, what: str) -> None:
         "the error budget alone turns the attitude by "
         f"{budget['vertical_arcsec']:.3g}\" / {budget['azimuth_arcmin']:.3g}', "
         "beyond first order: the calibration must be known to "
-        f"{budget['budget_scale_needed']:.2g} of its budget for 1\" / 1'", weak,
+        f"{budget['budget_scale_needed']:.2g} of its budget for 1\" / 1' "
+        "(nav.toml [estimate] budget_scale, once it is)", weak,
         budget["budget_scale_needed"])
 
 

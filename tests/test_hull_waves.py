@@ -6,6 +6,7 @@ import pytest
 
 from gradnav.attitude import ARCMIN, ARCSEC
 from gradnav.errormodels import Calibration
+from gradnav.navconfig import NavConfig
 from gradnav.sigma import (
     LINEAR_LIMIT,
     UnexcitedError,
@@ -68,11 +69,10 @@ def _cfg(run, anomaly: bool):
     return cfg.replace(anomaly_sigma=ANOMALY_SIGMA) if anomaly else cfg
 
 
-def _navigate(run, cfg, methods, budget_scale=1.0):
+def _navigate(run, cfg, methods):
     from gradnav.navigator import Navigator
 
     nav = Navigator(cfg, methods)
-    nav.model.budget_scale = budget_scale
     nav.push_many(run.t, run.specific_force)
     return nav.result()
 
@@ -112,7 +112,11 @@ def test_hull_waves_navigates_at_the_calibration_it_names(refusal):
     k = exc.budget_scale_needed
     run = simulate("models/hull_waves.xml", seed=SEED, duration=DURATION,
                    overrides={key: 1e-6 * k for key in CALIBRATED})
-    res = _navigate(run, _cfg(run, True), ["paper", "whole_record", "smoothed"], k)
+    # the user's way: the refusal names the factor, nav.toml is told it
+    cfg = _cfg(run, True).replace(budget_scale=k)
+    assert NavConfig.from_toml(cfg.to_toml()).build_error_model().tolerance[0] == pytest.approx(
+        k * Calibration.BUDGET["beta"], rel=1e-12)
+    res = _navigate(run, cfg, ["paper", "whole_record", "smoothed"])
     assert set(res.methods) == {"whole_record", "smoothed"}
     assert "does not excite" in res.refused["paper"]
     sig = res.to_dict(run.truth)["methods"]

@@ -121,3 +121,25 @@ def test_replace_validates_and_refuses_unknown_fields(tmp_path):
     with pytest.raises(ConfigError, match=r"\[estimate\] quadrature_order: must be one of"):
         cfg.replace(quadrature_order=7)
     assert cfg.replace(t0_s=3.0).t0_s == 3.0 and cfg.replace(t0_s=3.0).source == cfg.source
+
+
+def test_budget_scale_scales_the_calibration_budget_and_needs_a_budget(tmp_path):
+    from gradnav.errormodels import Calibration
+
+    cal = GOOD.replace('"arm_lengths"', '"calibration"\nbudget_scale = 1e-3')
+    model = load(write(tmp_path, cal)).build_error_model()
+    tol = model.tolerance
+    # the oracle: the model's BUDGET, by block (beta 9, G 27, H 27 with its diagonal kept)
+    assert np.all(tol[:9] == 1e-3 * Calibration.BUDGET["beta"])
+    assert np.all(tol[9:36] == 1e-3 * Calibration.BUDGET["G"])
+    h = tol[36:].reshape(3, 3, 3)
+    assert np.all(h[:, range(3), range(3)] == Calibration.BUDGET["H_diag"])
+    assert np.count_nonzero(h == 1e-3 * Calibration.BUDGET["H"]) == 18
+    assert load(write(tmp_path, GOOD)).budget_scale == 1.0  # the default: the budget as is
+    p = write(tmp_path, GOOD + "budget_scale = 0.5\n")
+    with pytest.raises(ConfigError) as exc:
+        load(p)
+    assert str(exc.value) == (f"{p}: [estimate] budget_scale: error model 'arm_lengths' has "
+                              "no a priori budget to scale (budget_scale = 0.5)")
+    with pytest.raises(ConfigError, match=r"\[estimate\] budget_scale: must be positive"):
+        load(write(tmp_path, cal.replace("1e-3", "0")))
