@@ -30,9 +30,14 @@ demo: $(STAMP)
 	$(BIN)/testbed hil models/paper1993.xml --report $(REPORT)
 
 # pytest runs from its own entry point (not `python -m`) so that the package under
-# test is the installed one, not the source tree.
+# test is the installed one, not the source tree. Two passes: everything that runs on
+# this machine alone, spread over its cores (pytest-xdist, a file per worker so that
+# module fixtures are built once); then the real-time SocketCAN tests (on this kernel's
+# vcan0, or in the user-mode Linux guest) with the machine to themselves, as their
+# pacing needs. Either pass failing, or collecting nothing (exit 5), fails the target.
 test: $(STAMP)
-	$(BIN)/pytest
+	$(BIN)/pytest -n auto --dist loadfile -m "not socketcan and not guest"
+	$(BIN)/pytest -m "socketcan or guest"
 
 lint: $(STAMP)
 	$(BIN)/ruff check gradnav testbed tests benchmarks

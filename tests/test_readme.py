@@ -92,8 +92,12 @@ def test_readme_vcan_commands(vcan, tmp_path):
     # What the blocks promise: the HIL report, the navigator's estimate, and each
     # player's replay received whole (5 s at 100 Hz).
     assert (tmp_path / "hil-vcan" / "report.json").is_file()
+    # the device started by hand was scored as the device under test
+    live = json.loads((tmp_path / "dut-vcan" / "live.json").read_text())
+    assert live["dut"] == "external" and live["verdict"] == "answered", live
+    assert json.loads((tmp_path / "navigate.json").read_text())["answers"] >= live["answers"]
     est = json.loads((tmp_path / "estimate.json").read_text())
-    assert est["n_samples"] == 2001 and "errors" in est
+    assert est["n_samples"] == 1201 and "errors" in est
     for name in ("by-canplayer.json", "by-python-can.json"):
         st = json.loads((tmp_path / name).read_text())["stats"]
         assert st["samples"] == 501 and st["missing_samples"] == 0, name

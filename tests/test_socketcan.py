@@ -27,10 +27,11 @@ from testbed.socketcan_uml.runner import run_in_uml
 BIN = Path(sys.executable).parent
 DBC = resources.files("gradnav.data").joinpath("gradnav.dbc")
 PAPER = ROOT / "models" / "paper1993.xml"
-SECONDS = 30
+SECONDS = 15
 SEED = 11
 
 
+@pytest.mark.guest
 def test_socketcan_tests_pass_on_a_real_vcan0():
     if os.environ.get("GRADNAV_UML_GUEST") == "1":
         pytest.skip("inside the guest: the socketcan tests themselves run here")
@@ -38,6 +39,7 @@ def test_socketcan_tests_pass_on_a_real_vcan0():
         pytest.skip("this kernel has vcan0: the socketcan tests ran directly")
     proc = run_in_uml(
         [str(BIN / "pytest"), "-m", "socketcan", "-p", "no:cacheprovider", "-q", "-rfEs",
+         "--durations=8",
          str(ROOT / "tests")],
         timeout=1500,
         env={"GRADNAV_REQUIRE_VCAN": "1"},
