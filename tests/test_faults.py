@@ -14,6 +14,7 @@ import uuid
 from collections import Counter
 
 import can
+import crccheck.crc
 import numpy as np
 import pytest
 from _support import ROOT, one_line_error, run_cli
@@ -349,7 +350,11 @@ _MIX = st.lists(st.one_of(
 @example(specs=["burst:at=13,for=6", "delay:rate=0.03125,by=2"], seed=251, profile="classic")
 @given(specs=_MIX, seed=st.integers(0, 2**16), profile=st.sampled_from(["classic", "fd"]))
 def test_random_fault_mixes_are_accounted_for(specs, seed, profile):
-    n = 60
+    _check_mix(*_run_mix(specs, seed, profile))
+
+
+def _run_mix(specs, seed, profile, n=60):
+    """``n`` samples through a fault mix: (injector, receiver, handed out, clean samples)."""
     x = truth(n, seed=seed % 7)
     inj = FaultInjector(parse_faults(specs), seed=seed, sample_step=H, profile=profile)
     sent: list[can.Message] = []
@@ -371,29 +376,67 @@ def test_random_fault_mixes_are_accounted_for(specs, seed, profile):
         bus.shutdown()
     rx = Receiver(profile, sample_step=H)
     got = list(rx.iter(sent))
+    assert rx.stats.received == len(sent)
+    return inj, rx, got, q(x)
+
+
+def crc8_misses(detail: str) -> bool:
+    """Whether a classic (P01) frame's CRC-8 cannot see the flips ``"bits b1 b2 .."``.
+
+    Bit b is bit ``b % 8`` of byte ``b // 8`` (testbed.faults), byte 0 the CRC over what
+    precedes the data (Data ID, freshness) and bytes 1..7. The CRC is affine in the data:
+    a flip pattern e passes iff its CRC byte equals the CRC's linear part of its data
+    bytes, crccheck's SAE J1850 of e's bytes 1..7 against that of zeros. (P01's CRC-8,
+    polynomial 0x1D, has Hamming distance 3 at this length: 141 of the 27 720 3-bit
+    patterns of the data bytes pass; every 1- and 2-bit one is caught.)
+    """
+    e = bytearray(8)
+    for b in map(int, detail.split()[1:]):
+        e[b // 8] ^= 1 << (b % 8)
+    crc = crccheck.crc.Crc8SaeJ1850
+    return e[0] == crc.calc(bytes(e[1:])) ^ crc.calc(bytes(7))
+
+
+def _check_mix(inj, rx, got, ref):
     st_ = rx.stats
-    assert st_.received == len(sent) == st_.used + st_.rejected_total + st_.pending
+    assert st_.received == st_.used + st_.rejected_total + st_.pending
     assert st_.pending == 0
     counts = Counter(e.kind for e in inj.events)
     rej = st_.rejected
     # detectable kinds, counted as injected
     assert rej["wrong_length"] == counts["dlc"]
     corrupted = rej["bad_crc"] + rej["bad_counter"]
-    assert corrupted <= counts["bitflip"] <= corrupted + rej["stale"]
+    # a reading's CRC covers its sample's freshness, which only its SYNC gives: a flipped
+    # reading of a sample whose SYNC did not come intact and first cannot be checked,
+    # and is rejected as no_sync (module docstring of gradnav.receiver)
+    no_sync_of = {e.sample for e in inj.events
+                  if e.frame in ("SYNC", "*") and e.kind not in ("jitter", "duplicate")}
+    unverifiable = sum(1 for e in inj.events if e.kind == "bitflip" and e.frame != "SYNC"
+                       and e.sample in no_sync_of)
+    assert unverifiable <= rej["no_sync"]
+    # flips the CRC cannot see (P01 only: P05's CRC-16 sees every 1..3-bit flip of a
+    # 64-byte frame, Hamming distance 4 up to 32 751 bits) may pass as valid frames
+    fs = inj.profile.frames
+    e2e = {lay.message.name: lay.e2e_profile for lay in (fs.sync, *fs.readings)}
+    missed = [e for e in inj.events if e.kind == "bitflip" and e2e[e.frame] == "P01"
+              and crc8_misses(e.detail)]
+    assert corrupted <= counts["bitflip"]
+    assert counts["bitflip"] - len(missed) <= corrupted + rej["stale"] + unverifiable
     # (a reordered first sample arrives after the SYNC the receiver starts at: stale)
-    per = get_profile(profile).frames_per_sample
+    per = inj.profile.frames_per_sample
     assert rej["stale"] <= (counts["bitflip"] + counts["stale"] + counts["delay"]
                             + per * counts["reorder"])
-    # nothing handed out mixes samples: every sample is the clean one, bit for bit
-    ref = q(x)
+    # nothing handed out mixes samples: every sample is the clean one, bit for bit, but
+    # for at most one per flip the CRC cannot see
     samples = [e for e in got if isinstance(e, Sample)]
-    for s in samples:
-        assert np.array_equal(s.specific_force, ref[s.index])
+    wrong = [s for s in samples if not np.array_equal(s.specific_force, ref[s.index])]
+    assert len(wrong) <= len(missed)
     # every sample is handed out or lost, once, in index order
     seen = [k for e in got for k in ([e.index] if isinstance(e, Sample)
                                      else range(e.first_index, e.first_index + e.count))]
     assert seen == list(range(seen[0], seen[0] + len(seen))) if seen else True
     assert st_.samples == len(samples)
+    return wrong, missed
 
 
 # -- the commands ----------------------------------------------------------------
@@ -437,8 +480,34 @@ def test_bad_fault_in_a_scenario_names_the_file_and_element(tmp_path):
     one_line_error(proc, str(scen), '<text name="gradnav/faults">', "unknown kind 'brust'")
 
 
-@pytest.mark.xfail(strict=True, reason="known: with 3-bit flips at this seed one flipped "
-                   "frame is not counted as corrupted (found by a random search; open)")
-def test_three_bit_flips_are_all_counted_as_corrupted():
-    test_random_fault_mixes_are_accounted_for.hypothesis.inner_test(
-        specs=["bitflip:rate=0.046875,bits=3"], seed=74, profile="classic")
+def test_a_3_bit_flip_the_crc_8_cannot_see_reaches_the_navigator():
+    # found by a random search (an xfail, "one flipped frame not counted as corrupted"):
+    # of 33 3-bit flips, sample 8's SYNC and its NM1_Z are both flipped (NM1_Z, whose
+    # CRC needs the SYNC's freshness, is no_sync), and sample 44's NM0_Z flip (bits 26
+    # 40 57) is one P01's CRC-8 cannot see: that sample is handed out with NM0 z wrong.
+    inj, rx, got, ref = _run_mix(["bitflip:rate=0.046875,bits=3"], 74, "classic")
+    wrong, missed = _check_mix(inj, rx, got, ref)
+    assert [(e.sample, e.frame, e.detail) for e in missed] == [(44, "NM0_Z", "bits 26 40 57")]
+    assert [s.index for s in wrong] == [44]
+    diff = wrong[0].specific_force != ref[44]
+    assert diff.sum() == 1 and diff[0, 2]
+    assert rx.stats.rejected["no_sync"] >= 1
+
+def test_crc8_misses_exactly_the_patterns_the_polynomial_divides():
+    # the oracle's own oracle: a flip pattern of the data bytes passes iff the CRC's
+    # polynomial x^8 + x^4 + x^3 + x^2 + 1 divides it, by long division here
+    import itertools
+
+    def divides(bits) -> bool:
+        v = 0
+        for b in bits:  # data byte j = b // 8 - 1 of 7, shifted in MSB first
+            v ^= 1 << ((6 - (b // 8 - 1)) * 8 + b % 8)
+        for i in range(55, -1, -1):
+            if v >> (i + 8) & 1:
+                v ^= 0x11D << i
+        return v == 0
+
+    for k, want in ((1, 0), (2, 0), (3, 141)):
+        combos = list(itertools.combinations(range(8, 64), k))
+        missed = [c for c in combos if crc8_misses("bits " + " ".join(map(str, c)))]
+        assert len(missed) == want and missed == [c for c in combos if divides(c)]
