@@ -39,8 +39,11 @@ omega* and r_j are integrated online (:class:`~gradnav.quadrature.OnlineIntegrat
 the navigator's own rates); gaps are bridged as :class:`~gradnav.navigator.Navigator`
 does (:func:`~gradnav.quadrature.bridge` over at most :data:`MAX_BRIDGE_WIDTH` samples
 each side, kept in a bounded look-back buffer); a run of missing samples longer than
-:data:`MAX_GAP` is a FAULT. A frozen newtonmeter is found as the batch navigator finds
-it (:data:`gradnav.navigator.FROZEN_RUN` bit-identical readings while another's change):
+:data:`MAX_GAP` is a FAULT, and so is a sample whose tensor rows add more than
+:data:`RESIDUAL_LIMIT` times their noise to the fit's cost (a reading corrupted past the
+frames' checks: the answer would no longer be within its sigma). A frozen newtonmeter
+is found as the batch navigator finds it (:data:`gradnav.navigator.FROZEN_RUN`
+bit-identical readings while another's change):
 its samples are missing measurements from its first repeat, bridged, and the status
 DEGRADED; so every sample is held back FROZEN_RUN samples before it is integrated.
 :attr:`OnlineNavigator.health` counts what was missing, by the reason given to
@@ -98,12 +101,24 @@ from .smoother import (
 from .solution import NavSolution, NavStatus
 from .tensor import check_readings, differences, vee
 
-__all__ = ["MAX_BRIDGE_WIDTH", "MAX_GAP", "OnlineNavigator", "WalkSRIF"]
+__all__ = ["MAX_BRIDGE_WIDTH", "MAX_GAP", "RESIDUAL_LIMIT", "OnlineNavigator",
+           "WalkSRIF"]
 
 MAX_BRIDGE_WIDTH = 1000
 """Present samples a bridge looks at on each side of a gap, at most (10 s at 100 Hz)."""
 MAX_GAP = 1000
 """Longest gap bridged, samples; a longer one is a FAULT (nothing to bridge it with)."""
+
+RESIDUAL_LIMIT = 1000.0
+"""Largest cost a sample may add per whitened tensor row (:meth:`WalkSRIF.update`; ~1
+where the model holds: chi-square with 6 degrees of freedom over 6); above it
+the status is FAULT. Measured, the largest of a sample over 60 s: at most 5.3 on each
+scenario of ``models/`` that navigates (seed 0); on §7 seed 5, 4.5 with 12 % of the
+samples missing and 7.4 with an anomaly of 3e-10 s^-2 not told. With a one-sample spike
+on one reading (a corruption past the frames' checks: P01's CRC-8 misses 0.5 % of 3-bit
+flips; §7, seed 0) of 1e-8 m/s^2: 605 (the answer moves by 0.2 sigma); 2e-8: 2.4e3;
+1e-7: 6e4 (the answer would end 3.6 sigma off). A spike is integrated into omega* for
+good and the filter does not re-initialise, so the FAULT stays."""
 _LOOKBACK = 2 * MAX_BRIDGE_WIDTH  # readings kept behind the integrator, for bridges
 
 
@@ -142,7 +157,7 @@ class WalkSRIF:
         self._s_last: NDArray | None = None
 
     def update(self, rows: NDArray | None, s_step: NDArray | None = None,
-               m: NDArray | None = None) -> None:
+               m: NDArray | None = None) -> float:
         """The next sample: the walk's step to it (not before sample 0), then its rows.
 
         Parameters
@@ -154,6 +169,13 @@ class WalkSRIF:
             sample 0).
         m : ndarray, shape (3,), optional
             The step's prior mean.
+
+        Returns
+        -------
+        float
+            What the sample adds to the least-squares cost ``|R x - z|^2`` at the new
+            optimum (the QR's last diagonal entry, squared): on whitened rows of a model
+            that holds, about the number of rows on average.
         """
         p, e = self.p, 0 if rows is None else len(rows)
         np_ = 3 + p
@@ -162,7 +184,7 @@ class WalkSRIF:
                 t = _qr_r(np.vstack([np.column_stack([self._r, self._z]), rows[:, 3:]]))
                 self._r, self._z = np.triu(t[:p, :p]), t[:p, p].copy()
             self.n = 1
-            return
+            return float(t[p, p]) ** 2 if e else 0.0
         sm = np.zeros(3) if m is None else s_step @ m
         if self.n == 1:  # the first step: w_1 = d_0, columns (w_1, theta, z)
             blocks = [np.column_stack([np.zeros((p, 3)), self._r, self._z]),
@@ -172,7 +194,7 @@ class WalkSRIF:
             t = _qr_r(np.vstack(blocks))
             self._rz = t[:np_, :np_ + 1] * self._up
             self.n = 2
-            return
+            return float(t[np_, np_]) ** 2 if e else 0.0
         # eliminating w_(k-1) keeps R (3 + p) square
         a = self._a
         a[:np_, :3] = self._rz[:, :3]
@@ -189,6 +211,7 @@ class WalkSRIF:
             t = _qr_r(a[:np_ + 3])
         self._rz = t[3:3 + np_, 3:] * self._up
         self.n += 1
+        return float(t[np_ + 3, np_ + 3]) ** 2 if e else 0.0
 
     @property
     def _rr(self) -> tuple[NDArray, NDArray]:
@@ -356,6 +379,10 @@ class OnlineNavigator:
         self._fault: str | None = None
         self._filter: WalkSRIF | None = None
         self._k = -1  # the last filtered sample
+        # the cost a sample adds per whitened row (~1): the last block's mean, the
+        # largest of a sample and that sample
+        self._residual = self._residual_max = float("nan")
+        self._residual_at = -1
         self._answer: tuple[tuple, NavSolution] | None = None  # solution()'s, by state
 
     # -- input -------------------------------------------------------------------------
@@ -642,6 +669,8 @@ class OnlineNavigator:
             f, y, p = self._queue()
             b = min(n_q - 1, self._max_block) // self._step * self._step
             self._filter_block(f[:b + 1], y[:b + 1], p[:b + 1])
+            if self._status == NavStatus.FAULT:
+                return
             self._qf, self._qy, self._qp = [f[b:]], [y[b:]], [p[b:]]
             self._q0 += b
             n_q -= b
@@ -713,6 +742,8 @@ class OnlineNavigator:
             self._fail(f"only {len(f)} samples: too few to estimate anything")
             return
         self._filter_block(f[:nb + 1], y[:nb + 1], p[:nb + 1], new_from=0, shift=False)
+        if self._status == NavStatus.FAULT:
+            return
         self._qf, self._qy, self._qp = [f[nb:]], [y[nb:]], [p[nb:]]
         self._q0 = nb
         self._status = NavStatus.ALIGNING
@@ -755,6 +786,7 @@ class OnlineNavigator:
         rows = np.concatenate([jw, jt, rw[:, :, None]], axis=2)
         present = p[new]
         upd = self._filter.update
+        cost = np.zeros(len(present))
         for i, kk in enumerate(k[new].tolist()):
             s_step = self._s_step
             if self._extra:
@@ -762,7 +794,19 @@ class OnlineNavigator:
                 if extra is not None:
                     s_step = np.linalg.cholesky(np.linalg.inv(
                         (self._qstep + extra[:, None] * np.eye(3)) / W_SCALE**2)).T
-            upd(rows[i] if present[i] else None, s_step)
+            cost[i] = upd(rows[i] if present[i] else None, s_step)
+        if present.any():
+            cost /= rows.shape[1]  # per whitened row: ~1 where the model holds
+            worst = int(np.argmax(cost))
+            self._residual = float(cost[present].mean())
+            if not cost[worst] <= self._residual_max:
+                self._residual_max, self._residual_at = float(cost[worst]), int(k[new][worst])
+            if cost[worst] > RESIDUAL_LIMIT:
+                self._fail(f"sample {int(k[new][worst])}: its tensor residual is "
+                           f"{cost[worst]:.3g} times its noise: a reading corrupted past the "
+                           "frames' checks, or a world the error model does not describe "
+                           "(the answer would no longer be within its sigma)")
+                return
         self._k = int(k[-1])
         self._last = (ep.t[-1], psi[-1], fm[-1], ep.omega_star[-1], ep.r[-1])
         if shift:
@@ -812,8 +856,11 @@ class OnlineNavigator:
         by the reason :meth:`push_gap` was given, and ``frozen`` (found by the
         navigator); ``bridges``: gaps bridged; ``flagged_newtonmeters``,
         ``frozen_newtonmeters``: indices (0..3) ever flagged by the receiver or found
-        frozen; ``frozen_now``: those frozen at the newest sample; ``fault``: the FAULT's
-        reason or None.
+        frozen; ``frozen_now``: those frozen at the newest sample; ``residual_per_row``:
+        the cost the last block's samples added per whitened tensor row (~1 where the
+        model holds), ``residual_per_row_max`` and ``residual_max_sample``: the largest
+        of one sample so far and that sample (above :data:`RESIDUAL_LIMIT`, a FAULT);
+        ``fault``: the FAULT's reason or None.
         """
         self._flush()
         return {
@@ -824,6 +871,9 @@ class OnlineNavigator:
             "flagged_newtonmeters": sorted(self._flagged),
             "frozen_newtonmeters": sorted(self._frozen_nm),
             "frozen_now": np.flatnonzero(self._fz_run >= FROZEN_RUN).tolist(),
+            "residual_per_row": self._residual,
+            "residual_per_row_max": self._residual_max,
+            "residual_max_sample": self._residual_at,
             "fault": self._fault,
         }
 
@@ -892,10 +942,13 @@ class OnlineNavigator:
         """The current answer (:class:`~gradnav.solution.NavSolution`).
 
         The same object again while nothing new was filtered (asked at the publishing
-        rate, it is computed once a block).
+        rate, it is computed once a block). In FAULT it names the newest sample taken, so
+        that a publisher goes on saying so at its rate.
         """
         self._flush()
-        if self._filter is None or self._status == NavStatus.FAULT:
+        if self._status == NavStatus.FAULT:  # a heartbeat: at the newest sample it has
+            return NavSolution(max(self.n_samples - 1, 0), self._status, 0.0, 0.0, 0.0)
+        if self._filter is None:
             return NavSolution(max(self._k, self._released - 1), self._status, 0.0, 0.0, 0.0)
         degraded = self._k <= self._last_missing + self._degraded_n
         key = (self._k, self._status, degraded)

@@ -306,3 +306,72 @@ def test_what_cannot_be_bridged_is_a_fault_with_its_reason(records):
     assert nav.status == NavStatus.FAULT
     assert nav.fault.startswith("newtonmeter 0 frozen for")
     assert nav.health["frozen_now"] == [0] == nav.health["frozen_newtonmeters"]
+
+
+def test_srif_update_returns_what_each_sample_adds_to_the_least_squares_cost():
+    """The oracle: the minimum of the stacked problem by lstsq, after every sample."""
+    rng = np.random.default_rng(7)
+    n, e, p = 12, 6, 4
+    jw, jt, r = rng.normal(size=(n, e, 3)), rng.normal(size=(n, e, p)), rng.normal(size=(n, e))
+    prior = np.array([0.5, 0.0, 2.0, 0.0])
+    s = np.linalg.cholesky(np.linalg.inv(0.3 * np.eye(3))).T
+    f = WalkSRIF(p, prior)
+    total = 0.0
+    for k in range(n):
+        total += f.update(np.column_stack([jw[k], jt[k], r[k]]), s if k else None)
+        # x = (w_1 .. w_k, theta), w_0 = 0: rows of the samples, the steps, the prior
+        nx = 3 * k + p
+        a, b = [], []
+        for i in range(k + 1):
+            row = np.zeros((e, nx))
+            if i:
+                row[:, 3 * (i - 1):3 * i] = jw[i]
+            row[:, 3 * k:] = jt[i]
+            a.append(row)
+            b.append(r[i])
+        for i in range(1, k + 1):  # the step w_i - w_(i-1), weighted by s
+            row = np.zeros((3, nx))
+            row[:, 3 * (i - 1):3 * i] = s
+            if i > 1:
+                row[:, 3 * (i - 2):3 * (i - 1)] = -s
+            a.append(row)
+            b.append(np.zeros(3))
+        a.append(np.column_stack([np.zeros((p, 3 * k)), np.diag(np.sqrt(prior))]))
+        b.append(np.zeros(p))
+        a_, b_ = np.vstack(a), np.concatenate(b)
+        x = np.linalg.lstsq(a_, b_, rcond=None)[0]
+        assert total == pytest.approx(float(np.sum((a_ @ x - b_) ** 2)), rel=1e-9)
+
+
+def test_a_reading_spike_is_a_fault_not_a_confident_wrong_answer(records):
+    """One reading off by 1e-7 m/s^2 at sample 3000 (a CRC-8 collision would do it)."""
+    import gradnav.online as online
+
+    run = records[0][0]
+    cfg = from_dict(run.nav, "run.nav")
+    t, f = run.t[:4000], run.specific_force[:4000].copy()
+    clean = OnlineNavigator(cfg)
+    clean.push_many(t, f)
+    clean.finish()
+    # chi-square with 6 degrees of freedom over 6: its largest of 4000 is ~5
+    assert clean.status != NavStatus.FAULT and clean.health["residual_per_row_max"] < 10
+    f[3000, 1, 2] += 1e-7
+    nav = OnlineNavigator(cfg)
+    nav.push_many(t, f)
+    nav.finish()
+    assert nav.status == NavStatus.FAULT == nav.solution().status
+    assert nav.fault.startswith("sample 3000: its tensor residual is")
+    assert nav.health["residual_max_sample"] == 3000
+    # and it says so at the newest sample it has, a heartbeat a publisher can go on sending
+    assert nav.solution().sample == 3999 and not nav.solution().has_attitude
+    # what the fault keeps from being published: without the limit, an answer beyond 3 sigma
+    blind = OnlineNavigator(cfg)
+    blind_limit, online.RESIDUAL_LIMIT = online.RESIDUAL_LIMIT, np.inf
+    try:
+        blind.push_many(t, f)
+        blind.finish()
+    finally:
+        online.RESIDUAL_LIMIT = blind_limit
+    truth = run.truth["mat_je"][blind.sample]
+    err = vertical_error_arcsec(blind.mat_je, truth)
+    assert err > 3 * blind.sigma()["vertical_arcsec"], err
