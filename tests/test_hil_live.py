@@ -186,3 +186,7 @@ def test_when_the_navigator_stops_answering_the_controller_falls_back(platform_r
     # no answer names a sample inside the outage
     answered = d["answer.t"][np.isfinite(d["answer.azimuth_arcmin"])]
     assert not np.any((answered > 45.0) & (answered < 55.0))
+    # a gap of 10 s is more than it bridges: after it, it says fault at its rate (10 Hz)
+    after = d["answer.t"] >= 56.0
+    assert (d["answer.status"][after] == NavStatus.FAULT).all()
+    assert np.count_nonzero(after) >= 35
