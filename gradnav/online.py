@@ -381,8 +381,9 @@ class OnlineNavigator:
         self._k = -1  # the last filtered sample
         # the cost a sample adds per whitened row (~1): the last block's mean, the
         # largest of a sample and that sample
-        self._residual = self._residual_max = float("nan")
-        self._residual_at = -1
+        self._residual: float | None = None
+        self._residual_max: float | None = None
+        self._residual_at: int | None = None
         self._answer: tuple[tuple, NavSolution] | None = None  # solution()'s, by state
 
     # -- input -------------------------------------------------------------------------
@@ -799,7 +800,7 @@ class OnlineNavigator:
             cost /= rows.shape[1]  # per whitened row: ~1 where the model holds
             worst = int(np.argmax(cost))
             self._residual = float(cost[present].mean())
-            if not cost[worst] <= self._residual_max:
+            if self._residual_max is None or cost[worst] > self._residual_max:
                 self._residual_max, self._residual_at = float(cost[worst]), int(k[new][worst])
             if cost[worst] > RESIDUAL_LIMIT:
                 self._fail(f"sample {int(k[new][worst])}: its tensor residual is "
@@ -859,7 +860,8 @@ class OnlineNavigator:
         frozen; ``frozen_now``: those frozen at the newest sample; ``residual_per_row``:
         the cost the last block's samples added per whitened tensor row (~1 where the
         model holds), ``residual_per_row_max`` and ``residual_max_sample``: the largest
-        of one sample so far and that sample (above :data:`RESIDUAL_LIMIT`, a FAULT);
+        of one sample so far and that sample (above :data:`RESIDUAL_LIMIT`, a FAULT;
+        None before the first filtered sample);
         ``fault``: the FAULT's reason or None.
         """
         self._flush()

@@ -7,6 +7,7 @@ never end while the board runs.
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 
@@ -107,3 +108,34 @@ def test_navigate_refuses_a_bad_nav_file_in_one_line(tmp_path):
     proc = run_cli("gradnav", "navigate", "-i", "virtual", "-c", "x", "--nav", str(bad),
                    check=False)
     one_line_error(proc, str(bad), "estimat")
+
+
+def test_navigate_json_is_plain_json_with_the_navigators_health(tmp_path, capsys):
+    from gradnav.cli import main
+
+    channel = "navigate-json"
+    run = simulate(ROOT / "models" / "paper1993.xml", duration=0.49, seed=0)
+    nav = tmp_path / "nav.toml"
+    nav.write_text(from_dict(run.nav).to_toml())
+    out = tmp_path / "navigate.json"
+    rc: list[int] = []
+    server = threading.Thread(target=lambda: rc.append(main(
+        ["navigate", "-i", "virtual", "-c", channel, "--nav", str(nav), "--idle", "0.5",
+         "--quiet", "--json", str(out)])), daemon=True)
+    server.start()
+    time.sleep(1.0)  # its bus open (a virtual bus keeps no frames for a later node)
+    stream_readings(channel)
+    server.join(20)
+    assert rc == [0]
+
+    def strict(name: str):
+        raise AssertionError(f"{name} in navigate.json: not JSON")
+
+    d = json.loads(out.read_text(), parse_constant=strict)
+    assert d["samples"] == 50 and d["answers"] >= 1
+    # half a second is too little for its start-up fit: at the end it says fault, with
+    # no attitude (none written) and the reason in its health and on stderr
+    assert d["last"] == {"sample": 49, "status": "fault"}
+    assert d["health"]["fault"].startswith("start-up fit refused on 50 samples: ")
+    assert d["health"]["residual_per_row_max"] is None and d["health"]["lost_samples"] == 0
+    assert f"gradnav navigate: fault: {d['health']['fault']}\n" in capsys.readouterr().err

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -76,16 +77,29 @@ def run(args: argparse.Namespace) -> int:
         bus.shutdown()
     st = dev.receiver.stats
     last = dev.last
+    health = dev.navigator.health
     out = {"answers": dev.published, "samples": dev.navigator.n_samples,
-           "receiver": st.to_dict(),
-           "last": None if last is None else {
-               "sample": last.sample, "status": last.status.name.lower(),
-               "azimuth_deg": last.azimuth_deg, "pitch_deg": last.pitch_deg,
-               "roll_deg": last.roll_deg, "sigma_vertical_arcsec": last.sigma_vertical_arcsec,
-               "sigma_azimuth_arcmin": last.sigma_azimuth_arcmin,
-               "rate": [float(x) for x in last.rate]}}
+           "receiver": st.to_dict(), "health": health, "last": _last(last)}
     print(f"gradnav navigate: {dev.published} answers, {dev.navigator.n_samples} samples, "
           f"{st.rejected_total} frames rejected", file=sys.stderr)
+    if health["fault"] is not None:
+        print(f"gradnav navigate: fault: {health['fault']}", file=sys.stderr)
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return 0
+
+
+def _last(sol) -> dict | None:
+    """The last answer for the JSON: its attitude only where it has one (plain JSON)."""
+    if sol is None:
+        return None
+    out = {"sample": sol.sample, "status": sol.status.name.lower()}
+    if sol.has_attitude:
+        def finite(x: float) -> float | None:
+            return float(x) if math.isfinite(x) else None  # inf: "that much or unknown"
+
+        out.update(azimuth_deg=sol.azimuth_deg, pitch_deg=sol.pitch_deg, roll_deg=sol.roll_deg,
+                   sigma_vertical_arcsec=finite(sol.sigma_vertical_arcsec),
+                   sigma_azimuth_arcmin=finite(sol.sigma_azimuth_arcmin),
+                   rate=[float(x) for x in sol.rate])
+    return out
