@@ -8,18 +8,23 @@ BIN    := $(VENV)/bin
 # package (plugin, entry points and package data included), as a user would.
 SOURCES := $(shell git ls-files 'gradnav/*' 'testbed/*' pyproject.toml setup.py 2>/dev/null)
 STAMP  := $(VENV)/.installed
+# Every version the install resolves, build environment included, is locked here
+# (`make lock` refreshes it; `make test-latest` runs the suite on the newest releases).
+LOCK   := constraints.txt
 REPORT ?= reports/demo-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: install demo test lint bench paper-table budget clean
+.PHONY: install demo test test-fast test-latest lock lint bench paper-table budget clean
 
 install: $(STAMP)
 
-$(STAMP): $(SOURCES)
+$(STAMP): $(SOURCES) $(LOCK)
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
+	@# pip first, at its locked version: --build-constraint (the build environment's
+	@# setuptools, wheel and mujoco-core) needs pip >= 25.3.
+	$(BIN)/python -m pip install --quiet -c $(LOCK) pip
 	@# A stale build/ would package files of an older tree (setuptools reuses it).
 	rm -rf build
-	$(BIN)/python -m pip install --quiet ".[test]"
+	$(BIN)/python -m pip install --quiet -c $(LOCK) --build-constraint $(LOCK) ".[test]"
 	@# Upgrading a venv from the monolithic mujoco 3.x deletes mujoco-core's files.
 	@$(BIN)/python -c "import mujoco" 2>/dev/null || $(BIN)/python -m pip install --quiet \
 		--force-reinstall --no-deps $$($(BIN)/python -m pip list --format=freeze | \
@@ -39,6 +44,35 @@ test: $(STAMP)
 	$(BIN)/pytest -n auto --dist loadfile -m "not socketcan and not guest"
 	$(BIN)/pytest -m "socketcan or guest"
 
+# The edit loop: every test not marked slow, socketcan or guest (a few minutes).
+test-fast: $(STAMP)
+	$(BIN)/pytest -n auto --dist loadfile -m "not slow and not socketcan and not guest"
+
+# Refresh the lock: resolve the newest releases in a scratch environment and write
+# every version it installed (pip, setuptools and wheel too) to $(LOCK).
+lock:
+	rm -rf .venv-lock build
+	$(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/python -m pip install --quiet --upgrade pip setuptools wheel
+	.venv-lock/bin/python -m pip install --quiet ".[test]"
+	@{ echo "# gradnav's locked versions: written by 'make lock' on $$(date -u +%Y-%m-%d)"; \
+	   echo "# (Python $$(.venv-lock/bin/python -c 'import platform; print(platform.python_version())'))"; \
+	   .venv-lock/bin/python -m pip freeze --all --exclude gradnav; } > $(LOCK).new
+	mv $(LOCK).new $(LOCK)
+	rm -rf .venv-lock
+	@echo "wrote $(LOCK); run 'make test' before committing it"
+
+# The suite against the newest releases (nothing locked), in its own environment, so
+# that a release that breaks gradnav shows here before it reaches a user's clone.
+test-latest:
+	rm -rf .venv-latest build
+	$(PYTHON) -m venv .venv-latest
+	.venv-latest/bin/python -m pip install --quiet --upgrade pip
+	.venv-latest/bin/python -m pip install --quiet --upgrade --upgrade-strategy eager ".[test]"
+	.venv-latest/bin/python -m pip freeze --exclude gradnav
+	.venv-latest/bin/pytest -n auto --dist loadfile -m "not socketcan and not guest"
+	.venv-latest/bin/pytest -m "socketcan or guest"
+
 lint: $(STAMP)
 	$(BIN)/ruff check gradnav testbed tests benchmarks
 
@@ -57,4 +91,4 @@ budget: $(STAMP)
 	$(BIN)/python benchmarks/budget.py --seeds 10 --out reports/budget --json reports/budget.json
 
 clean:
-	rm -rf $(VENV) build *.egg-info reports
+	rm -rf $(VENV) .venv-lock .venv-latest build *.egg-info reports

@@ -32,6 +32,12 @@ MODELS = ("paper", "ellipsoid")
 # noise is ~1e-4 E (tests/test_field.py shows the convergence).
 _STEP = 12800.0
 
+#: Accuracy of :func:`ellipsoid_tensor`, s^-2 (1 mE): at ``_STEP`` its rounding noise is
+#: ~2e-4 E (a 1e-12 rad move of the point changes it by that much) and its truncation
+#: ~1e-5 E; two computations of the same tensor (another numpy, another boule) agree to
+#: this, not to the last bit. tests/test_field.py measures both against it.
+ELLIPSOID_ACCURACY = 1e-12
+
 
 def mat_ecef_enu(latitude: float, longitude: float = 0.0) -> NDArray[np.float64]:
     """Rotation taking ENU coordinates to geocentric Cartesian (ECEF), shape (3, 3)."""

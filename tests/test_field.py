@@ -63,8 +63,17 @@ def test_exact_tensor_converges_in_the_stencil_step(monkeypatch):
     for step in (6400.0, 12800.0, 25600.0):
         monkeypatch.setattr(field, "_STEP", step)
         values.append(field.normal_tensor(LAT_PAPER, 5.0, "ellipsoid"))
-    assert np.abs(values[1] - values[2]).max() < 1e-3 * EOTVOS
-    assert np.abs(values[0] - values[1]).max() < 2e-3 * EOTVOS
+    assert np.abs(values[1] - values[2]).max() < field.ELLIPSOID_ACCURACY
+    assert np.abs(values[0] - values[1]).max() < 2 * field.ELLIPSOID_ACCURACY
+
+
+def test_exact_tensor_rounding_noise_is_within_its_stated_accuracy():
+    # Moving the point by 1e-12 rad (6 um) changes the true tensor by ~1e-21 s^-2: what
+    # changes is boule's rounding, amplified by the stencil.
+    base = field.normal_tensor(LAT_PAPER, 5.0, "ellipsoid")
+    noise = [np.abs(field.normal_tensor(LAT_PAPER + k * 1e-12, 5.0, "ellipsoid") - base).max()
+             for k in range(1, 6)]
+    assert 0 < max(noise) < field.ELLIPSOID_ACCURACY / 2
 
 
 def test_random_anomaly_is_symmetric_traceless_and_bounded():

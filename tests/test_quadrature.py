@@ -92,7 +92,7 @@ def test_bridge_converges_at_the_order_of_its_degree(order):
 
 
 def test_bridge_exact_for_its_degree_and_estimates_its_error():
-    from gradnav.quadrature import bridge, bridge_nodes
+    from gradnav.quadrature import bridge, bridge_nodes, prediction_weights
 
     h, g = 0.01, 30
     big = bridge_nodes(2, g)
@@ -100,8 +100,16 @@ def test_bridge_exact_for_its_degree_and_estimates_its_error():
     miss = np.arange(1000, 1000 + g)
     poly = np.polynomial.Polynomial([0.3, -0.2, 0.1, 0.05, -0.02, 0.01])  # degree 5
     tk = known * h
-    fill, info = bridge(known, np.stack([poly(tk)] * 3, 1), miss, h, 6)
-    np.testing.assert_allclose(fill[:, 0], poly(miss * h), rtol=0, atol=1e-12)
+    y = np.stack([poly(tk)] * 3, 1)
+    fill, info = bridge(known, y, miss, h, 6)
+    # Exact in exact arithmetic (degree >= 5); in float64 the least-squares prediction
+    # P y errs by about eps cond(V) |P| |y| (V the Legendre Vandermonde matrix it solves,
+    # the values ~1e3): that, with a factor 4, is the tolerance.
+    c, w = 0.5 * (known.min() + known.max()), 0.5 * (known.max() - known.min())
+    cond = np.linalg.cond(np.polynomial.legendre.legvander((known - c) / w, info.degree))
+    p = prediction_weights(known, miss, info.degree)
+    tol = 4 * np.finfo(float).eps * cond * (np.abs(p) @ np.abs(y[:, 0]))
+    assert np.all(np.abs(fill[:, 0] - poly(miss * h)) <= tol)
     # §7-like rates with the reading noise of omega_dot* (1.4e-10 s^-2): over 40 draws
     # the estimate is the actual error's standard deviation (noise dominates at g = 30)
     rng = np.random.default_rng(3)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from _support import MODELS, ROOT, phi, run_cli
 
-from testbed import plugin, scenario
+from testbed import field, plugin, scenario
 from testbed.field import make_field
 from testbed.simulation import plugin_config, scenario_field, simulate
 from testbed.truth import mat_ij
@@ -136,10 +136,15 @@ def test_plugin_config_in_file_is_the_normal_field_of_its_custom_block(model):
     normal = make_field(np.radians(p["latitude_deg"]), p["height_m"], p["field_model"],
                         p["ellipsoid"])
     want = plugin_config(normal)
+    # (7.1) is a closed form, computed to a few ulps; the exact ellipsoid field is a
+    # difference stencil of boule's potential, good to field.ELLIPSOID_ACCURACY (its
+    # rounding differs between numpy and boule releases): checked to what each is worth.
+    tensor_atol = field.ELLIPSOID_ACCURACY if p["field_model"] == "ellipsoid" else 1e-20
     for key in ("tensor", "gravity", "earth_rate"):
         got = np.array(inst.config[key].split(), float)
         exp = np.array(want[key].split(), float)
-        np.testing.assert_allclose(got, exp, rtol=1e-12, atol=1e-20, err_msg=f"{model}: {key}")
+        atol = tensor_atol if key == "tensor" else 1e-20
+        np.testing.assert_allclose(got, exp, rtol=1e-12, atol=atol, err_msg=f"{model}: {key}")
 
 
 def test_version_mismatch_names_both_versions():
