@@ -11,7 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from testbed.campaign import Campaign, run_campaign
+from testbed.campaign.runner import Campaign, run_campaign
 
 SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
 RUNS, DURATION = 8, 20.0

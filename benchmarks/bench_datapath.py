@@ -20,10 +20,10 @@ import uuid
 import can
 import numpy as np
 
-from gradnav.bustiming import bus_load
-from gradnav.profiles import PROFILES, FrameProfile, get_profile
-from gradnav.receiver import BusReader, Receiver, Sample
-from testbed.streaming import stream
+from gradnav.bus.bustiming import bus_load
+from gradnav.bus.profiles import PROFILES, FrameProfile, get_profile
+from gradnav.bus.receiver import BusReader, Receiver, Sample
+from testbed.bus.streaming import stream
 
 REALTIME_HZ = 100.0
 

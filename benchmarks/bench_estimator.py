@@ -12,8 +12,8 @@ import argparse
 import time
 from pathlib import Path
 
-from gradnav.navconfig import from_dict
-from gradnav.navigator import Navigator
+from gradnav.estimation.navconfig import from_dict
+from gradnav.estimation.navigator import Navigator
 
 SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
 
@@ -23,7 +23,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=150.0)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     run = simulate(SCENARIO, duration=a.duration, seed=a.seed)
     cfg = from_dict(run.nav, "run.nav")

@@ -28,7 +28,7 @@ SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
 REFERENCE_S = 150.0
 """The shorter length when one ``--duration`` is given."""
 BASELINE = ("import numpy, scipy.linalg, scipy.optimize, scipy.spatial.transform, "
-            "gradnav.commands.estimate, gradnav.navigator, gradnav.smoother")
+            "gradnav.commands.estimate, gradnav.estimation.navigator, gradnav.estimation.smoother")
 
 
 def _script(name: str) -> list[str]:

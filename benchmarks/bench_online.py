@@ -23,8 +23,8 @@ import time
 import tracemalloc
 from pathlib import Path
 
-from gradnav.navconfig import from_dict
-from gradnav.online import OnlineNavigator
+from gradnav.estimation.navconfig import from_dict
+from gradnav.live.online import OnlineNavigator
 
 SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
 ANSWER_HZ = 10.0  # gradnav navigate's default publishing rate
@@ -68,7 +68,7 @@ def main(argv=None) -> int:
     ap.add_argument("--long", type=float, default=3600.0)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     load = " ".join(f"{x:.1f}" for x in os.getloadavg())
     print(f"load average {load} on {os.cpu_count()} CPUs")

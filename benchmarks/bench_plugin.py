@@ -14,8 +14,8 @@ from pathlib import Path
 
 import mujoco
 
-from testbed import scenario
-from testbed.simulation import compile_model, scenario_field
+from testbed.world import scenario
+from testbed.world.simulation import compile_model, scenario_field
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "pendulum.xml"
 STEPS = 20000

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/budget.py [--seeds 10] [--workers 2] [--out reports/budget]
         [--sources noise,biases,...] [--json FILE]
 
-For each source, a Dask campaign (``testbed.campaign``) of ``--seeds`` runs per dose of
+For each source, a Dask campaign (``testbed.campaign.runner``) of ``--seeds`` runs per dose of
 models/paper1993.xml (150 s) with that one scenario parameter changed, every other error at
 its §7 value (noise 1e-10 m/s², arms told 1 mm long, Δω0 of 5e-8..5e-7 s⁻¹). The readings go
 to the default navigator as in ``make paper-table`` (the bus is bit-exact). For each source
@@ -25,7 +25,8 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from testbed import campaign, report
+from testbed.campaign import runner as campaign
+from testbed.hil import report
 
 SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
 TOLERANCE = {"vertical_arcsec": 1.0, "azimuth_arcmin": 1.0}

@@ -33,13 +33,13 @@ def _estimate(run, scale: float | None) -> tuple[dict, float | None]:
     """Errors and sigma per default method (or its refusal), and the budget factor.
 
     The paper's scheme apart from the whole-record fit and the smoothed fit, so that
-    the whole-record fit's refusal (:class:`gradnav.sigma.UnexcitedError`) gives its
+    the whole-record fit's refusal (:class:`gradnav.estimation.sigma.UnexcitedError`) gives its
     factor (``budget_scale_needed``; None where it estimates).
     """
+    from gradnav.estimation.methods import default_methods
+    from gradnav.estimation.navconfig import from_dict
+    from gradnav.estimation.navigator import Navigator
     from gradnav.exceptions import EstimationRefused
-    from gradnav.methods import default_methods
-    from gradnav.navconfig import from_dict
-    from gradnav.navigator import Navigator
 
     cfg = from_dict(run.nav, SCENARIO.stem)
     if scale is not None:
@@ -69,7 +69,7 @@ def _estimate(run, scale: float | None) -> tuple[dict, float | None]:
 
 def one(seed: int) -> dict:
     """Seed ``seed``: as it is, then calibrated to the factor the navigator names."""
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     as_is, factor = _estimate(simulate(SCENARIO, seed=seed), None)
     scale = 1.0 if factor is None else float(factor)

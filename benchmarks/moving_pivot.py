@@ -26,10 +26,10 @@ REST = "smoothed_rest"
 def one(job: tuple[str, int]) -> tuple[str, int, dict]:
     """Errors per method of one scenario and seed (NaN and the reason where refused)."""
     name, seed = job
-    from gradnav.methods import default_methods
-    from gradnav.navconfig import from_dict
-    from gradnav.navigator import Navigator
-    from testbed.simulation import simulate
+    from gradnav.estimation.methods import default_methods
+    from gradnav.estimation.navconfig import from_dict
+    from gradnav.estimation.navigator import Navigator
+    from testbed.world.simulation import simulate
 
     run = simulate(ROOT / "models" / f"{name}.xml", seed=seed)
     nav = Navigator(from_dict(run.nav, name), [*default_methods(), REST])

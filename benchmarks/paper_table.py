@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/paper_table.py --seeds 100 [--workers 2] [--out DIR]
         [--cases U=0,biases] [--json FILE] [--save DIR]
 
-Each case is a campaign (``testbed.campaign``, on a LocalCluster) of ``--seeds`` runs of
+Each case is a campaign (``testbed.campaign.runner``, on a LocalCluster) of ``--seeds`` runs of
 models/paper1993.xml (150 s) with the case's scenario overrides and navigator settings,
 stored in ``DIR/<case>/`` (resumable: run it again and only the missing runs are done).
 Prints per case and method the median, 95th percentile and worst of each error beside
@@ -25,7 +25,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from gradnav.commands.paper_table import CASE_BY_NAME, CASES
-from testbed import campaign
+from testbed.campaign import runner as campaign
 
 SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
 ERRORS = (("delta_omega0", "Δω0 s⁻¹", "{:.1e}"), ("coefficients", "ρ m | bias m/s²", "{:.1e}"),

@@ -2,8 +2,8 @@
 
 After D. V. Lebedev and A. I. Tkachenko, *On "tensor matching" in a gravi-inertial
 navigation system* (1993). This package is the estimator: numpy/scipy math with no
-MuJoCo import, fed by samples decoded from CAN frames (:mod:`gradnav.frames`,
-:mod:`gradnav.receiver`) or read from a ``readings.npz`` file.
+MuJoCo import, fed by samples decoded from CAN frames (:mod:`gradnav.bus.frames`,
+:mod:`gradnav.bus.receiver`) or read from a ``readings.npz`` file.
 
 Conventions (written once, used by both ``gradnav`` and ``testbed``)
 --------------------------------------------------------------------

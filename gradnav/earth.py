@@ -3,7 +3,7 @@
 Formula (7.1) of Lebedev & Tkachenko (1993), first order in the flattening, with the
 OCR's mislabelled components corrected (SPEC §4). Ellipsoid constants come from
 boule (GRS80 by default). The exact normal field of the ellipsoid, a second and more
-exact model, lives in :mod:`testbed.field` (the world), which uses this one as well.
+exact model, lives in :mod:`testbed.world.field` (the world), which uses this one as well.
 """
 
 from __future__ import annotations

@@ -84,11 +84,11 @@ class FrameError(GradnavError, ValueError):
 
     Parameters
     ----------
-    reason : gradnav.frames.Reason
+    reason : gradnav.bus.frames.Reason
         Machine-readable cause.
     detail : str
         One line for humans.
-    layout : gradnav.frames.Layout or None
+    layout : gradnav.bus.frames.Layout or None
         The DBC message the frame ID named, if any.
     """
 

@@ -11,7 +11,7 @@ A run directory holds
     s^-1, ``T_J`` (3, 3) s^-2, ``U`` (3, 3) s^-2, ...);
 ``nav.toml``
     what the navigator is told (never the truth), read by
-    :func:`gradnav.navconfig.from_dict`;
+    :func:`gradnav.estimation.navconfig.from_dict`;
 ``run.json``
     the metadata: scenario path and hash, seed, duration, versions.
 
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .exceptions import RecordError
+from gradnav.exceptions import RecordError
 
 READINGS = "readings.npz"
 TRUTH = "truth.npz"
@@ -226,8 +226,8 @@ class RunRecord:
                          self.sample_step, truth, self.nav, meta)
 
     def nav_config(self):
-        """The validated :class:`gradnav.navconfig.NavConfig` of ``nav.toml``."""
-        from .navconfig import from_dict
+        """The validated :class:`gradnav.estimation.navconfig.NavConfig` of ``nav.toml``."""
+        from gradnav.estimation.navconfig import from_dict
 
         where = str(self.directory / NAV) if self.directory is not None else "<nav.toml>"
         return from_dict(self.nav, where)

@@ -8,12 +8,12 @@ group, without editing gradnav::
     [project.entry-points."gradnav.error_models"]
     my_model = "my_package.module:MyModel"
 
-- ``gradnav.methods``: estimation methods (:data:`gradnav.methods.METHODS`);
+- ``gradnav.methods``: estimation methods (:data:`gradnav.estimation.methods.METHODS`);
 - ``gradnav.error_models``: navigator error models
-  (:data:`gradnav.errormodels.ERROR_MODELS`);
+  (:data:`gradnav.model.errormodels.ERROR_MODELS`);
 - ``gradnav.frame_profiles``: frame profiles, classic, FD, ...
-  (:data:`gradnav.profiles.PROFILES`);
-- ``testbed.motions``: motion laws of scenarios (:data:`testbed.motions.MOTIONS`).
+  (:data:`gradnav.bus.profiles.PROFILES`);
+- ``testbed.motions``: motion laws of scenarios (:data:`testbed.world.motions.MOTIONS`).
 
 Entries are imported only when asked for (:meth:`Registry.get`), so a broken or heavy
 third-party entry never breaks the others. A name nobody registered is an
@@ -26,7 +26,7 @@ from collections.abc import Iterator
 from importlib.metadata import EntryPoint, entry_points
 from typing import Generic, TypeVar
 
-from .exceptions import InputError, UnknownNameError
+from gradnav.exceptions import InputError, UnknownNameError
 
 T = TypeVar("T")
 

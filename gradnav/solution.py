@@ -1,8 +1,8 @@
 """The navigator's answer at one instant: what an online navigator publishes on the bus.
 
 One value shape for every producer and consumer of a live answer: the built-in online
-navigator (:mod:`gradnav.online`) makes them, the navigator frames of the DBC carry them
-(:mod:`gradnav.navframes`), and the testbed scores them against its truth whoever the
+navigator (:mod:`gradnav.live.online`) makes them, the navigator frames of the DBC carry them
+(:mod:`gradnav.bus.navframes`), and the testbed scores them against its truth whoever the
 device under test is.
 """
 
@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from .attitude import check_rotation, euler_from_mat_je
+from gradnav.attitude import check_rotation, euler_from_mat_je
 
 __all__ = ["NavSolution", "NavStatus"]
 

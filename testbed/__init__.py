@@ -3,7 +3,7 @@
 MuJoCo integrates a rigid body on a ball joint; a C sensor plugin (``gradfield``)
 reads four site-mounted 3-axis newtonmeters in the Earth's gravity-gradient field;
 error models turn ideal readings into realistic ones; truth is written beside every
-run; :mod:`testbed.streaming` puts the readings on a CAN bus.
+run; :mod:`testbed.bus.streaming` puts the readings on a CAN bus.
 
 The frame, unit and sign conventions are those of :mod:`gradnav` (see its package
 docstring): E body, J ENU, I inertial (MuJoCo's world, equal to J at t = 0),

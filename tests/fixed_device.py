@@ -19,8 +19,8 @@ import can
 import cantools
 import numpy as np
 
-from gradnav.frames import packaged_dbc
-from gradnav.navframes import NavEncoder
+from gradnav.bus.frames import packaged_dbc
+from gradnav.bus.navframes import NavEncoder
 from gradnav.solution import NavSolution, NavStatus
 
 

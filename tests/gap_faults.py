@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gradnav.navconfig import from_dict
-from gradnav.navigator import Navigator
+from gradnav.estimation.navconfig import from_dict
+from gradnav.estimation.navigator import Navigator
 
 FRAMES_PER_SAMPLE = 13
 BURST = 30
@@ -59,7 +59,7 @@ def cases(n: int, seed: int) -> dict[str, np.ndarray]:
 
 def measure(seeds, duration: float | None = None) -> dict:
     """Per case and method: lists of (vertical arcsec, |azimuth| arcmin) or a refusal."""
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     out: dict = {}
     for seed in seeds:
@@ -93,7 +93,7 @@ def table(res: dict, n_seeds: int) -> str:
         "simulated per sample (a sample is lost when any of its 13 frames is).",
         "",
         "What the navigator does in every case: each run of lost samples is a gap, bridged "
-        "by a least-squares polynomial (gradnav/quadrature.py), its added error estimated "
+        "by a least-squares polynomial (gradnav/model/quadrature.py), its added error estimated "
         "and fed to the smoothed fit's rate walk; the matching equations and epochs at "
         "missing samples are absent; every method uses the samples after a gap.",
         "",

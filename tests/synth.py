@@ -3,7 +3,7 @@
 Independent of gradnav's estimator: readings at body point p_k (relative to the swing
 point O) are the world's formula f = a_rel - g_O - T (p_k), in body axes
 ``(Phi(w_dot) + Phi(w)^2) p_k - C' T_J C p_k + gamma C' zeta``, with the truth from
-``testbed.truth.prescribed_trajectory``.
+``testbed.world.truth.prescribed_trajectory``.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from gradnav.earth import earth_rate_j, normal_gravity, normal_tensor_71
-from gradnav.navconfig import NavConfig
-from testbed.truth import SineMotion, prescribed_trajectory
+from gradnav.estimation.navconfig import NavConfig
+from testbed.world.truth import SineMotion, prescribed_trajectory
 
 LAT = 0.825
 HEIGHT = 5.0

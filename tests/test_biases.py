@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from synth import paper_record
 
-from gradnav.errormodels import error_model
-from gradnav.matching import ConvergenceError, solve_lsq
-from gradnav.methods import make_epochs
-from gradnav.navigator import Navigator
+from gradnav.estimation.matching import ConvergenceError, solve_lsq
+from gradnav.estimation.methods import make_epochs
+from gradnav.estimation.navigator import Navigator
+from gradnav.model.errormodels import error_model
 
 SHORT = {"error_model": "biases", "segments_s": (10.0, 20.0, 40.0), "estimation_s": 30.0,
          "averaging_s": 8.0}

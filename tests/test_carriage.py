@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from _support import ROOT
 
-from testbed import scenario
-from testbed.motions import CARRIAGES, Manoeuvre, Still, Waves
-from testbed.simulation import scenario_field, simulate
-from testbed.truth import mat_ij
+from testbed.world import scenario
+from testbed.world.motions import CARRIAGES, Manoeuvre, Still, Waves
+from testbed.world.simulation import scenario_field, simulate
+from testbed.world.truth import mat_ij
 
 HEAVE = ROOT / "models" / "paper1993_heave.xml"
 VEHICLE = ROOT / "models" / "vehicle.xml"
@@ -175,8 +175,8 @@ def test_the_heaving_carriage_navigates_as_well_as_the_fixed_pivot():
     # medians agree to 0.3%): the same seed draws the same noise and rotation, so each
     # seed's errors on the heaving carriage must lie within 1.5x the fixed pivot's.
     # The differences do not see the carriage; the branch comes from the compass hint.
-    from gradnav.navconfig import from_dict
-    from gradnav.navigator import Navigator
+    from gradnav.estimation.navconfig import from_dict
+    from gradnav.estimation.navigator import Navigator
 
     def errors(model, seed):
         run = simulate(model, seed=seed)

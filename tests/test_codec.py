@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gradnav.e2e import e2e_p01_crc, e2e_p05_crc
-from gradnav.frames import FrameCodec, Layout, Reading, packaged_dbc
-from gradnav.profiles import CLASSIC, FD, FrameProfile, get_profile
+from gradnav.bus.e2e import e2e_p01_crc, e2e_p05_crc
+from gradnav.bus.frames import FrameCodec, Layout, Reading, packaged_dbc
+from gradnav.bus.profiles import CLASSIC, FD, FrameProfile, get_profile
 
 N = 300
 
@@ -46,7 +46,7 @@ def _check_layout(lay: Layout, rng: np.random.Generator) -> None:
                                         int(rng.integers(lo, hi, endpoint=True))]))
         want = msg.encode({**raw, "CRC": 0}, scaling=False, strict=False)
         assert bytes(lay.pack([raw[n] for n in names])) == want, (msg.name, raw)
-        # the encoder's form: the payload with its E2E CRC (gradnav.e2e, checked against
+        # the encoder's form: the payload with its E2E CRC (gradnav.bus.e2e, checked against
         # AUTOSAR and crccheck in test_crc.py), readings from a sample's flat lists
         # (a reading's CRC also covers its sample's freshness value f, any f here)
         f = int(rng.integers(0, 2**40)) if lay.kind == "reading" else None

@@ -10,10 +10,10 @@ from cantools.autosar.end_to_end import compute_profile5_crc
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gradnav import e2e
+from gradnav.bus import e2e
+from gradnav.bus.frames import Reason
+from gradnav.bus.profiles import get_profile
 from gradnav.exceptions import FrameError
-from gradnav.frames import Reason
-from gradnav.profiles import get_profile
 
 CHECK = b"123456789"
 

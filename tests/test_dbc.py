@@ -14,11 +14,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gradnav import frames as F
-from gradnav.bustiming import FD_LENGTHS
-from gradnav.e2e import E2EChecker, E2EStatus
+from gradnav.bus import frames as F
+from gradnav.bus.bustiming import FD_LENGTHS
+from gradnav.bus.e2e import E2EChecker, E2EStatus
+from gradnav.bus.profiles import CLASSIC, FrameProfile, get_profile
 from gradnav.exceptions import InputError
-from gradnav.profiles import CLASSIC, FrameProfile, get_profile
 
 DBC = resources.files("gradnav.data").joinpath("gradnav.dbc")
 CANTOOLS = Path(sys.executable).with_name("cantools")

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from gradnav.attitude import ARCMIN, ARCSEC
 from gradnav.solution import NavSolution, NavStatus
-from testbed.dut import LiveScore
+from testbed.hil.dut import LiveScore
 
 H = 0.01
 

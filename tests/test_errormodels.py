@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from synth import paper_record
 
-from gradnav.errormodels import (
+from gradnav.exceptions import UnknownNameError
+from gradnav.model.errormodels import (
     ERROR_MODELS,
     ArmLengths,
     Biases,
@@ -13,9 +14,8 @@ from gradnav.errormodels import (
     error_model,
     p_matrices,
 )
-from gradnav.exceptions import UnknownNameError
-from gradnav.quadrature import integrate
-from gradnav.tensor import differences, skew, sym, tensor_estimate, vee
+from gradnav.model.quadrature import integrate
+from gradnav.model.tensor import differences, skew, sym, tensor_estimate, vee
 
 
 @pytest.fixture(scope="module")

@@ -21,12 +21,12 @@ from _support import ROOT, one_line_error, run_cli
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from gradnav import frames as F
+from gradnav.bus import frames as F
+from gradnav.bus.profiles import get_profile
+from gradnav.bus.receiver import BusReader, Gap, Receiver, Sample
 from gradnav.exceptions import InputError
-from gradnav.profiles import get_profile
-from gradnav.receiver import BusReader, Gap, Receiver, Sample
-from testbed.faults import FAULTS_FILE, FaultInjector, parse_fault, parse_faults
-from testbed.streaming import stream
+from testbed.bus.faults import FAULTS_FILE, FaultInjector, parse_fault, parse_faults
+from testbed.bus.streaming import stream
 
 H = 0.01
 
@@ -383,7 +383,7 @@ def _run_mix(specs, seed, profile, n=60):
 def crc8_misses(detail: str) -> bool:
     """Whether a classic (P01) frame's CRC-8 cannot see the flips ``"bits b1 b2 .."``.
 
-    Bit b is bit ``b % 8`` of byte ``b // 8`` (testbed.faults), byte 0 the CRC over what
+    Bit b is bit ``b % 8`` of byte ``b // 8`` (testbed.bus.faults), byte 0 the CRC over what
     precedes the data (Data ID, freshness) and bytes 1..7. The CRC is affine in the data:
     a flip pattern e passes iff its CRC byte equals the CRC's linear part of its data
     bytes, crccheck's SAE J1850 of e's bytes 1..7 against that of zeros. (P01's CRC-8,
@@ -408,7 +408,7 @@ def _check_mix(inj, rx, got, ref):
     corrupted = rej["bad_crc"] + rej["bad_counter"]
     # a reading's CRC covers its sample's freshness, which only its SYNC gives: a flipped
     # reading of a sample whose SYNC did not come intact and first cannot be checked,
-    # and is rejected as no_sync (module docstring of gradnav.receiver)
+    # and is rejected as no_sync (module docstring of gradnav.bus.receiver)
     no_sync_of = {e.sample for e in inj.events
                   if e.frame in ("SYNC", "*") and e.kind not in ("jitter", "duplicate")}
     unverifiable = sum(1 for e in inj.events if e.kind == "bitflip" and e.frame != "SYNC"

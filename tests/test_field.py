@@ -8,7 +8,7 @@ import pytest
 from _support import run_cli
 
 from gradnav.earth import EOTVOS, normal_tensor_71
-from testbed import field
+from testbed.world import field
 
 LAT_PAPER = 0.825
 

@@ -1,7 +1,7 @@
 """Frame profiles: a third-party profile from an entry point, streamed and decoded by the CLIs.
 
 The package is made here, in a temporary folder: a module with a
-:class:`~gradnav.profiles.FrameProfile` and its own DBC (the packaged one with every
+:class:`~gradnav.bus.profiles.FrameProfile` and its own DBC (the packaged one with every
 classic frame moved to other IDs, readings sent newtonmeter 3 first), and a
 ``*.dist-info`` declaring it in the entry-point group ``gradnav.frame_profiles``. The
 commands find it on ``PYTHONPATH`` as they would find an installed package.
@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 from _support import ROOT
 
-from gradnav.frames import packaged_dbc
-from gradnav.profiles import CLASSIC, FD, PROFILES, FrameProfile, get_profile
+from gradnav.bus.frames import packaged_dbc
+from gradnav.bus.profiles import CLASSIC, FD, PROFILES, FrameProfile, get_profile
 
 PAPER = ROOT / "models" / "paper1993.xml"
 #: The alt profile's frame IDs: SYNC 0x80 -> 0x300, NM0_X..NM3_Z 0x100.. -> 0x310..
@@ -30,7 +30,7 @@ MOVED = {128: 0x300, **{0x100 + i: 0x310 + i for i in range(12)}}
 PROFILE_MODULE = '''
 from pathlib import Path
 
-from gradnav.profiles import FrameProfile
+from gradnav.bus.profiles import FrameProfile
 
 ALT = FrameProfile(
     "alt", sync="SYNC",

@@ -5,9 +5,9 @@ import pytest
 from _support import ROOT
 from gap_faults import cases, feed, measure
 
-from gradnav.navconfig import from_dict
-from gradnav.navigator import FROZEN_RUN, Navigator, estimate, feed_events
-from gradnav.receiver import Gap, Sample, Status
+from gradnav.bus.receiver import Gap, Sample, Status
+from gradnav.estimation.navconfig import from_dict
+from gradnav.estimation.navigator import FROZEN_RUN, Navigator, estimate, feed_events
 
 SHORT = {"estimation_s": 30.0, "averaging_s": 8.0, "segments_s": (5.0, 15.0, 30.0)}
 A, G = 2000, 30  # a burst of 30 samples at 20 s
@@ -16,7 +16,7 @@ A, G = 2000, 30  # a burst of 30 samples at 20 s
 @pytest.fixture(scope="module")
 def world():
     """The §7 scenario shortened to 40 s, clean and with the burst."""
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     run = simulate(ROOT / "models" / "paper1993.xml", duration=40.0, seed=0)
     cfg = from_dict(run.nav, "run.nav").replace(**SHORT)

@@ -21,7 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from gradnav.attitude import ARCSEC, azimuth_error_arcmin, vertical_error_arcsec
 from gradnav.solution import NavSolution, NavStatus
-from testbed.hil import run_hil
+from testbed.hil.loop import run_hil
 
 PAPER = ROOT / "models" / "paper1993.xml"
 PLATFORM = ROOT / "models" / "level_platform.xml"

@@ -5,15 +5,15 @@ import numpy as np
 import pytest
 
 from gradnav.attitude import ARCMIN, ARCSEC
-from gradnav.errormodels import Calibration
-from gradnav.navconfig import NavConfig
-from gradnav.sigma import (
+from gradnav.estimation.navconfig import NavConfig
+from gradnav.estimation.sigma import (
     LINEAR_LIMIT,
     UnexcitedError,
     attitude_budget,
     data_information,
     posterior_cov,
 )
+from gradnav.model.errormodels import Calibration
 
 SEED, DURATION = 0, 30.0
 ANOMALY_SIGMA = 3e-10 / np.sqrt(3.0)  # the world's uniform +-3e-10 entries
@@ -62,7 +62,7 @@ def test_attitude_budget_scales_with_the_budget():
 
 
 def _cfg(run, anomaly: bool):
-    from gradnav.navconfig import from_dict
+    from gradnav.estimation.navconfig import from_dict
 
     cfg = from_dict(run.nav, "hull_waves").replace(
         estimation_s=DURATION - 10.0, segments_s=(7.68, DURATION - 10.0))
@@ -70,7 +70,7 @@ def _cfg(run, anomaly: bool):
 
 
 def _navigate(run, cfg, methods):
-    from gradnav.navigator import Navigator
+    from gradnav.estimation.navigator import Navigator
 
     nav = Navigator(cfg, methods)
     nav.push_many(run.t, run.specific_force)
@@ -80,7 +80,7 @@ def _navigate(run, cfg, methods):
 @pytest.fixture(scope="module")
 def refusal():
     """hull_waves as it is: the whole-record fit's refusal (the smoothed fit's start)."""
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     run = simulate("models/hull_waves.xml", seed=SEED, duration=DURATION)
     with pytest.raises(UnexcitedError) as info:
@@ -106,7 +106,7 @@ def test_hull_waves_refuses_naming_the_unexcited_combinations(refusal):
 
 @pytest.mark.slow
 def test_hull_waves_navigates_at_the_calibration_it_names(refusal):
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     _, exc = refusal
     k = exc.budget_scale_needed

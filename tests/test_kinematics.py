@@ -5,9 +5,9 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-import gradnav.kinematics as kin
-from gradnav.kinematics import integrate_attitude, qmul, taylor_coefficients
-from gradnav.quadrature import integrate
+import gradnav.model.kinematics as kin
+from gradnav.model.kinematics import integrate_attitude, qmul, taylor_coefficients
+from gradnav.model.quadrature import integrate
 
 AL = np.array([0.9, 0.09, 0.045])
 NU = np.array([2.0, 0.62, 0.62])
@@ -114,7 +114,7 @@ def test_the_online_steps_are_integrate_attitude_to_rounding(variant, order):
     records that end inside a step (the tail); and the online use: blocks of whole
     steps, each from the last one's end (q0) and omega there (the quadrature's).
     """
-    from gradnav.kinematics import integrate_attitude_steps
+    from gradnav.model.kinematics import integrate_attitude_steps
 
     s = order // 2 - 1
     for h, n in ((0.01, 4 * s * 25 + 1), (0.01, 4 * s * 3 + 2), (0.1, 4 * s * 5 + 2 * s - 1)):

@@ -1,6 +1,6 @@
 """The live world: stepped sample by sample, it gives what the whole-record simulation gives.
 
-Oracles: :func:`testbed.simulation.simulate` for the same seed (bit for bit, readings,
+Oracles: :func:`testbed.world.simulation.simulate` for the same seed (bit for bit, readings,
 truth and nav.toml); the analytic step response of four equal lags; finite differences
 for the actuator torque's smoothness.
 """
@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from _support import ROOT
 
-from testbed.controllers import CONTROLLERS, Lag4, Level
-from testbed.live import LiveWorld
-from testbed.simulation import simulate
+from testbed.world.controllers import CONTROLLERS, Lag4, Level
+from testbed.world.live import LiveWorld
+from testbed.world.simulation import simulate
 
 
 @pytest.mark.parametrize("model", ["paper1993", "pendulum", "paper1993_heave"])

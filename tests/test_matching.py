@@ -4,16 +4,16 @@ import numpy as np
 import pytest
 from synth import paper_record
 
-from gradnav.errormodels import error_model
-from gradnav.matching import (
+from gradnav.estimation.matching import (
     ConvergenceError,
     IllConditionedError,
     PiecewiseSolver,
     Problem,
     solve_lsq,
 )
-from gradnav.methods import make_epochs
-from gradnav.navigator import Navigator
+from gradnav.estimation.methods import make_epochs
+from gradnav.estimation.navigator import Navigator
+from gradnav.model.errormodels import error_model
 
 
 def setup(rec, extra=False, every=3, t_j=None):
@@ -113,7 +113,7 @@ def test_extra_unknowns_absorb_an_unknown_anomaly():
     err_abs = np.abs(absorbed.theta[3:6] - truth[3:]).max()
     assert err_abs < 1e-10 < err_blind
     # k2, k3 are the anomaly's invariant offsets
-    from gradnav.tensor import invariants
+    from gradnav.model.tensor import invariants
 
     inv_full, inv_normal = invariants(normal + u), invariants(normal)
     nrm = np.linalg.norm(normal)

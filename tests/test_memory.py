@@ -3,9 +3,9 @@
 Measured with tracemalloc (numpy's arrays are traced; BLAS's own buffers and the
 interpreter are not), so the figures are deterministic: the peak of the memory
 allocated during ``Navigator.result()`` (every default method: paper, whole_record,
-smoothed; the paper's phases shortened to the record, gradnav.navconfig.phases_for) on
+smoothed; the paper's phases shortened to the record, gradnav.estimation.navconfig.phases_for) on
 60 s and 120 s of the synthetic §7 record (tests/synth.py). What a block
-of samples costs at once (gradnav.matching.CHUNK) is the same for both lengths and
+of samples costs at once (gradnav.estimation.matching.CHUNK) is the same for both lengths and
 cancels in their difference; the difference over the added samples is the cost of one
 sample of record.
 
@@ -22,8 +22,8 @@ import tracemalloc
 import pytest
 from synth import paper_record
 
-from gradnav.navconfig import phases_for
-from gradnav.navigator import Navigator
+from gradnav.estimation.navconfig import phases_for
+from gradnav.estimation.navigator import Navigator
 
 BOUND = 2500.0
 """Bytes of traced memory a sample of record may add to the report's peak."""

@@ -21,7 +21,7 @@ def cli(argv):
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", sorted((ROOT / "models").glob("*.xml")), ids=lambda p: p.stem)
 def test_estimate_estimates_or_names_the_cause(scenario, tmp_path, capsys):
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     run = simulate(str(scenario), duration=20.0, seed=0)
     run.save(tmp_path)

@@ -12,7 +12,7 @@ from _support import ROOT, phi
 from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 
-from testbed.motions import MOTIONS, MotionLaw
+from testbed.world.motions import MOTIONS, MotionLaw
 
 PAPER = ROOT / "models" / "paper1993.xml"
 MOTION_LINE = '<text name="gradnav/motion" data="sine"/>'
@@ -32,8 +32,8 @@ def _law_package(root: Path) -> Path:
     (root / "spinlaw.py").write_text(textwrap.dedent('''
         import numpy as np
 
-        from testbed import truth
-        from testbed.motions import Prescribed
+        from testbed.world import truth
+        from testbed.world.motions import Prescribed
 
 
         class ConstantRate(Prescribed):

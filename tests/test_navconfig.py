@@ -3,8 +3,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from gradnav.errormodels import ERROR_MODELS
-from gradnav.navconfig import ConfigError, NavConfig, load
+from gradnav.estimation.navconfig import ConfigError, NavConfig, load
+from gradnav.model.errormodels import ERROR_MODELS
 
 GOOD = """
 [position]
@@ -124,7 +124,7 @@ def test_replace_validates_and_refuses_unknown_fields(tmp_path):
 
 
 def test_budget_scale_scales_the_calibration_budget_and_needs_a_budget(tmp_path):
-    from gradnav.errormodels import Calibration
+    from gradnav.model.errormodels import Calibration
 
     cal = GOOD.replace('"arm_lengths"', '"calibration"\nbudget_scale = 1e-3')
     model = load(write(tmp_path, cal)).build_error_model()

@@ -15,10 +15,10 @@ from _support import ROOT
 from cantools.autosar.end_to_end import compute_profile5_crc
 from scipy.spatial.transform import Rotation
 
-from gradnav.bustiming import message_time
+from gradnav.bus.bustiming import message_time
+from gradnav.bus.navframes import STATS_KEYS, NavDecoder, NavEncoder
+from gradnav.bus.profiles import CLASSIC, FD, FrameProfile, get_profile
 from gradnav.exceptions import InputError
-from gradnav.navframes import STATS_KEYS, NavDecoder, NavEncoder
-from gradnav.profiles import CLASSIC, FD, FrameProfile, get_profile
 from gradnav.solution import NavSolution, NavStatus
 
 DBC = resources.files("gradnav.data").joinpath("gradnav.dbc")

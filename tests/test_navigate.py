@@ -15,12 +15,12 @@ import can
 import numpy as np
 from _support import ROOT, one_line_error, run_cli
 
-from gradnav.navconfig import from_dict
-from gradnav.navframes import NavEncoder
-from gradnav.navigate import BusNavigator
-from gradnav.receiver import BusReader, Receiver
+from gradnav.bus.navframes import NavEncoder
+from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.estimation.navconfig import from_dict
+from gradnav.live.navigate import BusNavigator
 from gradnav.solution import NavSolution, NavStatus
-from testbed.simulation import simulate
+from testbed.world.simulation import simulate
 
 
 class Babbler(threading.Thread):
@@ -47,7 +47,7 @@ class Babbler(threading.Thread):
 
 
 def stream_readings(channel: str, n: int = 50) -> None:
-    from testbed.streaming import stream
+    from testbed.bus.streaming import stream
 
     run = simulate(ROOT / "models" / "paper1993.xml", duration=(n - 1) * 0.01, seed=0)
     with can.Bus(interface="virtual", channel=channel) as bus:

@@ -5,16 +5,16 @@ import pytest
 from _support import ROOT
 from synth import paper_record
 
+from gradnav.estimation.navconfig import from_dict
+from gradnav.estimation.navigator import Navigator, estimate
 from gradnav.exceptions import InputError, UnknownNameError
-from gradnav.navconfig import from_dict
-from gradnav.navigator import Navigator, estimate
 
 SHORT = {"estimation_s": 30.0, "averaging_s": 8.0, "segments_s": (5.0, 15.0, 30.0)}
 
 
 @pytest.fixture(scope="module")
 def world():
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     run = simulate("models/paper1993.xml", duration=40.0, seed=0)
     cfg = from_dict(run.nav, "run.nav").replace(**SHORT)
@@ -43,8 +43,8 @@ def test_uncompensated_arm_errors_ruin_the_attitude(world):
     """The paper's sensitivity case: rho errors of 1e-6 m left in -> arcminutes of vertical."""
     run, cfg, _ = world
     from gradnav.attitude import vertical_error_arcsec
-    from gradnav.orientation import branches
-    from gradnav.tensor import n_matrix, tensor_estimate
+    from gradnav.model.orientation import branches
+    from gradnav.model.tensor import n_matrix, tensor_estimate
 
     k = np.arange(3000, 3500, 12)
     arms = np.asarray(run.truth["rho"]) + 1e-6
@@ -103,7 +103,7 @@ def test_short_or_bad_input():
 def test_one_refusing_method_does_not_discard_the_other():
     # Biases of 1e-5 m/s^2 put the paper scheme's first segment in a wrong minimum
     # (it refuses, saying so); the whole-record fit still converges and is reported.
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     run = simulate(ROOT / "models" / "paper1993.xml", seed=1,
                    overrides={"arm_error_m": [0, 0, 0], "bias_max": 1e-5,
@@ -119,8 +119,8 @@ def test_one_refusing_method_does_not_discard_the_other():
 
 def test_methods_run_in_dependency_order_and_one_refusal_spares_the_others():
     """A refusing method and one that starts from it are refused; the rest estimate."""
+    from gradnav.estimation.methods import METHODS, Method
     from gradnav.exceptions import EstimationRefused
-    from gradnav.methods import METHODS, Method
 
     seen = []
 

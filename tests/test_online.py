@@ -1,4 +1,4 @@
-"""The online navigator (gradnav.online) against the batch smoother and the truth."""
+"""The online navigator (gradnav.live.online) against the batch smoother and the truth."""
 
 import copy
 import tracemalloc
@@ -8,10 +8,10 @@ import pytest
 from _support import ROOT
 
 from gradnav.attitude import azimuth_error_arcmin, vertical_error_arcsec
-from gradnav.navconfig import from_dict
-from gradnav.navigator import estimate
-from gradnav.online import MAX_GAP, OnlineNavigator, WalkSRIF
-from gradnav.smoother import solve_linear
+from gradnav.estimation.navconfig import from_dict
+from gradnav.estimation.navigator import estimate
+from gradnav.estimation.smoother import solve_linear
+from gradnav.live.online import MAX_GAP, OnlineNavigator, WalkSRIF
 from gradnav.solution import NavStatus
 
 
@@ -50,7 +50,7 @@ SEEDS = (0, 1, 2)
 @pytest.fixture(scope="module")
 def records():
     """The §7 record (150 s) per seed: the batch smoothed fit and the online answer."""
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     out = {}
     for seed in SEEDS:
@@ -203,7 +203,7 @@ def _online_health(cfg, run, pieces):
     Returns the online navigator, its (sample, status) after each piece, and the batch
     Navigator's health for the same input (the oracle of the counts).
     """
-    from gradnav.navigator import Navigator
+    from gradnav.estimation.navigator import Navigator
 
     nav, batch = OnlineNavigator(cfg, degraded_s=5.0), Navigator(cfg, methods=("whole_record",))
     seen = []
@@ -345,7 +345,7 @@ def test_srif_update_returns_what_each_sample_adds_to_the_least_squares_cost():
 
 def test_a_reading_spike_is_a_fault_not_a_confident_wrong_answer(records):
     """One reading off by 1e-7 m/s^2 at sample 3000 (a CRC-8 collision would do it)."""
-    import gradnav.online as online
+    import gradnav.live.online as online
 
     run = records[0][0]
     cfg = from_dict(run.nav, "run.nav")

@@ -8,7 +8,7 @@ from scipy.spatial.transform import Rotation
 from synth import paper_record
 
 from gradnav.earth import earth_rate_j, normal_tensor_71
-from gradnav.orientation import (
+from gradnav.model.orientation import (
     BRANCH_SIGNS,
     average_rotations,
     branches,
@@ -17,7 +17,7 @@ from gradnav.orientation import (
     orthonormalize,
     resolve_branch,
 )
-from testbed.truth import mat_ij
+from testbed.world.truth import mat_ij
 
 T_J = normal_tensor_71(0.825, 5.0)
 
@@ -77,7 +77,7 @@ def swing():
     psi = np.einsum("ji,njk->nik", c[0], np.swapaxes(f_mat, 1, 2) @ c[sub])  # C*' F' C
     t_e0 = c[0].T @ rec.config.t_j @ c[0]
     cand = branches(rec.config.t_j, t_e0)
-    from gradnav.tensor import n_matrix
+    from gradnav.model.tensor import n_matrix
 
     n = n_matrix(rec.specific_force[sub], rec.config.arms_m)
     return cand, np.stack([f_mat, psi], 1), rec.specific_force[sub, 0], n, c[0]

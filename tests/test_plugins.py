@@ -19,14 +19,14 @@ from scipy.spatial.transform import Rotation
 from synth import paper_record
 
 from gradnav.attitude import azimuth_error_arcmin, vertical_error_arcsec
-from gradnav.navigator import estimate
+from gradnav.estimation.navigator import estimate
 
 ANGLE_DEG = 7.0
 
 METHOD_SOURCE = f'''
 from scipy.spatial.transform import Rotation
 
-from gradnav.methods import Method, MethodResult
+from gradnav.estimation.methods import Method, MethodResult
 
 TURN = Rotation.from_euler("z", {ANGLE_DEG}, degrees=True).as_matrix()
 
@@ -48,7 +48,7 @@ class Turned(Method):
 MODEL_SOURCE = '''
 import numpy as np
 
-from gradnav.errormodels import ErrorModel
+from gradnav.model.errormodels import ErrorModel
 
 
 class FirstArm(ErrorModel):

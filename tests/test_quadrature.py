@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from gradnav.quadrature import OnlineIntegrator, integrate, partial_weights
+from gradnav.model.quadrature import OnlineIntegrator, integrate, partial_weights
 
 NU = np.array([1.0, 0.31, 0.62])
 
@@ -75,7 +75,7 @@ def test_bridge_converges_at_the_order_of_its_degree(order):
     The prediction error of a degree-p fit over a window of width W = (g + 2L) h is
     O(W^(p+1)), integrated over the gap's g h: O(h^(p+2)) for g, L fixed, h -> 0.
     """
-    from gradnav.quadrature import bridge_nodes, half_width, prediction_weights
+    from gradnav.model.quadrature import bridge_nodes, half_width, prediction_weights
 
     s = half_width(order)
     p, g = 2 * s + 1, 3
@@ -92,7 +92,7 @@ def test_bridge_converges_at_the_order_of_its_degree(order):
 
 
 def test_bridge_exact_for_its_degree_and_estimates_its_error():
-    from gradnav.quadrature import bridge, bridge_nodes, prediction_weights
+    from gradnav.model.quadrature import bridge, bridge_nodes, prediction_weights
 
     h, g = 0.01, 30
     big = bridge_nodes(2, g)

@@ -44,7 +44,7 @@ def readme_rows() -> dict[tuple[str, str], list[str]]:
 def one(job):
     case_name, seed = job
     from gradnav.commands.paper_table import evaluate
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     case = CASE_BY_NAME[case_name]
     run = simulate(SCENARIO, seed=seed, overrides=case.overrides or None)

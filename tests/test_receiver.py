@@ -11,9 +11,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from gradnav import frames as F
-from gradnav.profiles import get_profile
-from gradnav.receiver import BusReader, Gap, Receiver, Sample
+from gradnav.bus import frames as F
+from gradnav.bus.profiles import get_profile
+from gradnav.bus.receiver import BusReader, Gap, Receiver, Sample
 
 H = 0.01
 N = 40

@@ -16,9 +16,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from gradnav.bus.profiles import get_profile
+from gradnav.bus.receiver import Gap, Receiver, Sample
 from gradnav.exceptions import FrameError
-from gradnav.profiles import get_profile
-from gradnav.receiver import Gap, Receiver, Sample
 
 H = 0.01
 

@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 from _support import ROOT
 
-from gradnav import rest
+from gradnav.estimation import rest
+from gradnav.estimation.methods import METHODS, default_methods
+from gradnav.estimation.navconfig import from_dict
+from gradnav.estimation.navigator import Navigator
 from gradnav.exceptions import BranchError
-from gradnav.methods import METHODS, default_methods
-from gradnav.navconfig import from_dict
-from gradnav.navigator import Navigator
-from gradnav.orientation import branches, earth_increment, resolve_branch
-from gradnav.tensor import n_matrix
-from testbed.simulation import simulate
+from gradnav.model.orientation import branches, earth_increment, resolve_branch
+from gradnav.model.tensor import n_matrix
+from testbed.world.simulation import simulate
 
 MODELS = ROOT / "models"
 

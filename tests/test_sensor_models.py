@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from testbed.sensor_models import SensorErrors
+from testbed.world.sensor_models import SensorErrors
 
 N = 20000
 IDEAL = np.broadcast_to(np.array([0.3, -0.7, 9.8]), (N, 4, 3)).copy()

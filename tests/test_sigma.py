@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from synth import paper_record
 
-from gradnav.errormodels import Calibration, corrected, error_model
-from gradnav.sigma import anomaly_triu_cov, eigen_rotation, walk_sum_cov
-from gradnav.tensor import differences, skew
+from gradnav.estimation.sigma import anomaly_triu_cov, eigen_rotation, walk_sum_cov
+from gradnav.model.errormodels import Calibration, corrected, error_model
+from gradnav.model.tensor import differences, skew
 
 
 def test_calibration_model_is_exact_to_second_order():
@@ -48,7 +48,7 @@ def test_eigen_rotation_matches_the_perturbed_eigenvectors():
     r_new = v.T * np.sign(np.sum(v.T * rot, axis=1))[:, None]  # rows aligned with rot
     d = r_new @ rot.T  # I + Phi-like skew: the eigenframe's turn, eigen axes
     got = np.array([d[2, 1], d[0, 2], d[1, 0]])
-    from gradnav.sigma import TRIU
+    from gradnav.estimation.sigma import TRIU
     lin = eigen_rotation(rot, np.diag(t)) @ x[TRIU[0], TRIU[1]]
     np.testing.assert_allclose(np.abs(got), np.abs(lin), rtol=1e-4)
 
@@ -75,9 +75,9 @@ def test_anomaly_triu_cov_is_that_of_a_trace_zero_isotropic_draw():
 
 @pytest.fixture(scope="module")
 def runs80():
-    from gradnav.navconfig import from_dict, phases_for
-    from gradnav.navigator import estimate
-    from testbed.simulation import simulate
+    from gradnav.estimation.navconfig import from_dict, phases_for
+    from gradnav.estimation.navigator import estimate
+    from testbed.world.simulation import simulate
 
     out = []
     for seed in (0, 1, 2):
@@ -107,7 +107,7 @@ def test_errors_lie_within_their_sigma(runs80, method):
 
 
 def test_poorly_observed_names_the_degenerate_combination():
-    from gradnav.sigma import poorly_observed
+    from gradnav.estimation.sigma import poorly_observed
 
     rng = np.random.default_rng(5)
     j = rng.normal(size=(50, 4))
@@ -124,11 +124,11 @@ def test_poorly_observed_names_the_degenerate_combination():
 def test_calibration_fit_names_what_a_one_axis_swing_cannot_excite():
     """Swinging about body x only, a_0's x component (g sin 5 deg) never changes: each arm's
     G_i[:, x] a_0 is a constant like its bias beta_i, and the navigator names them."""
-    from gradnav.matching import Problem, solve_lsq
-    from gradnav.methods import MethodContext
-    from gradnav.navigator import Navigator
-    from gradnav.sigma import data_information, poorly_observed, residual_tensor_map
-    from gradnav.smoother import rate_noise_covariance, tensor_noise_covariance
+    from gradnav.estimation.matching import Problem, solve_lsq
+    from gradnav.estimation.methods import MethodContext
+    from gradnav.estimation.navigator import Navigator
+    from gradnav.estimation.sigma import data_information, poorly_observed, residual_tensor_map
+    from gradnav.estimation.smoother import rate_noise_covariance, tensor_noise_covariance
 
     rec = paper_record(8.0, seed=3, amplitude=(0.3, 0.0, 0.0), arm_error=0.0)
     cfg = rec.config.replace(error_model="calibration")

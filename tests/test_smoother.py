@@ -1,11 +1,10 @@
-"""The whole-record smoother (gradnav.smoother) against independent oracles."""
+"""The whole-record smoother (gradnav.estimation.smoother) against independent oracles."""
 
 import numpy as np
 import pytest
 
-from gradnav.matching import chunks
-from gradnav.quadrature import integrate
-from gradnav.smoother import (
+from gradnav.estimation.matching import chunks
+from gradnav.estimation.smoother import (
     TRIU,
     NormalEquations,
     rate_noise_covariance,
@@ -13,7 +12,8 @@ from gradnav.smoother import (
     tensor_noise_covariance,
     walk_step_factor,
 )
-from gradnav.tensor import n_matrix, sym, vee
+from gradnav.model.quadrature import integrate
+from gradnav.model.tensor import n_matrix, sym, vee
 
 
 def _random_problem(rng, n=40, e=3, p=4):
@@ -188,9 +188,9 @@ def test_walk_step_factor_matches_the_quadrature_of_white_noise(order):
 
 @pytest.fixture(scope="module")
 def world80():
-    from gradnav.navconfig import from_dict, phases_for
-    from gradnav.navigator import estimate
-    from testbed.simulation import simulate
+    from gradnav.estimation.navconfig import from_dict, phases_for
+    from gradnav.estimation.navigator import estimate
+    from testbed.world.simulation import simulate
 
     run = simulate("models/paper1993.xml", duration=80.0, seed=1)
     cfg = from_dict(run.nav, "run.nav").replace(**phases_for(80.0))
@@ -203,7 +203,7 @@ def test_smoothed_beats_whole_record_on_a_shortened_scenario(world80):
     Over seeds 0-5 at 80 s the smoothed azimuth error was 2.3-8.6x smaller (whole
     record 0.5-4.1', smoothed 0.2-0.8'), the vertical smaller on 4 of 6 seeds, rho
     and Delta omega0 3-20x smaller. (At 40 s the attitude gain is gone: the gain grows
-    with the record's length; see the report in gradnav.smoother's module docstring.)
+    with the record's length; see the report in gradnav.estimation.smoother's module docstring.)
     Seed 1: whole record 0.36" / -2.66', smoothed 0.06" / -0.50'.
     """
     run, res = world80
@@ -228,9 +228,9 @@ def test_smoothed_repairs_the_biases_case():
     The whole-record V'W errs by 6.5" / 29' here (seed 2: 22" / 95'); the weighted fit
     of the whole tensor gives 0.11" / 0.2' (seed 2: 0.16" / 0.09').
     """
-    from gradnav.navconfig import from_dict
-    from gradnav.navigator import estimate
-    from testbed.simulation import simulate
+    from gradnav.estimation.navconfig import from_dict
+    from gradnav.estimation.navigator import estimate
+    from testbed.world.simulation import simulate
 
     run = simulate("models/paper1993.xml", seed=1,
                    overrides={"arm_error_m": [0, 0, 0], "bias_max": 1e-5,
@@ -246,18 +246,18 @@ def test_smoothed_repairs_the_biases_case():
 
 
 def test_smoothed_fit_is_the_same_whatever_the_block_size(world80, monkeypatch):
-    """The record's Jacobians formed a block of samples at a time (gradnav.matching.CHUNK)
+    """The record's Jacobians formed a block of samples at a time (matching.CHUNK)
     give the same estimates, to rounding, as in one block (80 s: 8001 samples; blocks of
     997 and the default 4096 against one of 10^6)."""
-    import gradnav.matching
-    from gradnav.navconfig import from_dict, phases_for
-    from gradnav.navigator import estimate
+    import gradnav.estimation.matching
+    from gradnav.estimation.navconfig import from_dict, phases_for
+    from gradnav.estimation.navigator import estimate
 
     run, default = world80
     cfg = from_dict(run.nav, "run.nav").replace(**phases_for(80.0))
     out = {}
     for size in (997, 10**6):
-        monkeypatch.setattr(gradnav.matching, "CHUNK", size)
+        monkeypatch.setattr(gradnav.estimation.matching, "CHUNK", size)
         out[size] = estimate(cfg, run.t, run.specific_force,
                              methods=("whole_record", "smoothed"))
     for res in (default, out[997]):

@@ -23,15 +23,15 @@ import numpy as np
 import pytest
 from _support import cantools_decode
 
-from gradnav import frames as F
-from gradnav.bustiming import bus_load
+from gradnav.bus import frames as F
+from gradnav.bus.bustiming import bus_load
+from gradnav.bus.profiles import CLASSIC, get_profile
+from gradnav.bus.receiver import BusReader, Receiver, Sample, read_log
 from gradnav.cliutil import build_parser, dispatch
 from gradnav.commands import listen
-from gradnav.profiles import CLASSIC, get_profile
-from gradnav.receiver import BusReader, Receiver, Sample, read_log
-from testbed import streaming
+from testbed.bus import streaming
+from testbed.bus.streaming import StreamStats, parse_pace, stream
 from testbed.commands import run as run_cmd
-from testbed.streaming import StreamStats, parse_pace, stream
 
 H = 0.01
 DBC = resources.files("gradnav.data").joinpath("gradnav.dbc")
@@ -151,7 +151,7 @@ def test_bus_that_never_drains_fails_loudly():
 
 
 class _Clock:
-    """Stands in for :mod:`time` in testbed.streaming: time moves only when the code
+    """Stands in for :mod:`time` in testbed.bus.streaming: time moves only when the code
     sleeps or a fake bus blocks, so time-budget tests are exact and cannot flake."""
 
     def __init__(self) -> None:
@@ -333,9 +333,9 @@ def test_testbed_run_streams_logs_and_saves(tmp_path, monkeypatch):
         calls.update(path=path, duration=duration, seed=seed)
         return fake
 
-    monkeypatch.setitem(sys.modules, "testbed.simulation",
-                        type(sys)("testbed.simulation"))
-    sys.modules["testbed.simulation"].simulate = simulate
+    monkeypatch.setitem(sys.modules, "testbed.world.simulation",
+                        type(sys)("testbed.world.simulation"))
+    sys.modules["testbed.world.simulation"].simulate = simulate
     scenario = tmp_path / "scene.xml"
     scenario.write_text("<mujoco/>")
     chan = f"run-{uuid.uuid4().hex[:8]}"

@@ -4,7 +4,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from gradnav.earth import normal_tensor_71
-from gradnav.tensor import (
+from gradnav.model.tensor import (
     cofactors,
     differences,
     invariants,

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from testbed.truth import ConstantMotion, SineMotion, integrate_attitude, mat_ij
+from testbed.world.truth import ConstantMotion, SineMotion, integrate_attitude, mat_ij
 
 PAPER = SineMotion(np.array([0.3, 0.03, 0.015]), np.array([1.0, 0.31, 0.31]))
 

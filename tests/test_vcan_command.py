@@ -26,7 +26,7 @@ PROBE = '''
 import os, sys
 import can
 import numpy as np
-from gradnav.navframes import NavDecoder, NavEncoder
+from gradnav.bus.navframes import NavDecoder, NavEncoder
 from gradnav.solution import NavSolution, NavStatus
 
 sol = NavSolution(123456, NavStatus.NAVIGATING, 123.4567891, -1.25, 33.3, 0.05, 1.5,

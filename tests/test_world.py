@@ -11,10 +11,11 @@ import numpy as np
 import pytest
 from _support import MODELS, ROOT, phi, run_cli
 
-from testbed import field, plugin, scenario
-from testbed.field import make_field
-from testbed.simulation import plugin_config, scenario_field, simulate
-from testbed.truth import mat_ij
+from testbed import plugin
+from testbed.world import field, scenario
+from testbed.world.field import make_field
+from testbed.world.simulation import plugin_config, scenario_field, simulate
+from testbed.world.truth import mat_ij
 
 PAPER = ROOT / "models" / "paper1993.xml"
 

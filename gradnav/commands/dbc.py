@@ -12,7 +12,7 @@ import argparse
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the ``dbc`` subcommand to ``subparsers``."""
-    from gradnav.profiles import add_profile_argument
+    from gradnav.bus.profiles import add_profile_argument
 
     p = subparsers.add_parser("dbc", help="print the path of the DBC file defining every frame",
                               description=__doc__.split("\n\n")[0])
@@ -23,8 +23,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Print the path."""
-    from gradnav.frames import packaged_dbc
-    from gradnav.profiles import get_profile
+    from gradnav.bus.frames import packaged_dbc
+    from gradnav.bus.profiles import get_profile
 
     profile = get_profile(args.profile) if args.profile is not None else None
     print(packaged_dbc() if profile is None or profile.dbc is None else profile.dbc)

@@ -9,7 +9,7 @@ method when ``--truth DIR`` is given).
 
 A lost, invalid, saturated or frozen sample is a missing measurement: omega* is bridged
 across the gap and every method uses the samples on both sides
-(:mod:`gradnav.navigator`); the report says how many were lost, where, and which
+(:mod:`gradnav.estimation.navigator`); the report says how many were lost, where, and which
 newtonmeter was degraded.
 """
 
@@ -33,7 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "estimate", help="estimate attitude, rate error and sensor errors from a record",
         description=__doc__.split("\n\n")[0] if __doc__ else None)
     add_bus_arguments(p)
-    from gradnav.profiles import add_profile_argument
+    from gradnav.bus.profiles import add_profile_argument
 
     add_profile_argument(p)
     p.add_argument("--log", type=Path, metavar="FILE", help="a CAN log file (.log, .asc, .blf)")
@@ -69,8 +69,8 @@ def _source(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``gradnav estimate``; 0 on success (bad input raises InputError: exit 2)."""
-    from gradnav.navconfig import load
-    from gradnav.navigator import Navigator, feed_events
+    from gradnav.estimation.navconfig import load
+    from gradnav.estimation.navigator import Navigator, feed_events
     from gradnav.record import READINGS, TRUTH
 
     source = _source(args)
@@ -98,12 +98,12 @@ def run(args: argparse.Namespace) -> int:
         nav.push_many(*readings)
         del readings  # the navigator holds its own copy
     else:
-        from gradnav.profiles import profile_from_args
-        from gradnav.receiver import Receiver
+        from gradnav.bus.profiles import profile_from_args
+        from gradnav.bus.receiver import Receiver
 
         rx = Receiver(profile_from_args(args), sample_step=cfg.sample_step_s)
         if source == "log":
-            from gradnav.receiver import log_frames
+            from gradnav.bus.receiver import log_frames
 
             feed_events(nav, rx.iter(log_frames(args.log)))
             why = rx.why_no_samples()
@@ -157,8 +157,8 @@ def _partial(directory: Path) -> str | None:
 
 
 def _run_bus(args, rx, nav) -> None:
-    from gradnav.navigator import feed_events
-    from gradnav.receiver import BusReader
+    from gradnav.bus.receiver import BusReader
+    from gradnav.estimation.navigator import feed_events
 
     # an FD profile needs an FD-capable bus, --fd given or not
     bus = open_bus(args, **({"fd": True} if rx.profile.fd else {}))

@@ -3,7 +3,7 @@
 Reads a live bus (python-can's ``-i/-c/-b``, ``CAN_INTERFACE``/``CAN_CHANNEL``, config
 file) or a log file (``--log``, anything ``can.LogReader`` reads), rebuilds samples of
 one frame profile (``--profile NAME``, default ``classic``; ``--fd`` is short for
-``--profile fd``) with :class:`gradnav.receiver.Receiver` and shows the sample rate, the
+``--profile fd``) with :class:`gradnav.bus.receiver.Receiver` and shows the sample rate, the
 bus load and the health counters in a live table; ``--json`` writes them at the end.
 """
 
@@ -24,10 +24,10 @@ from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 
+from gradnav.bus.profiles import add_profile_argument, profile_from_args
+from gradnav.bus.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
 from gradnav.cliutil import add_bus_arguments, bus_given, open_bus, positive_float
 from gradnav.exceptions import BusError, InputError, LogError
-from gradnav.profiles import add_profile_argument, profile_from_args
-from gradnav.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
 from gradnav.record import check_output_file
 
 

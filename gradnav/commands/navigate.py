@@ -1,7 +1,7 @@
 """``gradnav navigate``: the online navigator on a bus, answering as it goes.
 
 Receives the newtonmeter frames on a bus (``-i/-c``, as ``gradnav listen``), estimates
-recursively (:class:`gradnav.online.OnlineNavigator`, constant memory) and publishes its
+recursively (:class:`gradnav.live.online.OnlineNavigator`, constant memory) and publishes its
 answer as the navigator frames of the DBC every ``1 / --rate`` s of sample time, from
 the first sample on. It stops ``--idle`` seconds after the last frame; ``--json``
 writes its last answer and counters.
@@ -15,9 +15,9 @@ import math
 import sys
 from pathlib import Path
 
+from gradnav.bus.profiles import add_profile_argument, profile_from_args
 from gradnav.cliutil import add_bus_arguments, open_bus, positive_float
-from gradnav.navigate import DEFAULT_RATE_HZ
-from gradnav.profiles import add_profile_argument, profile_from_args
+from gradnav.live.navigate import DEFAULT_RATE_HZ
 from gradnav.record import check_output_file
 
 
@@ -47,8 +47,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Serve until the stream goes idle; 0 on success."""
-    from gradnav.navconfig import load
-    from gradnav.navigate import BusNavigator, single_threaded_blas
+    from gradnav.estimation.navconfig import load
+    from gradnav.live.navigate import BusNavigator, single_threaded_blas
 
     if args.json is not None:
         check_output_file(args.json)

@@ -61,8 +61,8 @@ def evaluate(case: Case, t, specific_force, truth: dict, nav: dict) -> dict:
     """
     from scipy.spatial.transform import Rotation
 
-    from gradnav.navconfig import from_dict
-    from gradnav.navigator import Navigator
+    from gradnav.estimation.navconfig import from_dict
+    from gradnav.estimation.navigator import Navigator
 
     cfg = from_dict(nav, f"nav of case {case.name}")
     if case.config:

@@ -11,7 +11,7 @@ from gradnav.cliutil import count, positive_float
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the ``campaign`` subcommand to ``subparsers``."""
-    from testbed.campaign import parse_vary
+    from testbed.campaign.runner import parse_vary
 
     def vary(text: str):
         from gradnav.exceptions import InputError
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     from gradnav.exceptions import ScenarioError
-    from testbed.campaign import Campaign, check_varies, run_campaign
+    from testbed.campaign.runner import Campaign, check_varies, run_campaign
     from testbed.commands.campaign_report import report
 
     if not args.scenario.is_file():

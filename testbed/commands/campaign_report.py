@@ -22,7 +22,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def report(directory: Path, console, json_path: Path | None = None) -> list[dict]:
     """Print the summary of ``directory``, write its plots (and JSON); return the rows."""
-    from testbed import campaign
+    from testbed.campaign import runner as campaign
 
     df = campaign.read_rows(directory)
     spec = json.loads((directory / campaign.SPEC_FILE).read_text())

@@ -33,7 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args) -> int:
     """Print T_J (or the plugin configuration)."""
     from gradnav.exceptions import InputError
-    from testbed.field import make_field
+    from testbed.world.field import make_field
 
     if not -90 <= args.latitude <= 90:
         raise InputError(f"--latitude: must be within [-90, 90] degrees, got {args.latitude}")
@@ -41,7 +41,7 @@ def run(args) -> int:
         raise InputError("--height: must be finite")
     fld = make_field(np.radians(args.latitude), args.height, args.model, args.ellipsoid)
     if args.mjcf:
-        from testbed.simulation import plugin_config
+        from testbed.world.simulation import plugin_config
 
         for key, value in plugin_config(fld).items():
             print(f'        <config key="{key}" value="{value}"/>')

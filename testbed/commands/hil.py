@@ -23,7 +23,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml")
     add_bus_arguments(p)
-    from gradnav.profiles import add_profile_argument
+    from gradnav.bus.profiles import add_profile_argument
 
     add_profile_argument(p)
     p.add_argument("--duration", type=positive_float, metavar="S",
@@ -32,18 +32,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--report", type=Path, metavar="DIR",
                    help="write report.json, the traffic log and the plots here")
     p.add_argument("--quiet", action="store_true", help="no live progress")
-    from testbed.hil import DUTS
+    from testbed.hil.loop import DUTS
 
     p.add_argument("--dut", choices=DUTS, default="builtin",
                    help="the navigator under test, scored live: gradnav's online navigator "
                    "(builtin, the default; its own process on SocketCAN), any other process "
                    "that speaks the DBC's navigator frames (external), or none; exit status "
                    "3 when it gave no answer with an attitude")
-    from gradnav.navigate import DEFAULT_RATE_HZ
+    from gradnav.live.navigate import DEFAULT_RATE_HZ
 
     p.add_argument("--nav-rate", type=positive_float, default=DEFAULT_RATE_HZ, metavar="HZ",
                    help="the rate the device under test answers at, Hz (default 10)")
-    from testbed.faults import add_fault_argument
+    from testbed.bus.faults import add_fault_argument
 
     add_fault_argument(p)
     p.set_defaults(func=run)
@@ -57,10 +57,10 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.console import Console
 
-    from gradnav.profiles import profile_from_args
-    from testbed.faults import parse_faults
-    from testbed.hil import run_hil
-    from testbed.report import print_table, write_plots
+    from gradnav.bus.profiles import profile_from_args
+    from testbed.bus.faults import parse_faults
+    from testbed.hil.loop import run_hil
+    from testbed.hil.report import print_table, write_plots
 
     parse_faults(args.fault)  # a bad --fault: one line, before the simulation
 

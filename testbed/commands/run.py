@@ -18,13 +18,13 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from gradnav.bustiming import bus_load, frames_per_second
+from gradnav.bus.bustiming import bus_load, frames_per_second
+from gradnav.bus.profiles import add_profile_argument, profile_from_args
 from gradnav.cliutil import add_bus_arguments, bus_config, open_bus, positive_float, seed
 from gradnav.exceptions import BusError, InputError, ScenarioError
-from gradnav.profiles import add_profile_argument, profile_from_args
 from gradnav.record import check_output_dir, check_output_file
-from testbed.faults import add_fault_argument, injector_for, parse_faults
-from testbed.streaming import LOG_SUFFIXES, default_pace, parse_pace, stream
+from testbed.bus.faults import add_fault_argument, injector_for, parse_faults
+from testbed.bus.streaming import LOG_SUFFIXES, default_pace, parse_pace, stream
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -52,7 +52,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def _simulate(args: argparse.Namespace) -> object:
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     return simulate(args.scenario, duration=args.duration, seed=args.seed, progress=True)
 

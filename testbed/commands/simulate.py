@@ -32,7 +32,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args) -> int:
     """Simulate and save."""
     from gradnav.record import check_output_dir
-    from testbed.simulation import simulate
+    from testbed.world.simulation import simulate
 
     check_output_dir(args.out)  # before the simulation, not after it
     r = simulate(args.scenario, args.duration, args.seed, args.ideal, not args.quiet)

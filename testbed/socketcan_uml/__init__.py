@@ -7,7 +7,7 @@ host's own (:func:`run_in_uml`).  ``fetch.sh`` prepares the guest kernel,
 ``run.sh`` boots it around one command.
 """
 
-from .runner import (
+from testbed.socketcan_uml.runner import (
     UMLError,
     available_vcan,
     fetch,

@@ -1,0 +1,726 @@
+"""Whole-record smoothing: rate random walk, coefficients and attitude together.
+
+omega* is the integral of the measured angular acceleration (the skew part of N), so
+besides the constants of (3.3) its error holds a random walk W(t), the integral of the
+readings' white noise (~ h sigma sqrt(n) ~ 1.2e-10 s^-1 per axis after 150 s for
+sigma = 1e-10 m/s^2 and 1 m arms). The model here is the complete one,
+
+    omega* = omega + Delta omega0 + sum_j r_j c_j + W,    W(t0) = 0,
+    W(t_(k+1)) - W(t_k) ~ N(0, Q),
+
+and the measurement is the whole tensor at every sample, not only its invariants:
+
+    T_E*(t_k) = Psi_k' C*' F_k' T_J F_k C* Psi_k + dT(Delta omega0, c, W_k) + noise,
+
+with C* (the attitude at t0) a third group of unknowns. The noise of T_E* is
+``-sym(dN)``, six components fed by twelve readings; newtonmeter 0 enters every
+difference, so they are correlated, with a covariance that is *constant in body axes*
+(:func:`tensor_noise_covariance`), and the fit is weighted by it.
+
+Where the gain over the ``whole_record`` method comes from: that method averages the
+tensors in the frame of t0 and takes one V'W, which keeps only the mean tensor. This fit
+keeps every sample's tensor with its own Earth-rotation increment F_k: over 150 s the
+vertical turns ~37' in the body, and the direction in which T_J's principal axes drift
+tells north, as a gyrocompass's does. A Cramér–Rao bound on the §7 trajectory (seed 0,
+everything else known) gives 0.25' of azimuth with per-sample F_k against 1.18' with the
+tensor frozen at t0; the weighting itself buys ~20 % (0.31' unweighted). SPEC §4's
+1.2' / 0.09" are the floor of the averaged estimator, not of the data.
+
+The maximum-a-posteriori estimate of (Delta omega0, c, C*, W(t_1..t_n)) is a sparse
+nonlinear least-squares problem, solved by Gauss–Newton from the whole-record fit; each
+step is the linear problem that a Rauch–Tung–Striebel smoother over the augmented state
+(W, constants) solves, here solved directly (:func:`solve_linear`): the normal matrix is
+block tridiagonal in W (banded Cholesky) bordered by the constants (Schur complement),
+O(n) in time and memory. Q comes from the reading noise and the arms
+(:func:`rate_noise_covariance`, :func:`walk_step_factor`); the reading noise from the
+white part of the Laplace residual (``var e1 = 2 sigma^2 sum 1/rho_i^2``).
+
+Measured on the §7 scenario (150 s, seeds 0-9; median / worst; errors at the record's
+end): whole record 0.37" / 0.73" vertical, 1.57' / 3.45' azimuth; smoothed 0.09" /
+0.18", 0.22' / 0.40' (better on every seed), rho 2.2e-9 -> 4e-10 m, Delta omega0
+2.3e-10 -> 4e-11 s^-1 (worst). The walk adds no attitude accuracy (the same fit without
+it gives the same attitude) but makes the reported uncertainties honest; with the true
+rates and coefficients the averaged V'W still errs by 1.3' RMS and this fit by 0.24'.
+It grows with the record's length faster than sqrt(T) (true rates and coefficients,
+seeds 0-11: 40 s 2.5' -> 1.7', 80 s 1.9' -> 0.7', 150 s 1.4' -> 0.27' RMS), so on a
+40 s record the attitude is not reliably better (rho and Delta omega0 still are).
+
+Neglected, and why: the walk's effect on Psi (``|int W dt|`` < 2e-8 rad over 150 s,
+0.003"); the correlation between a sample's tensor noise and that sample's share of the
+walk's step (one step of ~1e4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import cho_factor, cho_solve, solveh_banded
+from scipy.spatial.transform import Rotation
+
+from gradnav.estimation.matching import (
+    Epochs,
+    MatchResult,
+    Problem,
+    chunks,
+    fit_quality,
+    white_noise_rms,
+)
+from gradnav.estimation.methods import Method, MethodContext, MethodResult
+from gradnav.exceptions import ConvergenceError, IllConditionedError
+from gradnav.model.errormodels import corrected
+from gradnav.model.quadrature import half_width, partial_weights
+from gradnav.model.tensor import check_arms, skew, sym
+
+W_SCALE = 1e-10
+"""Typical size of the random-walk rate error, s^-1; the solver works in units of it."""
+ATT_SCALE = 1e-6
+"""Typical size of the attitude correction, rad."""
+U_SCALE = 1e-10
+"""Typical size of an anomaly coordinate, s^-2."""
+TRIU = np.triu_indices(3)
+"""The six independent components of a symmetric tensor: xx, xy, xz, yy, yz, zz."""
+
+
+@dataclass
+class LinearSolution:
+    """Solution of the linear random-walk least-squares problem (:func:`solve_linear`).
+
+    Attributes
+    ----------
+    w : ndarray, shape (n, 3)
+        The walk at every sample; ``w[0] = 0``.
+    theta : ndarray, shape (p,)
+        The constant unknowns.
+    theta_cov : ndarray, shape (p, p)
+        Their covariance (inverse of the Schur complement of the normal matrix): the
+        exact covariance when the rows are whitened with the true noise levels.
+    """
+
+    w: NDArray[np.float64]
+    theta: NDArray[np.float64]
+    theta_cov: NDArray[np.float64]
+
+
+class NormalEquations:
+    """The normal equations of :func:`solve_linear`'s problem, assembled block by block.
+
+    The per-sample blocks ``Jw_k' Jw_k`` (3, 3), ``Jw_k' Jt_k`` (3, p) and ``Jw_k' r_k``
+    (3,) are stored, the constants' ``sum Jt_k' Jt_k`` (p, p) and ``sum Jt_k' r_k`` (p,)
+    summed: O(n (12 + 3 p)) floats whatever the rows per sample, so a caller may form
+    the whitened rows of a few thousand samples at a time (:meth:`add`) and drop them.
+
+    Parameters
+    ----------
+    n : int
+        Samples (>= 2).
+    p : int
+        Constant unknowns.
+    """
+
+    def __init__(self, n: int, p: int) -> None:
+        if n < 2:
+            raise ValueError(f"need at least 2 samples, got {n}")
+        self.n, self.p = int(n), int(p)
+        self.a_diag = np.zeros((n, 3, 3))
+        self.b = np.zeros((n, 3, p))
+        self.g_w = np.zeros((n, 3))
+        self.c = np.zeros((p, p))
+        self.g_t = np.zeros(p)
+
+    def add(self, start: int, jw: ArrayLike, jt: ArrayLike, r: ArrayLike) -> None:
+        """Add the whitened rows of samples ``start .. start + k - 1``.
+
+        Parameters
+        ----------
+        start : int
+            Index of the first of these samples.
+        jw : array_like, shape (k, e, 3)
+            The rows' sensitivity to w (:func:`solve_linear`).
+        jt : array_like, shape (k, e, p)
+            Their sensitivity to the constants.
+        r : array_like, shape (k, e)
+            Their right-hand sides.
+        """
+        jw, jt, r = (np.asarray(a, dtype=float) for a in (jw, jt, r))
+        sl = slice(start, start + len(jw))
+        if sl.stop > self.n or jt.shape[2] != self.p:
+            raise ValueError(f"rows of samples {start}..{sl.stop - 1} with {jt.shape[2]} "
+                             f"constants do not fit {self.n} samples and {self.p} constants")
+        self.a_diag[sl] = np.einsum("kei,kej->kij", jw, jw)
+        self.b[sl] = np.einsum("kei,kej->kij", jw, jt)
+        self.g_w[sl] = np.einsum("kei,ke->ki", jw, r)
+        self.c += np.einsum("kei,kej->ij", jt, jt)
+        self.g_t += np.einsum("kei,ke->i", jt, r)
+
+    def solve(self, q_inv: ArrayLike, m: ArrayLike | None = None,
+              prior_precision: ArrayLike | None = None,
+              theta_now: ArrayLike | None = None) -> LinearSolution:
+        """Solve with the walk's prior steps (:func:`solve_linear`'s other parameters)."""
+        n, p = self.n, self.p
+        qi = np.broadcast_to(np.asarray(q_inv, dtype=float), (n - 1, 3, 3))
+        mm = np.zeros((n - 1, 3)) if m is None else np.asarray(m, dtype=float)
+        c, g_t = self.c, self.g_t
+        if prior_precision is not None:
+            pp = np.asarray(prior_precision, dtype=float)
+            c = c + np.diag(pp)
+            if theta_now is not None:
+                g_t = g_t - pp * np.asarray(theta_now, dtype=float)
+        # Upper banded storage over w_1..w_(n-1) (bandwidth 5: the 3x3 blocks and the
+        # -Q^-1 off-diagonal ones). A = blockdiag(Jw'Jw) + the walk's tridiagonal (w_k
+        # is in steps k-1 and k).
+        nw = 3 * (n - 1)
+        ab = np.zeros((6, nw), order="F")  # LAPACK's order: factored in place, no copy
+        for i in range(3):
+            for j in range(i, 3):
+                col = ab[5 + i - j, j::3]
+                col[:] = self.a_diag[1:, i, j] + qi[:, i, j]
+                col[:-1] += qi[1:, i, j]
+        for i in range(3):
+            for j in range(3):
+                ab[5 + i - (3 + j), 3 + j::3] = -qi[1:, i, j]
+        # Right-hand sides in Fortran order, solved in place: [g_w | B].
+        rhs = np.empty((nw, 1 + p), order="F")
+        # Prior step rows: d/dw_k of |w_(k+1) - w_k - m_k|^2 puts Q^-1 (m_(k-1) - m_k) here.
+        qm = np.einsum("kij,kj->ki", qi, mm)
+        g_w = self.g_w[1:] + qm
+        g_w[:-1] -= qm[1:]
+        rhs[:, 0] = g_w.reshape(nw)
+        del g_w, qm
+        bf = self.b[1:].reshape(nw, p)
+        rhs[:, 1:] = bf
+        sol = solveh_banded(ab, rhs, overwrite_ab=True, overwrite_b=True)
+        del ab, rhs
+        ainv_g, ainv_b = sol[:, 0], sol[:, 1:]
+        if p:
+            schur = c - bf.T @ ainv_b
+            fac = cho_factor(0.5 * (schur + schur.T))
+            theta = cho_solve(fac, g_t - bf.T @ ainv_g)
+            cov = cho_solve(fac, np.eye(p))
+        else:  # the walk alone (constants held)
+            theta, cov = np.empty(0), np.empty((0, 0))
+        w = np.zeros((n, 3))
+        w[1:] = (ainv_g - ainv_b @ theta).reshape(n - 1, 3)
+        return LinearSolution(w, theta, cov)
+
+
+def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
+                 m: ArrayLike | None = None, prior_precision: ArrayLike | None = None,
+                 theta_now: ArrayLike | None = None) -> LinearSolution:
+    """Minimize ``sum_k |r_k - Jw_k w_k - Jt_k theta|^2 + sum_k |d_k - m_k|^2_(Q^-1)``.
+
+    (plus ``sum_i P_i (theta_now_i + theta_i)^2`` with a diagonal prior precision P: a
+    Gaussian prior of mean 0 on the constants' values, theta being their increment)
+
+    ``d_k = w_(k+1) - w_k`` (k = 0..n-2) with ``w_0 = 0`` fixed: a random walk with
+    step covariance Q and prior step means m, observed through whitened rows. The
+    same as :class:`NormalEquations` with all rows added at once.
+
+    Parameters
+    ----------
+    jw : array_like, shape (n, e, 3)
+        Whitened rows' sensitivity to w_k at each sample (e equations per sample).
+    jt : array_like, shape (n, e, p)
+        Sensitivity to the constants theta.
+    r : array_like, shape (n, e)
+        Whitened right-hand sides.
+    q_inv : array_like, shape (3, 3) or (n - 1, 3, 3)
+        Inverse of the step covariance Q (symmetric positive definite), one for every
+        step or one per step (a step across a gap is longer).
+    m : array_like, shape (n - 1, 3), optional
+        Prior mean of each step (zero if omitted).
+    prior_precision : array_like, shape (p,), optional
+        P (zero: no prior), in the units of theta^-2.
+    theta_now : array_like, shape (p,), optional
+        The constants' current values (zero if omitted).
+
+    Returns
+    -------
+    LinearSolution
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If the constants are not determined (singular Schur complement).
+    """
+    jt = np.asarray(jt, dtype=float)
+    n, _, p = jt.shape
+    ne = NormalEquations(n, p)
+    ne.add(0, jw, jt, r)
+    return ne.solve(q_inv, m, prior_precision, theta_now)
+
+
+def rate_noise_covariance(arms: ArrayLike, sigma: float) -> NDArray[np.float64]:
+    """Covariance of omega_dot* = vee(N) from white reading noise, s^-4, shape (3, 3).
+
+    ``N[:, i] = (a_(i+1) - a_0) / rho_i``; newtonmeter 0 enters two components of
+    vee(N), so they are correlated (-1/4 for equal arms).
+
+    Parameters
+    ----------
+    arms : array_like, shape (3,)
+        rho, m.
+    sigma : float
+        Reading noise per component, m/s^2.
+    """
+    rho = check_arms(arms)
+    g = np.zeros((3, 4, 3))  # d vee(N) / d a_(k, axis)
+    for comp, (r, i) in enumerate(((2, 1), (0, 2), (1, 0))):
+        # vee_comp = (N[r, i] - N[i, r]) / 2
+        for row, col, sgn in ((r, i, 0.5), (i, r, -0.5)):
+            g[comp, col + 1, row] += sgn / rho[col]
+            g[comp, 0, row] -= sgn / rho[col]
+    g = g.reshape(3, 12)
+    return sigma**2 * g @ g.T
+
+
+def walk_step_factor(order: int) -> float:
+    """Variance of the composite Newton–Cotes integral of unit white noise, per step.
+
+    A block of 2s steps weighs its samples by the closed rule; the block ends are shared
+    by two blocks. For Boole's rule (order 6) this is 1.179: the rule's weights make the
+    walk ~9 % larger in spread than a rectangle rule's.
+    """
+    s = half_width(order)
+    w = partial_weights(s)[-1]
+    return float((np.sum(w[1:-1] ** 2) + (w[0] + w[-1]) ** 2) / (2 * s))
+
+
+
+
+def tensor_noise_covariance(arms: ArrayLike, sigma: float) -> NDArray[np.float64]:
+    """Covariance of the six components of ``-sym(N)`` from white reading noise.
+
+    Parameters
+    ----------
+    arms : array_like, shape (3,)
+        The effective arms (what the readings' differences are divided by), m.
+    sigma : float
+        Reading noise per component, m/s^2.
+
+    Returns
+    -------
+    ndarray, shape (6, 6)
+        s^-4, components in :data:`TRIU` order; body axes, constant in time.
+    """
+    rho = check_arms(arms)
+    g = np.zeros((6, 12))
+    for k in range(4):
+        for ax in range(3):
+            d = np.zeros((3, 3))  # dD for a unit error of newtonmeter k, axis ax
+            if k:
+                d[ax, k - 1] = 1.0
+            else:
+                d[ax, :] = -1.0
+            g[:, 3 * k + ax] = -sym(d / rho)[TRIU]
+    return sigma**2 * g @ g.T
+
+
+def unknown_scales(problem: Problem, free: NDArray, u_sd: NDArray
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Units and prior precisions of the smoothed fit's constant unknowns.
+
+    Parameters
+    ----------
+    problem : Problem
+        The matching problem.
+    free : ndarray of int
+        The estimated ones among Delta omega0 and c (all, or none when held).
+    u_sd : ndarray, shape (u,)
+        Prior 1 sigma of each anomaly coordinate, s^-2 (inf: none).
+
+    Returns
+    -------
+    sc : ndarray, shape (len(free) + 3 + u,)
+        The unit of each unknown (free constants, attitude, anomaly coordinates).
+    prior : ndarray, same shape
+        Prior precision in those units (0: none): the error model's tolerance on c.
+    """
+    nu = len(u_sd)
+    sc = np.concatenate([problem.scale[free], np.full(3, ATT_SCALE), np.full(nu, U_SCALE)])
+    tol_c = np.concatenate([np.full(3, np.inf), problem.model.tolerance])[free]
+    prior = np.concatenate([(sc[:len(free)] / tol_c) ** 2, np.zeros(3), (U_SCALE / u_sd) ** 2])
+    return sc, prior
+
+
+def estimate_reading_noise(problem: Problem, ep: Epochs, theta: NDArray) -> float:
+    """The readings' sigma (m/s^2) from the white part of the Laplace residual at theta.
+
+    ``var e1 = 2 sigma^2 sum 1/rho_i^2`` (module docstring); ``ep`` the measured samples.
+    """
+    e1 = problem.residuals(ep, theta)[:, 0]
+    inv = 1.0 / effective_arms(problem, problem.split(theta)[1])
+    return white_noise_rms(e1) / np.sqrt(2.0 * np.sum(inv**2))
+
+
+def noise_model(problem: Problem, theta: NDArray, reading_noise: float, h: float,
+                order: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The tensor rows' whitening and the walk's step covariance at theta.
+
+    Returns
+    -------
+    lw : ndarray, shape (6, 6)
+        Lower Cholesky factor of the inverse tensor noise covariance: rows ``L' r``.
+    q : ndarray, shape (3, 3)
+        Covariance of one sample's step of the walk, s^-2.
+    """
+    arms = effective_arms(problem, problem.split(theta)[1])
+    # Whitening: L L' = R^-1, rows L' r; constant over the record (body axes).
+    lw = np.linalg.cholesky(np.linalg.inv(tensor_noise_covariance(arms, reading_noise)))
+    q = rate_noise_covariance(arms, reading_noise) * h * h * walk_step_factor(order)
+    return lw, q
+
+
+def tensor_rows(problem: Problem, ep: Epochs, theta: NDArray, free: NDArray, sc: NDArray,
+                mat: NDArray, psi: NDArray, t_j_ref: NDArray, lw: NDArray, ub: NDArray,
+                u: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """The whitened, linearized tensor equations of every sample of ``ep``.
+
+    ``T_E*(t_k) - Psi_k' C*' (F_k' T_J F_k + U_k) C* Psi_k`` at the current unknowns,
+    with its derivatives in the units ``sc`` (:func:`unknown_scales`).
+
+    Parameters
+    ----------
+    problem : Problem
+        The matching problem.
+    ep : Epochs
+        The samples, omega* already less the current walk; k of them.
+    theta : ndarray, shape (p,)
+        Current Delta omega0, c[, k2, k3].
+    free : ndarray of int
+        Which of Delta omega0, c are unknowns.
+    sc : ndarray
+        Units of the unknowns (free constants, attitude, u).
+    mat : ndarray, shape (3, 3)
+        Current C*.
+    psi : ndarray, shape (k, 3, 3)
+        Psi(t_k, t0).
+    t_j_ref : ndarray, shape (k, 3, 3)
+        ``F_k' T_J F_k``, s^-2.
+    lw : ndarray, shape (6, 6)
+        Whitening (:func:`noise_model`).
+    ub : ndarray, shape (k, u, 3, 3)
+        ``F_k' B_j F_k`` of the anomaly basis (u may be 0).
+    u : ndarray, shape (u,)
+        Current anomaly coordinates, s^-2.
+
+    Returns
+    -------
+    r : ndarray, shape (k, 6)
+        Raw residuals (TRIU components), s^-2.
+    rw : ndarray, shape (k, 6)
+        Whitened right-hand sides (:func:`solve_linear`'s r).
+    jw : ndarray, shape (k, 6, 3)
+        Whitened sensitivity to the walk, per :data:`W_SCALE`.
+    jt : ndarray, shape (k, 6, len(sc))
+        Whitened sensitivity to the constants, per unit of ``sc``.
+    """
+    pt = np.swapaxes(psi, -1, -2)
+    gens = skew(np.eye(3))
+    t_c, _, w_c = problem.tensor(ep, theta)
+    dt = problem.tensor_jacobian(ep, w_c)  # (n, 3 + m, 3, 3); W enters like dw0
+    s_ref = mat.T @ (t_j_ref + np.einsum("kjab,j->kab", ub, u)) @ mat
+    r = (t_c - pt @ s_ref @ psi)[:, TRIU[0], TRIU[1]]
+    # C* = C0 exp(Phi(delta)): d(C*' S C*) = S Phi(delta) - Phi(delta) S.
+    d_att = -(pt[:, None] @ (s_ref[:, None] @ gens - gens @ s_ref[:, None]) @ psi[:, None])
+    d_u = -(pt[:, None] @ mat.T @ ub @ mat @ psi[:, None])
+    jt = np.concatenate([dt[:, free], d_att, d_u], axis=1)[:, :, TRIU[0], TRIU[1]]
+    jt = np.einsum("ab,kpb->kap", lw.T, jt * sc[None, :, None])
+    jw = np.einsum("ab,kpb->kap", lw.T, dt[:, :3, TRIU[0], TRIU[1]] * W_SCALE)
+    rw = -r @ lw
+    return r, rw, jw, jt
+
+
+def effective_arms(problem: Problem, c: NDArray) -> NDArray[np.float64]:
+    """What the readings' differences are divided by in the corrected N, m (3,).
+
+    The error model's :meth:`~gradnav.model.errormodels.ErrorModel.effective_arms`: the arm
+    model's ``N_c = D (1/rho* + d)`` rescales, the bias model's ``N_c = D / rho* - B`` does not.
+    """
+    return problem.model.effective_arms(c)
+
+
+@dataclass
+class SmoothResult:
+    """Whole-record smoothing estimate (:func:`smooth`).
+
+    Attributes
+    ----------
+    theta : ndarray, shape (p,)
+        Delta omega0 (s^-1), c[, k2, k3] in :class:`gradnav.estimation.matching.Problem` order
+        (k2, k3 are not in the tensor model and keep their starting values).
+    walk : ndarray, shape (n, 3)
+        W(t), s^-1: the smoothed rate is ``omega* - Delta omega0 - sum r_j c_j - W``.
+    mat_ref : ndarray, shape (3, 3)
+        C* = C(t0), mat_je.
+    cov : ndarray, shape (3 + m + 3 + u, 3 + m + 3 + u)
+        Covariance of (Delta omega0, c, attitude, u) at the solution; the attitude part
+        is the rotation vector of ``C*_true' C*`` (body axes at t0), rad; u the anomaly
+        coordinates, s^-2 (none unless ``u_basis`` is given).
+    reading_noise : float
+        sigma used, m/s^2.
+    rms : float
+        RMS of the whitened tensor residuals (~1 when the noise model fits).
+    iterations : int
+        Gauss–Newton steps taken.
+    converged : bool
+        Whether the last Gauss–Newton step was below the tolerance (the covariance is
+        the solution's only then).
+    """
+
+    theta: NDArray[np.float64]
+    walk: NDArray[np.float64]
+    mat_ref: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    reading_noise: float
+    rms: float
+    iterations: int
+    converged: bool = True
+    u: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
+    """The anomaly's coordinates on ``u_basis``, s^-2 (:func:`smooth`)."""
+
+
+def anomaly_basis(t_j: ArrayLike) -> NDArray[np.float64]:
+    """Five symmetric trace-0 unit tensors (Frobenius) in T_J's eigenframe, (5, 3, 3).
+
+    The first two are diagonal there (``diag(1, -1, 0)/sqrt 2``, ``diag(1, 1, -2)/sqrt 6``):
+    they change T_J's eigenvalues, i.e. its invariants, and are the paper's two extra
+    unknowns. The other three (``(e_i e_j' + e_j e_i')/sqrt 2``, i < j) turn its
+    eigenvectors by ``u / (sqrt 2 (lambda_j - lambda_i))`` rad to first order: the
+    tensor cannot tell them from an attitude error (only the Earth's rotation of T_J
+    over the record separates them, weakly).
+    """
+    _, v = np.linalg.eigh(np.asarray(t_j, dtype=float))
+    m = np.zeros((5, 3, 3))
+    m[0] = np.diag([1.0, -1.0, 0.0]) / np.sqrt(2)
+    m[1] = np.diag([1.0, 1.0, -2.0]) / np.sqrt(6)
+    for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+        m[2 + k, i, j] = m[2 + k, j, i] = 1 / np.sqrt(2)
+    return v @ m @ v.T
+
+
+def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
+           psi: ArrayLike, t_j_ref: ArrayLike, order: int,
+           reading_noise: float | None = None, fixed_theta: bool = False,
+           max_iterations: int = 20, tol: float = 1e-3, present: ArrayLike | None = None,
+           step_var: ArrayLike | None = None, u_basis: ArrayLike | None = None,
+           u_sd: ArrayLike | None = None) -> SmoothResult:
+    """MAP estimate of the constants, the attitude C* and the rate walk (Gauss–Newton).
+
+    Parameters
+    ----------
+    problem : Problem
+        The matching problem (error model, extra unknowns).
+    ep : Epochs
+        Every sample of the record, evenly spaced, in time order.
+    theta0 : array_like, shape (p,)
+        Starting constants (the whole-record least-squares fit); W starts at zero.
+    mat_ref0 : array_like, shape (3, 3)
+        Starting C* on the chosen branch (the averaged tensors' V'W).
+    psi : array_like, shape (n, 3, 3)
+        Body attitude increments Psi(t_k, t0).
+    t_j_ref : array_like, shape (n, 3, 3)
+        ``F_k' T_J F_k``: the J tensor at t_k in the J axes of t0, s^-2.
+    order : int
+        Quadrature order of omega* (6 or 8), for the walk's step variance.
+    reading_noise : float, optional
+        sigma of the readings, m/s^2; estimated from the Laplace residual if omitted.
+    fixed_theta : bool
+        Hold Delta omega0 and c at ``theta0``; estimate only C* and the walk.
+    max_iterations : int
+        Gauss–Newton steps at most.
+    tol : float
+        Converged when no constant (Delta omega0, c, attitude) moves by more than ``tol``
+        of its own posterior standard deviation, and no walk value by more than ``tol``
+        of 1e-10 s^-1 (its scale), in a step. Relative to the uncertainty, because an
+        absolute floor would sit below rounding for the best-determined unknowns (the
+        attitude flutters at ~1e-11 rad on a 40 s record).
+    present : array_like of bool, shape (n,), optional
+        Samples measured; at the others (bridged gaps) the tensor terms are absent and
+        the walk alone links its neighbours, so across a gap of g samples it may move
+        g + 1 steps' worth. All present if omitted.
+    step_var : array_like, shape (n - 1, 3), optional
+        Extra variance of each walk step, s^-2 (a bridge's estimated error, spread over
+        the steps across its gap).
+    u_basis : array_like, shape (n, u, 3, 3), optional
+        An anomaly ``U = sum_j u_j B_j`` (constant in the Earth-fixed J) estimated with
+        the rest: ``F_k' B_j F_k`` per sample, s^-2 per unit u_j; u starts at 0.
+    u_sd : array_like, shape (u,), optional
+        Prior 1 sigma of each u_j, s^-2 (inf: no prior, the default).
+
+    The error model's :attr:`~gradnav.model.errormodels.ErrorModel.tolerance` is a prior
+    on the coefficients (mean 0).
+
+    Returns
+    -------
+    SmoothResult
+    """
+    theta = np.array(theta0, dtype=float)
+    psi = np.asarray(psi, dtype=float)
+    t_j_ref = np.asarray(t_j_ref, dtype=float)
+    n, m = len(ep), problem.model.n_params
+    nc = 3 + m  # Delta omega0 and c: the constants in the tensor model
+    h = float(ep.t[1] - ep.t[0])
+    used = np.ones(n, dtype=bool) if present is None else np.asarray(present, dtype=bool)
+    free = np.empty(0, dtype=int) if fixed_theta else np.arange(nc)
+    ub = np.zeros((n, 0, 3, 3)) if u_basis is None else np.asarray(u_basis, dtype=float)
+    nu = ub.shape[1]
+    usd = np.full(nu, np.inf) if u_sd is None else np.asarray(u_sd, dtype=float)
+    u = np.zeros(nu)
+    sc, prior = unknown_scales(problem, free, usd)
+    nf = len(free)
+    if reading_noise is None:
+        reading_noise = estimate_reading_noise(problem, ep.select(used), theta)
+    mat = np.array(mat_ref0, dtype=float)
+    walk = np.zeros((n, 3))
+    p = nf + 3 + nu
+    iterations = 0
+    converged = False
+    for iterations in range(1, max_iterations + 1):  # noqa: B007 (reported)
+        lw, q = noise_model(problem, theta, reading_noise, h, order)
+        q_inv = np.linalg.inv(q / W_SCALE**2)
+        if step_var is not None:  # the steps across a bridged gap are less certain
+            extra = np.asarray(step_var, dtype=float)
+            steps = np.flatnonzero(np.any(extra > 0, axis=1))
+            q_inv = np.broadcast_to(q_inv, (n - 1, 3, 3)).copy()
+            q_inv[steps] = np.linalg.inv((q + extra[steps, :, None] * np.eye(3))
+                                         / W_SCALE**2)
+        # The rows of a few thousand samples at a time (CHUNK): only their normal
+        # equations' blocks are kept, O(n) but not O(n e p).
+        ne = NormalEquations(n, p)
+        ss, n_ss = 0.0, 0  # the whitened residuals' sum of squares (the rms)
+        for sl in chunks(n):
+            ok = used[sl]
+            epw = Epochs(ep.t[sl], ep.n_star[sl], ep.omega_star[sl] - walk[sl], ep.q[sl],
+                         ep.r[sl])
+            _, rw, jw, jt = tensor_rows(problem, epw, theta, free, sc, mat, psi[sl],
+                                        t_j_ref[sl], lw, ub[sl], u)
+            jt[~ok], jw[~ok], rw[~ok] = 0.0, 0.0, 0.0  # no measurement in a gap
+            ne.add(sl.start, jw, jt, rw)
+            ss += float(np.sum(rw[ok] ** 2))
+            n_ss += rw[ok].size
+            del epw, jt, jw, rw
+        now = np.concatenate([theta[free], np.zeros(3), u]) / sc
+        lin = ne.solve(q_inv, -np.diff(walk, axis=0) / W_SCALE, prior, now)
+        del ne
+        walk += lin.w * W_SCALE
+        theta[free] += lin.theta[:nf] * sc[:nf]
+        mat = mat @ Rotation.from_rotvec(lin.theta[nf:nf + 3] * ATT_SCALE).as_matrix()
+        u = u + lin.theta[nf + 3:] * U_SCALE
+        sd = np.sqrt(np.maximum(np.diag(lin.theta_cov), 0.0))
+        if np.max(np.abs(lin.w)) < tol and np.all(np.abs(lin.theta) <= tol * sd):
+            converged = True
+            break
+    # At convergence the last step is ~0: its normal matrix is the solution's.
+    rms = float(np.sqrt(ss / n_ss))
+    cov = np.zeros((nc + 3 + nu, nc + 3 + nu))
+    idx = np.concatenate([free, nc + np.arange(3 + nu)])
+    cov[np.ix_(idx, idx)] = lin.theta_cov * np.outer(sc, sc)
+    return SmoothResult(theta, walk, mat, cov, float(reading_noise), rms, iterations,
+                        converged, u)
+
+
+def bridge_step_var(bridges, n: int) -> NDArray[np.float64] | None:
+    """Extra variance of the walk's steps across bridged gaps, s^-2, shape (n - 1, 3).
+
+    A bridge's estimated error of omega* (:attr:`gradnav.model.quadrature.Bridge.added_error`,
+    its first three components) spread evenly over the ``count + 1`` steps from the last
+    sample before the gap to the first after it; None without bridges.
+    """
+    if not bridges:
+        return None
+    var = np.zeros((n - 1, 3))
+    for b in bridges:
+        lo, hi = max(b.first - 1, 0), min(b.first + b.count, n - 1)
+        if hi > lo:
+            var[lo:hi] += np.asarray(b.added_error[:3]) ** 2 / (hi - lo)
+    return var
+
+
+class Smoothed(Method):
+    """The ``smoothed`` estimation method: :func:`smooth` from the whole-record fit.
+
+    Starts from the ``whole_record`` result (its unknowns, C* and branch) and matches the
+    whole tensor at every sample, weighted by its noise covariance (newtonmeter 0
+    enters every difference). Refuses when the fit is singular or does not converge.
+    """
+
+    name = "smoothed"
+    title = "smoothed (weighted tensor fit)"
+    # over seeds 0-9 of the 150 s scenario it beat whole_record on every seed, in
+    # azimuth and vertical alike (tests/test_smoother.py): the primary when it estimates
+    rank = 30
+    requires = ("whole_record",)
+    default = True
+
+    def estimate(self, context: MethodContext) -> MethodResult:
+        """The MAP estimate of Delta omega0, c, C* and the walk of omega*."""
+        cx, problem = context, self.problem
+        start = cx.results["whole_record"]
+        ep_all = cx.epochs(np.arange(cx.n))
+        dw0, c, _ = problem.split(start.match.theta)
+        n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
+        psi = cx.psi(n_c, w_c)
+        del n_c, w_c  # per-sample arrays are dropped once used (1 h: 26 MB per 3x3)
+        f_mat = cx.earth(ep_all.t)
+        f_end = f_mat[-1]
+        ft = np.swapaxes(f_mat, -1, -2)
+        basis, u_sd = self.anomaly_unknowns()
+        t_j_ref = ft @ self.cfg.t_j @ f_mat
+        u_basis = (ft[:, None] @ basis @ f_mat[:, None]) if len(basis) else None
+        del f_mat, ft
+        try:
+            sm = smooth(problem, ep_all, start.match.theta, start.mat_je_ref, psi, t_j_ref,
+                        self.cfg.quadrature_order, fixed_theta=cx.fixed_theta is not None,
+                        present=cx.present, step_var=bridge_step_var(cx.bridges, cx.n),
+                        u_basis=u_basis, u_sd=u_sd)
+        except np.linalg.LinAlgError as exc:  # a singular block: refuse this method only
+            raise IllConditionedError(f"smoothed fit: singular system ({exc})") from None
+        del psi, t_j_ref, u_basis
+        if not sm.converged:
+            raise ConvergenceError(f"smoothed fit did not converge in {sm.iterations} "
+                                   "Gauss-Newton steps")
+        dw0, c, _ = problem.split(sm.theta)
+        n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
+        psi_end = cx.psi(n_c, w_c)[-1]  # the walk's share of Psi is < 0.003" (module doc)
+        del n_c, w_c
+        ep_w = Epochs(ep_all.t, ep_all.n_star, ep_all.omega_star - sm.walk, ep_all.q, ep_all.r)
+        nc = 3 + problem.model.n_params
+        sd = np.sqrt(np.diag(sm.cov)[:nc])
+        cond = float("nan")  # of the constants' normal matrix (their unit-diagonal cov)
+        if np.all(sd > 0):
+            ev = np.linalg.eigvalsh(sm.cov[:nc, :nc] / np.outer(sd, sd))
+            cond = float(np.sqrt(ev[-1] / ev[0]))
+        if not np.all(cx.present):  # (a copy only if needed)
+            ep_w = ep_w.select(cx.present)
+        rms = np.sqrt(np.mean(problem.residuals(ep_w, sm.theta) ** 2, axis=0))
+        e1_rms, e1_white = fit_quality(problem, ep_w, sm.theta)
+        match = MatchResult(sm.theta, problem.labels, cond, rms, 6 * len(ep_w), "smoothed",
+                            [start.match.theta, sm.theta], noise_ratio=e1_rms / e1_white)
+        p = problem.n_unknowns
+        cov_th = np.zeros((p, p))
+        cov_th[:nc, :nc] = sm.cov[:nc, :nc]
+        sig = cx.sigma(sm.theta, cov_th, sm.mat_ref, sm.cov[nc:nc + 3, nc:nc + 3],
+                       float(ep_all.t[0]), hidden_u=len(basis) < 5)
+        if len(basis):
+            sig["anomaly"] = sm.u.tolist()
+            sig["anomaly_sigma"] = np.sqrt(np.diag(sm.cov)[nc + 3:]).tolist()
+        return MethodResult(self.name, match, problem.model.report(c),
+                            f_end @ sm.mat_ref @ psi_end, float(ep_all.t[0]), sm.mat_ref,
+                            start.branch, sigma=sig)
+
+    def anomaly_unknowns(self) -> tuple[NDArray, NDArray]:
+        """The anomaly coordinates this fit estimates: basis (u, 3, 3) and prior sigma (u,).
+
+        With ``extra_unknowns`` the two invariant ones (:func:`anomaly_basis`), free; with
+        ``[field] anomaly_sigma`` all five, the other three (and the invariant ones
+        without extra unknowns) under a prior of ``sqrt 2 anomaly_sigma`` (a unit
+        tensor's coordinate of an isotropic U whose off-diagonal entries have that sigma).
+        """
+        basis = anomaly_basis(self.cfg.t_j)
+        sd = np.full(5, np.sqrt(2.0) * self.cfg.anomaly_sigma)
+        if self.cfg.extra_unknowns:
+            sd[:2] = np.inf
+        keep = np.isfinite(sd) & (sd > 0) | np.isinf(sd)
+        return basis[keep], sd[keep]
