@@ -11,7 +11,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from testbed.campaign.runner import Campaign, run_campaign
+from testbed.campaign.grid import Campaign
+from testbed.campaign.runner import run_campaign
 
 SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
 RUNS, DURATION = 8, 20.0

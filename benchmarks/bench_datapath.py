@@ -22,7 +22,8 @@ import numpy as np
 
 from gradnav.bus.bustiming import bus_load
 from gradnav.bus.profiles import PROFILES, FrameProfile, get_profile
-from gradnav.bus.receiver import BusReader, Receiver, Sample
+from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.samples import Sample
 from testbed.bus.streaming import stream
 
 REALTIME_HZ = 100.0

@@ -23,6 +23,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=150.0)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
+    # start-up: imported when the command runs, not when the parser is built
     from testbed.world.simulation import simulate
 
     run = simulate(SCENARIO, duration=a.duration, seed=a.seed)

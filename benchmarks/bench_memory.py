@@ -24,6 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
 REFERENCE_S = 150.0
 """The shorter length when one ``--duration`` is given."""
@@ -60,7 +62,6 @@ def run_length(duration: float, seed: int, tmp: Path) -> dict:
     est_wall, est_rss = measure(_script("gradnav") + [
         "estimate", "--readings", str(out), "--nav", str(out / "nav.toml"),
         "--truth", str(out), "--json", str(tmp / f"estimate{duration:g}.json")])
-    import numpy as np
 
     with np.load(out / "readings.npz") as z:
         n = len(z["t"])

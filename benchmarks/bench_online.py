@@ -68,6 +68,7 @@ def main(argv=None) -> int:
     ap.add_argument("--long", type=float, default=3600.0)
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
+    # start-up: imported when the command runs, not when the parser is built
     from testbed.world.simulation import simulate
 
     load = " ".join(f"{x:.1f}" for x in os.getloadavg())

@@ -3,7 +3,7 @@
     .venv/bin/python benchmarks/budget.py [--seeds 10] [--workers 2] [--out reports/budget]
         [--sources noise,biases,...] [--json FILE]
 
-For each source, a Dask campaign (``testbed.campaign.runner``) of ``--seeds`` runs per dose of
+For each source, a Dask campaign (:mod:`testbed.campaign`) of ``--seeds`` runs per dose of
 models/paper1993.xml (150 s) with that one scenario parameter changed, every other error at
 its §7 value (noise 1e-10 m/s², arms told 1 mm long, Δω0 of 5e-8..5e-7 s⁻¹). The readings go
 to the default navigator as in ``make paper-table`` (the bus is bit-exact). For each source
@@ -25,7 +25,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from testbed.campaign import runner as campaign
+from testbed.campaign import grid, runner, store, summary
 from testbed.hil import report
 
 SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
@@ -117,21 +117,21 @@ def main(argv=None) -> int:
     curves: dict[str, dict] = {}
     for name in names:
         src = BY_NAME[name]
-        varies = (campaign.parse_vary(f"{src.parameter}=" + ",".join(map(repr, src.doses))),
-                  *(campaign.parse_vary(f) for f in src.fixed))
+        varies = (grid.parse_vary(f"{src.parameter}=" + ",".join(map(repr, src.doses))),
+                  *(grid.parse_vary(f) for f in src.fixed))
         out = a.out / name.replace(" ", "-")
-        camp = campaign.Campaign(SCENARIO, a.seeds, None, varies, "U=0")
-        campaign.check_varies(varies, SCENARIO)
-        counts = campaign.run_campaign(camp, out, workers=a.workers)
+        camp = grid.Campaign(SCENARIO, a.seeds, None, varies, "U=0")
+        grid.check_varies(varies, SCENARIO)
+        counts = runner.run_campaign(camp, out, workers=a.workers)
         console.print(f"{name}: {counts['done']} runs now, {counts['skipped']} stored "
                       f"({time.monotonic() - t0:.0f} s so far)")
-        df = campaign.read_rows(out)
+        df = store.read_rows(out)
         # every run counts: one that failed as a whole has no method's estimate (inf)
         dose = df[f"vary.{src.parameter}"].to_numpy(float)
         levels = np.array(sorted(set(dose)))
         res: dict = {"parameter": src.parameter, "unit": src.unit, "meaning": src.meaning,
                      "doses": levels.tolist(), "methods": {}}
-        for m in campaign.methods_of(df):
+        for m in summary.methods_of(df):
             per = {}
             for key, limit in TOLERANCE.items():
                 # a refusal is no estimate at all: it counts as an infinite error

@@ -36,6 +36,7 @@ def _estimate(run, scale: float | None) -> tuple[dict, float | None]:
     the whole-record fit's refusal (:class:`gradnav.estimation.sigma.UnexcitedError`) gives its
     factor (``budget_scale_needed``; None where it estimates).
     """
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.estimation.methods import default_methods
     from gradnav.estimation.navconfig import from_dict
     from gradnav.estimation.navigator import Navigator
@@ -69,6 +70,7 @@ def _estimate(run, scale: float | None) -> tuple[dict, float | None]:
 
 def one(seed: int) -> dict:
     """Seed ``seed``: as it is, then calibrated to the factor the navigator names."""
+    # start-up: imported when the command runs, not when the parser is built
     from testbed.world.simulation import simulate
 
     as_is, factor = _estimate(simulate(SCENARIO, seed=seed), None)

@@ -26,6 +26,7 @@ REST = "smoothed_rest"
 def one(job: tuple[str, int]) -> tuple[str, int, dict]:
     """Errors per method of one scenario and seed (NaN and the reason where refused)."""
     name, seed = job
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.estimation.methods import default_methods
     from gradnav.estimation.navconfig import from_dict
     from gradnav.estimation.navigator import Navigator

@@ -24,8 +24,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from gradnav.commands.paper_table import CASE_BY_NAME, CASES
-from testbed.campaign import runner as campaign
+from gradnav.estimation.papertable import CASE_BY_NAME, CASES
+from testbed.campaign import grid, runner, store, summary
 
 SCENARIO = Path(__file__).resolve().parent.parent / "models" / "paper1993.xml"
 ERRORS = (("delta_omega0", "Δω0 s⁻¹", "{:.1e}"), ("coefficients", "ρ m | bias m/s²", "{:.1e}"),
@@ -39,7 +39,7 @@ def store_name(case: str) -> str:
 
 def distributions(df) -> dict[str, dict[str, dict[str, float]]]:
     """Per method and error: runs, refused, median, p95, worst over the case's seeds."""
-    rows = campaign.summarize(df)
+    rows = summary.summarize(df)
     out: dict[str, dict[str, dict[str, float]]] = {}
     for r in rows:
         out.setdefault(r["method"], {})[r["error"]] = {
@@ -101,16 +101,16 @@ def main(argv=None) -> int:
                   console=console) as bar:
         for name in names:
             save = str((a.save / name).resolve()) if a.save else ""
-            camp = campaign.Campaign(SCENARIO, a.seeds, a.duration, (), name, save)
+            camp = grid.Campaign(SCENARIO, a.seeds, a.duration, (), name, save)
             task = bar.add_task(name, total=a.seeds, failed=0)
 
             def progress(done, failed, todo, skipped, task=task):
                 bar.update(task, completed=skipped + done, failed=failed)
 
             out = a.out / store_name(name)
-            counts = campaign.run_campaign(camp, out, workers=a.workers, progress=progress)
+            counts = runner.run_campaign(camp, out, workers=a.workers, progress=progress)
             bar.update(task, completed=counts["total"])
-            results[name] = distributions(campaign.read_rows(out))
+            results[name] = distributions(store.read_rows(out))
     console.print(table(results, a.seeds))
     console.print(f"{sum(1 for _ in a.out.glob('*/runs/*.parquet'))} runs stored under "
                   f"{a.out}/ in {time.monotonic() - t0:.0f} s")

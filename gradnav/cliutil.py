@@ -23,13 +23,15 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 
+import can
+import can.cli
+
+from gradnav import __version__
 from gradnav.exceptions import BusError, InputError
 
 
 def build_parser(prog: str, package: str, commands: Sequence[str], doc: str):
     """Build a parser whose subcommands are the modules ``package.<name>``."""
-    from gradnav import __version__
-
     parser = argparse.ArgumentParser(prog=prog, description=doc.replace("``", ""))
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -55,8 +57,6 @@ def dispatch(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     """python-can's bus options (``-i/-c/-b``, ``--fd``, ...), as its own tools take them."""
-    import can.cli
-
     can.cli.add_bus_arguments(parser)
 
 
@@ -72,8 +72,6 @@ def bus_config(args: argparse.Namespace) -> dict | None:
     python-can's configuration file, as python-can's own tools resolve them; None when
     none of them names an interface.
     """
-    import can
-
     given = {k: getattr(args, k) for k in ("interface", "channel")
              if getattr(args, k, None) is not None}
     try:
@@ -103,8 +101,6 @@ def open_bus(args: argparse.Namespace, **kwargs: object):
         One line naming the interface, the channel and the cause (exit status 2 in
         every command).
     """
-    import can.cli
-
     cfg = bus_config(args)
     if cfg is None:
         raise BusError("no CAN interface: give -i/-c, set CAN_INTERFACE/CAN_CHANNEL or "

@@ -25,6 +25,7 @@ def ellipsoid(name: str = "GRS80"):
     ValueError
         For any other name.
     """
+    # start-up: boule is heavy, imported only where it is used
     import boule
 
     if name not in ELLIPSOIDS:

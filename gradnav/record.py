@@ -31,8 +31,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomli_w
 from numpy.typing import NDArray
 
+from gradnav.estimation.navconfig import from_dict
 from gradnav.exceptions import RecordError
 
 READINGS = "readings.npz"
@@ -163,8 +165,6 @@ class RunRecord:
         RecordError
             If ``out_dir`` exists and is not a directory.
         """
-        import tomli_w
-
         out = check_output_dir(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         np.savez(out / READINGS, t=self.t, specific_force=self.specific_force,
@@ -227,8 +227,6 @@ class RunRecord:
 
     def nav_config(self):
         """The validated :class:`gradnav.estimation.navconfig.NavConfig` of ``nav.toml``."""
-        from gradnav.estimation.navconfig import from_dict
-
         where = str(self.directory / NAV) if self.directory is not None else "<nav.toml>"
         return from_dict(self.nav, where)
 

@@ -18,7 +18,7 @@ import pytest
 from _support import ROOT, run_cli
 
 from gradnav.exceptions import InputError
-from testbed.campaign.runner import Campaign, parse_vary
+from testbed.campaign.grid import Campaign, parse_vary
 
 PAPER = ROOT / "models" / "paper1993.xml"
 BIN = Path(sys.executable).parent

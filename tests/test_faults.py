@@ -23,8 +23,9 @@ from hypothesis import strategies as st
 
 from gradnav.bus import frames as F
 from gradnav.bus.profiles import get_profile
-from gradnav.bus.receiver import BusReader, Gap, Receiver, Sample
+from gradnav.bus.receiver import BusReader, Receiver
 from gradnav.exceptions import InputError
+from gradnav.samples import Gap, Sample
 from testbed.bus.faults import FAULTS_FILE, FaultInjector, parse_fault, parse_faults
 from testbed.bus.streaming import stream
 

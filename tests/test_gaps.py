@@ -5,9 +5,9 @@ import pytest
 from _support import ROOT
 from gap_faults import cases, feed, measure
 
-from gradnav.bus.receiver import Gap, Sample, Status
 from gradnav.estimation.navconfig import from_dict
 from gradnav.estimation.navigator import FROZEN_RUN, Navigator, estimate, feed_events
+from gradnav.samples import Gap, Sample, Status
 
 SHORT = {"estimation_s": 30.0, "averaging_s": 8.0, "segments_s": (5.0, 15.0, 30.0)}
 A, G = 2000, 30  # a burst of 30 samples at 20 s

@@ -16,7 +16,7 @@ from cantools.autosar.end_to_end import compute_profile5_crc
 from scipy.spatial.transform import Rotation
 
 from gradnav.bus.bustiming import message_time
-from gradnav.bus.navframes import STATS_KEYS, NavDecoder, NavEncoder
+from gradnav.bus.navframes import STATS_KEYS, NavDecoder, NavEncoder, nav_frames_of
 from gradnav.bus.profiles import CLASSIC, FD, FrameProfile, get_profile
 from gradnav.exceptions import InputError
 from gradnav.solution import NavSolution, NavStatus
@@ -85,7 +85,7 @@ def _close_to_sent(got: NavSolution, sent: NavSolution) -> None:
 def test_profiles_name_their_navigator_messages(db):
     assert CLASSIC.nav_messages == CLASSIC_NAV and FD.nav_messages == ("NAV_FD",)
     for profile, n, modulus, length in ((CLASSIC, 8, 15, 8), (FD, 1, 256, 48)):
-        frames = profile.nav_frames
+        frames = nav_frames_of(profile)
         assert [m.name for m in frames.messages] == list(profile.nav_messages)
         assert frames.frames_per_epoch == n and frames.modulus == modulus
         assert frames.fd == profile.fd and {m.length for m in frames.messages} == {length}
@@ -97,7 +97,7 @@ def test_profiles_name_their_navigator_messages(db):
             assert m.e2e_profile == ("P05" if profile.fd else "P01")
     # every navigator frame yields to every reading frame (the data path keeps priority)
     readings = [m.frame_id for m in db.messages if not m.name.startswith("NAV_")]
-    assert min(m.frame_id for p in (CLASSIC, FD) for m in p.nav_frames.messages) > max(readings)
+    assert min(m.frame_id for p in (CLASSIC, FD) for m in nav_frames_of(p).messages) > max(readings)
 
 
 def test_status_value_table_is_navstatus(db):
@@ -486,7 +486,7 @@ def test_range_must_fit_the_bits(tmp_path):
 
 def test_registered_profiles_carry_navigator_answers():
     for name in PROFILES:
-        assert get_profile(name).nav_frames is get_profile(name).nav_frames  # cached
+        assert nav_frames_of(get_profile(name)) is nav_frames_of(get_profile(name))  # cached
     assert set(NavDecoder("fd").stats) == set(STATS_KEYS)
 
 

@@ -8,9 +8,9 @@ import pytest
 from _support import ROOT
 
 from gradnav.attitude import azimuth_error_arcmin, vertical_error_arcsec
+from gradnav.estimation.linear import solve_linear
 from gradnav.estimation.navconfig import from_dict
 from gradnav.estimation.navigator import estimate
-from gradnav.estimation.smoother import solve_linear
 from gradnav.live.online import MAX_GAP, OnlineNavigator, WalkSRIF
 from gradnav.solution import NavStatus
 

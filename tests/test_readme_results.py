@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from _support import ROOT
 
-from gradnav.commands.paper_table import CASE_BY_NAME
+from gradnav.estimation.papertable import CASE_BY_NAME
 
 README = (ROOT / "README.md").read_text()
 SCENARIO = ROOT / "models" / "paper1993.xml"
@@ -43,7 +43,7 @@ def readme_rows() -> dict[tuple[str, str], list[str]]:
 
 def one(job):
     case_name, seed = job
-    from gradnav.commands.paper_table import evaluate
+    from gradnav.estimation.papertable import evaluate
     from testbed.world.simulation import simulate
 
     case = CASE_BY_NAME[case_name]

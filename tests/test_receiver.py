@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 
 from gradnav.bus import frames as F
 from gradnav.bus.profiles import get_profile
-from gradnav.bus.receiver import BusReader, Gap, Receiver, Sample
+from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.samples import Gap, Sample
 
 H = 0.01
 N = 40

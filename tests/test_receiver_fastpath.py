@@ -17,8 +17,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gradnav.bus.profiles import get_profile
-from gradnav.bus.receiver import Gap, Receiver, Sample
+from gradnav.bus.receiver import Receiver
 from gradnav.exceptions import FrameError
+from gradnav.samples import Gap, Sample
 
 H = 0.01
 

@@ -48,7 +48,7 @@ def test_eigen_rotation_matches_the_perturbed_eigenvectors():
     r_new = v.T * np.sign(np.sum(v.T * rot, axis=1))[:, None]  # rows aligned with rot
     d = r_new @ rot.T  # I + Phi-like skew: the eigenframe's turn, eigen axes
     got = np.array([d[2, 1], d[0, 2], d[1, 0]])
-    from gradnav.estimation.sigma import TRIU
+    from gradnav.model.tensor import TRIU
     lin = eigen_rotation(rot, np.diag(t)) @ x[TRIU[0], TRIU[1]]
     np.testing.assert_allclose(np.abs(got), np.abs(lin), rtol=1e-4)
 
@@ -127,8 +127,8 @@ def test_calibration_fit_names_what_a_one_axis_swing_cannot_excite():
     from gradnav.estimation.matching import Problem, solve_lsq
     from gradnav.estimation.methods import MethodContext
     from gradnav.estimation.navigator import Navigator
+    from gradnav.estimation.noise import rate_noise_covariance, tensor_noise_covariance
     from gradnav.estimation.sigma import data_information, poorly_observed, residual_tensor_map
-    from gradnav.estimation.smoother import rate_noise_covariance, tensor_noise_covariance
 
     rec = paper_record(8.0, seed=3, amplitude=(0.3, 0.0, 0.0), arm_error=0.0)
     cfg = rec.config.replace(error_model="calibration")

@@ -3,17 +3,15 @@
 import numpy as np
 import pytest
 
+from gradnav.estimation.linear import NormalEquations, solve_linear
 from gradnav.estimation.matching import chunks
-from gradnav.estimation.smoother import (
-    TRIU,
-    NormalEquations,
+from gradnav.estimation.noise import (
     rate_noise_covariance,
-    solve_linear,
     tensor_noise_covariance,
     walk_step_factor,
 )
 from gradnav.model.quadrature import integrate
-from gradnav.model.tensor import n_matrix, sym, vee
+from gradnav.model.tensor import TRIU, n_matrix, sym, vee
 
 
 def _random_problem(rng, n=40, e=3, p=4):

@@ -26,9 +26,10 @@ from _support import cantools_decode
 from gradnav.bus import frames as F
 from gradnav.bus.bustiming import bus_load
 from gradnav.bus.profiles import CLASSIC, get_profile
-from gradnav.bus.receiver import BusReader, Receiver, Sample, read_log
+from gradnav.bus.receiver import BusReader, Receiver, read_log
 from gradnav.cliutil import build_parser, dispatch
 from gradnav.commands import listen
+from gradnav.samples import Sample
 from testbed.bus import streaming
 from testbed.bus.streaming import StreamStats, parse_pace, stream
 from testbed.commands import run as run_cmd

@@ -7,13 +7,12 @@ The load of a frame profile comes from the lengths and flags its DBC messages ha
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Literal, Protocol
 
 if TYPE_CHECKING:
     import can
-
-    from gradnav.bus.profiles import FrameProfile
 
 __all__ = [
     "BITRATE",
@@ -35,6 +34,28 @@ DATA_BITRATE = 5_000_000
 FD_LENGTHS = (0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64)
 
 Stuffing = Literal["worst", "none"]
+
+
+class FrameFormat(Protocol):
+    """What bus time needs of a frame: a DBC message's length and flags."""
+
+    length: int
+    fd: bool
+    brs: bool
+    extended: bool
+
+
+class SamplePeriod(Protocol):
+    """What bus time needs of a frame profile (:class:`gradnav.bus.profiles.FrameProfile`)."""
+
+    bitrate: int
+    data_bitrate: int
+
+    @property
+    def layouts(self) -> Sequence[FrameFormat]: ...
+
+    @property
+    def frames_per_sample(self) -> int: ...
 
 
 def frame_bits(length: int, *, fd: bool, extended: bool = False, brs: bool = True,
@@ -103,15 +124,16 @@ def frame_time(length: int, *, fd: bool, bitrate: float = BITRATE,
     return nom / bitrate + (dat / data_bitrate if dat else 0.0)
 
 
-def sample_frame_times(profile: FrameProfile, bitrate: float | None = None,
+def sample_frame_times(profile: SamplePeriod, bitrate: float | None = None,
                        data_bitrate: float | None = None,
                        stuffing: Stuffing = "worst") -> list[float]:
     """Bus time of each frame of one sample period of a profile, SYNC first, s.
 
     Parameters
     ----------
-    profile : FrameProfile
-        Lengths, FD and bit-rate-switch flags and ID formats come from its DBC messages.
+    profile : SamplePeriod
+        A frame profile: lengths, FD and bit-rate-switch flags and ID formats come
+        from its DBC messages.
     bitrate, data_bitrate : float, optional
         Bit rates, bit/s; the profile's defaults if omitted.
     stuffing : {"worst", "none"}
@@ -130,12 +152,12 @@ def sample_frame_times(profile: FrameProfile, bitrate: float | None = None,
             for lay in profile.layouts]
 
 
-def frames_per_second(sample_rate_hz: float, profile: FrameProfile) -> float:
+def frames_per_second(sample_rate_hz: float, profile: SamplePeriod) -> float:
     """Frames per second of a profile at a sample rate, SYNC included."""
     return sample_rate_hz * profile.frames_per_sample
 
 
-def bus_load(sample_rate_hz: float, profile: FrameProfile, bitrate: float | None = None,
+def bus_load(sample_rate_hz: float, profile: SamplePeriod, bitrate: float | None = None,
              data_bitrate: float | None = None, stuffing: Stuffing = "worst") -> float:
     """Fraction of the bus time a profile uses.
 
@@ -143,8 +165,9 @@ def bus_load(sample_rate_hz: float, profile: FrameProfile, bitrate: float | None
     ----------
     sample_rate_hz : float
         Samples per second (1/h).
-    profile : FrameProfile
-        Frames of one sample (data phase at ``data_bitrate`` where the DBC sets BRS).
+    profile : SamplePeriod
+        A frame profile: the frames of one sample (data phase at ``data_bitrate``
+        where the DBC sets BRS).
     bitrate, data_bitrate : float, optional
         Nominal (arbitration) and FD data-phase bit rates, bit/s; the profile's
         defaults (1 and 5 Mbit/s for the built-ins) if omitted.

@@ -4,9 +4,9 @@ A navigator publishes one :class:`~gradnav.solution.NavSolution` per *epoch* (10
 default); :class:`NavEncoder` turns it into the frames of one epoch and
 :class:`NavDecoder` turns frames back into solutions, on a bus it may share with the
 readings. Which DBC messages carry an epoch is the frame profile's choice
-(:attr:`gradnav.bus.profiles.FrameProfile.nav_messages`); every ID, length, scale, range,
-E2E profile, Data ID and counter range is read from the DBC, as :mod:`gradnav.bus.frames`
-does for the readings.
+(:attr:`gradnav.bus.profiles.FrameProfile.nav_messages`, read by :func:`nav_frames_of`);
+every ID, length, scale, range, E2E profile, Data ID and counter range is read from the
+DBC, as :mod:`gradnav.bus.frames` does for the readings.
 
 Messages
 --------
@@ -63,6 +63,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cache
 from typing import TYPE_CHECKING, Literal
 
 import can
@@ -85,6 +86,7 @@ __all__ = [
     "NavFrameSet",
     "NavMessage",
     "nav_frame_set",
+    "nav_frames_of",
 ]
 
 INDEX = "NavSampleIndex"
@@ -330,6 +332,31 @@ def nav_frame_set(db: cantools.database.Database, names: Sequence[str],
                        status_raw=status_raw)
 
 
+@cache
+def nav_frames_of(profile: FrameProfile) -> NavFrameSet:
+    """The navigator messages of a frame profile, checked (:func:`nav_frame_set`).
+
+    Parameters
+    ----------
+    profile : FrameProfile
+        Its :attr:`~gradnav.bus.profiles.FrameProfile.nav_messages` are read from its
+        DBC once (the result is cached per profile).
+
+    Raises
+    ------
+    InputError
+        If the profile names none (it cannot carry navigator answers), or they are
+        inconsistent.
+    """
+    if not profile.nav_messages:
+        raise InputError(f"frame profile {profile.name!r} has no navigator messages "
+                         "(nav_messages): it cannot carry a navigator's answers")
+    try:
+        return nav_frame_set(profile.codec.db, profile.nav_messages, profile.codec.source)
+    except InputError as exc:
+        raise InputError(f"frame profile {profile.name!r}: {exc}") from None
+
+
 def _status_table(sig: cantools.database.Signal, where: str) -> dict[NavStatus, int]:
     """NavStatus -> raw, from the signal's value table (names compared case aside)."""
     names = {str(name).upper(): int(raw) for raw, name in (sig.choices or {}).items()}
@@ -374,7 +401,7 @@ class NavEncoder:
     def __init__(self, profile: str | FrameProfile = DEFAULT, *, first_epoch: int = 0
                  ) -> None:
         self.profile = get_profile(profile)
-        self.frames: NavFrameSet = self.profile.nav_frames
+        self.frames: NavFrameSet = nav_frames_of(self.profile)
         #: Number of the next epoch encode makes.
         self.epoch = int(first_epoch)
 
@@ -538,7 +565,7 @@ class NavDecoder:
 
     def __init__(self, profile: str | FrameProfile = DEFAULT) -> None:
         self.profile = get_profile(profile)
-        self.frames: NavFrameSet = self.profile.nav_frames
+        self.frames: NavFrameSet = nav_frames_of(self.profile)
         self._by_id = {(m.extended, m.frame_id): m for m in self.frames.messages}
         self._status_of = {r: st for st, r in self.frames.status_raw.items()}
         self._checker = E2EChecker(self.frames.modulus, self.frames.head.max_delta)

@@ -29,9 +29,10 @@ messages, or bring its own DBC (other IDs, other Data IDs); the selection is che
 (:meth:`gradnav.bus.frames.FrameCodec.select`) when the profile is first used.
 
 A profile also names its navigator messages (``nav_messages``: the frames of one
-navigator answer, :mod:`gradnav.bus.navframes`): ``classic`` the eight 8-byte ``NAV_*``
-frames, ``fd`` the one 48-byte ``NAV_FD``. A profile without them (the default) carries
-readings only; asking it for navigator frames is an :class:`InputError`.
+navigator answer, read and checked by :func:`gradnav.bus.navframes.nav_frames_of`):
+``classic`` the eight 8-byte ``NAV_*`` frames, ``fd`` the one 48-byte ``NAV_FD``. A
+profile without them (the default) carries readings only; asking it for navigator
+frames is an :class:`InputError`.
 """
 
 from __future__ import annotations
@@ -44,15 +45,13 @@ from os import PathLike, fspath
 from typing import TYPE_CHECKING
 
 from gradnav.bus.bustiming import BITRATE, DATA_BITRATE
+from gradnav.bus.frames import FrameCodec, FrameSet, Layout, Reading, Sync, codec_for
 from gradnav.exceptions import InputError
 from gradnav.registry import Registry
 
-if TYPE_CHECKING:  # the codec (cantools, numpy) loads when a profile is first used
+if TYPE_CHECKING:
     import can
     from numpy.typing import ArrayLike
-
-    from gradnav.bus.frames import FrameCodec, FrameSet, Layout, Reading, Sync
-    from gradnav.bus.navframes import NavFrameSet
 
 __all__ = [
     "CLASSIC",
@@ -121,8 +120,6 @@ class FrameProfile:
     @cached_property
     def codec(self) -> FrameCodec:
         """The codec of this profile's DBC (shared by every profile of that file)."""
-        from gradnav.bus.frames import codec_for
-
         return codec_for(self.dbc)
 
     @cached_property
@@ -130,26 +127,6 @@ class FrameProfile:
         """The selected messages, checked (see :meth:`FrameCodec.select`)."""
         try:
             return self.codec.select(self.sync, self.readings)
-        except InputError as exc:
-            raise InputError(f"frame profile {self.name!r}: {exc}") from None
-
-    @cached_property
-    def nav_frames(self) -> NavFrameSet:
-        """The navigator messages, checked (:func:`gradnav.bus.navframes.nav_frame_set`).
-
-        Raises
-        ------
-        InputError
-            If the profile names none (it cannot carry navigator answers), or they are
-            inconsistent.
-        """
-        if not self.nav_messages:
-            raise InputError(f"frame profile {self.name!r} has no navigator messages "
-                             "(nav_messages): it cannot carry a navigator's answers")
-        from gradnav.bus.navframes import nav_frame_set
-
-        try:
-            return nav_frame_set(self.codec.db, self.nav_messages, self.codec.source)
         except InputError as exc:
             raise InputError(f"frame profile {self.name!r}: {exc}") from None
 

@@ -64,7 +64,6 @@ holds only a few hundred frames) and feeds the receiver in the caller's thread.
 
 from __future__ import annotations
 
-import enum
 import math
 import queue
 import re
@@ -82,17 +81,16 @@ import numpy as np
 from gradnav.bus.bustiming import message_time
 from gradnav.bus.e2e import E2EChecker, E2EStatus
 from gradnav.bus.frames import Layout, Reading, Reason, Sync
-from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
+from gradnav.bus.navframes import nav_frames_of
+from gradnav.bus.profiles import DEFAULT, PROFILES, FrameProfile, get_profile
 from gradnav.exceptions import FrameError, LogError
+from gradnav.samples import Gap, Sample, Status
 
 __all__ = [
     "BusReader",
     "ChannelStats",
-    "Gap",
     "Receiver",
     "ReceiverStats",
-    "Sample",
-    "Status",
     "read_log",
 ]
 
@@ -106,62 +104,6 @@ _new_tuple = tuple.__new__  # a NamedTuple without its Python-level __new__
 _CLEAN = np.zeros((4, 3), dtype=np.uint8)
 _CLEAN.flags.writeable = False
 
-
-class Status(enum.IntFlag):
-    """Per-reading status bits of a :class:`Sample`."""
-
-    SATURATED = 1
-    INVALID = 2
-
-
-@dataclass(frozen=True, slots=True)
-class Sample:
-    """One complete sample.
-
-    Attributes
-    ----------
-    index : int
-        Sample index k (from the SYNC frame).
-    t : float
-        ``k * h``, s.
-    specific_force : ndarray, shape (4, 3)
-        Newtonmeter 0..3, axis x, y, z, m/s^2, as decoded (bit-exact).
-    status : ndarray, shape (4, 3), uint8
-        :class:`Status` bits per reading. Read-only, like ``specific_force`` (samples
-        without status bits share one array of zeros).
-    """
-
-    index: int
-    t: float
-    specific_force: np.ndarray
-    status: np.ndarray
-
-    @property
-    def saturated(self) -> np.ndarray:
-        """Saturated flags, shape (4, 3), bool."""
-        return (self.status & Status.SATURATED) != 0
-
-    @property
-    def invalid(self) -> np.ndarray:
-        """Invalid flags, shape (4, 3), bool."""
-        return (self.status & Status.INVALID) != 0
-
-
-@dataclass(frozen=True, slots=True)
-class Gap:
-    """Samples ``first_index .. first_index + count - 1`` are missing.
-
-    Attributes
-    ----------
-    first_index : int
-    count : int
-    t : float
-        ``first_index * h``, s.
-    """
-
-    first_index: int
-    count: int
-    t: float
 
 
 @dataclass
@@ -417,7 +359,7 @@ class Receiver:
         # a frame of each of a few IDs not in the DBC, for why_no_samples
         self._unknown: dict[tuple[bool, int], can.Message] = {}
         self._hot_std, self._hot_ext = self._hot_tables()
-        nav = self.profile.nav_frames.messages if self.profile.nav_messages else ()
+        nav = nav_frames_of(self.profile).messages if self.profile.nav_messages else ()
         self._nav_keys = {(m.frame_id, m.extended) for m in nav}
         self._nav_ids = {m.frame_id for m in nav}
 
@@ -584,7 +526,6 @@ class Receiver:
             return None
         if not st.received:
             return "no frames"
-        from gradnav.bus.profiles import PROFILES
 
         head = f"0 of {st.received} frames matched profile {self.profile.name}"
         rej = st.rejected

@@ -12,6 +12,7 @@ import argparse
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the ``dbc`` subcommand to ``subparsers``."""
+    # start-up: imported only when this command's parser is built
     from gradnav.bus.profiles import add_profile_argument
 
     p = subparsers.add_parser("dbc", help="print the path of the DBC file defining every frame",
@@ -23,6 +24,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Print the path."""
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.bus.frames import packaged_dbc
     from gradnav.bus.profiles import get_profile
 

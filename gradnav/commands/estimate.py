@@ -33,6 +33,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "estimate", help="estimate attitude, rate error and sensor errors from a record",
         description=__doc__.split("\n\n")[0] if __doc__ else None)
     add_bus_arguments(p)
+    # start-up: imported only when this command's parser is built
     from gradnav.bus.profiles import add_profile_argument
 
     add_profile_argument(p)
@@ -69,6 +70,7 @@ def _source(args: argparse.Namespace) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``gradnav estimate``; 0 on success (bad input raises InputError: exit 2)."""
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.estimation.navconfig import load
     from gradnav.estimation.navigator import Navigator, feed_events
     from gradnav.record import READINGS, TRUTH
@@ -98,11 +100,13 @@ def run(args: argparse.Namespace) -> int:
         nav.push_many(*readings)
         del readings  # the navigator holds its own copy
     else:
+        # start-up: imported when the command runs, not when the parser is built
         from gradnav.bus.profiles import profile_from_args
         from gradnav.bus.receiver import Receiver
 
         rx = Receiver(profile_from_args(args), sample_step=cfg.sample_step_s)
         if source == "log":
+            # start-up: imported when the command runs, not when the parser is built
             from gradnav.bus.receiver import log_frames
 
             feed_events(nav, rx.iter(log_frames(args.log)))
@@ -144,6 +148,7 @@ def _report_truth(truth: dict) -> dict:
 
 def _partial(directory: Path) -> str | None:
     """Why a run directory is incomplete (its ``run.json`` says so), or None."""
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.record import META
 
     try:
@@ -157,6 +162,7 @@ def _partial(directory: Path) -> str | None:
 
 
 def _run_bus(args, rx, nav) -> None:
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.bus.receiver import BusReader
     from gradnav.estimation.navigator import feed_events
 

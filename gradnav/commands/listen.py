@@ -25,10 +25,11 @@ from rich.live import Live
 from rich.table import Table
 
 from gradnav.bus.profiles import add_profile_argument, profile_from_args
-from gradnav.bus.receiver import BusReader, Gap, Receiver, ReceiverStats, Sample, log_frames
+from gradnav.bus.receiver import BusReader, Receiver, ReceiverStats, log_frames
 from gradnav.cliutil import add_bus_arguments, bus_given, open_bus, positive_float
 from gradnav.exceptions import BusError, InputError, LogError
 from gradnav.record import check_output_file
+from gradnav.samples import Gap, Sample
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -47,6 +47,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Serve until the stream goes idle; 0 on success."""
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.estimation.navconfig import load
     from gradnav.live.navigate import BusNavigator, single_threaded_blas
 

@@ -10,94 +10,14 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
+from rich.table import Table
 
+from gradnav.estimation.papertable import CASE_BY_NAME, CASES, evaluate
 from gradnav.exceptions import InputError
-
-
-@dataclass(frozen=True)
-class Case:
-    """One row of the table: how the world is set up and what the navigator does."""
-
-    name: str
-    paper: str
-    overrides: dict = field(default_factory=dict)
-    config: dict = field(default_factory=dict)
-    uncompensated: bool = False
-
-
-U_MAX = 3e-10
-CASES = (
-    Case("U=0", "dw0 ~1e-10, rho ~1e-8 m, vertical ~1\", azimuth units of ' "
-         "(single epochs: units of deg)"),
-    Case("U!=0", "dw0, rho, vertical ~10x worse; azimuth 2-3x",
-         {"anomaly_max": U_MAX, "anomaly_known": "yes"}, {"invariants_use_anomaly": False}),
-    Case("U!=0+2 unknowns", "back to the U=0 accuracy",
-         {"anomaly_max": U_MAX, "anomaly_known": "yes"},
-         {"invariants_use_anomaly": False, "extra_unknowns": True}),
-    Case("U hidden+2 unknowns", "(not in the paper: no map; SPEC: degrees of azimuth)",
-         {"anomaly_max": U_MAX, "anomaly_known": "no"}, {"extra_unknowns": True}),
-    Case("biases", "similar to U=0",
-         {"error_model": "biases", "arm_error_m": [0.0, 0.0, 0.0], "bias_max": 1e-6}),
-    Case("rho 1e-6 uncompensated", "vertical: arcminutes; azimuth: degrees to tens of deg",
-         {"arm_error_m": [1e-6] * 3, "omega0_error_range": [0.0, 0.0]}, uncompensated=True),
-    Case("rate 1e-8 uncompensated", "vertical: arcminutes; azimuth: degrees to tens of deg",
-         {"arm_error_m": [0.0] * 3, "omega0_error_range": [1e-8, 1e-8]}, uncompensated=True),
-)
-CASE_BY_NAME = {c.name: c for c in CASES}
-
-
-def evaluate(case: Case, t, specific_force, truth: dict, nav: dict) -> dict:
-    """Run the navigator on one record; errors per method (plain floats).
-
-    Returns
-    -------
-    dict
-        ``{method: {"dw0", "coef", "vertical_arcsec", "azimuth_arcmin", ...}}`` with
-        ``dw0`` and ``coef`` the largest absolute errors (s^-1; m or m/s^2).
-    """
-    from scipy.spatial.transform import Rotation
-
-    from gradnav.estimation.navconfig import from_dict
-    from gradnav.estimation.navigator import Navigator
-
-    cfg = from_dict(nav, f"nav of case {case.name}")
-    if case.config:
-        cfg = cfg.replace(**case.config)
-    fixed = None
-    if case.uncompensated:
-        # arcminutes of tilt error leave the fixed-point branch rule undecided (it needs
-        # << 4'), so these rows get a user hint: the true start attitude turned by 5 deg
-        fixed = np.zeros(Navigator(cfg).problem.n_unknowns)
-        hint = Rotation.from_rotvec(np.radians([3.0, -4.0, 0.0])).as_matrix() @ truth["mat_je"][0]
-        cfg = cfg.replace(hint_mat_je=hint)
-    nav_obj = Navigator(cfg, fixed_theta=fixed)
-    nav_obj.push_many(t, specific_force)
-    try:
-        res = nav_obj.result()
-    except ValueError as exc:  # every method refused: failed rows
-        nan = {"dw0": np.nan, "coef": np.nan, "vertical_arcsec": np.nan,
-               "azimuth_arcmin": np.nan, "single_azimuth_arcmin": np.nan,
-               "condition_number": np.nan, "refused": str(exc)}
-        return {name: dict(nan) for name in nav_obj.methods}
-    out = {name: {"dw0": np.nan, "coef": np.nan, "vertical_arcsec": np.nan,
-                  "azimuth_arcmin": np.nan, "single_azimuth_arcmin": np.nan,
-                  "condition_number": np.nan, "refused": why}
-           for name, why in res.refused.items()}
-    for name, e in res.errors(truth).items():
-        out[name] = {
-            "dw0": float(np.abs(e["delta_omega0"]).max()),
-            "coef": e["coefficient_max_error"],
-            "vertical_arcsec": float(e["vertical_arcsec"]),
-            "azimuth_arcmin": float(abs(e["azimuth_arcmin"])),
-            "single_azimuth_arcmin": float(e.get("single_epoch_azimuth_rms_arcmin", np.nan)),
-            "condition_number": float(res.methods[name].match.condition_number),
-        }
-    return out
-
 
 METRICS = (("dw0", "dw0 s^-1", "{:.1e}"), ("coef", "rho m | bias", "{:.1e}"),
            ("vertical_arcsec", "vertical \"", "{:.2f}"), ("azimuth_arcmin", "azimuth '", "{:.1f}"))
@@ -105,8 +25,6 @@ METRICS = (("dw0", "dw0 s^-1", "{:.1e}"), ("coef", "rho m | bias", "{:.1e}"),
 
 def table(results: dict[str, list[dict]], title: str = "paper §7 vs gradnav"):
     """A rich Table: per case and method, median / worst of each metric over seeds."""
-    from rich.table import Table
-
     tab = Table(title=title)
     tab.add_column("case")
     tab.add_column("method")
@@ -147,6 +65,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def load_run(d: Path) -> tuple:
     """(t, specific_force, truth, nav) of a saved run directory."""
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.record import RunRecord
 
     rec = RunRecord.from_dir(d)
@@ -155,8 +74,6 @@ def load_run(d: Path) -> tuple:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``gradnav paper-table``."""
-    from rich.console import Console
-
     if not args.runs.is_dir():
         raise InputError(f"--runs {args.runs}: no such directory")
     results: dict[str, list[dict]] = {}

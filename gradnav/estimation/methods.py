@@ -55,8 +55,12 @@ from gradnav.estimation.matching import (
     white_noise_rms,
 )
 from gradnav.estimation.navconfig import NavConfig
+from gradnav.estimation.noise import (
+    rate_noise_covariance,
+    tensor_noise_covariance,
+    walk_step_factor,
+)
 from gradnav.estimation.sigma import (
-    TRIU,
     UnexcitedError,
     anomaly_rotation_cov,
     attitude_budget,
@@ -80,7 +84,7 @@ from gradnav.model.orientation import (
     resolve_branch,
 )
 from gradnav.model.quadrature import half_width
-from gradnav.model.tensor import differences, tensor_estimate, vee
+from gradnav.model.tensor import TRIU, differences, tensor_estimate, vee
 from gradnav.registry import Registry
 
 
@@ -304,15 +308,9 @@ class MethodContext:
 
         The noise from the white part of the Laplace residual at ``theta``
         (``var e1 = 2 sigma^2 sum 1/rho^2``) over every sample (``ep``: their epochs,
-        if the caller has them), the rest from it and the arms (:mod:`gradnav.estimation.smoother`);
+        if the caller has them), the rest from it and the arms (:mod:`gradnav.estimation.noise`);
         the walk's step is one sample's.
         """
-        from gradnav.estimation.smoother import (
-            rate_noise_covariance,
-            tensor_noise_covariance,
-            walk_step_factor,
-        )
-
         if ep is None:
             ep = self.epochs(np.arange(self.n))
         arms = self.model.effective_arms(self.problem.split(theta)[1])

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomli_w
 from numpy.typing import NDArray
 
 from gradnav.earth import ELLIPSOIDS, earth_rate_j, normal_tensor_71
@@ -305,8 +306,6 @@ class NavConfig:
 
     def to_toml(self) -> str:
         """The ``nav.toml`` text of :meth:`to_dict`."""
-        import tomli_w
-
         return tomli_w.dumps(self.to_dict())
 
     def replace(self, **changes: Any) -> NavConfig:

@@ -14,7 +14,7 @@ Gaps
 ----
 A lost sample is a missing measurement, not the end of the record. The navigator keeps
 one timeline of sample indices; :meth:`Navigator.push_gap` adds missing ones (a
-receiver's :class:`~gradnav.bus.receiver.Gap`, or a sample flagged invalid or saturated,
+receiver's :class:`~gradnav.samples.Gap`, or a sample flagged invalid or saturated,
 :func:`feed_events`). omega* and the r_j are integrals over every interval, so across a
 gap the readings are *bridged*: predicted at the missing indices by a least-squares
 polynomial through the present samples around the gap
@@ -62,11 +62,12 @@ from gradnav.estimation.methods import (
     resolve,
 )
 from gradnav.estimation.navconfig import NavConfig
-from gradnav.estimation.smoother import walk_step_factor
+from gradnav.estimation.noise import walk_step_factor
 from gradnav.exceptions import ConfigError, EstimationRefused, InputError
 from gradnav.model.errormodels import ErrorModel
 from gradnav.model.quadrature import Bridge, OnlineIntegrator, bridge, bridge_nodes, half_width
 from gradnav.model.tensor import check_readings, differences, vee
+from gradnav.samples import Gap, Status
 
 __all__ = ["FROZEN_RUN", "METHODS", "MethodResult", "NavResult", "Navigator", "estimate",
            "feed_events"]
@@ -650,7 +651,7 @@ class Navigator:
 
         The white noise of omega_dot* from its 6th differences over runs of 7 present
         samples (:func:`gradnav.estimation.matching.white_noise_rms`), integrated as the quadrature
-        does (:func:`gradnav.estimation.smoother.walk_step_factor`): the yardstick of a bridge.
+        does (:func:`gradnav.estimation.noise.walk_step_factor`): the yardstick of a bridge.
         """
         r = vee(differences(self._fb[:n]) / self.cfg.arms_m)
         ok = np.convolve(self._pb[:n].astype(int), np.ones(7, dtype=int), "valid") == 7
@@ -715,8 +716,6 @@ def feed_events(nav: Navigator, events, counters: dict | None = None) -> None:
     counters : dict, optional
         Unused (kept for callers that pass one); the navigator's health says it all.
     """
-    from gradnav.bus.receiver import Gap, Status
-
     del counters
     for ev in events:
         if ev is None:

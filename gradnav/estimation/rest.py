@@ -49,10 +49,10 @@ from scipy.spatial.transform import Rotation
 
 from gradnav.estimation.matching import white_noise_rms
 from gradnav.estimation.methods import Method, MethodContext, MethodResult
-from gradnav.estimation.smoother import TRIU, effective_arms, tensor_noise_covariance
+from gradnav.estimation.noise import effective_arms, tensor_noise_covariance
 from gradnav.exceptions import EstimationRefused
 from gradnav.model.errormodels import corrected
-from gradnav.model.tensor import skew
+from gradnav.model.tensor import TRIU, skew
 
 #: Length of the detector's and the fusion's windows, s.
 REST_WINDOW_S = 2.0
@@ -184,7 +184,7 @@ def tensor_attitude_information(mat_ref: NDArray, t_j_ref: NDArray, psi: NDArray
 
     ``sum_k J_k' R^-1 J_k`` with J_k the derivative of ``Psi_k' C*' S_k C* Psi_k`` (the
     six upper components) and R the tensor's noise covariance
-    (:func:`gradnav.estimation.smoother.tensor_noise_covariance`): the smoothed fit's information
+    (:func:`gradnav.estimation.noise.tensor_noise_covariance`): the smoothed fit's information
     on its attitude with the other unknowns held, shape (3, 3).
     """
     gens = skew(np.eye(3))

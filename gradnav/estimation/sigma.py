@@ -10,7 +10,7 @@ about up (:mod:`gradnav.attitude` measures the errors the same way).
 Least-squares methods (``whole_record``, ``paper``): the covariance of theta is the
 sandwich ``(J'J)^-1 J' S J (J'J)^-1`` at the solution, with S the covariance of the
 residuals from what makes them: the tensor's white noise (each sample's six
-components from twelve readings, :func:`gradnav.estimation.smoother.tensor_noise_covariance`,
+components from twelve readings, :func:`gradnav.estimation.noise.tensor_noise_covariance`,
 mapped through the residuals' derivative in T) and the random walk that omega*
 integrates (correlated over the whole record; its sum is formed with reverse cumulative
 sums, O(n)). The averaged-tensor attitude turns by ``delta T_ij / (lambda_i -
@@ -36,9 +36,7 @@ from numpy.typing import NDArray
 
 from gradnav.attitude import ARCMIN, ARCSEC
 from gradnav.exceptions import IllConditionedError
-from gradnav.model.tensor import cofactors
-
-TRIU = np.triu_indices(3)
+from gradnav.model.tensor import TRIU, cofactors
 
 
 def triu_map(a: NDArray, b: NDArray) -> NDArray[np.float64]:

@@ -56,22 +56,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import cho_factor, cho_solve, solveh_banded
 from scipy.spatial.transform import Rotation
 
+from gradnav.estimation.linear import NormalEquations
 from gradnav.estimation.matching import (
     Epochs,
     MatchResult,
     Problem,
     chunks,
     fit_quality,
-    white_noise_rms,
 )
 from gradnav.estimation.methods import Method, MethodContext, MethodResult
+from gradnav.estimation.noise import bridge_step_var, estimate_reading_noise, noise_model
 from gradnav.exceptions import ConvergenceError, IllConditionedError
 from gradnav.model.errormodels import corrected
-from gradnav.model.quadrature import half_width, partial_weights
-from gradnav.model.tensor import check_arms, skew, sym
+from gradnav.model.tensor import TRIU, skew
 
 W_SCALE = 1e-10
 """Typical size of the random-walk rate error, s^-1; the solver works in units of it."""
@@ -79,242 +78,8 @@ ATT_SCALE = 1e-6
 """Typical size of the attitude correction, rad."""
 U_SCALE = 1e-10
 """Typical size of an anomaly coordinate, s^-2."""
-TRIU = np.triu_indices(3)
 """The six independent components of a symmetric tensor: xx, xy, xz, yy, yz, zz."""
 
-
-@dataclass
-class LinearSolution:
-    """Solution of the linear random-walk least-squares problem (:func:`solve_linear`).
-
-    Attributes
-    ----------
-    w : ndarray, shape (n, 3)
-        The walk at every sample; ``w[0] = 0``.
-    theta : ndarray, shape (p,)
-        The constant unknowns.
-    theta_cov : ndarray, shape (p, p)
-        Their covariance (inverse of the Schur complement of the normal matrix): the
-        exact covariance when the rows are whitened with the true noise levels.
-    """
-
-    w: NDArray[np.float64]
-    theta: NDArray[np.float64]
-    theta_cov: NDArray[np.float64]
-
-
-class NormalEquations:
-    """The normal equations of :func:`solve_linear`'s problem, assembled block by block.
-
-    The per-sample blocks ``Jw_k' Jw_k`` (3, 3), ``Jw_k' Jt_k`` (3, p) and ``Jw_k' r_k``
-    (3,) are stored, the constants' ``sum Jt_k' Jt_k`` (p, p) and ``sum Jt_k' r_k`` (p,)
-    summed: O(n (12 + 3 p)) floats whatever the rows per sample, so a caller may form
-    the whitened rows of a few thousand samples at a time (:meth:`add`) and drop them.
-
-    Parameters
-    ----------
-    n : int
-        Samples (>= 2).
-    p : int
-        Constant unknowns.
-    """
-
-    def __init__(self, n: int, p: int) -> None:
-        if n < 2:
-            raise ValueError(f"need at least 2 samples, got {n}")
-        self.n, self.p = int(n), int(p)
-        self.a_diag = np.zeros((n, 3, 3))
-        self.b = np.zeros((n, 3, p))
-        self.g_w = np.zeros((n, 3))
-        self.c = np.zeros((p, p))
-        self.g_t = np.zeros(p)
-
-    def add(self, start: int, jw: ArrayLike, jt: ArrayLike, r: ArrayLike) -> None:
-        """Add the whitened rows of samples ``start .. start + k - 1``.
-
-        Parameters
-        ----------
-        start : int
-            Index of the first of these samples.
-        jw : array_like, shape (k, e, 3)
-            The rows' sensitivity to w (:func:`solve_linear`).
-        jt : array_like, shape (k, e, p)
-            Their sensitivity to the constants.
-        r : array_like, shape (k, e)
-            Their right-hand sides.
-        """
-        jw, jt, r = (np.asarray(a, dtype=float) for a in (jw, jt, r))
-        sl = slice(start, start + len(jw))
-        if sl.stop > self.n or jt.shape[2] != self.p:
-            raise ValueError(f"rows of samples {start}..{sl.stop - 1} with {jt.shape[2]} "
-                             f"constants do not fit {self.n} samples and {self.p} constants")
-        self.a_diag[sl] = np.einsum("kei,kej->kij", jw, jw)
-        self.b[sl] = np.einsum("kei,kej->kij", jw, jt)
-        self.g_w[sl] = np.einsum("kei,ke->ki", jw, r)
-        self.c += np.einsum("kei,kej->ij", jt, jt)
-        self.g_t += np.einsum("kei,ke->i", jt, r)
-
-    def solve(self, q_inv: ArrayLike, m: ArrayLike | None = None,
-              prior_precision: ArrayLike | None = None,
-              theta_now: ArrayLike | None = None) -> LinearSolution:
-        """Solve with the walk's prior steps (:func:`solve_linear`'s other parameters)."""
-        n, p = self.n, self.p
-        qi = np.broadcast_to(np.asarray(q_inv, dtype=float), (n - 1, 3, 3))
-        mm = np.zeros((n - 1, 3)) if m is None else np.asarray(m, dtype=float)
-        c, g_t = self.c, self.g_t
-        if prior_precision is not None:
-            pp = np.asarray(prior_precision, dtype=float)
-            c = c + np.diag(pp)
-            if theta_now is not None:
-                g_t = g_t - pp * np.asarray(theta_now, dtype=float)
-        # Upper banded storage over w_1..w_(n-1) (bandwidth 5: the 3x3 blocks and the
-        # -Q^-1 off-diagonal ones). A = blockdiag(Jw'Jw) + the walk's tridiagonal (w_k
-        # is in steps k-1 and k).
-        nw = 3 * (n - 1)
-        ab = np.zeros((6, nw), order="F")  # LAPACK's order: factored in place, no copy
-        for i in range(3):
-            for j in range(i, 3):
-                col = ab[5 + i - j, j::3]
-                col[:] = self.a_diag[1:, i, j] + qi[:, i, j]
-                col[:-1] += qi[1:, i, j]
-        for i in range(3):
-            for j in range(3):
-                ab[5 + i - (3 + j), 3 + j::3] = -qi[1:, i, j]
-        # Right-hand sides in Fortran order, solved in place: [g_w | B].
-        rhs = np.empty((nw, 1 + p), order="F")
-        # Prior step rows: d/dw_k of |w_(k+1) - w_k - m_k|^2 puts Q^-1 (m_(k-1) - m_k) here.
-        qm = np.einsum("kij,kj->ki", qi, mm)
-        g_w = self.g_w[1:] + qm
-        g_w[:-1] -= qm[1:]
-        rhs[:, 0] = g_w.reshape(nw)
-        del g_w, qm
-        bf = self.b[1:].reshape(nw, p)
-        rhs[:, 1:] = bf
-        sol = solveh_banded(ab, rhs, overwrite_ab=True, overwrite_b=True)
-        del ab, rhs
-        ainv_g, ainv_b = sol[:, 0], sol[:, 1:]
-        if p:
-            schur = c - bf.T @ ainv_b
-            fac = cho_factor(0.5 * (schur + schur.T))
-            theta = cho_solve(fac, g_t - bf.T @ ainv_g)
-            cov = cho_solve(fac, np.eye(p))
-        else:  # the walk alone (constants held)
-            theta, cov = np.empty(0), np.empty((0, 0))
-        w = np.zeros((n, 3))
-        w[1:] = (ainv_g - ainv_b @ theta).reshape(n - 1, 3)
-        return LinearSolution(w, theta, cov)
-
-
-def solve_linear(jw: ArrayLike, jt: ArrayLike, r: ArrayLike, q_inv: ArrayLike,
-                 m: ArrayLike | None = None, prior_precision: ArrayLike | None = None,
-                 theta_now: ArrayLike | None = None) -> LinearSolution:
-    """Minimize ``sum_k |r_k - Jw_k w_k - Jt_k theta|^2 + sum_k |d_k - m_k|^2_(Q^-1)``.
-
-    (plus ``sum_i P_i (theta_now_i + theta_i)^2`` with a diagonal prior precision P: a
-    Gaussian prior of mean 0 on the constants' values, theta being their increment)
-
-    ``d_k = w_(k+1) - w_k`` (k = 0..n-2) with ``w_0 = 0`` fixed: a random walk with
-    step covariance Q and prior step means m, observed through whitened rows. The
-    same as :class:`NormalEquations` with all rows added at once.
-
-    Parameters
-    ----------
-    jw : array_like, shape (n, e, 3)
-        Whitened rows' sensitivity to w_k at each sample (e equations per sample).
-    jt : array_like, shape (n, e, p)
-        Sensitivity to the constants theta.
-    r : array_like, shape (n, e)
-        Whitened right-hand sides.
-    q_inv : array_like, shape (3, 3) or (n - 1, 3, 3)
-        Inverse of the step covariance Q (symmetric positive definite), one for every
-        step or one per step (a step across a gap is longer).
-    m : array_like, shape (n - 1, 3), optional
-        Prior mean of each step (zero if omitted).
-    prior_precision : array_like, shape (p,), optional
-        P (zero: no prior), in the units of theta^-2.
-    theta_now : array_like, shape (p,), optional
-        The constants' current values (zero if omitted).
-
-    Returns
-    -------
-    LinearSolution
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        If the constants are not determined (singular Schur complement).
-    """
-    jt = np.asarray(jt, dtype=float)
-    n, _, p = jt.shape
-    ne = NormalEquations(n, p)
-    ne.add(0, jw, jt, r)
-    return ne.solve(q_inv, m, prior_precision, theta_now)
-
-
-def rate_noise_covariance(arms: ArrayLike, sigma: float) -> NDArray[np.float64]:
-    """Covariance of omega_dot* = vee(N) from white reading noise, s^-4, shape (3, 3).
-
-    ``N[:, i] = (a_(i+1) - a_0) / rho_i``; newtonmeter 0 enters two components of
-    vee(N), so they are correlated (-1/4 for equal arms).
-
-    Parameters
-    ----------
-    arms : array_like, shape (3,)
-        rho, m.
-    sigma : float
-        Reading noise per component, m/s^2.
-    """
-    rho = check_arms(arms)
-    g = np.zeros((3, 4, 3))  # d vee(N) / d a_(k, axis)
-    for comp, (r, i) in enumerate(((2, 1), (0, 2), (1, 0))):
-        # vee_comp = (N[r, i] - N[i, r]) / 2
-        for row, col, sgn in ((r, i, 0.5), (i, r, -0.5)):
-            g[comp, col + 1, row] += sgn / rho[col]
-            g[comp, 0, row] -= sgn / rho[col]
-    g = g.reshape(3, 12)
-    return sigma**2 * g @ g.T
-
-
-def walk_step_factor(order: int) -> float:
-    """Variance of the composite Newton–Cotes integral of unit white noise, per step.
-
-    A block of 2s steps weighs its samples by the closed rule; the block ends are shared
-    by two blocks. For Boole's rule (order 6) this is 1.179: the rule's weights make the
-    walk ~9 % larger in spread than a rectangle rule's.
-    """
-    s = half_width(order)
-    w = partial_weights(s)[-1]
-    return float((np.sum(w[1:-1] ** 2) + (w[0] + w[-1]) ** 2) / (2 * s))
-
-
-
-
-def tensor_noise_covariance(arms: ArrayLike, sigma: float) -> NDArray[np.float64]:
-    """Covariance of the six components of ``-sym(N)`` from white reading noise.
-
-    Parameters
-    ----------
-    arms : array_like, shape (3,)
-        The effective arms (what the readings' differences are divided by), m.
-    sigma : float
-        Reading noise per component, m/s^2.
-
-    Returns
-    -------
-    ndarray, shape (6, 6)
-        s^-4, components in :data:`TRIU` order; body axes, constant in time.
-    """
-    rho = check_arms(arms)
-    g = np.zeros((6, 12))
-    for k in range(4):
-        for ax in range(3):
-            d = np.zeros((3, 3))  # dD for a unit error of newtonmeter k, axis ax
-            if k:
-                d[ax, k - 1] = 1.0
-            else:
-                d[ax, :] = -1.0
-            g[:, 3 * k + ax] = -sym(d / rho)[TRIU]
-    return sigma**2 * g @ g.T
 
 
 def unknown_scales(problem: Problem, free: NDArray, u_sd: NDArray
@@ -343,33 +108,6 @@ def unknown_scales(problem: Problem, free: NDArray, u_sd: NDArray
     prior = np.concatenate([(sc[:len(free)] / tol_c) ** 2, np.zeros(3), (U_SCALE / u_sd) ** 2])
     return sc, prior
 
-
-def estimate_reading_noise(problem: Problem, ep: Epochs, theta: NDArray) -> float:
-    """The readings' sigma (m/s^2) from the white part of the Laplace residual at theta.
-
-    ``var e1 = 2 sigma^2 sum 1/rho_i^2`` (module docstring); ``ep`` the measured samples.
-    """
-    e1 = problem.residuals(ep, theta)[:, 0]
-    inv = 1.0 / effective_arms(problem, problem.split(theta)[1])
-    return white_noise_rms(e1) / np.sqrt(2.0 * np.sum(inv**2))
-
-
-def noise_model(problem: Problem, theta: NDArray, reading_noise: float, h: float,
-                order: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The tensor rows' whitening and the walk's step covariance at theta.
-
-    Returns
-    -------
-    lw : ndarray, shape (6, 6)
-        Lower Cholesky factor of the inverse tensor noise covariance: rows ``L' r``.
-    q : ndarray, shape (3, 3)
-        Covariance of one sample's step of the walk, s^-2.
-    """
-    arms = effective_arms(problem, problem.split(theta)[1])
-    # Whitening: L L' = R^-1, rows L' r; constant over the record (body axes).
-    lw = np.linalg.cholesky(np.linalg.inv(tensor_noise_covariance(arms, reading_noise)))
-    q = rate_noise_covariance(arms, reading_noise) * h * h * walk_step_factor(order)
-    return lw, q
 
 
 def tensor_rows(problem: Problem, ep: Epochs, theta: NDArray, free: NDArray, sc: NDArray,
@@ -431,14 +169,6 @@ def tensor_rows(problem: Problem, ep: Epochs, theta: NDArray, free: NDArray, sc:
     rw = -r @ lw
     return r, rw, jw, jt
 
-
-def effective_arms(problem: Problem, c: NDArray) -> NDArray[np.float64]:
-    """What the readings' differences are divided by in the corrected N, m (3,).
-
-    The error model's :meth:`~gradnav.model.errormodels.ErrorModel.effective_arms`: the arm
-    model's ``N_c = D (1/rho* + d)`` rescales, the bias model's ``N_c = D / rho* - B`` does not.
-    """
-    return problem.model.effective_arms(c)
 
 
 @dataclass
@@ -620,22 +350,6 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     return SmoothResult(theta, walk, mat, cov, float(reading_noise), rms, iterations,
                         converged, u)
 
-
-def bridge_step_var(bridges, n: int) -> NDArray[np.float64] | None:
-    """Extra variance of the walk's steps across bridged gaps, s^-2, shape (n - 1, 3).
-
-    A bridge's estimated error of omega* (:attr:`gradnav.model.quadrature.Bridge.added_error`,
-    its first three components) spread evenly over the ``count + 1`` steps from the last
-    sample before the gap to the first after it; None without bridges.
-    """
-    if not bridges:
-        return None
-    var = np.zeros((n - 1, 3))
-    for b in bridges:
-        lo, hi = max(b.first - 1, 0), min(b.first + b.count, n - 1)
-        if hi > lo:
-            var[lo:hi] += np.asarray(b.added_error[:3]) ** 2 / (hi - lo)
-    return var
 
 
 class Smoothed(Method):

@@ -18,9 +18,14 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from threadpoolctl import threadpool_limits
+
+from gradnav.bus.navframes import NavEncoder
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
+from gradnav.bus.receiver import Receiver
 from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.navigator import feed_events
+from gradnav.live.online import OnlineNavigator
 from gradnav.solution import NavSolution
 
 if TYPE_CHECKING:
@@ -39,8 +44,6 @@ def single_threaded_blas():
     threads only add their hand-offs, ~6x the work on a loaded two-core machine
     (measured on a QR and a triangular solve of that size).
     """
-    from threadpoolctl import threadpool_limits
-
     return threadpool_limits(limits=1, user_api="blas")
 
 
@@ -62,9 +65,6 @@ class BusNavigator:
     def __init__(self, bus: can.BusABC, config: NavConfig,
                  profile: FrameProfile | str = DEFAULT,
                  rate_hz: float = DEFAULT_RATE_HZ) -> None:
-        from gradnav.bus.navframes import NavEncoder
-        from gradnav.bus.receiver import Receiver
-        from gradnav.live.online import OnlineNavigator
 
         if not rate_hz > 0:
             raise ValueError(f"rate_hz: must be positive, got {rate_hz}")

@@ -7,9 +7,9 @@ length, and at the end of a record gives the ``smoothed`` method's estimate
 The model is the smoothed fit's, unchanged: at every measured sample k the six
 whitened tensor components (:func:`gradnav.estimation.smoother.tensor_rows`, the same whitening,
 Jacobians and priors), and the rate walk ``W(t_(k+1)) = W(t_k) + d_k``,
-``d_k ~ N(0, Q)`` (Q from :func:`~gradnav.estimation.smoother.noise_model`, plus a bridge's
+``d_k ~ N(0, Q)`` (Q from :func:`~gradnav.estimation.noise.noise_model`, plus a bridge's
 estimated error spread over the steps across its gap, as
-:func:`~gradnav.estimation.smoother.bridge_step_var` does). The state is
+:func:`~gradnav.estimation.noise.bridge_step_var` does). The state is
 ``x = (W_k, Delta omega0, c, delta, u)``: the walk at the current sample, the
 constants, the rotation vector of the correction of C* = C(t0) in body axes at t0, and
 the anomaly coordinates the smoothed fit would estimate. Its information is kept as an
@@ -17,14 +17,15 @@ upper-triangular ``[R | z]`` (:class:`WalkSRIF`, Bierman's SRIF): each sample is
 Householder QR of R, the walk's step rows and the sample's six rows, which eliminates
 ``W_(k-1)``, so R stays (3 + p) x (3 + p). For a linear problem the constants and
 ``W_n`` this gives at the last sample *are* the batch smoother's
-(:func:`gradnav.estimation.smoother.solve_linear`; tests/test_online.py checks it to rounding):
+(:func:`gradnav.estimation.linear.solve_linear`; tests/test_online.py checks it to rounding):
 the filter's marginal of a constant after the last sample is the smoother's.
 
 Start-up (status INITIALISING): the first ``init_s`` seconds are buffered and the batch
 ``whole_record`` and ``smoothed`` methods run on them (a
-:class:`~gradnav.estimation.methods.MethodContext` over the buffer), which gives the branch, the reading noise and a linearization point
-(Delta omega0, c, C*, the 10-s MAP). If they refuse, the buffer grows (x2) up to
-``max_init_s``; then the status is FAULT with the reason. The buffered samples then go
+:class:`~gradnav.estimation.methods.MethodContext` over the buffer), which gives the
+branch, the reading noise and a linearization point (Delta omega0, c, C*, the 10-s MAP).
+If they refuse, the buffer grows (x2) up to ``max_init_s``; then the status is FAULT
+with the reason. The buffered samples then go
 through the filter, linearized at that point, and the buffer is dropped.
 
 Nonlinearity: after the start-up every block of ``block`` samples is linearized at the
@@ -85,14 +86,8 @@ from gradnav.estimation.matching import Epochs, Problem
 from gradnav.estimation.methods import MethodContext, WholeRecord, method_sigma
 from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.navigator import FROZEN_RUN
-from gradnav.estimation.smoother import (
-    W_SCALE,
-    Smoothed,
-    estimate_reading_noise,
-    noise_model,
-    tensor_rows,
-    unknown_scales,
-)
+from gradnav.estimation.noise import estimate_reading_noise, noise_model
+from gradnav.estimation.smoother import W_SCALE, Smoothed, tensor_rows, unknown_scales
 from gradnav.exceptions import EstimationRefused, InputError
 from gradnav.model.errormodels import corrected
 from gradnav.model.kinematics import integrate_attitude_steps
@@ -123,7 +118,7 @@ _LOOKBACK = 2 * MAX_BRIDGE_WIDTH  # readings kept behind the integrator, for bri
 
 
 class WalkSRIF:
-    """Square-root information filter of :func:`~gradnav.estimation.smoother.solve_linear`.
+    """Square-root information filter of :func:`~gradnav.estimation.linear.solve_linear`.
 
     Minimizes ``sum_k |r_k - Jw_k w_k - Jt_k theta|^2 + sum_k |w_(k+1) - w_k - m_k|^2_(Q_k^-1)
     + sum_i P_i (theta_now_i + theta_i)^2`` with ``w_0 = 0``, one sample at a time:
@@ -639,7 +634,7 @@ class OnlineNavigator:
         if self._status == NavStatus.INITIALISING:
             self._bridges.append(info)
         # the walk's steps from the sample before the gap to the one after it
-        # (gradnav.estimation.smoother.bridge_step_var)
+        # (gradnav.estimation.noise.bridge_step_var)
         lo_s, hi_s = max(first - 1, 0), first + count
         var = np.asarray(info.added_error[:3]) ** 2 / (hi_s - lo_s)
         for j in range(lo_s, hi_s):

@@ -52,7 +52,7 @@ from functools import cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from gradnav.model.quadrature import half_width
+from gradnav.model.quadrature import half_width, integrate, partial_weights
 
 VARIANTS = ("taylor", "increments", "panov")
 PANOV_W3_COEFF = 16 / 15
@@ -169,8 +169,6 @@ def _step_series(a_h: NDArray, s: int) -> NDArray[np.float64]:
 
 
 def _step_taylor(a: NDArray, h: float, s: int) -> NDArray[np.float64]:
-    from gradnav.model.quadrature import partial_weights
-
     taus = np.arange(2 * s + 1) - s
     w_nodes = np.einsum("tk,bki->bti", taus[:, None] ** np.arange(a.shape[1]), a)
     wq = _pure(w_nodes)  # (b, 2s+1, 4)
@@ -279,7 +277,6 @@ def integrate_attitude(
     idx = 2 * s * np.arange(nb)[:, None] + np.arange(2 * s + 1)
     blocks = wd[idx]
     # omega at the step starts: Newton–Cotes, sequentially (same as gradnav.model.quadrature)
-    from gradnav.model.quadrature import integrate
 
     omega_nodes = integrate(wd[: 2 * s * nb + 1], h, omega0, order)
     a = taylor_coefficients(blocks, omega_nodes[: 2 * s * nb : 2 * s], 0, h, s)
@@ -418,7 +415,6 @@ def integrate_attitude_steps(
     Python floats. Parameters and result as :func:`integrate_attitude`.
     """
     wd, s, n = _checked(omega_dot, order, variant)
-    from gradnav.model.quadrature import integrate
 
     nb = (n - 1) // (2 * s)
     idx = 2 * s * np.arange(nb)[:, None] + np.arange(2 * s + 1)

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
+from gradnav.attitude import check_rotation
 from gradnav.exceptions import BranchError
 
 BRANCH_SIGNS = np.array([np.diag(d) for d in ([1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1])],
@@ -191,8 +192,6 @@ def resolve_branch(
     up = np.einsum("nbj,nj->nb", c_t[:, :, 2, :], f0).mean(axis=0)
     rms = np.full(4, np.inf)
     if hint is not None:
-        from gradnav.attitude import check_rotation
-
         h = check_rotation(hint, "branch hint")
         err = [Rotation.from_matrix(c @ h.T).magnitude() for c in cand]
         i = int(np.argmin(err))

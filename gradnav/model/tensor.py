@@ -8,6 +8,10 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+#: Index of the six upper-triangle components of a symmetric 3x3 tensor (row-major):
+#: xx, xy, xz, yy, yz, zz.
+TRIU = np.triu_indices(3)
+
 
 def skew(v: ArrayLike) -> NDArray[np.float64]:
     """Phi(v): the skew matrix with ``Phi(v) @ p == cross(v, p)``.

@@ -6,16 +6,25 @@ import argparse
 import time
 from pathlib import Path
 
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeRemainingColumn,
+)
+
 from gradnav.cliutil import count, positive_float
+from gradnav.exceptions import InputError, ScenarioError
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the ``campaign`` subcommand to ``subparsers``."""
-    from testbed.campaign.runner import parse_vary
+    # start-up: imported only when this command's parser is built
+    from testbed.campaign.grid import parse_vary
 
     def vary(text: str):
-        from gradnav.exceptions import InputError
-
         try:
             return parse_vary(text)
         except InputError as exc:
@@ -49,17 +58,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Run or resume the campaign; print the summary."""
-    from rich.console import Console
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeRemainingColumn,
-    )
-
-    from gradnav.exceptions import ScenarioError
-    from testbed.campaign.runner import Campaign, check_varies, run_campaign
+    # start-up: imported when the command runs, not when the parser is built
+    from testbed.campaign.grid import Campaign, check_varies
+    from testbed.campaign.runner import run_campaign
     from testbed.commands.campaign_report import report
 
     if not args.scenario.is_file():

@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from rich.console import Console
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the ``campaign-report`` subcommand to ``subparsers``."""
@@ -22,17 +24,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def report(directory: Path, console, json_path: Path | None = None) -> list[dict]:
     """Print the summary of ``directory``, write its plots (and JSON); return the rows."""
-    from testbed.campaign import runner as campaign
+    # start-up: imported when the command runs, not when the parser is built
+    from testbed.campaign import store, summary
 
-    df = campaign.read_rows(directory)
-    spec = json.loads((directory / campaign.SPEC_FILE).read_text())
-    rows = campaign.summarize(df)
+    df = store.read_rows(directory)
+    spec = json.loads((directory / store.SPEC_FILE).read_text())
+    rows = summary.summarize(df)
     n_ok = int((df["status"] == "ok").sum())
-    campaign.format_summary(rows, console, f"{Path(spec['scenario']).name}: {n_ok} runs ok, "
+    summary.format_summary(rows, console, f"{Path(spec['scenario']).name}: {n_ok} runs ok, "
                             f"{len(df) - n_ok} failed")
     for reason, count in df.loc[df["status"] != "ok", "error"].value_counts().items():
         console.print(f"failed ×{count}: {reason}", markup=False)
-    plots = campaign.write_plots(df, directory, spec)
+    plots = summary.write_plots(df, directory, spec)
     if plots:
         console.print(f"plots: {', '.join(str(p) for p in plots)}")
     if json_path is not None:
@@ -42,8 +45,7 @@ def report(directory: Path, console, json_path: Path | None = None) -> list[dict
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary."""
-    from rich.console import Console
-
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.record import check_output_file
 
     if args.json is not None:

@@ -32,6 +32,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args) -> int:
     """Print T_J (or the plugin configuration)."""
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.exceptions import InputError
     from testbed.world.field import make_field
 
@@ -41,6 +42,7 @@ def run(args) -> int:
         raise InputError("--height: must be finite")
     fld = make_field(np.radians(args.latitude), args.height, args.model, args.ellipsoid)
     if args.mjcf:
+        # start-up: imported when the command runs, not when the parser is built
         from testbed.world.simulation import plugin_config
 
         for key, value in plugin_config(fld).items():

@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+import tempfile
 from pathlib import Path
+
+from rich.console import Console
 
 from gradnav.cliutil import add_bus_arguments, bus_config, positive_float, seed
 from gradnav.exceptions import BusError
@@ -23,6 +27,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument("scenario", type=Path, metavar="SCENARIO.xml")
     add_bus_arguments(p)
+    # start-up: imported only when this command's parser is built
     from gradnav.bus.profiles import add_profile_argument
 
     add_profile_argument(p)
@@ -32,6 +37,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--report", type=Path, metavar="DIR",
                    help="write report.json, the traffic log and the plots here")
     p.add_argument("--quiet", action="store_true", help="no live progress")
+    # start-up: imported only when this command's parser is built
     from testbed.hil.loop import DUTS
 
     p.add_argument("--dut", choices=DUTS, default="builtin",
@@ -39,10 +45,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    "(builtin, the default; its own process on SocketCAN), any other process "
                    "that speaks the DBC's navigator frames (external), or none; exit status "
                    "3 when it gave no answer with an attitude")
+    # start-up: imported only when this command's parser is built
     from gradnav.live.navigate import DEFAULT_RATE_HZ
 
     p.add_argument("--nav-rate", type=positive_float, default=DEFAULT_RATE_HZ, metavar="HZ",
                    help="the rate the device under test answers at, Hz (default 10)")
+    # start-up: imported only when this command's parser is built
     from testbed.bus.faults import add_fault_argument
 
     add_fault_argument(p)
@@ -52,11 +60,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Run the HIL loop; print the table; write the report."""
-    import sys
-    import tempfile
-
-    from rich.console import Console
-
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.bus.profiles import profile_from_args
     from testbed.bus.faults import parse_faults
     from testbed.hil.loop import run_hil

@@ -52,6 +52,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def _simulate(args: argparse.Namespace) -> object:
+    # start-up: imported when the command runs, not when the parser is built
     from testbed.world.simulation import simulate
 
     return simulate(args.scenario, duration=args.duration, seed=args.seed, progress=True)

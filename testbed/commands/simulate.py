@@ -31,6 +31,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args) -> int:
     """Simulate and save."""
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.record import check_output_dir
     from testbed.world.simulation import simulate
 

@@ -84,6 +84,7 @@ def _direct(argv: list[str], timeout: float) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Run the command on this kernel's vcan0, or in the UML guest's."""
+    # start-up: imported when the command runs, not when the parser is built
     from gradnav.exceptions import BusError, InputError
     from testbed.socketcan_uml import UMLError, available_vcan, in_uml_guest, run_in_uml
 

@@ -39,17 +39,29 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import can
 import numpy as np
+import tomli_w
+from rich.live import Live
+from rich.table import Table
 
+from gradnav import __version__
+from gradnav.bus.navframes import NavDecoder
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
+from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.estimation.navconfig import load as load_config
+from gradnav.estimation.navigator import Navigator, feed_events
 from gradnav.exceptions import BusError, EstimationRefused, GradnavError, InputError
-from gradnav.live.navigate import DEFAULT_RATE_HZ
+from gradnav.live.navigate import DEFAULT_RATE_HZ, BusNavigator, single_threaded_blas
+from gradnav.record import NAV, TRUTH, read_npz, read_truth
+from testbed.bus.faults import injector_for
+from testbed.bus.streaming import stream
+from testbed.hil.dut import LiveScore
+from testbed.world.controllers import CONTROLLERS
+from testbed.world.live import LiveWorld
 
 if TYPE_CHECKING:
-    import can
-
     from testbed.world.controllers import Controller
-    from testbed.world.live import LiveWorld
 
 
 @dataclass
@@ -89,8 +101,6 @@ class _Display:
     """A live status line set: simulated time, frames, bus load, current estimates."""
 
     def __init__(self, console, title: str, total_s: float) -> None:
-        from rich.live import Live
-
         self.console, self.title, self.total_s = console, title, total_s
         self.fields: dict[str, str] = {}
         self._live = Live(self._render(), console=console, auto_refresh=False,
@@ -98,8 +108,6 @@ class _Display:
         self._next = 0.0
 
     def _render(self):
-        from rich.table import Table
-
         tab = Table(title=self.title, show_header=False, box=None)
         tab.add_column(style="bold")
         tab.add_column()
@@ -199,11 +207,6 @@ def run_hil(
     -------
     HilRun
     """
-    from gradnav import __version__
-    from testbed.bus.faults import injector_for
-    from testbed.world.controllers import CONTROLLERS
-    from testbed.world.live import LiveWorld
-
     if dut not in DUTS:
         raise InputError(f"--dut: {dut!r}: expected one of {', '.join(DUTS)}")
     if not nav_rate_hz > 0:
@@ -225,7 +228,6 @@ def run_hil(
     inj = injector_for(world.params["faults"], faults, seed=seed,
                        sample_step=world.sample_step, profile=profile)
     live = _Live(world, ctrl, profile, nav_rate_hz)
-    from gradnav.live.navigate import single_threaded_blas
 
     with single_threaded_blas():
         if interface == "virtual":
@@ -238,6 +240,7 @@ def run_hil(
     if inj is not None:
         inj.save(out / "run")
     live.save(out, dut)
+    # start-up: mujoco is heavy, imported only where it is used
     import mujoco
 
     meta = {
@@ -266,10 +269,7 @@ def run_hil(
 
 def _write_nav(run_dir: Path, world: LiveWorld) -> None:
     """``nav.toml`` before the first frame: the navigators read it as they start."""
-    import tomli_w
-
     run_dir.mkdir(parents=True, exist_ok=True)
-    from gradnav.record import NAV
 
     (run_dir / NAV).write_text("# What the navigator is told (never the truth): written by "
                                "testbed hil\n" + tomli_w.dumps(world.nav()))
@@ -288,8 +288,6 @@ class _Live:
 
     def __init__(self, world: LiveWorld, ctrl: Controller, profile: FrameProfile,
                  rate_hz: float) -> None:
-        from gradnav.bus.navframes import NavDecoder
-        from testbed.hil.dut import LiveScore
 
         self.world, self.ctrl, self.h = world, ctrl, world.sample_step
         self.decoder = NavDecoder(profile)
@@ -388,8 +386,6 @@ class _Live:
 
 def load_run(directory: str | Path) -> HilRun:
     """Read a HIL run's files back."""
-    from gradnav.record import TRUTH, read_npz, read_truth
-
     d = Path(directory)
     truth = read_truth(d / "run" / TRUTH)
     est = d / "estimate.json"
@@ -403,13 +399,6 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
              data_bitrate, traffic_log: bool, faults, live: _Live, dut: str,
              batch: bool) -> dict:
     """World, streamer and in-process device in a thread, batch navigator here."""
-    import can
-
-    from gradnav.bus.receiver import BusReader, Receiver
-    from gradnav.estimation.navconfig import load as load_config
-    from gradnav.estimation.navigator import Navigator, feed_events
-    from testbed.bus.streaming import stream
-
     cfg = load_config(out / "run" / "nav.toml")
     nav = Navigator(cfg) if batch else None
     rx = Receiver(profile, sample_step=world.sample_step, bitrate=bitrate,
@@ -418,8 +407,6 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
     rx_bus, tx_bus, score_bus = buses
     live.listen(score_bus, discard=tx_bus)
     if dut == "builtin":
-        from gradnav.live.navigate import BusNavigator
-
         dev_bus = can.Bus(interface="virtual", channel=channel, fd=profile.fd)
         buses.append(dev_bus)
         live.device = BusNavigator(dev_bus, cfg, profile, rate_hz=live.score.rate_hz)
@@ -495,8 +482,6 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
 
 
 def _write_estimate(out: Path, res) -> None:
-    from gradnav.record import TRUTH, read_truth
-
     truth = read_truth(out / "run" / TRUTH)
     (out / "estimate.json").write_text(json.dumps(res.to_dict(truth), indent=2) + "\n")
     np.savez(out / "history.npz", **res.history())
@@ -566,10 +551,6 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
                         console, bitrate, data_bitrate, faults, live: _Live, dut: str,
                         batch: bool) -> dict:
     """The navigators as their own processes on the bus; the world here, in real time."""
-    import can
-
-    from testbed.bus.streaming import stream
-
     gradnav = str(Path(sys.executable).with_name("gradnav"))
     bus_args = ["-i", interface, "-c", channel, "--profile", profile.name]
     nav_toml = str(out / "run" / "nav.toml")

@@ -13,10 +13,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
+from rich.table import Table
+from rich.text import Text
 
 from gradnav.attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
 from gradnav.bus.profiles import FrameProfile
+from gradnav.bus.receiver import Receiver, log_frames
+from gradnav.estimation.methods import METHODS
+from gradnav.estimation.navconfig import load as load_config
+from gradnav.model.errormodels import error_model
 from gradnav.model.orientation import average_rotations
+from gradnav.record import read_nav, read_npz
+from gradnav.samples import Sample
 
 if TYPE_CHECKING:
     from testbed.hil.loop import HilRun
@@ -39,9 +47,11 @@ EOTVOS = 1e-9
 
 
 def _plt():
+    # start-up: matplotlib is heavy, imported only where it is used
     import matplotlib
 
     matplotlib.use("Agg")  # files only, no display
+    # start-up: matplotlib is heavy, imported only where it is used
     import matplotlib.pyplot as plt
 
     plt.rcParams.update({"font.size": 10, "axes.grid": True, "grid.alpha": 0.3,
@@ -152,6 +162,7 @@ def convergence(path: Path, *, t: ArrayLike, delta_omega0_error: ArrayLike,
                 ax.annotate(f"data to\n{end:.0f} s", (sel.mean(), 0.02),
                             xycoords=("data", "axes fraction"), ha="center", va="bottom",
                             fontsize=8, color="0.3")
+    # start-up: matplotlib is heavy, imported only where it is used
     from matplotlib.ticker import MaxNLocator
 
     for ax in (ax1, ax2):
@@ -434,7 +445,6 @@ def results_rows(run: HilRun, method: str) -> list[tuple[str, str, str, str, str
     for i, axis in enumerate("xyz"):
         rows.append((f"Δω0 {axis} [s⁻¹]", f"{dw[i]:.4e}", f"{dw_true[i]:.4e}",
                      f"{err['delta_omega0'][i]:.1e}", fig("delta_omega0") if i == 0 else ""))
-    from gradnav.model.errormodels import error_model
 
     model = error_model(e["error_model"], _rho_star(run.directory))
     rows += [(q, est, true, error, fig(key) if key else "")
@@ -456,11 +466,6 @@ def results_rows(run: HilRun, method: str) -> list[tuple[str, str, str, str, str
 
 def print_table(run: HilRun, console) -> None:
     """The closing table: each estimate, its truth, its error, the paper's figure."""
-    from rich.table import Table
-    from rich.text import Text
-
-    from gradnav.estimation.methods import METHODS
-
     for method in run.estimate.get("methods", {}):
         title = METHODS.get(method).title or method
         tab = Table(title=f"{title}: {Path(run.meta['scenario']).name}, seed "
@@ -532,8 +537,6 @@ def health_series(log: Path, profile: FrameProfile | str, sample_step: float,
         ``t`` sample time s, ``bus_load`` (0..1 over each stretch of ``every`` samples),
         ``sample_rate`` Hz of sample time, ``missing`` and ``rejected`` cumulative.
     """
-    from gradnav.bus.receiver import Receiver, Sample, log_frames
-
     rx = Receiver(profile, sample_step=sample_step)
     rows = []
     for ev in rx.iter(log_frames(log)):
@@ -579,7 +582,6 @@ def write_plots(run: HilRun) -> list[Path]:
             averaged_azimuth=avg_a, whole_record=whole,
             title=f"Attitude error: single epochs and the running average of C* ({name})"))
         lam = h["paper.epoch_eigenvalues"]
-        from gradnav.estimation.navconfig import load as load_config
 
         ref = np.linalg.eigvalsh(load_config(d / "run" / "nav.toml").t_j)
         paths.append(eigen_gaps(
@@ -588,7 +590,6 @@ def write_plots(run: HilRun) -> list[Path]:
     if "paper.steps_t" in h:
         theta = h["paper.steps_theta"]
         dw_err = theta[:, :3] - tr["delta_omega0"]
-        from gradnav.model.errormodels import error_model
 
         model = error_model(e["error_model"], _rho_star(d))
         c_err = np.array([model.coefficient_errors(th[3:3 + model.n_params], tr)
@@ -605,8 +606,6 @@ def write_plots(run: HilRun) -> list[Path]:
             title=f"Convergence of the paper's linearize-and-refine matching ({name})"))
     live_file = d / "live.npz"
     if live_file.exists():
-        from gradnav.record import read_npz
-
         lv = read_npz(live_file)
         if len(lv.get("answer.t", ())) and np.isfinite(lv["answer.azimuth_arcmin"]).any():
             batch = {m: (x["vertical_arcsec"], x["azimuth_arcmin"])
@@ -635,6 +634,4 @@ def write_plots(run: HilRun) -> list[Path]:
 
 
 def _rho_star(d: Path) -> np.ndarray:
-    from gradnav.record import read_nav
-
     return np.asarray(read_nav(d / "run" / "nav.toml")["sensors"]["arms_m"])

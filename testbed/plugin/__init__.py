@@ -14,7 +14,9 @@ source tree, while the library it registers is the installed one.
 
 from __future__ import annotations
 
+import ctypes
 import re
+from importlib.metadata import distributions
 from pathlib import Path
 
 from gradnav.exceptions import PluginError
@@ -32,7 +34,6 @@ def _library() -> Path | None:
     """The first built ``libgradfield.so``: beside this file, else the installed one."""
     if LIBRARY.exists():
         return LIBRARY
-    from importlib.metadata import distributions
 
     rel = Path(*__name__.split("."), LIBRARY.name)
     for dist in distributions(name="gradnav"):
@@ -98,8 +99,8 @@ def register() -> str:
     global _loaded, _handle
     if _loaded is not None:
         return _loaded
-    import ctypes
 
+    # circular: `import mujoco` calls register() through the entry point
     import mujoco
 
     library = check_version(mujoco.__version__)
@@ -125,6 +126,7 @@ def load() -> str:
     PluginError
         If the plugin is missing or was built for a different MuJoCo version.
     """
+    # circular: `import mujoco` calls register() through the entry point
     import mujoco  # noqa: F401  (its import calls register() through the entry point)
 
     return register()

@@ -133,6 +133,7 @@ class World:
     control: Callable[[float], NDArray[np.float64]] | None = None
 
     def __post_init__(self) -> None:
+        # start-up: mujoco is heavy, imported only where it is used
         import mujoco
 
         model = self.model
@@ -261,6 +262,7 @@ class Prescribed(MotionLaw):
 
     def samples(self, world: World) -> Generator[NDArray[np.float64], None, truth.Trajectory]:
         """Integrate the truth, then read the sensors sample by sample (``mj_inverse``)."""
+        # start-up: mujoco is heavy, imported only where it is used
         import mujoco
 
         if world.control is not None:
@@ -333,6 +335,7 @@ class Dynamics(MotionLaw):
         A :attr:`World.control` torque (body axes, N m) adds to the wave torque at every
         RK4 stage, at the stage's own time.
         """
+        # start-up: mujoco is heavy, imported only where it is used
         import mujoco
 
         model, data = world.model, world.data
@@ -546,6 +549,7 @@ class CarriageForces:
         Called from the control callback, where M, qfrc_bias and qfrc_passive are
         current (actuator and constraint forces are not: scenarios have neither).
         """
+        # start-up: mujoco is heavy, imported only where it is used
         import mujoco
 
         mujoco.mj_fullM(self.model, data, self.full)

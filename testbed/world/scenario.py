@@ -72,6 +72,10 @@ import numpy as np
 from gradnav.earth import ELLIPSOIDS
 from gradnav.exceptions import InputError, ScenarioError
 from gradnav.model.errormodels import ERROR_MODELS
+from testbed import plugin
+from testbed.bus.faults import parse_faults
+from testbed.world.controllers import CONTROLLERS
+from testbed.world.motions import CARRIAGES, MOTIONS
 
 if TYPE_CHECKING:
     from gradnav.registry import Registry
@@ -156,9 +160,6 @@ def _fail(path: Path, what: str, why: str) -> ScenarioError:
 
 def _registries() -> dict[str, Registry]:
     """The scenario parameters that name a law, and the registry of each."""
-    from testbed.world.controllers import CONTROLLERS
-    from testbed.world.motions import CARRIAGES, MOTIONS
-
     return {"motion": MOTIONS, "carriage": CARRIAGES, "controller": CONTROLLERS}
 
 
@@ -220,8 +221,6 @@ def value_count(name: str) -> int | None:
 
     Looks in the table above and in every registered motion law's parameters.
     """
-    from testbed.world.motions import MOTIONS
-
     spec = _SCHEMA.get(name)
     if spec is None:
         for law_name in MOTIONS.names():
@@ -249,9 +248,9 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     ScenarioError
         One line naming the file, the element and the reason.
     """
+    # start-up: mujoco is heavy, imported only where it is used
     import mujoco
 
-    from testbed import plugin
 
     path = Path(path)
     if not path.is_file():
@@ -301,8 +300,6 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
         if key in _CHOICES and value is not None and value not in _CHOICES[key]:
             raise _fail(path, elem, f"must be one of {', '.join(_CHOICES[key])}, got {value!r}")
         if key == "faults" and value:
-            from testbed.bus.faults import parse_faults
-
             try:
                 parse_faults(value)
             except InputError as exc:

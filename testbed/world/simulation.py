@@ -16,8 +16,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from rich.progress import Progress
 from scipy.spatial.transform import Rotation
 
+from gradnav import __version__
 from gradnav.attitude import ARCSEC
 from gradnav.bus import frames
 from gradnav.estimation.navconfig import NavConfig, phases_for
@@ -68,6 +70,7 @@ def scenario_field(sc: scenario.Scenario, seed: int) -> Field:
 
 def compile_model(sc: scenario.Scenario, fld: Field):
     """Fill the plugin configuration from ``fld`` and compile; returns (model, data)."""
+    # start-up: mujoco is heavy, imported only where it is used
     import mujoco
 
     (inst,) = [p for p in sc.spec.plugins if p.plugin_name == "gradnav.gradfield"]
@@ -89,6 +92,7 @@ def compile_model(sc: scenario.Scenario, fld: Field):
 
 def _ball(model) -> int:
     """The id of the model's one ball joint (the pivot)."""
+    # start-up: mujoco is heavy, imported only where it is used
     import mujoco
 
     return int(np.flatnonzero(model.jnt_type == mujoco.mjtJoint.mjJNT_BALL)[0])
@@ -103,6 +107,7 @@ def _check_geometry(sc: scenario.Scenario, model) -> None:
     unrotated body in the world whose three slides run along x, y, z (the pivot's
     world displacement), and it carries the ball-jointed body.
     """
+    # start-up: mujoco is heavy, imported only where it is used
     import mujoco
 
     def fail(elem: str, why: str) -> scenario.ScenarioError:
@@ -165,6 +170,7 @@ def _arms(model) -> NDArray[np.float64]:
 
 
 def _sites(model) -> list[int]:
+    # start-up: mujoco is heavy, imported only where it is used
     import mujoco
 
     return [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, s) for s in scenario.SITES]
@@ -203,8 +209,6 @@ def simulate(
     run = Prepared.of(scenario_path, duration, seed, ideal, overrides)
     bar = None
     if progress is True:
-        from rich.progress import Progress
-
         bar = Progress(transient=True)
         task = bar.add_task(f"simulating {run.path.name}", total=len(run.t))
         bar.start()
@@ -352,6 +356,7 @@ class Prepared:
     def record(self, readings: NDArray[np.float64], saturated: NDArray[np.bool_],
                traj) -> RunRecord:
         """The run's record from the measured readings (n, 4, 3) and the trajectory."""
+        # start-up: mujoco is heavy, imported only where it is used
         import mujoco
 
         path, p, t, world = self.path, self.sc.params, self.t, self.world
@@ -393,7 +398,6 @@ class Prepared:
             "noise_std": np.float64(errs.noise_std),
         }
         nav = self.nav(omega[0], mat_je[0])
-        from gradnav import __version__
 
         meta = {
             "scenario": str(path),
