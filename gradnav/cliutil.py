@@ -81,13 +81,16 @@ def bus_config(args: argparse.Namespace) -> dict | None:
     return cfg if cfg.get("interface") else None
 
 
-def open_bus(args: argparse.Namespace, **kwargs: object):
+def open_bus(args: argparse.Namespace, profile=None, **kwargs: object):
     """Open the bus named by python-can's bus options in ``args``.
 
     Parameters
     ----------
     args : argparse.Namespace
         Parsed by a parser that got :func:`add_bus_arguments`.
+    profile : gradnav.bus.profiles.FrameProfile, optional
+        The frames it will carry: a CAN FD profile opens it FD-capable, ``--fd`` given
+        or not.
     **kwargs
         Extra ``can.Bus`` options.
 
@@ -106,6 +109,8 @@ def open_bus(args: argparse.Namespace, **kwargs: object):
         raise BusError("no CAN interface: give -i/-c, set CAN_INTERFACE/CAN_CHANNEL or "
                        "write python-can's config file")
     where = f"interface {cfg['interface']!r}, channel {cfg.get('channel')!r}"
+    if profile is not None and profile.fd:
+        kwargs.setdefault("fd", True)
     try:
         return can.cli.create_bus_from_namespace(args, **kwargs)
     except (argparse.ArgumentError, can.CanError, OSError) as exc:

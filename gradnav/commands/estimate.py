@@ -166,8 +166,7 @@ def _run_bus(args, rx, nav) -> None:
     from gradnav.bus.receiver import BusReader
     from gradnav.estimation.navigator import feed_events
 
-    # an FD profile needs an FD-capable bus, --fd given or not
-    bus = open_bus(args, **({"fd": True} if rx.profile.fd else {}))
+    bus = open_bus(args, rx.profile)
     try:
         with BusReader(bus, rx) as reader:
             # A line a supervising process can wait for: frames from now on are received.

@@ -160,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
     # The bus before the live table: a bus that does not open is one line, not a table
     # of zeros.
     # (an FD profile needs an FD-capable bus, --fd given or not)
-    bus = open_bus(args, **({"fd": True} if profile.fd else {})) if args.log is None else None
+    bus = open_bus(args, profile) if args.log is None else None
     console = Console()
     rates = _Rates()
     source = str(args.log) if args.log is not None else str(bus.channel_info)

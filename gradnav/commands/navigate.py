@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.json)
     cfg = load(args.nav)
     profile = profile_from_args(args)
-    bus = open_bus(args, **({"fd": True} if profile.fd else {}))
+    bus = open_bus(args, profile)
     try:
         dev = BusNavigator(bus, cfg, profile, rate_hz=args.rate)
         every = max(1, round(args.rate))

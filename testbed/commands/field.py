@@ -8,6 +8,8 @@ import json
 import numpy as np
 
 from gradnav.earth import ELLIPSOIDS
+from gradnav.exceptions import InputError
+from testbed.world.field import MODELS, make_field
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -21,7 +23,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="geodetic latitude, degrees")
     p.add_argument("--height", type=float, required=True, metavar="M",
                    help="height above the ellipsoid, m")
-    p.add_argument("--model", choices=("paper", "ellipsoid"), default="paper",
+    p.add_argument("--model", choices=tuple(MODELS), default="paper",
                    help="(7.1) of the paper, or the exact normal field (default: paper)")
     p.add_argument("--ellipsoid", choices=ELLIPSOIDS, default="GRS80")
     p.add_argument("--mjcf", action="store_true",
@@ -32,10 +34,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args) -> int:
     """Print T_J (or the plugin configuration)."""
-    # start-up: imported when the command runs, not when the parser is built
-    from gradnav.exceptions import InputError
-    from testbed.world.field import make_field
-
     if not -90 <= args.latitude <= 90:
         raise InputError(f"--latitude: must be within [-90, 90] degrees, got {args.latitude}")
     if not np.isfinite(args.height):

@@ -85,8 +85,7 @@ def run(args: argparse.Namespace) -> int:
     pace = args.pace if args.pace is not None else default_pace(interface)
 
     # The bus first: a bus that does not open must fail before the simulation, not after.
-    # an FD profile needs an FD-capable bus, --fd given or not
-    bus = open_bus(args, **({"fd": True} if fd else {}))
+    bus = open_bus(args, profile)
     try:
         sim = _simulate(args)
         sf = np.asarray(sim.specific_force, dtype=np.float64)

@@ -33,13 +33,14 @@ def run(args) -> int:
     """Simulate and save."""
     # start-up: imported when the command runs, not when the parser is built
     from gradnav.record import check_output_dir
+    from testbed.world.controllers import CONTROLLERS
     from testbed.world.simulation import simulate
 
     check_output_dir(args.out)  # before the simulation, not after it
     r = simulate(args.scenario, args.duration, args.seed, args.ideal, not args.quiet)
     out = r.save(args.out)
     print(f"{len(r.t)} samples ({r.t[-1]:.2f} s at {r.sample_step} s) written to {out}/")
-    if r.meta["controller"] != "none":
+    if CONTROLLERS.get(r.meta["controller"]).acts:
         print(f"note: {args.scenario}: its controller {r.meta['controller']!r} acts on a "
               "navigator's answers; simulated open loop (testbed hil closes the loop)",
               file=sys.stderr)

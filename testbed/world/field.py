@@ -23,8 +23,6 @@ from numpy.typing import NDArray
 
 from gradnav.earth import earth_rate_j, ellipsoid, normal_gravity, normal_tensor_71
 
-MODELS = ("paper", "ellipsoid")
-
 # Step of the difference stencil. boule's potential carries ~1e-5 m^2/s^2 of rounding
 # noise (its Cartesian to ellipsoidal-harmonic conversion), so small steps amplify it
 # (0.1 E at 400 m); the closed form is harmonic well below the surface and varies on the
@@ -102,6 +100,10 @@ def ellipsoid_tensor(
     return tensor
 
 
+#: The normal field models, by name: ``f(latitude, height, ellipsoid_name) -> T_J°``.
+MODELS = {"paper": normal_tensor_71, "ellipsoid": ellipsoid_tensor}
+
+
 def normal_tensor(
     latitude: float, height: float, model: str = "paper", ellipsoid_name: str = "GRS80"
 ) -> NDArray[np.float64]:
@@ -110,13 +112,11 @@ def normal_tensor(
     Raises
     ------
     ValueError
-        If ``model`` is not ``"paper"`` or ``"ellipsoid"``.
+        If ``model`` is not one of :data:`MODELS`.
     """
-    if model == "paper":
-        return normal_tensor_71(latitude, height, ellipsoid_name)
-    if model == "ellipsoid":
-        return ellipsoid_tensor(latitude, height, ellipsoid_name)
-    raise ValueError(f"field model must be one of {', '.join(MODELS)}, got {model!r}")
+    if model not in MODELS:
+        raise ValueError(f"field model must be one of {', '.join(MODELS)}, got {model!r}")
+    return MODELS[model](latitude, height, ellipsoid_name)
 
 
 def random_anomaly(u_max: float, rng: np.random.Generator) -> NDArray[np.float64]:

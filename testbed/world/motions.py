@@ -418,6 +418,8 @@ class Carriage:
 
     #: The law's own scenario parameters, beyond testbed.world.scenario's.
     PARAMS: ClassVar[Mapping[str, ParamSpec]] = {}
+    #: Whether the pivot moves (the model then needs the carriage's three slides).
+    moves: ClassVar[bool] = True
 
     def __init__(self, params: Mapping[str, Any]) -> None:
         self.params = params
@@ -440,6 +442,8 @@ class Carriage:
 
 class Still(Carriage):
     """The pivot at rest on the Earth (a rig, a vehicle standing)."""
+
+    moves = False
 
     def translation(self, t):
         """Zero displacement."""

@@ -75,6 +75,7 @@ from gradnav.model.errormodels import ERROR_MODELS
 from testbed import plugin
 from testbed.bus.faults import parse_faults
 from testbed.world.controllers import CONTROLLERS
+from testbed.world.field import MODELS as FIELD_MODELS
 from testbed.world.motions import CARRIAGES, MOTIONS
 
 if TYPE_CHECKING:
@@ -116,7 +117,7 @@ _SCHEMA: dict[str, tuple[str, int | None, Any]] = {
     "faults": ("text", None, ""),
 }
 _CHOICES = {
-    "field_model": ("paper", "ellipsoid"),
+    "field_model": tuple(FIELD_MODELS),
     "ellipsoid": ELLIPSOIDS,
     "anomaly_known": ("yes", "no"),
 }
@@ -351,7 +352,7 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     if balls != 1 or balls + slides != len(kinds):
         raise _fail(path, "<joint>", "the model must have exactly one ball joint (the pivot) "
                     "and no other joints than a carriage's three slides")
-    moving = params["carriage"] != "none"
+    moving = CARRIAGES.get(params["carriage"]).moves
     if slides != (3 if moving else 0):
         raise _fail(path, "<joint>", f"carriage {params['carriage']!r} needs "
                     f"{'three slide joints (the carriage)' if moving else 'no slide joint'}, "
