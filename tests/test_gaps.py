@@ -120,7 +120,7 @@ def test_a_frozen_newtonmeter_is_excluded_from_its_first_repeat(world):
     assert still.lost_samples == 0 and FROZEN_RUN < 40
 
 
-def test_a_gap_at_the_end_is_cut_and_one_at_the_start_extrapolated(world):
+def test_a_gap_at_the_end_is_cut_and_one_at_the_start_begins_the_record_after_it(world):
     run, cfg, clean, _, _ = world
     nav = Navigator(cfg)
     nav.push_many(run.t[:3000], run.specific_force[:3000])
@@ -129,11 +129,19 @@ def test_a_gap_at_the_end_is_cut_and_one_at_the_start_extrapolated(world):
     assert res.n_samples == 3000 and res.health["cut_at_end"] == 5
     nav.push_many(run.t[3005:3100], run.specific_force[3005:3100])  # result() changed nothing
     assert nav.result().n_samples == 3100 and nav.lost_samples == 5
+    # sample 0 lost: extrapolating 3 samples adds ~3e-10 s^-1 to omega*, more than the
+    # batch methods carry; the record starts at sample 3, the rate there from the data
     lead = Navigator(cfg)
     lead.push_gap(3)
     lead.push_many(run.t[3:], run.specific_force[3:])
     r = lead.result()
-    assert r.health["bridged"]["one_sided"] == 1 and r.refused == {}
+    assert r.health["bridged"]["one_sided"] == 0 and r.refused == {}
+    assert r.health["parts"] == [{"first": 3, "samples": len(run.t) - 3, "after": ""}]
+    assert r.n_samples == len(run.t) - 3 and r.last_index == len(run.t) - 1
+    e, sig = r.errors(run.truth)["smoothed"], r.methods["smoothed"].sigma
+    assert e["vertical_arcsec"] < 3 * sig["vertical_arcsec"]
+    assert abs(e["azimuth_arcmin"]) < 3 * sig["azimuth_arcmin"]
+    assert np.all(np.abs(e["delta_omega0"]) < 3 * sig["delta_omega0"])
 
 
 @pytest.mark.slow

@@ -11,7 +11,8 @@ from gradnav.attitude import azimuth_error_arcmin, vertical_error_arcsec
 from gradnav.estimation.linear import solve_linear
 from gradnav.estimation.navconfig import from_dict
 from gradnav.estimation.navigator import estimate
-from gradnav.live.online import MAX_GAP, OnlineNavigator, WalkSRIF
+from gradnav.estimation.timeline import MAX_BRIDGE_WIDTH
+from gradnav.live.online import OnlineNavigator, WalkSRIF
 from gradnav.solution import NavStatus
 
 
@@ -275,37 +276,82 @@ def test_a_frozen_newtonmeter_is_missing_measurements(records):
     assert abs(azimuth_error_arcmin(nav.mat_je, b.mat_je)) < 0.5 * b.sigma["azimuth_arcmin"]
 
 
-def test_what_cannot_be_bridged_is_a_fault_with_its_reason(records):
+def _within(nav, truth, k=3.0):
+    sig, c = nav.sigma(), truth["mat_je"][nav.sample]
+    return (vertical_error_arcsec(nav.mat_je, c) < k * sig["vertical_arcsec"]
+            and abs(azimuth_error_arcmin(nav.mat_je, c)) < k * sig["azimuth_arcmin"])
+
+
+def test_what_cannot_be_bridged_splits_and_the_navigator_starts_again(records):
     run = records[0][0]
     cfg = from_dict(run.nav, "run.nav")
     t, f = run.t, run.specific_force
-    # one gap reported longer than MAX_GAP
+    # one gap longer than any bridge: initialising again, saying why, with the constants
     nav = OnlineNavigator(cfg)
     nav.push_many(t[:1500], f[:1500])
-    nav.push_gap(MAX_GAP + 1)
-    assert nav.status == NavStatus.FAULT == nav.solution().status
-    assert f"a gap of {MAX_GAP + 1} samples at sample 1500" in nav.health["fault"]
-    k = 1500 + MAX_GAP + 1
-    nav.push_many(t[k:k + 10], f[k:k + 10])  # counted, nothing more
-    assert nav.n_samples == k + 10 and nav.status == NavStatus.FAULT
-    # many short gaps in a row, longer than MAX_GAP in all
+    theta = nav.theta
+    nav.push_gap(MAX_BRIDGE_WIDTH + 1)
+    assert nav.status == NavStatus.INITIALISING == nav.solution().status
+    assert not nav.solution().has_attitude
+    why = nav.health["status_reason"]
+    assert why.startswith(f"re-initialising after {MAX_BRIDGE_WIDTH + 1} samples missing "
+                          "from sample 1500") and "longer than a bridge covers" in why
+    k = 1500 + MAX_BRIDGE_WIDTH + 1
+    nav.push_many(t[k:k + 250], f[k:k + 250])  # fewer than the re-initialisation takes
+    assert nav.status == NavStatus.INITIALISING and nav.n_samples == k + 250
+    nav.push_many(t[k + 250:k + 2000], f[k + 250:k + 2000])
+    assert nav.status == NavStatus.ALIGNING and nav.health["starts"] == 2
+    assert nav.sample > k + 1900 and _within(nav, run.truth)
+    # what stays constant was carried: rho as well known as before the gap, or better
+    cov = nav.covariance
+    assert np.all(np.sqrt(np.diag(cov)[3:6]) < 2e-9)
+    np.testing.assert_allclose(nav.theta[3:6], theta[3:6], atol=5e-9)
+    assert nav.health["split_count"] == 1 and nav.health["fault"] is None
+    # many short gaps in a row, longer than a bridge covers in all: one split
     nav = OnlineNavigator(cfg)
     nav.push_many(t[:1500], f[:1500])
-    for _ in range(MAX_GAP):
+    for _ in range(MAX_BRIDGE_WIDTH):
         nav.push_gap(1)
-    assert nav.status == NavStatus.ALIGNING
     nav.push_gap(1, "invalid", (0,))
-    assert nav.status == NavStatus.FAULT
-    assert f"samples missing for {MAX_GAP + 1} samples" in nav.fault
-    assert nav.health["missing_by_kind"] == {"lost": MAX_GAP, "invalid": 1}
-    # a newtonmeter frozen for longer than that
+    nav.push_many(t[2501:2700], f[2501:2700])
+    assert nav.status == NavStatus.INITIALISING
+    assert nav.health["missing_by_kind"] == {"lost": MAX_BRIDGE_WIDTH, "invalid": 1}
+    assert nav.health["split_count"] == 1
+    # a newtonmeter frozen for longer: FAULT while it lasts, naming it
     g = f[:3000].copy()
-    g[1001:, 0] = g[1000, 0]
+    g[1001:2500, 0] = g[1000, 0]
     nav = OnlineNavigator(cfg)
-    nav.push_many(t[:3000], g)
-    assert nav.status == NavStatus.FAULT
-    assert nav.fault.startswith("newtonmeter 0 frozen for")
+    nav.push_many(t[:2400], g[:2400])
+    assert nav.status == NavStatus.FAULT and nav.fault.startswith("newtonmeter 0 frozen")
     assert nav.health["frozen_now"] == [0] == nav.health["frozen_newtonmeters"]
+    nav.push_many(t[2400:3000], g[2400:3000])
+    assert nav.status == NavStatus.ALIGNING and nav.health["frozen_now"] == []
+    assert _within(nav, run.truth)
+
+
+def test_srif_noise_and_a_full_prior_against_the_covariance_form():
+    """add_noise is P + G Q G' on the constants' covariance; a full prior is its inverse."""
+    rng = np.random.default_rng(11)
+    p = 5
+    a = rng.normal(size=(p, p))
+    info = a @ a.T + 0.1 * np.eye(p)
+    mean = rng.normal(size=p)
+    f = WalkSRIF(p, info, np.zeros(p), mean)
+    np.testing.assert_allclose(f.covariance()[3:, 3:], np.linalg.inv(info), rtol=1e-9)
+    np.testing.assert_allclose(f.estimate()[1], mean, rtol=1e-9, atol=1e-12)
+    s = np.linalg.cholesky(np.linalg.inv(0.2 * np.eye(3))).T
+    for _ in range(3):  # a few samples, so the walk's rows exist
+        f.update(np.column_stack([rng.normal(size=(6, 3)), rng.normal(size=(6, p)),
+                                  rng.normal(size=6)]), s)
+    before = f.covariance()
+    _, th = f.estimate()
+    q = np.diag([0.3, 0.5, 0.7])
+    f.add_noise(np.array([1, 2, 3]), q)
+    after = f.covariance()
+    g = np.zeros((3 + p, 3))
+    g[4:7] = np.eye(3)
+    np.testing.assert_allclose(after, before + g @ q @ g.T, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(f.estimate()[1], th, rtol=1e-9, atol=1e-12)  # mean kept
 
 
 def test_srif_update_returns_what_each_sample_adds_to_the_least_squares_cost():
@@ -343,9 +389,9 @@ def test_srif_update_returns_what_each_sample_adds_to_the_least_squares_cost():
         assert total == pytest.approx(float(np.sum((a_ @ x - b_) ** 2)), rel=1e-9)
 
 
-def test_a_reading_spike_is_a_fault_not_a_confident_wrong_answer(records):
+def test_a_reading_spike_is_removed_before_omega_star(records):
     """One reading off by 1e-7 m/s^2 at sample 3000 (a CRC-8 collision would do it)."""
-    import gradnav.live.online as online
+    import gradnav.estimation.timeline as timeline
 
     run = records[0][0]
     cfg = from_dict(run.nav, "run.nav")
@@ -355,23 +401,33 @@ def test_a_reading_spike_is_a_fault_not_a_confident_wrong_answer(records):
     clean.finish()
     # chi-square with 6 degrees of freedom over 6: its largest of 4000 is ~5
     assert clean.status != NavStatus.FAULT and clean.health["residual_per_row_max"] < 10
+    assert clean.health["corrupted_samples"] == []
     f[3000, 1, 2] += 1e-7
     nav = OnlineNavigator(cfg)
-    nav.push_many(t, f)
+    seen = set()
+    for lo in range(0, 4000, 50):
+        nav.push_many(t[lo:lo + 50], f[lo:lo + 50])
+        seen.add(nav.solution().status)
     nav.finish()
-    assert nav.status == NavStatus.FAULT == nav.solution().status
-    assert nav.fault.startswith("sample 3000: its tensor residual is")
-    assert nav.health["residual_max_sample"] == 3000
-    # and it says so at the newest sample it has, a heartbeat a publisher can go on sending
-    assert nav.solution().sample == 3999 and not nav.solution().has_attitude
-    # what the fault keeps from being published: without the limit, an answer beyond 3 sigma
+    # found, dropped and bridged: never a fault, the answer within its sigma, as clean
+    assert nav.health["corrupted_samples"] == [3000]
+    assert nav.health["missing_by_kind"] == {"corrupted": 1} and nav.health["bridges"] == 1
+    assert NavStatus.FAULT not in seen and nav.status != NavStatus.FAULT
+    assert nav.health["residual_per_row_max"] < 10 and _within(nav, run.truth)
+    sig = nav.sigma()
+    assert vertical_error_arcsec(nav.mat_je, clean.mat_je) < 0.1 * sig["vertical_arcsec"]
+    # what the test keeps out: the spike integrated, the residual test stops the track
+    # (the answer would have been beyond 3 sigma), and it starts again after it
     blind = OnlineNavigator(cfg)
-    blind_limit, online.RESIDUAL_LIMIT = online.RESIDUAL_LIMIT, np.inf
+    limit, timeline.OUTLIER_SIGMAS = timeline.OUTLIER_SIGMAS, np.inf
     try:
-        blind.push_many(t, f)
+        statuses = []
+        for lo in range(0, 4000, 50):
+            blind.push_many(t[lo:lo + 50], f[lo:lo + 50])
+            statuses.append(blind.solution().status)
         blind.finish()
     finally:
-        online.RESIDUAL_LIMIT = blind_limit
-    truth = run.truth["mat_je"][blind.sample]
-    err = vertical_error_arcsec(blind.mat_je, truth)
-    assert err > 3 * blind.sigma()["vertical_arcsec"], err
+        timeline.OUTLIER_SIGMAS = limit
+    assert NavStatus.FAULT in statuses and blind.health["starts"] == 2
+    assert statuses[-1] != NavStatus.FAULT and blind.solution().has_attitude
+    assert _within(blind, run.truth)

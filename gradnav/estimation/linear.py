@@ -89,17 +89,25 @@ class NormalEquations:
 
     def solve(self, q_inv: ArrayLike, m: ArrayLike | None = None,
               prior_precision: ArrayLike | None = None,
-              theta_now: ArrayLike | None = None) -> LinearSolution:
-        """Solve with the walk's prior steps (:func:`solve_linear`'s other parameters)."""
+              theta_now: ArrayLike | None = None,
+              prior_mean: ArrayLike | None = None) -> LinearSolution:
+        """Solve with the walk's prior steps (:func:`solve_linear`'s other parameters).
+
+        ``prior_precision`` may also be a full information matrix (p, p), and
+        ``prior_mean`` (p,) the prior's mean (zero if omitted), in the units of x.
+        """
         n, p = self.n, self.p
         qi = np.broadcast_to(np.asarray(q_inv, dtype=float), (n - 1, 3, 3))
         mm = np.zeros((n - 1, 3)) if m is None else np.asarray(m, dtype=float)
         c, g_t = self.c, self.g_t
         if prior_precision is not None:
             pp = np.asarray(prior_precision, dtype=float)
-            c = c + np.diag(pp)
-            if theta_now is not None:
-                g_t = g_t - pp * np.asarray(theta_now, dtype=float)
+            pm = np.diag(pp) if pp.ndim == 1 else pp
+            c = c + pm
+            off = np.zeros(p) if theta_now is None else np.asarray(theta_now, dtype=float)
+            if prior_mean is not None:
+                off = off - np.asarray(prior_mean, dtype=float)
+            g_t = g_t - pm @ off
         # Upper banded storage over w_1..w_(n-1) (bandwidth 5: the 3x3 blocks and the
         # -Q^-1 off-diagonal ones). A = blockdiag(Jw'Jw) + the walk's tridiagonal (w_k
         # is in steps k-1 and k).

@@ -315,6 +315,54 @@ class MatchResult:
     noise_ratio: float = float("nan")
 
 
+@dataclass(frozen=True)
+class Prior:
+    """A Gaussian prior on theta: what earlier data (a part before a split) told.
+
+    Attributes
+    ----------
+    mean : ndarray, shape (p,)
+        theta's prior mean (theta units).
+    info : ndarray, shape (p, p)
+        Its information (inverse covariance), theta^-2; zero rows and columns where
+        nothing is known (Delta omega0 of a new part).
+    """
+
+    mean: NDArray[np.float64]
+    info: NDArray[np.float64]
+
+    @classmethod
+    def from_posterior(cls, theta: NDArray, cov: NDArray, known: NDArray) -> Prior:
+        """The prior a posterior (theta, cov (p, p)) gives on the unknowns ``known`` (bool)."""
+        p = len(theta)
+        idx = np.flatnonzero(np.asarray(known) & (np.diag(cov) > 0))
+        info = np.zeros((p, p))
+        if len(idx):
+            sub = cov[np.ix_(idx, idx)]
+            d = np.sqrt(np.diag(sub))
+            info[np.ix_(idx, idx)] = np.linalg.pinv(sub / np.outer(d, d),
+                                                    hermitian=True) / np.outer(d, d)
+        return cls(np.asarray(theta, dtype=float).copy(), 0.5 * (info + info.T))
+
+    @property
+    def sd(self) -> NDArray[np.float64]:
+        """Marginal 1 sigma per unknown (inf where nothing is known)."""
+        p = len(self.mean)
+        out = np.full(p, np.inf)
+        idx = np.flatnonzero(np.diag(self.info) > 0)
+        if len(idx):
+            cov = np.linalg.pinv(self.info[np.ix_(idx, idx)], hermitian=True)
+            out[idx] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+        return out
+
+    def rows(self, scale: NDArray) -> tuple[NDArray, NDArray]:
+        """``A x - b``: the prior's whitened rows in scaled unknowns ``x = theta / scale``."""
+        ev, vec = np.linalg.eigh(self.info)
+        keep = ev > 1e-14 * max(ev.max(initial=0.0), 1e-300)
+        lt = (vec[:, keep] * np.sqrt(ev[keep])).T  # L' with L L' = info
+        return lt * scale, lt @ self.mean
+
+
 def _refuse_if_ill(cond: float, max_condition: float, n_eq: int, n_unk: int) -> None:
     if n_eq < n_unk:
         raise IllConditionedError(
@@ -327,24 +375,23 @@ def _refuse_if_ill(cond: float, max_condition: float, n_eq: int, n_unk: int) -> 
 
 
 def _lm(problem: Problem, ep: Epochs, x0: NDArray,
-        prior_w: NDArray | None = None) -> tuple[NDArray, NDArray]:
+        prior_rows: tuple[NDArray, NDArray] | None = None) -> tuple[NDArray, NDArray]:
     """Levenberg–Marquardt in scaled unknowns from ``x0``: (x, scaled Jacobian at x).
 
-    ``prior_w`` (n,) adds the rows ``prior_w * x`` (a Gaussian prior of mean 0).
+    ``prior_rows`` ``(A, b)`` adds the rows ``A x - b`` (a Gaussian prior).
     """
     sc = problem.scale
     n_unk = problem.n_unknowns
-    pw = np.zeros(n_unk) if prior_w is None else prior_w
-    keep = pw > 0
+    pa, pb = (np.zeros((0, n_unk)), np.zeros(0)) if prior_rows is None else prior_rows
 
     def fun(x):
-        return np.concatenate([problem.residuals(ep, x * sc).ravel(), (pw * x)[keep]])
+        return np.concatenate([problem.residuals(ep, x * sc).ravel(), pa @ x - pb])
 
     def jac(x):
         j = problem.jacobian(ep, x * sc).reshape(-1, n_unk) * sc
-        return np.concatenate([j, np.diag(pw)[keep]])
+        return np.concatenate([j, pa])
 
-    if not np.any(keep):
+    if not len(pa):
         sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15,
                             gtol=1e-15, max_nfev=200 * n_unk)
         return sol.x, jac(sol.x)
@@ -418,7 +465,7 @@ def _converged(problem: Problem, ep: Epochs, theta: NDArray) -> tuple[bool, floa
 def solve_lsq(
     problem: Problem, ep: Epochs, max_condition: float = DEFAULT_MAX_CONDITION,
     theta0: NDArray | None = None, stages: Sequence[float] | None = None,
-    stage_step: int = 1,
+    stage_step: int = 1, prior: Prior | None = None,
 ) -> MatchResult:
     """Nonlinear least squares (Levenberg–Marquardt) over all epochs.
 
@@ -444,6 +491,9 @@ def solve_lsq(
         it has not, and each later stage starts inside the basin.
     stage_step : int
         Use every ``stage_step``-th epoch in the stages (the final fit uses all).
+    prior : Prior, optional
+        What earlier data told (a part before a split): replaces the error budget's
+        prior, and theta starts at its mean.
 
     Raises
     ------
@@ -462,9 +512,19 @@ def solve_lsq(
     # stop in a local minimum (fit_quality), the schedule is retried stretched/shrunk.
     schedules = [()] if not stages else [np.asarray(stages, float) * k for k in STAGE_RETRIES]
     pw = None
-    if np.any(problem.prior_precision > 0):  # the error budget, weighed like the noise
+    if prior is not None:
+        known = np.diag(prior.info) > 0
+        x_start = np.where(known, prior.mean / sc, x_start)
+    if prior is not None or np.any(problem.prior_precision > 0):
+        # the prior (the error budget, or what earlier data told), weighed like the noise
         level = white_noise_rms(problem.residuals(ep, x_start * sc)[:, 0])
-        pw = level * sc * np.sqrt(problem.prior_precision)
+        if prior is not None:
+            pa, pb = prior.rows(sc)
+        else:
+            keep = problem.prior_precision > 0
+            pa = np.diag(sc * np.sqrt(problem.prior_precision))[keep]
+            pb = np.zeros(len(pa))
+        pw = (level * pa, level * pb)
     for sched in schedules:
         x0 = x_start
         for end in sched:

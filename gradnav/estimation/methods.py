@@ -49,6 +49,7 @@ from gradnav.estimation.matching import (
     Epochs,
     MatchResult,
     PiecewiseSolver,
+    Prior,
     Problem,
     chunks,
     solve_lsq,
@@ -120,6 +121,8 @@ class MethodResult:
         1 sigma of the estimate (:func:`method_sigma`): ``vertical_arcsec``,
         ``azimuth_arcmin``, ``delta_omega0`` (3,) s^-1 and the coefficients as keyed in
         the error model's errors.
+    cov_theta : ndarray, shape (p, p), or None
+        Posterior covariance of theta (what a later part of the record starts from).
     """
 
     name: str
@@ -134,6 +137,7 @@ class MethodResult:
     epoch_cstar: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3, 3)))
     epoch_eigenvalues: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 3)))
     sigma: dict | None = None
+    cov_theta: NDArray[np.float64] | None = None
 
     @property
     def delta_omega0(self) -> NDArray[np.float64]:
@@ -142,8 +146,8 @@ class MethodResult:
 
 
 def make_epochs(cfg: NavConfig, model: ErrorModel, f: NDArray, y: NDArray,
-                idx: NDArray) -> Epochs:
-    """The matching epochs at sample indices ``idx``.
+                idx: NDArray, start: int = 0) -> Epochs:
+    """The matching epochs at rows ``idx`` of a record whose row 0 is sample ``start``.
 
     Parameters
     ----------
@@ -156,11 +160,13 @@ def make_epochs(cfg: NavConfig, model: ErrorModel, f: NDArray, y: NDArray,
     y : ndarray, shape (n, 3 + 3 m)
         Integrated omega* (s^-1) and r_j, per sample.
     idx : ndarray of int, shape (k,)
-        Sample indices.
+        Rows.
+    start : int
+        The sample index of row 0 (``t = t0 + (start + idx) h``).
     """
     d = differences(f[idx])
     m = model.n_params
-    return Epochs(cfg.t0_s + idx * cfg.sample_step_s, d / cfg.arms_m, y[idx, :3],
+    return Epochs(cfg.t0_s + (start + idx) * cfg.sample_step_s, d / cfg.arms_m, y[idx, :3],
                   model.q_from_readings(f[idx]), y[idx, 3:].reshape(len(idx), m, 3))
 
 
@@ -233,7 +239,17 @@ class MethodContext:
         :mod:`gradnav.estimation.navigator`); no matching equation may use a sample that is not.
         All present if omitted.
     bridges : list of Bridge
-        How each gap was bridged (:class:`gradnav.model.quadrature.Bridge`).
+        How each gap was bridged (:class:`gradnav.model.quadrature.Bridge`), rows
+        relative to ``start``.
+    start : int
+        The sample index of row 0: the record is one part of a timeline
+        (:mod:`gradnav.estimation.timeline`), which a split may have begun.
+    fed : bool
+        Whether the online methods were fed this part's epochs (:meth:`Method.feed`):
+        the navigator feeds the part that begins at sample 0.
+    priors : dict of Prior
+        Per method, what the parts before this one told of theta (what stays constant
+        across a split; :class:`gradnav.estimation.matching.Prior`).
     """
 
     cfg: NavConfig
@@ -244,10 +260,23 @@ class MethodContext:
     results: dict[str, MethodResult] = field(default_factory=dict)
     present: NDArray[np.bool_] | None = None
     bridges: list = field(default_factory=list)
+    start: int = 0
+    fed: bool = True
+    priors: dict[str, Prior] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.present is None:
             self.present = np.ones(len(self.f), dtype=bool)
+
+    @property
+    def t_start(self) -> float:
+        """Time of row 0, s."""
+        return self.cfg.t0_s + self.start * self.h
+
+    @property
+    def t_end(self) -> float:
+        """Time of the last row, s."""
+        return self.cfg.t0_s + (self.start + self.n - 1) * self.h
 
     def measured(self, idx: NDArray) -> NDArray[np.intp]:
         """The indices among ``idx`` whose samples are present (:attr:`present`)."""
@@ -275,8 +304,8 @@ class MethodContext:
         return int(round(self.cfg.epoch_step_s / self.h))
 
     def epochs(self, idx: NDArray) -> Epochs:
-        """The matching epochs at sample indices ``idx`` (k,)."""
-        return make_epochs(self.cfg, self.model, self.f, self.y, np.asarray(idx))
+        """The matching epochs at rows ``idx`` (k,)."""
+        return make_epochs(self.cfg, self.model, self.f, self.y, np.asarray(idx), self.start)
 
     def fixed(self, ep: Epochs) -> MatchResult:
         """A :class:`MatchResult` holding :attr:`fixed_theta` (no matching)."""
@@ -337,12 +366,11 @@ class MethodContext:
             not known (False where the method estimated U itself).
         """
         return method_sigma(self.cfg, self.model, theta, cov_th, mat_ref, cov_body, t_ref,
-                            self.cfg.t0_s + (self.n - 1) * self.h, hidden_u)
+                            self.t_end, hidden_u)
 
     def end_axes(self, mat_ref: NDArray, t_ref: float) -> NDArray[np.float64]:
         """Body axes at ``t_ref`` (C* = ``mat_ref``) to ENU at the last sample, (3, 3)."""
-        t_end = self.cfg.t0_s + (self.n - 1) * self.h
-        return earth_increment(np.array([t_end]), t_ref, self.cfg.earth_rate)[0] @ mat_ref
+        return earth_increment(np.array([self.t_end]), t_ref, self.cfg.earth_rate)[0] @ mat_ref
 
     def earth(self, t: NDArray) -> NDArray[np.float64]:
         """Earth-rotation increments F(t_k, t_0) (k, 3, 3) since ``t[0]``."""
@@ -479,9 +507,12 @@ class Paper(Method):
 
     def __init__(self, cfg: NavConfig, problem: Problem) -> None:
         super().__init__(cfg, problem)
-        self._solver = PiecewiseSolver(problem, cfg.segments_s, cfg.t0_s, cfg.max_condition,
-                                       cfg.complete_linearization,
-                                       accumulate=cfg.accumulate_segments)
+        self._solver = self._new_solver(cfg.t0_s)
+
+    def _new_solver(self, t0: float) -> PiecewiseSolver:
+        cfg = self.cfg
+        return PiecewiseSolver(self.problem, cfg.segments_s, t0, cfg.max_condition,
+                               cfg.complete_linearization, accumulate=cfg.accumulate_segments)
 
     def wants_epochs(self) -> bool:
         """Until the last segment of the estimation phase is solved."""
@@ -506,8 +537,13 @@ class Paper(Method):
         if cx.fixed_theta is not None:
             match = cx.fixed(ep_est)
         else:
+            if cx.fed:  # fed online as the epochs came
+                solver = copy.deepcopy(self._solver)
+            else:  # a part a split began: the paper's phases from its start
+                solver = self._new_solver(cx.t_start)
+                solver.add(ep_est)
             try:
-                match = copy.deepcopy(self._solver).finish(ep_est)
+                match = solver.finish(ep_est)
             except IllConditionedError as exc:
                 if (type(exc) is not IllConditionedError  # not converged, too short: other
                         or "condition number" not in str(exc)):  # causes
@@ -519,8 +555,9 @@ class Paper(Method):
         i_star = (min(est_end, n - 1) // step) * step
         n_avg = int(round(cfg.averaging_s / cx.h))
         if i_star + 2 * s_k >= n:
-            raise EstimationRefused(f"the record ends at sample {n - 1}, before the attitude phase "
-                             f"after t* (sample {i_star}): shorten estimation_s")
+            raise EstimationRefused(f"the record ends at sample {cx.start + n - 1}, before the "
+                                    f"attitude phase after t* (sample {cx.start + i_star}): "
+                                    "shorten estimation_s")
         ep, n_c, w_c = cx.corrected(match.theta, i_star)
         psi = cx.psi(n_c, w_c)
         t = ep.t
@@ -528,7 +565,7 @@ class Paper(Method):
         rel = rel[cx.present[i_star + rel]]
         if not len(rel):
             raise EstimationRefused(f"every epoch of the attitude phase after t* (sample "
-                                    f"{i_star}) is missing")
+                                    f"{cx.start + i_star}) is missing")
         t_c = tensor_estimate(n_c[rel], w_c[rel])
         cand_t = branches(cfg.t_j, t_c)  # (k, 4, 3, 3) C(t_i)
         f_mat = cx.earth(t[rel])
@@ -549,7 +586,7 @@ class Paper(Method):
                           i_star, c_star)
         return MethodResult(self.name, match, coef, f_end @ c_star @ psi[-1], float(t[0]),
                             c_star, br, t[rel], epoch_c, aligned[:, br.index],
-                            np.linalg.eigvalsh(t_c), sig)
+                            np.linalg.eigvalsh(t_c), sig, sig.pop("cov_theta"))
 
     def _unexcited(self, cx: MethodContext, ep: Epochs,
                    exc: IllConditionedError) -> IllConditionedError:
@@ -562,7 +599,7 @@ class Paper(Method):
         prob = self.problem
         if not np.any(prob.prior_precision > 0):
             return exc
-        theta = self._solver.theta
+        theta = self._solver.theta if cx.fed else np.zeros(prob.n_unknowns)
         _, sigma6, q = cx.noise(theta, ep)
         info = data_information(prob.jacobian(ep, theta),
                                 residual_tensor_map(prob.tensor(ep, theta)[0], prob.norm),
@@ -591,7 +628,9 @@ class Paper(Method):
         dt6 = tensor_jacobian6(prob, ep_avg, w_c)
         cov_b = averaged_eigen_cov(np.swapaxes(vec, -1, -2), lam.mean(axis=0), psi @ vec,
                                    dt6, cov_th, sigma6, q * cx.epoch_every, q * i_star)
-        return cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_avg.t[0]))
+        sig = cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_avg.t[0]))
+        sig["cov_theta"] = cov_th
+        return sig
 
 
 class WholeRecord(Method):
@@ -608,11 +647,12 @@ class WholeRecord(Method):
         ep_all = cx.epochs(np.arange(cx.n))
         used = cx.present  # the equations at missing samples are absent
         ep_fit = ep_all if np.all(used) else ep_all.select(used)  # (a copy only if needed)
+        prior = cx.priors.get(self.name)
         if cx.fixed_theta is not None:
             match = cx.fixed(ep_fit)
         else:
             match = solve_lsq(self.problem, ep_fit, cfg.max_condition,
-                              stages=cfg.segments_s, stage_step=cx.epoch_every)
+                              stages=cfg.segments_s, stage_step=cx.epoch_every, prior=prior)
         dw0, c, _ = self.problem.split(match.theta)
         n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
         psi = cx.psi(n_c, w_c)
@@ -634,7 +674,14 @@ class WholeRecord(Method):
         del ep_all, ep_fit, w_c
         g = residual_tensor_map(t_c, self.problem.norm)
         del t_c
-        cov_th = theta_cov(jac, g, sigma6, q, self.problem.prior_precision)
+        # what is known besides the data: the error budget, or what the parts before a
+        # split told (then also the yardstick of what this part leaves unexcited)
+        tol, pp = self.problem.tolerance, self.problem.prior_precision
+        if prior is not None:
+            tol = np.where(np.diag(prior.info) > 0, prior.sd, tol)
+            pp = 1.0 / tol**2
+        cov_th = theta_cov(jac, g, sigma6, q, self.problem.prior_precision if prior is None
+                           else prior.info)
         info = data_information(jac, g, sigma6, q)
         del jac, g
         to_body = np.broadcast_to(vec, (cx.n, 3, 3))
@@ -642,9 +689,8 @@ class WholeRecord(Method):
         # of an error rotation are the same on each (to the eigenaxes' tilt)
         sens = cx.end_axes(cand[0], t_ref) @ averaged_eigen_sensitivity(rot, lam, to_body,
                                                                          dt6)
-        weak = poorly_observed(info, self.problem.labels, self.problem.tolerance,
-                               sensitivity=sens)
-        pp = self.problem.prior_precision.copy()
+        weak = poorly_observed(info, self.problem.labels, tol, sensitivity=sens)
+        pp = pp.copy()
         m = cx.model.n_params
         pp[3:3 + m][~cx.model.budget_scaled] = 0.0  # what a calibration does not scale
         budget = attitude_budget(pp, sens)
@@ -659,7 +705,7 @@ class WholeRecord(Method):
         sig["poorly_observed"] = weak
         sig["budget_scale_needed"] = budget["budget_scale_needed"]
         return MethodResult(self.name, match, cx.model.report(c), mat_end, t_ref, c_star, br,
-                            sigma=sig)
+                            sigma=sig, cov_theta=cov_th)
 
 
 def primary(results: Sequence[str]) -> str:

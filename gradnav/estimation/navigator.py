@@ -43,6 +43,7 @@ are missing measurements, and :attr:`NavResult.health` names it.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -50,7 +51,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gradnav.attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
-from gradnav.estimation.matching import Epochs, Problem
+from gradnav.estimation.matching import Prior, Problem
 from gradnav.estimation.methods import (
     METHODS,
     Method,
@@ -63,14 +64,23 @@ from gradnav.estimation.methods import (
 )
 from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.noise import walk_step_factor
+from gradnav.estimation.timeline import (
+    FROZEN_RUN,
+    MAX_BRIDGE_WIDTH,
+    MAX_LISTED,
+    Chunk,
+    Split,
+    Timeline,
+    events_to,
+    initial_rate,
+)
 from gradnav.exceptions import ConfigError, EstimationRefused, InputError
 from gradnav.model.errormodels import ErrorModel
-from gradnav.model.quadrature import Bridge, OnlineIntegrator, bridge, bridge_nodes, half_width
+from gradnav.model.quadrature import Bridge, half_width
 from gradnav.model.tensor import check_readings, differences, vee
-from gradnav.samples import Gap, Status
 
-__all__ = ["FROZEN_RUN", "METHODS", "MethodResult", "NavResult", "Navigator", "estimate",
-           "feed_events"]
+__all__ = ["BATCH_BRIDGE_MAX_ERROR", "FROZEN_RUN", "METHODS", "MethodResult", "NavResult",
+           "Navigator", "estimate", "feed_events"]
 
 
 @dataclass
@@ -85,15 +95,21 @@ class NavResult:
     methods : dict of MethodResult
     health : dict
         What was lost and what the navigator did (:meth:`Navigator.result`):
-        ``samples`` (indices spanned), ``used_samples``, ``lost_samples``,
-        ``missing_by_kind`` (lost, invalid, saturated, frozen), ``gaps`` as
-        ``[first_index, count]`` (the first :data:`MAX_GAPS_LISTED` and the longest;
-        ``gap_count`` all), ``cut_at_end``, ``bridged`` (count, ``max_samples``,
-        ``max_added_error_s^-1``, ``walk_s^-1`` the random walk of omega* over the
-        record, ``long`` the gaps whose added error exceeds it as
-        ``[first, count, error]``) and ``newtonmeters``: per newtonmeter ``status``
-        (``valid``, ``invalid``, ``no data``, ``initialising``), ``degraded`` and
-        ``reason``; with a receiver's counters merged in (:meth:`add_receiver`).
+        ``samples`` (indices spanned from ``first_sample``), ``used_samples``,
+        ``lost_samples``, ``missing_by_kind`` (lost, invalid, saturated, frozen,
+        corrupted), ``corrupted_samples``, ``gaps`` as ``[first_index, count]`` (the
+        first :data:`~gradnav.estimation.timeline.MAX_LISTED` and the longest;
+        ``gap_count`` all), ``splits`` (``first``, ``count``, ``reason``: the gaps that
+        could not be bridged honestly; ``split_count``), ``parts`` (``first``,
+        ``samples``, ``after``: the record between them), ``estimated_part`` (the first
+        sample of the part the result is of) and ``not_estimated`` (later parts every
+        method refused, with why), ``cut_at_end`` (samples after the result's),
+        ``bridged`` (count, ``max_samples``, ``max_added_error_s^-1``, ``walk_s^-1`` the
+        random walk of omega* over the part, ``long`` the gaps whose added error exceeds
+        it as ``[first, count, error]``, ``one_sided``) and ``newtonmeters``: per
+        newtonmeter ``status`` (``valid``, ``invalid``, ``no data``, ``initialising``),
+        ``degraded`` and ``reason``; with a receiver's counters merged in
+        (:meth:`add_receiver`).
     primary : str
         Which method fills the top-level fields of :meth:`to_dict`.
     refused : dict of str
@@ -114,6 +130,18 @@ class NavResult:
     h: float = 0.01
     refused: dict[str, str] = field(default_factory=dict)
     model: ErrorModel | None = None
+    last_index: int | None = None
+    """The sample index of the attitude's sample (``n_samples - 1`` if omitted)."""
+    first_index: int = 0
+    """The sample index of the first sample of the part estimated (Delta omega0 is the
+    rate error there)."""
+    omega_start: NDArray[np.float64] | None = None
+    """omega* at ``first_index`` (the told rate at sample 0, else the one found from the
+    data), s^-1."""
+
+    def __post_init__(self) -> None:
+        if self.last_index is None:
+            self.last_index = self.n_samples - 1
 
     def errors(self, truth: dict) -> dict[str, dict]:
         """Errors of each method against the world's truth (``truth.npz`` as a dict).
@@ -131,16 +159,19 @@ class NavResult:
         mat_true = np.asarray(truth["mat_je"])
         n_c = self.model.n_params
         for name, m in self.methods.items():
-            e: dict = {"delta_omega0": m.delta_omega0 - np.asarray(truth["delta_omega0"])}
+            true_dw0 = np.asarray(truth["delta_omega0"])
+            if self.first_index != 0 and self.omega_start is not None:
+                true_dw0 = self.omega_start - np.asarray(truth["omega"])[self.first_index]
+            e: dict = {"delta_omega0": m.delta_omega0 - true_dw0}
             c = m.match.theta[3:3 + n_c]
             e.update(self.model.errors(c, truth))
             e["coefficient_max_error"] = float(np.abs(self.model.coefficient_errors(c, truth))
                                                .max())
-            c_end = mat_true[self.n_samples - 1]
+            c_end = mat_true[self.last_index]
             e["vertical_arcsec"] = float(vertical_error_arcsec(m.mat_je, c_end))
             e["azimuth_arcmin"] = float(azimuth_error_arcmin(m.mat_je, c_end))
             if len(m.epoch_t):
-                idx = np.rint((m.epoch_t - self.t0) / self.h).astype(int)
+                idx = np.rint((m.epoch_t - self.t0) / self.h).astype(int)  # sample indices
                 e["single_epoch_vertical_rms_arcsec"] = float(np.sqrt(np.mean(
                     vertical_error_arcsec(m.epoch_mat_je, mat_true[idx]) ** 2)))
                 e["single_epoch_azimuth_rms_arcmin"] = float(np.sqrt(np.mean(
@@ -255,13 +286,46 @@ class NavResult:
         return d
 
 
-FROZEN_RUN = 10
-"""Samples of bit-identical readings after which a newtonmeter counts as frozen."""
+BATCH_BRIDGE_MAX_ERROR = 1e-10
+"""Largest estimated error of omega* (s^-1) a bridge may add for the batch methods.
 
-MAX_GAPS_LISTED = 50
-"""Gaps listed one by one in :attr:`NavResult.health` (the first ones, and the longest)."""
+Their models carry a bridge's error only as the smoothed fit's walk, and none of them
+integrates the attitude with the walk: a step of e in omega* turns it by e t after the
+gap. At 1e-10 s^-1 (the noise's own random walk of omega* over 150 s) that is ~1e-8 rad
+over 150 s, what the walk itself is neglected for (:mod:`gradnav.estimation.smoother`);
+a gap that needs more splits the record (a 30-sample gap on the §7 scenario adds 2e-11,
+a 100-sample one 5e-8)."""
 
-NEWTONMETERS = 4
+
+@dataclass
+class _Part:
+    """One part of the record: its samples (released by the timeline) and bridges."""
+
+    index: int
+    start: int
+    after: str = ""  # why the split before it happened
+    f: list[NDArray] = field(default_factory=list)
+    y: list[NDArray] = field(default_factory=list)
+    p: list[NDArray] = field(default_factory=list)
+    bridges: list[Bridge] = field(default_factory=list)
+    n: int = 0
+    omega_start: NDArray | None = None  # omega* at its first sample (once estimated)
+
+    def add(self, chunk: Chunk) -> None:
+        self.f.append(chunk.f)
+        self.y.append(chunk.y)
+        self.p.append(chunk.present)
+        self.n += len(chunk.f)
+
+    def arrays(self) -> tuple[NDArray, NDArray, NDArray]:
+        """Readings, integrals, present (one buffer each, kept for the next call)."""
+        out = []
+        for name in ("f", "y", "p"):
+            parts = getattr(self, name)
+            if len(parts) > 1:
+                parts[:] = [np.concatenate(parts)]
+            out.append(parts[0])
+        return out[0], out[1], out[2]
 
 
 class Navigator:
@@ -296,29 +360,14 @@ class Navigator:
         if abs(ratio - self.epoch_every) > 1e-6 or self.epoch_every < 1:
             raise ConfigError(f"{config.source}: [estimate] epoch_step_s: {config.epoch_step_s} "
                               f"must be a whole number of sample steps ({self.h})")
-        m = self.model.n_params
-        self._integ = OnlineIntegrator(np.concatenate([config.omega0, np.zeros(3 * m)]), self.h,
-                                       config.quadrature_order)
         self.problem = Problem(self.model, config.t_j_invariants, config.extra_unknowns)
         # every method asked for and what it requires, in dependency order
         self._runners: dict[str, Method] = {
             cls.name: cls(config, self.problem) for cls in resolve(self.methods)}
-        # The timeline: readings (bridged where missing), present (measured and used),
-        # filled (present or bridged), for every sample index so far.
-        self._fb = np.empty((0, 4, 3))
-        self._pb = np.empty(0, dtype=bool)
-        self._ok = np.empty(0, dtype=bool)
-        self._n = 0
-        self._released = 0  # samples handed to the integrator
-        self._y: list[NDArray] = []
-        self._n_y = 0
-        self.bridges: list[Bridge] = []
-        # why samples are missing: (first, count, kind, newtonmeters)
-        self._missing: list[tuple[int, int, str, tuple[int, ...]]] = []
-        # frozen detection: per newtonmeter the last present reading, its run of repeats
-        self._last = np.full((4, 3), np.nan)
-        self._run = np.zeros(4, dtype=int)
-        self._frozen: list[list[int]] = [[] for _ in range(4)]  # [first, count] per freeze
+        self.timeline = Timeline(config, self.model, BATCH_BRIDGE_MAX_ERROR)
+        self.parts: list[_Part] = []
+        self._pending_bridges: list[Bridge] = []  # made, their samples not yet released
+        self._after = ""  # why the last split happened, for the part after it
         self.fixed_theta = None
         if fixed_theta is not None:
             self.fixed_theta = np.asarray(fixed_theta, dtype=float)
@@ -339,12 +388,19 @@ class Navigator:
     @property
     def n_samples(self) -> int:
         """Sample indices so far, present or missing (the next sample's index)."""
-        return self._n
+        return self.timeline.n
 
     @property
     def lost_samples(self) -> int:
-        """Missing samples so far (lost, invalid, saturated or frozen)."""
-        return int(self._n - np.count_nonzero(self._pb[:self._n]))
+        """Missing samples so far (lost, invalid, saturated, frozen or corrupted)."""
+        tl = self.timeline
+        p = tl._p[tl.certain - tl.base:tl.n - tl.base]
+        return tl.lost + int(np.count_nonzero(~p))
+
+    @property
+    def bridges(self) -> list[Bridge]:
+        """The gaps bridged so far, every part's."""
+        return [b for part in self.parts for b in part.bridges]
 
     def push(self, t: float, specific_force: ArrayLike) -> None:
         """Add one sample: time (s) and readings (4, 3) m/s^2."""
@@ -354,7 +410,8 @@ class Navigator:
     def push_many(self, t: ArrayLike, specific_force: ArrayLike) -> None:
         """Add samples: times (n,) s and readings (n, 4, 3) m/s^2, consecutive, in order.
 
-        Missing samples before them are reported with :meth:`push_gap`.
+        The first sample may have any time on the sample grid ``t0 + k h``; missing
+        samples are reported with :meth:`push_gap`.
 
         Raises
         ------
@@ -368,25 +425,21 @@ class Navigator:
         f = check_readings(specific_force)
         if len(t) != len(f):
             raise ValueError(f"{len(t)} times for {len(f)} readings")
-        if not len(t):
-            return
-        expected = self.cfg.t0_s + (self._n + np.arange(len(t))) * self.h
-        bad = np.flatnonzero(np.abs(t - expected) > 1e-3 * self.h)
-        if len(bad):
-            k = bad[0]
-            raise InputError(f"sample {self._n + k}: time {float(t[k]):.9g} s is not the next "
-                             f"sample time {float(expected[k]):.9g} s (readings out of order, "
-                             "or a gap not reported)")
-        start = self._grow(len(f))
-        self._fb[start:self._n] = f
-        self._pb[start:self._n] = True
-        self._ok[start:self._n] = True
-        self._check_frozen(start, f)
-        self._advance()
+        if len(t):
+            self._push(sample_indices(self.cfg, t, self.timeline.next_index()), f)
+
+    def push_sample(self, index: int, specific_force: ArrayLike) -> None:
+        """Add the sample of index k (readings (4, 3) m/s^2); samples skipped are lost."""
+        self._push(int(index), check_readings(np.asarray(specific_force)[None]))
+
+    def _push(self, first: int, f: NDArray) -> None:
+        for a in range(0, len(f), MAX_BRIDGE_WIDTH):
+            self.timeline.push(f[a:a + MAX_BRIDGE_WIDTH], first + a)
+            self._take(self.timeline.advance())
 
     def push_gap(self, count: int = 1, reason: str = "lost",
-                 newtonmeters: Sequence[int] = ()) -> None:
-        """Report ``count`` missing samples at the next indices.
+                 newtonmeters: Sequence[int] = (), first: int | None = None) -> None:
+        """Report ``count`` missing samples from index ``first`` (default: the next).
 
         Parameters
         ----------
@@ -396,150 +449,51 @@ class Navigator:
             ``lost`` (not received), ``invalid`` or ``saturated`` (flagged), for health.
         newtonmeters : sequence of int
             The newtonmeters whose readings were flagged (for ``invalid``/``saturated``).
+        first : int, optional
+            The index of the first missing sample.
         """
-        count = int(count)
-        if count < 1:
-            raise ValueError(f"a gap must have at least 1 sample, got {count}")
-        start = self._grow(count)
-        self._fb[start:self._n] = np.nan
-        self._pb[start:self._n] = False
-        self._ok[start:self._n] = False
-        self._missing.append((start, count, reason, tuple(int(k) for k in newtonmeters)))
-        self._advance()
+        self.timeline.push_gap(count, reason, newtonmeters, first)
+        self._take(self.timeline.advance())
 
-    def _grow(self, count: int) -> int:
-        start, self._n = self._n, self._n + count
-        if self._n > len(self._pb):
-            cap = max(self._n, 2 * len(self._pb), 1024)
-            for name, fillv in (("_fb", np.nan), ("_pb", False), ("_ok", False)):
-                old = getattr(self, name)
-                new = np.full((cap,) + old.shape[1:], fillv, dtype=old.dtype)
-                new[:start] = old[:start]
-                setattr(self, name, new)
-        return start
+    def _take(self, events: list) -> None:
+        """The timeline's events: bridges and chunks into their parts, splits begin one."""
+        for ev in events:
+            if isinstance(ev, Split):
+                self._after = ev.reason
+            elif isinstance(ev, Bridge):
+                self._pending_bridges.append(ev)
+            elif isinstance(ev, Chunk):
+                if not self.parts or self.parts[-1].index != ev.part:
+                    self.parts.append(_Part(ev.part, ev.start, self._after))
+                    self._after = ""
+                part = self.parts[-1]
+                part.bridges.extend(self._pending_bridges)
+                self._pending_bridges = []
+                rel = ev.start - part.start
+                part.add(ev)
+                if part.index == 0 and part.start == 0:
+                    self._feed_online(ev, rel)
 
-    def _check_frozen(self, start: int, f: NDArray) -> None:
-        """Mark the samples of a newtonmeter whose readings repeat bit for bit."""
-        prev = np.concatenate([self._last[None], f[:-1]])
-        same = np.all(f == prev, axis=2)  # (n, 4)
-        if not np.any(same):
-            self._run[:] = 0
-            self._last = f[-1].copy()
-            return
-        for i in range(len(f)):
-            row = same[i]
-            if row.all():  # the world, not one sensor, stands still: tells nothing
-                continue
-            self._run = np.where(row, self._run + 1, 0)
-            k = start + i
-            for nm in np.flatnonzero(self._run >= FROZEN_RUN):
-                fr = self._frozen[nm]
-                if self._run[nm] == FROZEN_RUN:  # detected: from its first repeat on
-                    fr.append([k - FROZEN_RUN + 1, 0])
-                fr[-1][1] = k + 1 - fr[-1][0]
-                lo = fr[-1][0]
-                self._pb[lo:k + 1] = False
-                self._ok[lo:k + 1] = False
-                self._fb[lo:k + 1] = np.nan
-        self._last = f[-1].copy()
-
-    def _advance(self, closing: bool = False) -> None:
-        """Bridge the gaps whose windows are complete, release what is known."""
-        s = self._integ.s
-        # samples within FROZEN_RUN of the end may still turn out frozen
-        certain = self._n if closing else self._n - FROZEN_RUN
-        pos = self._released
-        while True:
-            miss = np.flatnonzero(~self._ok[pos:certain])
-            if not len(miss):
-                break
-            first = pos + int(miss[0])
-            nxt = np.flatnonzero(self._ok[first:certain])
-            if not len(nxt):  # the gap may still grow
-                break
-            count = int(nxt[0])
-            end = first + count
-            width = bridge_nodes(s, count)
-            if end + width > certain and not closing:
-                break
-            if not self._bridge(first, count, width, certain):
-                break
-            pos = end
-        if closing:
-            # trailing missing samples have nothing after them: cut off (result())
-            frontier = self._n
-            while frontier > 0 and not self._ok[frontier - 1]:
-                frontier -= 1
-        else:
-            bad = np.flatnonzero(~self._ok[self._released:certain])
-            frontier = self._released + int(bad[0]) if len(bad) else max(certain,
-                                                                            self._released)
-        if frontier <= self._released:
-            return
-        f = self._fb[self._released:frontier]
-        d = differences(f)
-        rates = np.concatenate(
-            [vee(d / self.cfg.arms_m), vee(self.model.q_from_readings(f)).reshape(len(f), -1)],
-            axis=1)
-        self._released = frontier
-        vals = self._integ.push_many(rates)
-        if len(vals):
-            self._y.append(vals)
-            self._feed_online(self._n_y, len(vals))
-            self._n_y += len(vals)
-
-    def _bridge(self, first: int, count: int, width: int, limit: int) -> bool:
-        """Fill samples ``first .. first + count - 1`` from the present ones around."""
-        order = self.cfg.quadrature_order
-        end = first + count
-        for _ in range(4):  # widen the window where too few samples in it are present
-            lo, hi = max(0, first - width), min(limit, end + width)
-            idx = np.arange(lo, hi)
-            known = idx[self._pb[lo:hi]]
-            if len(known) >= order + 2 or (lo == 0 and hi == limit):
-                break
-            width *= 2
-        if len(known) < order + 2:
-            return False
-        f = self._fb[known]
-        d = differences(f)
-        rates = vee(d / self.cfg.arms_m)
-        filled, info = bridge(known, rates, np.arange(first, end), self.h, order,
-                              fill=f.reshape(len(f), 12))
-        self._fb[first:end] = filled.reshape(count, 4, 3)
-        self._ok[first:end] = True
-        self.bridges.append(info)
-        return True
-
-    def _feed_online(self, start: int, count: int) -> None:
+    def _feed_online(self, chunk: Chunk, rel: int) -> None:
         online = [m for m in self._runners.values() if m.wants_epochs()]
         if not online:
             return
-        k = np.arange(start, start + count)
-        k = k[(k % self.epoch_every == 0) & self._pb[k]]
-        if len(k):
-            ep = self._epochs(k)
+        k = rel + np.arange(len(chunk.f))
+        sel = (k % self.epoch_every == 0) & chunk.present
+        if sel.any():
+            idx = np.flatnonzero(sel)
+            ep = make_epochs(self.cfg, self.model, chunk.f, chunk.y, idx, chunk.start)
             for m in online:
                 m.feed(ep)
 
-    # -- state -------------------------------------------------------------------------
-    def _arrays(self) -> tuple[NDArray, NDArray]:
-        """Readings and integrals of every released sample (after :meth:`_advance`)."""
-        f = self._fb[:self._released]
-        integ = copy.deepcopy(self._integ)
-        tail = integ.flush()
-        y = np.concatenate(self._y + ([tail] if len(tail) else []))
-        self._y = [y[:self._n_y]]  # one buffer, not the pieces and their concatenation
-        return f, y
-
-    def _epochs(self, idx: NDArray) -> Epochs:
-        y = np.concatenate(self._y)
-        self._y = [y]
-        return make_epochs(self.cfg, self.model, self._fb[:len(y)], y, idx)
-
     # -- output ------------------------------------------------------------------------
+    def _closed(self) -> Navigator:
+        nav = copy.deepcopy(self)
+        nav._take(nav.timeline.advance(closing=True))
+        return nav
+
     def record(self) -> tuple[NDArray, NDArray, NDArray]:
-        """The record as the methods see it, gaps bridged (on a copy, like :meth:`result`).
+        """The last part of the record as the methods see it, gaps bridged (on a copy).
 
         Returns
         -------
@@ -550,38 +504,73 @@ class Navigator:
         present : ndarray of bool, shape (n,)
             Samples measured.
         """
-        nav = copy.deepcopy(self)
-        nav._advance(closing=True)
-        f, y = nav._arrays()
-        return f.copy(), y, nav._pb[:len(f)].copy()
+        nav = self._closed()
+        if not nav.parts:
+            return np.empty((0, 4, 3)), np.empty((0, nav.timeline.ny)), np.empty(0, bool)
+        f, y, p = nav.parts[-1].arrays()
+        return f.copy(), y.copy(), p.copy()
 
     def result(self) -> NavResult:
         """Estimate from the samples so far (the whole record when called at its end).
 
         Gaps still waiting for samples after them are bridged with those there are, on
-        a copy: the navigator goes on as if this had not been called.
+        a copy: the navigator goes on as if this had not been called. Every part of the
+        record (:mod:`gradnav.estimation.timeline`) is estimated in turn, each from what
+        the one before told of the constants (:class:`~gradnav.estimation.matching.Prior`);
+        the result is the last part's that a method estimates.
 
         Raises
         ------
         EstimationRefused
-            If the record is too short for anything, or every method refused (the reason
-            of the first); a method that refuses while another estimates is listed in
-            :attr:`NavResult.refused`.
+            If the record is too short for anything, or every method refused on every
+            part (the reason of the last); a method that refuses while another
+            estimates is listed in :attr:`NavResult.refused`.
         """
-        nav = copy.deepcopy(self)
-        nav._advance(closing=True)
-        return nav._result(self._n)
+        return self._closed()._result()
 
-    def _result(self, n_timeline: int) -> NavResult:
+    def _result(self) -> NavResult:
         s = half_width(self.cfg.quadrature_order)
-        n_used = int(np.count_nonzero(self._pb[:self._released]))
-        if n_used < 2 * s + 1 or self._released < 2 * s + 1:
+        parts = [p for p in self.parts if p.n >= 2 * s + 1
+                 and np.count_nonzero(p.arrays()[2]) >= 2 * s + 1]
+        if not parts:
+            n_used = sum(int(np.count_nonzero(p.arrays()[2])) for p in self.parts)
             raise EstimationRefused(f"only {n_used} samples: too few to estimate anything")
-        f, y = self._arrays()
-        n = len(f)
-        present = self._pb[:n].copy()
-        ctx = MethodContext(self.cfg, self.problem, f, y, self.fixed_theta,
-                            present=present, bridges=list(self.bridges))
+        priors: dict[str, Prior] = {}
+        done = []
+        for part in parts:
+            out, why, err = self._estimate_part(part, priors)
+            done.append((part, out, why, err))
+            for name, r in out.items():
+                if r.cov_theta is not None and self.fixed_theta is None:
+                    known = np.ones(len(r.match.theta), dtype=bool)
+                    known[:3] = False  # Delta omega0: the next part's rate is its own
+                    priors[name] = Prior.from_posterior(r.match.theta, r.cov_theta, known)
+        best = next((d for d in reversed(done) if d[1]), None)
+        if best is None:
+            raise done[-1][3]
+        part, out, why, _ = best
+        later = [(p, w) for p, o, w, _ in done if p.start > part.start]
+        return self._make_result(part, out, why, later)
+
+    def _estimate_part(self, part: _Part, priors: dict[str, Prior]
+                       ) -> tuple[dict[str, MethodResult], dict[str, str], EstimationRefused]:
+        f, y, present = part.arrays()
+        y = y.copy()
+        if part.start != 0:  # omega* from zero: the rate at its start from the data
+            c = next((priors[m].mean for m in ("smoothed", "whole_record") if m in priors),
+                     None)
+            nc = self.model.n_params
+            y[:, :3] += initial_rate(self.cfg, self.model, f, y, present,
+                                     None if c is None else c[3:3 + nc])
+        part.omega_start = y[0, :3].copy()
+        ctx = MethodContext(self.cfg, self.problem, f, y, self.fixed_theta, present=present,
+                            bridges=[dataclasses.replace(b, first=b.first - part.start)
+                                     for b in part.bridges], start=part.start,
+                            fed=part.index == 0 and part.start == 0, priors=dict(priors))
+        where = ""
+        if len(self.parts) > 1:
+            where = (f"on the part from sample {part.start} ({part.n * self.h:.1f} s"
+                     + (f", after {part.after}" if part.after else "") + "): ")
         why: dict[str, str] = {}
         first_error: EstimationRefused | None = None
         for name, method in self._runners.items():  # dependency order
@@ -595,66 +584,62 @@ class Navigator:
             try:
                 ctx.results[name] = method.estimate(ctx)
             except EstimationRefused as exc:
-                why[name] = str(exc).splitlines()[0]
-                first_error = first_error or exc
+                why[name] = where + str(exc).splitlines()[0]
+                if first_error is None:
+                    first_error = type(exc)(why[name])
         out = {name: ctx.results[name] for name in self.methods if name in ctx.results}
-        if not out:
-            raise first_error
-        refused = {name: why[name] for name in self.methods if name in why}
-        health = self._health(n, n_timeline, y)
-        return NavResult(self.cfg.t0_s + (n - 1) * self.h, n, out, health, primary(out),
-                         self.cfg.t0_s, self.h, refused, self.model)
+        return out, {name: why[name] for name in self.methods if name in why}, first_error
 
-    def _health(self, n: int, n_timeline: int, y: NDArray) -> dict:
-        """Counters, gaps, bridges and per-newtonmeter status (:attr:`NavResult.health`)."""
-        present = self._pb[:n_timeline]
-        miss = ~present
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], miss.view(np.int8), [0]])))
-        gaps = [(int(a), int(b - a)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
-        listed = gaps[:MAX_GAPS_LISTED]
-        longest = max(gaps, key=lambda g: g[1]) if gaps else None
-        if longest is not None and longest not in listed:
-            listed.append(longest)
-        walk = self._walk(n)
-        errs = [float(np.max(b.added_error)) for b in self.bridges]
-        long_gaps = [[b.first, b.count, e] for b, e in zip(self.bridges, errs, strict=True)
-                     if e > walk]
-        kinds: dict[str, int] = {}
-        for _, c, kind, _ in self._missing:
-            kinds[kind] = kinds.get(kind, 0) + c
-        frozen = sum(c for fr in self._frozen for _, c in fr)
-        if frozen:
-            kinds["frozen"] = frozen
-        return {
-            "samples": n_timeline,
-            "used_samples": int(np.count_nonzero(present)),
-            "lost_samples": int(np.count_nonzero(miss)),
-            "missing_by_kind": kinds,
-            "gaps": [list(g) for g in listed],
-            "gap_count": len(gaps),
-            "gaps_listed": (f"first {MAX_GAPS_LISTED} and the longest of {len(gaps)}"
-                            if len(gaps) > MAX_GAPS_LISTED else "all"),
-            "cut_at_end": n_timeline - n,
-            "bridged": {
-                "count": len(self.bridges),
-                "max_samples": max((b.count for b in self.bridges), default=0),
-                "max_added_error_s^-1": max(errs, default=0.0),
-                "walk_s^-1": walk,
-                "long": long_gaps[:MAX_GAPS_LISTED],
-                "one_sided": sum(b.one_sided for b in self.bridges),
-            },
-            "newtonmeters": self._newtonmeter_health(n_timeline),
+    def _make_result(self, part: _Part, out: dict[str, MethodResult], refused: dict[str, str],
+                     later: list[tuple[_Part, dict[str, str]]]) -> NavResult:
+        f, y, present = part.arrays()
+        n = len(f)
+        last = part.start + n - 1
+        tl = self.timeline
+        first = tl.first if tl.first is not None else 0
+        health = {
+            "samples": tl.n - first,
+            "first_sample": first,
+            "used_samples": int(sum(np.count_nonzero(p.arrays()[2]) for p in self.parts)),
+            **tl.health(),
+            "cut_at_end": tl.n - 1 - last,
+            "bridged": self._bridged(part, f, present),
+            "newtonmeters": tl.newtonmeter_health(),
+            "parts": [{"first": p.start, "samples": p.n, "after": p.after}
+                      for p in self.parts[:MAX_LISTED]],
+            "estimated_part": part.start,
         }
+        if later:
+            health["not_estimated"] = [{"first": p.start, "samples": p.n, "refused": w}
+                                       for p, w in later]
+        return NavResult(self.cfg.t0_s + last * self.h, n, out, health, primary(out),
+                         self.cfg.t0_s, self.h, refused, self.model, last_index=last,
+                         first_index=part.start, omega_start=part.omega_start)
 
-    def _walk(self, n: int) -> float:
-        """Noise-driven random walk of omega* over ``n`` samples (largest axis), s^-1.
+    def _bridged(self, part: _Part, f: NDArray, present: NDArray) -> dict:
+        walk = self._walk(f, present)
+        bridges = self.bridges
+        errs = [float(np.max(b.added_error)) for b in bridges]
+        long_gaps = [[b.first, b.count, e] for b, e in zip(bridges, errs, strict=True)
+                     if e > walk]
+        return {"count": self.timeline.bridges,
+                "max_samples": self.timeline.bridged_max[0],
+                "max_added_error_s^-1": self.timeline.bridged_max[1],
+                "walk_s^-1": walk,
+                "long": long_gaps[:MAX_LISTED],
+                "one_sided": self.timeline.one_sided}
+
+    def _walk(self, f: NDArray, present: NDArray) -> float:
+        """Noise-driven random walk of omega* over a part (largest axis), s^-1.
 
         The white noise of omega_dot* from its 6th differences over runs of 7 present
-        samples (:func:`gradnav.estimation.matching.white_noise_rms`), integrated as the quadrature
-        does (:func:`gradnav.estimation.noise.walk_step_factor`): the yardstick of a bridge.
+        samples (:func:`gradnav.estimation.matching.white_noise_rms`), integrated as the
+        quadrature does (:func:`gradnav.estimation.noise.walk_step_factor`): the yardstick
+        of a bridge.
         """
-        r = vee(differences(self._fb[:n]) / self.cfg.arms_m)
-        ok = np.convolve(self._pb[:n].astype(int), np.ones(7, dtype=int), "valid") == 7
+        n = len(f)
+        r = vee(differences(f) / self.cfg.arms_m)
+        ok = np.convolve(present.astype(int), np.ones(7, dtype=int), "valid") == 7
         d6 = np.diff(r, 6, axis=0)[ok]
         if len(d6) < 8:
             return float("nan")
@@ -662,33 +647,26 @@ class Navigator:
         return float(self.h * np.max(sigma) * np.sqrt(n * walk_step_factor(
             self.cfg.quadrature_order)))
 
-    def _newtonmeter_health(self, n: int) -> list[dict]:
-        out = []
-        for nm in range(NEWTONMETERS):
-            flagged: dict[str, int] = {}
-            last_bad = False
-            for first, count, kind, nms in self._missing:
-                if nm in nms:
-                    flagged[kind] = flagged.get(kind, 0) + count
-                    last_bad = last_bad or first + count == n
-            reasons = [f"{c} samples flagged {k}" for k, c in sorted(flagged.items())]
-            for first, count in self._frozen[nm]:
-                reasons.append(f"frozen (bit-identical readings) at samples {first}.."
-                               f"{first + count - 1}")
-                last_bad = last_bad or first + count == n
-            if n < 2 * self._integ.s + 1:
-                status = "initialising"
-            elif not np.any(self._pb[:n]):
-                status = "no data"
-            elif last_bad:
-                status = "invalid"
-            else:
-                status = "valid"
-            if reasons:
-                reasons.append("those samples are missing measurements, bridged")
-            out.append({"status": status, "degraded": bool(reasons),
-                        "reason": "; ".join(reasons)})
-        return out
+
+def sample_indices(cfg: NavConfig, t: NDArray, next_index: int | None) -> int:
+    """The sample index of the first of consecutive times ``t`` (n,) s on ``t0 + k h``.
+
+    Raises
+    ------
+    InputError
+        For a time off the grid, times that are not consecutive samples, or a first time
+        that is not the next sample's (once there is one).
+    """
+    h = cfg.sample_step_s
+    k0 = int(np.rint((t[0] - cfg.t0_s) / h)) if next_index is None else next_index
+    expected = cfg.t0_s + (k0 + np.arange(len(t))) * h
+    bad = np.flatnonzero(np.abs(t - expected) > 1e-3 * h)
+    if len(bad) or k0 < 0:
+        k = int(bad[0]) if len(bad) else 0
+        raise InputError(f"sample {k0 + k}: time {float(t[k]):.9g} s is not the next sample "
+                         f"time {float(expected[k]):.9g} s (readings out of order, or a gap "
+                         "not reported)")
+    return k0
 
 
 def estimate(config: NavConfig, t: ArrayLike, specific_force: ArrayLike,
@@ -699,16 +677,17 @@ def estimate(config: NavConfig, t: ArrayLike, specific_force: ArrayLike,
     return nav.result()
 
 
-def feed_events(nav: Navigator, events, counters: dict | None = None) -> None:
+def feed_events(nav, events, counters: dict | None = None) -> None:
     """Feed a receiver's events (samples, gaps, idle ``None``) to a navigator.
 
-    A gap is a run of missing samples; a sample with any reading flagged invalid or
-    saturated is a missing sample too, with the newtonmeters flagged named
-    (module docstring).
+    Either navigator (:class:`Navigator`, :class:`gradnav.live.online.OnlineNavigator`):
+    :func:`gradnav.estimation.timeline.events_to`, the samples by their index. A sample
+    with any reading flagged invalid or saturated is a missing sample, with the
+    newtonmeters flagged named.
 
     Parameters
     ----------
-    nav : Navigator
+    nav : Navigator or OnlineNavigator
         The navigator to feed.
     events : iterable of Sample, Gap or None
         From :meth:`gradnav.bus.receiver.Receiver.iter` or
@@ -717,17 +696,4 @@ def feed_events(nav: Navigator, events, counters: dict | None = None) -> None:
         Unused (kept for callers that pass one); the navigator's health says it all.
     """
     del counters
-    for ev in events:
-        if ev is None:
-            continue
-        if isinstance(ev, Gap):
-            nav.push_gap(ev.count, "lost")
-            continue
-        status = np.asarray(ev.status)
-        if np.any(status):
-            inv = np.any(status & Status.INVALID, axis=1)
-            sat = np.any(status & Status.SATURATED, axis=1)
-            kind = "invalid" if inv.any() else "saturated"
-            nav.push_gap(1, kind, np.flatnonzero(inv | sat))
-            continue
-        nav.push(ev.t, ev.specific_force)
+    events_to(nav, events)

@@ -170,8 +170,9 @@ def theta_cov(jac: NDArray, g: NDArray, sigma6: NDArray, q_step: NDArray,
     q_step : ndarray, shape (3, 3)
         Covariance of the rate walk's step between rows; W enters like Delta omega0
         (the first three columns of ``jac``).
-    prior_precision : ndarray, shape (p,), optional
-        A Gaussian prior's diagonal precision (0: none), theta^-2.
+    prior_precision : ndarray, shape (p,) or (p, p), optional
+        A Gaussian prior's diagonal precision (0: none), or its information matrix,
+        theta^-2.
 
     Returns
     -------
@@ -186,7 +187,7 @@ def theta_cov(jac: NDArray, g: NDArray, sigma6: NDArray, q_step: NDArray,
 
 
 def posterior_cov(info: NDArray, prior_precision: NDArray) -> NDArray[np.float64]:
-    """``(I_data + diag(P))^-1``, positive semi-definite, (p, p).
+    """``(I_data + P)^-1``, positive semi-definite, (p, p).
 
     An unknown with a prior is scaled by its prior sigma, one without by its own data
     information: a combination the data do not see then keeps its prior variance. (A
@@ -198,12 +199,14 @@ def posterior_cov(info: NDArray, prior_precision: NDArray) -> NDArray[np.float64
     ----------
     info : ndarray, shape (p, p)
         The data's information, theta^-2.
-    prior_precision : ndarray, shape (p,)
-        P (0: none), theta^-2.
+    prior_precision : ndarray, shape (p,) or (p, p)
+        P's diagonal (0: none), or P itself, theta^-2.
     """
-    pp = np.asarray(prior_precision, dtype=float)
+    pm = np.asarray(prior_precision, dtype=float)
+    pm = np.diag(pm) if pm.ndim == 1 else 0.5 * (pm + pm.T)
+    pp = np.diag(pm)
     data = 0.5 * (info + info.T)
-    d = np.where(pp > 0, np.sqrt(pp), np.sqrt(np.abs(np.diag(data))))
+    d = np.where(pp > 0, np.sqrt(np.abs(pp)), np.sqrt(np.abs(np.diag(data))))
     d[d == 0] = 1.0
     ev, vec = np.linalg.eigh(data / np.outer(d, d))
     ev = np.maximum(ev, 0.0)  # the data's information is never negative (rounding's is)
@@ -215,7 +218,7 @@ def posterior_cov(info: NDArray, prior_precision: NDArray) -> NDArray[np.float64
     inv[seen] = 1.0 / ev[seen]
     cov = (vec[:, seen] * inv[seen]) @ vec[:, seen].T
     rest = vec[:, ~seen]
-    small = np.diag(ev[~seen]) + rest.T @ np.diag((pp > 0).astype(float)) @ rest
+    small = np.diag(ev[~seen]) + rest.T @ (pm / np.outer(d, d)) @ rest
     sv, su = np.linalg.eigh(0.5 * (small + small.T))
     keep = sv > 1e-12  # the data's rank deficiency without a prior (pinv's)
     ru = rest @ su[:, keep]

@@ -62,6 +62,7 @@ from gradnav.estimation.linear import NormalEquations
 from gradnav.estimation.matching import (
     Epochs,
     MatchResult,
+    Prior,
     Problem,
     chunks,
     fit_quality,
@@ -235,7 +236,7 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
            reading_noise: float | None = None, fixed_theta: bool = False,
            max_iterations: int = 20, tol: float = 1e-3, present: ArrayLike | None = None,
            step_var: ArrayLike | None = None, u_basis: ArrayLike | None = None,
-           u_sd: ArrayLike | None = None) -> SmoothResult:
+           u_sd: ArrayLike | None = None, prior: Prior | None = None) -> SmoothResult:
     """MAP estimate of the constants, the attitude C* and the rate walk (Gauss–Newton).
 
     Parameters
@@ -278,6 +279,9 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
         the rest: ``F_k' B_j F_k`` per sample, s^-2 per unit u_j; u starts at 0.
     u_sd : array_like, shape (u,), optional
         Prior 1 sigma of each u_j, s^-2 (inf: no prior, the default).
+    prior : Prior, optional
+        What earlier data told of theta (a part before a split): replaces the error
+        budget's prior on Delta omega0 and c where it knows them.
 
     The error model's :attr:`~gradnav.model.errormodels.ErrorModel.tolerance` is a prior
     on the coefficients (mean 0).
@@ -298,8 +302,15 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     nu = ub.shape[1]
     usd = np.full(nu, np.inf) if u_sd is None else np.asarray(u_sd, dtype=float)
     u = np.zeros(nu)
-    sc, prior = unknown_scales(problem, free, usd)
+    sc, budget = unknown_scales(problem, free, usd)
     nf = len(free)
+    p_info, p_mean = np.diag(budget), np.zeros(len(sc))
+    if prior is not None and nf:
+        carried = prior.info[np.ix_(free, free)]
+        told = np.diag(carried) > 0
+        p_info[:nf, :nf] = np.where(np.outer(told, told), carried * np.outer(sc[:nf], sc[:nf]),
+                                    p_info[:nf, :nf] * np.outer(~told, ~told))
+        p_mean[:nf] = np.where(told, prior.mean[free] / sc[:nf], 0.0)
     if reading_noise is None:
         reading_noise = estimate_reading_noise(problem, ep.select(used), theta)
     mat = np.array(mat_ref0, dtype=float)
@@ -332,7 +343,7 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
             n_ss += rw[ok].size
             del epw, jt, jw, rw
         now = np.concatenate([theta[free], np.zeros(3), u]) / sc
-        lin = ne.solve(q_inv, -np.diff(walk, axis=0) / W_SCALE, prior, now)
+        lin = ne.solve(q_inv, -np.diff(walk, axis=0) / W_SCALE, p_info, now, p_mean)
         del ne
         walk += lin.w * W_SCALE
         theta[free] += lin.theta[:nf] * sc[:nf]
@@ -388,7 +399,7 @@ class Smoothed(Method):
             sm = smooth(problem, ep_all, start.match.theta, start.mat_je_ref, psi, t_j_ref,
                         self.cfg.quadrature_order, fixed_theta=cx.fixed_theta is not None,
                         present=cx.present, step_var=bridge_step_var(cx.bridges, cx.n),
-                        u_basis=u_basis, u_sd=u_sd)
+                        u_basis=u_basis, u_sd=u_sd, prior=cx.priors.get(self.name))
         except np.linalg.LinAlgError as exc:  # a singular block: refuse this method only
             raise IllConditionedError(f"smoothed fit: singular system ({exc})") from None
         del psi, t_j_ref, u_basis
@@ -422,7 +433,7 @@ class Smoothed(Method):
             sig["anomaly_sigma"] = np.sqrt(np.diag(sm.cov)[nc + 3:]).tolist()
         return MethodResult(self.name, match, problem.model.report(c),
                             f_end @ sm.mat_ref @ psi_end, float(ep_all.t[0]), sm.mat_ref,
-                            start.branch, sigma=sig)
+                            start.branch, sigma=sig, cov_theta=cov_th)
 
     def anomaly_unknowns(self) -> tuple[NDArray, NDArray]:
         """The anomaly coordinates this fit estimates: basis (u, 3, 3) and prior sigma (u,).

@@ -8,8 +8,10 @@ the DBC (:class:`~gradnav.bus.navframes.NavEncoder`), from the first sample on (
 until it has an attitude). Its memory is constant in the record's length.
 
 The testbed scores it as it scores any other device (:mod:`testbed.hil.dut`); on the
-in-process bus it is polled between the world's samples (:meth:`BusNavigator.poll`), on
-SocketCAN it is its own process (:meth:`BusNavigator.serve`).
+in-process bus it is polled between the world's samples (:meth:`BusNavigator.poll`: the
+start-up fits inline, so that a run is the same every time), on SocketCAN it is its own
+process (:meth:`BusNavigator.serve`: the start-up fits in a thread of their own, so that
+the thread reading the bus goes on answering meanwhile, initialising at its rate).
 """
 
 from __future__ import annotations
@@ -151,11 +153,14 @@ class BusNavigator:
         idle_s : float
             Stop after this long without a reading frame, s (once they have come; other
             nodes' frames, another navigator's answers, do not count).
+
+        The navigator's start-up fits run in a thread of their own from here on.
         first_s : float, optional
             Give up waiting for the first reading frame after this long, s (None: wait).
         on_answer : callable, optional
             Called with each published :class:`~gradnav.solution.NavSolution`.
         """
+        self.navigator.background = True
         start = last = time.monotonic()
         seen = False
         while True:

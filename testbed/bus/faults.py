@@ -351,6 +351,18 @@ class FaultInjector:
         """Injected faults per kind."""
         return dict(sorted(Counter(e.kind for e in self.events).items()))
 
+    def windows(self) -> list[tuple[str, int, int]]:
+        """``(kind, first, stop)`` samples of every spec with a window (``at``, ``for``).
+
+        Known once the stream began (``at`` counts from its first sample); what the live
+        score's recovery is measured from.
+        """
+        if self._k0 is None:
+            return []
+        return [(lv.spec.kind, lv.start, min(lv.stop, self._last + 1 if self._last is not None
+                                              else lv.stop))
+                for lv in self._live if lv.start >= 0 and lv.stop > lv.start]
+
     def _of(self, kind: str) -> list[_Live]:
         return [lv for lv in self._live if lv.spec.kind == kind]
 

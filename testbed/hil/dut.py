@@ -19,7 +19,16 @@ The score (:meth:`LiveScore.summary`) says what a HIL engineer asks first:
   (the one that counts in real time, on SocketCAN);
 * missing answers: epochs expected at the device's rate that never came (its measured
   rate beside), and of those, how many it sent but the bus lost (counter jumps,
-  incomplete epochs).
+  incomplete epochs);
+* integrity: ``hmi``, the answers that claim an attitude (initialising and fault do
+  not) whose vertical or azimuth error is more than :data:`HMI_SIGMA` of its sigma
+  (hazardously misleading information, as aviation counts it); ``status_share``, the
+  share of the streamed time each status was the newest answer's (``silent`` where none
+  came for more than two answer periods);
+* recovery (given the outages, :meth:`LiveScore.summary`): from each outage's end, when
+  the data returned, the time to the first attitude naming a sample after it and to
+  10' and 1' of azimuth (from when on it stays below, until the next outage), beside the
+  same figures of the cold start (from the first sample to the first outage).
 
 The verdict never waits for the device: the run lasts the scenario's duration (plus a
 short grace for the last answers), whatever the device does.
@@ -39,10 +48,13 @@ from gradnav.attitude import azimuth_error_arcmin, vertical_error_arcsec
 from gradnav.live.navigate import DEFAULT_RATE_HZ
 from gradnav.solution import NavSolution, NavStatus
 
-__all__ = ["AZIMUTH_MARKS_ARCMIN", "LiveScore"]
+__all__ = ["AZIMUTH_MARKS_ARCMIN", "HMI_SIGMA", "LiveScore"]
 
 #: Azimuth errors whose time-to-reach the score reports, arcmin.
 AZIMUTH_MARKS_ARCMIN = (10.0, 1.0)
+
+#: An answer with an attitude whose error exceeds this many of its sigma is misleading.
+HMI_SIGMA = 5.0
 
 
 @dataclass
@@ -117,8 +129,13 @@ class LiveScore:
             "angles_deg": np.array([x.angles for x in a], dtype=float).reshape(-1, 3),
         }
 
-    def summary(self, streamed_s: float) -> dict[str, Any]:
-        """The score after ``streamed_s`` seconds of samples (see the module docstring)."""
+    def summary(self, streamed_s: float,
+                outages: list[tuple[float, float]] = ()) -> dict[str, Any]:
+        """The score after ``streamed_s`` seconds of samples (see the module docstring).
+
+        ``outages``: ``(start_s, end_s)`` of each stretch in which the data were missing
+        or faulty (the faults injected), for the recovery figures.
+        """
         s = self.series()
         n = len(self.answers)
         frames = int(self.decoder_stats.get("frames", 0))
@@ -158,9 +175,13 @@ class LiveScore:
         out["answer_rate_hz"] = (distinct - 1) / span if span > 0 else None
         st = self.decoder_stats
         out["lost_on_the_bus"] = int(st.get("epochs_skipped", 0)) + int(st.get("incomplete", 0))
+        out["status_share"] = _status_share(s["arrival_t"], s["status"], streamed_s,
+                                            self.rate_hz)
+        out["hmi"] = _hmi(s, att)
         if not att.any():
             out["verdict"] = "no attitude"
             out["why"] = f"{n} answers, all initialising or in fault"
+            out["recovery"] = _recovery(s, outages, streamed_s)
             return out
         out["verdict"] = "answered"
         out["first_attitude_s"] = float(s["arrival_t"][att][0])
@@ -178,7 +199,62 @@ class LiveScore:
             za = az[att][known] / sa[known]
             out["within_3_sigma"] = {"vertical": float(np.mean(zv <= 3)),
                                      "azimuth": float(np.mean(za <= 3))}
+        out["recovery"] = _recovery(s, outages, streamed_s)
         return out
+
+
+def _status_share(arrival: NDArray, status: NDArray, streamed_s: float,
+                  rate_hz: float) -> dict[str, float]:
+    """Share of ``streamed_s`` each status was the newest answer's; ``silent`` beyond."""
+    hold = 2.0 / rate_hz  # an answer stands for two periods at most
+    ends = np.minimum(np.append(arrival[1:], streamed_s), arrival + hold)
+    span = np.clip(ends - arrival, 0.0, None)
+    out = {NavStatus(k).name.lower(): float(np.sum(span[status == k]) / streamed_s)
+           for k in np.unique(status)} if streamed_s > 0 else {}
+    out["silent"] = max(0.0, 1.0 - sum(out.values()))
+    return out
+
+
+def _hmi(s: dict[str, NDArray], att: NDArray) -> dict[str, Any]:
+    """Answers with an attitude beyond :data:`HMI_SIGMA` of their sigma.
+
+    An unknown (infinite) sigma claims nothing.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zv = np.abs(s["vertical_arcsec"][att]) / s["sigma_vertical_arcsec"][att]
+        za = np.abs(s["azimuth_arcmin"][att]) / s["sigma_azimuth_arcmin"][att]
+    z = np.nan_to_num(np.maximum(zv, za), nan=0.0, posinf=np.inf)
+    bad = np.flatnonzero(z > HMI_SIGMA)
+    return {"count": int(len(bad)), "limit_sigma": HMI_SIGMA,
+            "worst_sigma": float(z.max()) if len(z) else None,
+            "first_s": float(s["arrival_t"][att][bad[0]]) if len(bad) else None}
+
+
+def _times_from(s: dict[str, NDArray], t0: float, t1: float) -> dict[str, float | None]:
+    """The times from ``t0`` (s) to the first attitude naming a sample after it, 10', 1'.
+
+    Settled (from when on below) among the answers that arrive before ``t1``.
+    """
+    sel = (s["t"] >= t0 - 1e-9) & (s["arrival_t"] < t1)
+    t, az = s["arrival_t"][sel], np.abs(s["azimuth_arcmin"][sel])
+    att = np.isfinite(az)
+    out: dict[str, float | None] = {"first_attitude_s": float(t[att][0] - t0)
+                                    if att.any() else None}
+    for mark in AZIMUTH_MARKS_ARCMIN:
+        when = _settled(t, az, mark) if len(t) else None
+        out[f"to_{mark:g}_arcmin_s"] = None if when is None else float(when - t0)
+    return out
+
+
+def _recovery(s: dict[str, NDArray], outages, streamed_s: float) -> dict[str, Any]:
+    """The cold start's figures, and each outage's from its end (module docstring)."""
+    outages = sorted((float(a), float(b)) for a, b in outages)
+    first = outages[0][0] if outages else streamed_s
+    out: dict[str, Any] = {"cold_start": _times_from(s, 0.0, first), "outages": []}
+    for i, (a, b) in enumerate(outages):
+        nxt = outages[i + 1][0] if i + 1 < len(outages) else streamed_s + 1.0
+        out["outages"].append({"start_s": a, "end_s": b, **_times_from(s, b, nxt)})
+    return out
 
 
 def _settled(t: NDArray, err: NDArray, mark: float) -> float | None:

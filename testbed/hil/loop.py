@@ -239,6 +239,7 @@ def run_hil(
                                         bitrate, data_bitrate, inj, live, dut, batch)
     if inj is not None:
         inj.save(out / "run")
+        live.outages = [(a, b) for _, a, b in inj.windows()]
     live.save(out, dut)
     # start-up: mujoco is heavy, imported only where it is used
     import mujoco
@@ -300,6 +301,7 @@ class _Live:
         self.latest = None
         self.k = -1
         self.refused: InputError | None = None  # the batch estimate's refusal
+        self.outages: list[tuple[int, int]] = []  # faults' windows, samples [first, stop)
 
     def listen(self, bus: can.BusABC, discard: can.BusABC | None = None) -> None:
         """Score the answers on ``bus``; empty ``discard`` as it goes.
@@ -361,7 +363,8 @@ class _Live:
     def save(self, out: Path, dut: str) -> None:
         """``live.json`` (the score) and ``live.npz`` (its series, the tilt, the commands)."""
         streamed = self.world.done * self.h
-        summary = {"dut": dut, **self.score.summary(streamed),
+        outages = [(a * self.h, b * self.h) for a, b in self.outages]
+        summary = {"dut": dut, **self.score.summary(streamed, outages),
                    "controller": self.world.params["controller"]}
         truth = self.world.stepped_mat_je()
         tilt = np.degrees(np.arccos(np.clip(truth[:, 2, 2], -1.0, 1.0)))
