@@ -102,6 +102,14 @@ def main() -> None:
         for m in frames:
             profile.decode(m)
         t_dec = time.perf_counter() - t0
+        t_feed = float("inf")  # Receiver.feed alone: the hot path, no bus, no thread
+        for _ in range(args.rounds):
+            rx = Receiver(profile)
+            t0 = time.perf_counter()
+            for m in frames:
+                rx.feed(m)
+            t_feed = min(t_feed, time.perf_counter() - t0)
+            assert rx.stats.samples == n, rx.stats.samples
         t_pipe = t_raw = float("inf")
         for _ in range(args.rounds):
             dt, nframes = pipeline(x, profile)
@@ -113,6 +121,8 @@ def main() -> None:
               f"{100 * bus_load(REALTIME_HZ, profile):.1f} % (worst-case stuffing)")
         print(f"  encode only        {len(frames) / t_enc:10.0f} frames/s")
         print(f"  decode only        {len(frames) / t_dec:10.0f} frames/s")
+        print(f"  receiver only      {len(frames) / t_feed:10.0f} frames/s "
+              f"(Receiver.feed, best of {args.rounds})")
         print(f"  full pipeline      {pipe_fps:10.0f} frames/s "
               f"({pipe_fps / per:.0f} samples/s, {pipe_fps / need:.0f}x real time)")
         print(f"  raw virtual bus    {raw_fps:10.0f} frames/s (pre-encoded, no codec)")
