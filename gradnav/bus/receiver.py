@@ -402,66 +402,18 @@ class Receiver:
             if hot.sync:
                 got = hot.checked(data)  # decode's accept case, no status bit set
                 if got is not None:
-                    counter, k = got
-                    lay, seq = hot.layout, self._seq
-                    if (k == self._next and k not in self._open and self._candidate is None
-                            and self._newest == k - 1 and seq.get(lay) == k - 1):
-                        # the next SYNC in order, nothing pending before it: what _on_sync
-                        # does (its _advance has nothing to hand out or declare lost)
-                        ch, checker = hot.ch, hot.checker
-                        ch.frames += 1
-                        last = checker.last
-                        if (hot.e2e_inline and last is not None
-                                and (counter - last) % hot.modulus == 1):
-                            checker.lost = 0
-                            ch.e2e[_E2E_OK] += 1
-                        else:
-                            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
-                        checker.last = counter  # the resync: k mod M is the counter
-                        seq[lay] = k
-                        self._newest = k
-                        self._open[k] = _Open(k)
-                        self._by_counter[counter] = k
-                        st.pending += 1
-                        ch.used += 1
-                        return []
-                    frame = _new_tuple(Sync, (lay, counter, k))
+                    out = self._sync_in_order(hot, got)
+                    if out is not None:
+                        return out
+                    frame = _new_tuple(Sync, (hot.layout, *got))
             elif self._candidate is None and hot.lo is not None:
                 # decode's accept case, no status bit set, and the CRC holds for the
                 # open sample its counter names (the CRC covers its freshness value)
                 got = hot.checked(data, self._by_counter)
                 if got is not None:
-                    counter, k, values = got
-                    op = self._open[k]
-                    lay, seq = hot.layout, self._seq
-                    if not op.filled & hot.bit and seq.get(lay) == k - 1:
-                        # what the general path and _on_reading do for this frame
-                        ch, checker = hot.ch, hot.checker
-                        ch.frames += 1
-                        last = checker.last
-                        if (hot.e2e_inline and last is not None
-                                and (counter - last) % hot.modulus == 1):
-                            checker.lost = 0
-                            ch.e2e[_E2E_OK] += 1
-                        else:
-                            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
-                        checker.last = counter  # the resync: k mod M is the counter
-                        seq[lay] = k
-                        op.values[hot.lo:hot.hi] = values
-                        op.filled |= hot.bit
-                        op.frames += 1
-                        st.pending += 1
-                        ch.used += 1
-                        if k != self._next or op.filled != self._full:
-                            return []
-                        if self._gap_first is not None or k + 1 in self._open:
-                            return self._advance(horizon=self._newest - self.window)
-                        # sample k complete and next, no gap before it, k + 1 not open
-                        # (so at or above the horizon): what _advance would do
-                        del self._open[k], self._by_counter[counter]
-                        st.pending -= op.frames
-                        self._next = k + 1
-                        return [self._sample(op)]
+                    out = self._reading_in_order(hot, got)
+                    if out is not None:
+                        return out
         else:
             # message_time of this format, looked up once (the flags are bools, or equal
             # to one)
@@ -471,7 +423,77 @@ class Receiver:
             if t is None:
                 t = self._times[key] = message_time(msg, self.bitrate, self.data_bitrate)
             st.bus_time_s += t
-        # ---- end of the fast path ------------------------------------------------
+        return self._general(msg, frame)
+
+    def _sync_in_order(self, hot: _Hot, got: tuple[int, int]) -> list[Sample | Gap] | None:
+        """Fast path: the next SYNC in order, nothing pending before it; None otherwise.
+
+        What :meth:`_on_sync` does for it (its ``_advance`` has nothing to hand out or
+        declare lost), without the calls.
+        """
+        counter, k = got
+        lay, seq = hot.layout, self._seq
+        if not (k == self._next and k not in self._open and self._candidate is None
+                and self._newest == k - 1 and seq.get(lay) == k - 1):
+            return None
+        ch, checker = hot.ch, hot.checker
+        ch.frames += 1
+        last = checker.last
+        if hot.e2e_inline and last is not None and (counter - last) % hot.modulus == 1:
+            checker.lost = 0
+            ch.e2e[_E2E_OK] += 1
+        else:
+            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+        checker.last = counter  # the resync: k mod M is the counter
+        seq[lay] = k
+        self._newest = k
+        self._open[k] = _Open(k)
+        self._by_counter[counter] = k
+        self.stats.pending += 1
+        ch.used += 1
+        return []
+
+    def _reading_in_order(self, hot: _Hot,
+                          got: tuple[int, int, tuple]) -> list[Sample | Gap] | None:
+        """Fast path: a clean reading continuing its open sample in order; None otherwise.
+
+        What the general path and :meth:`_on_reading` do for it (and :meth:`_advance`
+        when it completes the next sample), without the calls.
+        """
+        counter, k, values = got
+        op = self._open[k]
+        lay, seq = hot.layout, self._seq
+        if op.filled & hot.bit or seq.get(lay) != k - 1:
+            return None
+        ch, checker = hot.ch, hot.checker
+        ch.frames += 1
+        last = checker.last
+        if hot.e2e_inline and last is not None and (counter - last) % hot.modulus == 1:
+            checker.lost = 0
+            ch.e2e[_E2E_OK] += 1
+        else:
+            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+        checker.last = counter  # the resync: k mod M is the counter
+        seq[lay] = k
+        op.values[hot.lo:hot.hi] = values
+        op.filled |= hot.bit
+        op.frames += 1
+        st = self.stats
+        st.pending += 1
+        ch.used += 1
+        if k != self._next or op.filled != self._full:
+            return []
+        if self._gap_first is not None or k + 1 in self._open:
+            return self._advance(horizon=self._newest - self.window)
+        # sample k complete and next, no gap before it, k + 1 not open (so at or above
+        # the horizon): what _advance would do
+        del self._open[k], self._by_counter[counter]
+        st.pending -= op.frames
+        self._next = k + 1
+        return [self._sample(op)]
+
+    def _general(self, msg: can.Message, frame: Sync | Reading | None) -> list[Sample | Gap]:
+        """Every frame the fast path did not take (``frame``: its decoded SYNC, if any)."""
         if frame is None:
             try:
                 frame = self._decode(msg, self._frames)
