@@ -20,9 +20,10 @@ import uuid
 import can
 import numpy as np
 
+from gradnav.bus.busreader import BusReader
 from gradnav.bus.bustiming import bus_load
 from gradnav.bus.profiles import PROFILES, FrameProfile, get_profile
-from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.bus.receiver import Receiver
 from gradnav.samples import Sample
 from testbed.bus.streaming import stream
 

@@ -22,8 +22,9 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from gradnav.bus import frames as F
+from gradnav.bus.busreader import BusReader
 from gradnav.bus.profiles import get_profile
-from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.bus.receiver import Receiver
 from gradnav.exceptions import InputError
 from gradnav.samples import Gap, Sample
 from testbed.bus.faults import FAULTS_FILE, FaultInjector, parse_fault, parse_faults

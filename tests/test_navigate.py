@@ -15,8 +15,9 @@ import can
 import numpy as np
 from _support import ROOT, one_line_error, run_cli
 
+from gradnav.bus.busreader import BusReader
 from gradnav.bus.navframes import NavEncoder
-from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.bus.receiver import Receiver
 from gradnav.estimation.navconfig import from_dict
 from gradnav.live.navigate import BusNavigator
 from gradnav.solution import NavSolution, NavStatus

@@ -12,8 +12,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from gradnav.bus import frames as F
+from gradnav.bus.busreader import BusReader
 from gradnav.bus.profiles import get_profile
-from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.bus.receiver import Receiver
 from gradnav.samples import Gap, Sample
 
 H = 0.01

@@ -24,9 +24,10 @@ import pytest
 from _support import cantools_decode
 
 from gradnav.bus import frames as F
+from gradnav.bus.busreader import BusReader
 from gradnav.bus.bustiming import bus_load
 from gradnav.bus.profiles import CLASSIC, get_profile
-from gradnav.bus.receiver import BusReader, Receiver, read_log
+from gradnav.bus.receiver import Receiver, read_log
 from gradnav.cliutil import build_parser, dispatch
 from gradnav.commands import listen
 from gradnav.samples import Sample

@@ -10,7 +10,10 @@ module                 what
 :mod:`.navframes`      the navigator's answer (:class:`~gradnav.solution.NavSolution`)
                        as frames, and back
 :mod:`.profiles`       frame profiles: which DBC messages carry a sample and an answer
-:mod:`.receiver`       frames to samples and gaps, with exact health counters; CAN logs
+:mod:`.receiver`       frames to samples and gaps, with exact health counters
+:mod:`.rxstats`        the receiver's counters (per newtonmeter, SYNC, in total)
+:mod:`.busreader`      a bus drained in a thread into a receiver
+:mod:`.logs`           CAN log files in, a bad line as one error
 =====================  =============================================================
 
 Every frame fact (ID, length, scale, E2E profile, Data ID, counter range) is read from

@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
         rx = Receiver(profile_from_args(args), sample_step=cfg.sample_step_s)
         if source == "log":
             # start-up: imported when the command runs, not when the parser is built
-            from gradnav.bus.receiver import log_frames
+            from gradnav.bus.logs import log_frames
 
             feed_events(nav, rx.iter(log_frames(args.log)))
             why = rx.why_no_samples()
@@ -163,7 +163,7 @@ def _partial(directory: Path) -> str | None:
 
 def _run_bus(args, rx, nav) -> None:
     # start-up: imported when the command runs, not when the parser is built
-    from gradnav.bus.receiver import BusReader
+    from gradnav.bus.busreader import BusReader
     from gradnav.estimation.navigator import feed_events
 
     bus = open_bus(args, rx.profile)

@@ -24,8 +24,11 @@ from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 
+from gradnav.bus.busreader import BusReader
+from gradnav.bus.logs import log_frames
 from gradnav.bus.profiles import add_profile_argument, profile_from_args
-from gradnav.bus.receiver import BusReader, Receiver, ReceiverStats, log_frames
+from gradnav.bus.receiver import Receiver
+from gradnav.bus.rxstats import ReceiverStats
 from gradnav.cliutil import add_bus_arguments, bus_given, open_bus, positive_float
 from gradnav.exceptions import BusError, InputError, LogError
 from gradnav.record import check_output_file

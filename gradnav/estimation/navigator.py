@@ -712,7 +712,7 @@ def feed_events(nav: Navigator, events, counters: dict | None = None) -> None:
         The navigator to feed.
     events : iterable of Sample, Gap or None
         From :meth:`gradnav.bus.receiver.Receiver.iter` or
-        :meth:`gradnav.bus.receiver.BusReader.events`.
+        :meth:`gradnav.bus.busreader.BusReader.events`.
     counters : dict, optional
         Unused (kept for callers that pass one); the navigator's health says it all.
     """

@@ -46,9 +46,10 @@ from rich.live import Live
 from rich.table import Table
 
 from gradnav import __version__
+from gradnav.bus.busreader import BusReader
 from gradnav.bus.navframes import NavDecoder
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
-from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.bus.receiver import Receiver
 from gradnav.estimation.navconfig import load as load_config
 from gradnav.estimation.navigator import Navigator, feed_events
 from gradnav.exceptions import BusError, EstimationRefused, GradnavError, InputError

@@ -17,8 +17,9 @@ from rich.table import Table
 from rich.text import Text
 
 from gradnav.attitude import azimuth_error_arcmin, euler_from_mat_je, vertical_error_arcsec
+from gradnav.bus.logs import log_frames
 from gradnav.bus.profiles import FrameProfile
-from gradnav.bus.receiver import Receiver, log_frames
+from gradnav.bus.receiver import Receiver
 from gradnav.estimation.methods import METHODS
 from gradnav.estimation.navconfig import load as load_config
 from gradnav.model.errormodels import error_model
