@@ -6,7 +6,9 @@ module                 what
 :mod:`.e2e`            AUTOSAR E2E protection: the CRCs, the freshness value, the
                        counter check (knows no DBC)
 :mod:`.bustiming`      bits on the wire, frame times, bus load (ISO 11898-1)
+:mod:`.dbc`            a DBC message's attributes: its one E2E description
 :mod:`.frames`         the DBC model of the reading frames and their codec
+:mod:`.packing`        the codec's per-message packers, written out as code
 :mod:`.navframes`      the navigator's answer (:class:`~gradnav.solution.NavSolution`)
                        as frames, and back
 :mod:`.profiles`       frame profiles: which DBC messages carry a sample and an answer

@@ -36,14 +36,20 @@ from typing import Literal
 __all__ = [
     "CRC_BYTES",
     "E2EChecker",
+    "E2EProfile",
     "E2EStatus",
     "body_crc_function",
     "crc8",
     "crc16",
     "crc_function",
+    "crc_signal_error",
     "e2e_p01_crc",
     "e2e_p05_crc",
     "freshness",
+    "profile_error",
+    "profile_for",
+    "read_crc",
+    "write_crc",
 ]
 
 E2EProfile = Literal["P01", "P05"]
@@ -157,6 +163,50 @@ def e2e_p05_crc(data: bytes | bytearray, data_id: int, crc_byte: int = 0,
 
 #: Bytes of the CRC in a payload, per E2E profile.
 CRC_BYTES = {"P01": 1, "P05": 2}
+
+
+# -- the profiles' rules for a frame (a DBC's messages are checked against them) ------
+
+def profile_for(fd: bool) -> E2EProfile:
+    """The E2E profile a frame of this format uses: P05 for CAN FD, P01 for classic."""
+    return "P05" if fd else "P01"
+
+
+def profile_error(profile: object, fd: bool) -> str | None:
+    """What is wrong with protecting a classic (``fd`` False) or FD frame by ``profile``."""
+    if profile not in CRC_BYTES:
+        return f"E2E_Profile must be P01 or P05, not {profile!r}"
+    if profile != profile_for(fd):
+        return (f"classic frames use E2E P01 and FD frames P05, not {profile!r} on a "
+                f"{'CAN FD' if fd else 'classic'} frame")
+    return None
+
+
+def crc_signal_error(profile: E2EProfile, length: int, start: int,
+                     little_endian: bool) -> str | None:
+    """What is wrong with a ``CRC`` signal for ``profile`` (bits, start bit), or None.
+
+    The CRC is a whole number of bytes, 8 bits for P01 and 16 for P05, stored
+    little-endian (:func:`read_crc`).
+    """
+    width = 8 * CRC_BYTES[profile]
+    if length != width or start % 8 or not little_endian:
+        return f"CRC must be a byte-aligned little-endian {width}-bit signal"
+    return None
+
+
+def read_crc(data: bytes | bytearray, crc_byte: int, profile: E2EProfile) -> int:
+    """The CRC stored in a payload at byte ``crc_byte`` (little-endian)."""
+    if profile == "P01":
+        return data[crc_byte]
+    return data[crc_byte] | data[crc_byte + 1] << 8
+
+
+def write_crc(data: bytearray, crc: int, crc_byte: int, profile: E2EProfile) -> None:
+    """Store ``crc`` in a payload at byte ``crc_byte`` (little-endian), in place."""
+    data[crc_byte] = crc & 0xFF
+    if profile == "P05":
+        data[crc_byte + 1] = crc >> 8
 
 
 def freshness(index: int, modulus: int) -> int:

@@ -30,7 +30,8 @@ value is below 2^53, so ``raw * LSB`` and back is exact in float64.
 
 Speed: cantools reads the DBC; the per-frame work is plain integer arithmetic derived
 from each signal's start bit, length, byte order and sign (a payload is one Python
-int), so the codec never calls cantools' encode or decode per frame. ``test_codec.py``
+int), written out per message by :mod:`gradnav.bus.packing`, so the codec never calls
+cantools' encode or decode per frame. ``test_codec.py``
 checks the packing against cantools for random values.
 """
 
@@ -52,7 +53,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from gradnav.bus.bustiming import FD_LENGTHS
-from gradnav.bus.e2e import CRC_BYTES, body_crc_function, crc_function
+from gradnav.bus.dbc import E2EHeader, e2e_header
+from gradnav.bus.packing import Field, compile_checked_read, compile_codec, signal_field
 from gradnav.exceptions import FrameError, InputError
 
 __all__ = [
@@ -96,166 +98,6 @@ class Reason(enum.Enum):
     INCOMPLETE = "incomplete"  # valid frame of a sample declared lost
 
 
-# --------------------------------------------------------------------------- packing
-
-
-class _Field(NamedTuple):
-    """Where one signal sits in a payload read as one integer."""
-
-    big: bool  # Motorola: the payload read big-endian
-    shift: int  # bit index of the signal's LSB in that integer
-    mask: int  # 2^length - 1
-    sign: int  # 2^(length - 1) for a signed signal, else 0
-
-
-def _field(sig: cantools.database.Signal, length: int) -> _Field:
-    """Bit position of a cantools signal in the payload integer of ``length`` bytes."""
-    if sig.byte_order == "little_endian":
-        big, shift = False, sig.start  # start is the LSB; the payload read little-endian
-    else:
-        # start is the MSB in DBC sawtooth numbering (byte * 8 + bit, bit 7 the MSB of
-        # a byte); read big-endian, byte b's bit j is bit (length - 1 - b) * 8 + j.
-        big = True
-        shift = (length - 1 - sig.start // 8) * 8 + sig.start % 8 - sig.length + 1
-    return _Field(big, shift, (1 << sig.length) - 1, (1 << (sig.length - 1)) if sig.is_signed
-                  else 0)
-
-
-def _compile(fields: tuple[_Field, ...], crc: _Field, length: int, slots: tuple[int, ...],
-             scales: tuple[tuple[float, float], ...],
-             body_crc: Callable[[bytes], int]) -> dict[str, Callable]:
-    """Straight-line ``pack``, ``unpack``, ``encode`` and ``read`` for one message.
-
-    ``encode`` is the whole payload, E2E CRC included (``body_crc`` of the payload
-    without its CRC bytes, cut from the payload integer): ``encode(counter, index)`` of
-    a SYNC, ``encode(counter, raw, sat, inv)`` of a reading message, its values taken
-    from a sample's flat (``k * 3 + a``) lists at its ``slots``; ``read(data)`` is
-    ``(stored CRC, Counter, SampleIndex)`` of a SYNC and ``(stored CRC, Counter,
-    readings, values, saturated, invalid)`` of a reading message, tuples per carried
-    axis: raw readings, ``raw * scale + offset`` (the operation of cantools'
-    ``raw_to_scaled``; ``repr`` of a float reads back exactly), status bits as bools,
-    from the same expressions as ``unpack``.
-
-    A payload is one integer (read little-endian, and big-endian for Motorola fields);
-    a field is ``(payload >> shift) & mask``, sign-extended as ``(v ^ sign) - sign``.
-    The arithmetic is written out once per message, with its constants, as
-    ``collections.namedtuple`` writes out its class: the per-frame path then has no
-    loop over fields, no tuple unpacking and no attribute lookups.
-    """
-
-    def get(f: _Field) -> str:
-        v = "be" if f.big else "le"
-        v = f"(({v} >> {f.shift}) & {f.mask:#x})" if f.shift else f"({v} & {f.mask:#x})"
-        return f"(({v} ^ {f.sign:#x}) - {f.sign:#x})" if f.sign else v
-
-    def put(v: str, f: _Field) -> str:
-        v = f"({v} & {f.mask:#x})"
-        return f"{v} << {f.shift}" if f.shift else v
-
-    # the CRC's bits: the payload without them is (p & low) | (p >> high) << lo_bits
-    lo_bits, hi_bits = crc.shift, crc.shift + crc.mask.bit_length()
-    body = f"(p >> {hi_bits})" if lo_bits == 0 else \
-        f"((p & {(1 << lo_bits) - 1:#x}) | (p >> {hi_bits}) << {lo_bits})"
-    fresh = ", f" if slots else ""  # a reading's CRC covers its freshness value f
-    with_crc = f"    p |= _crc({body}.to_bytes({length - hi_bits // 8 + lo_bits // 8}, " \
-        f"'little'){fresh}) << {lo_bits}"
-
-    def packer(head: str, values: list[str], add_crc: bool) -> list[str]:
-        le = " | ".join(put(v, f) for v, f in zip(values, fields, strict=True) if not f.big)
-        be = " | ".join(put(v, f) for v, f in zip(values, fields, strict=True) if f.big)
-        out = [head, f"    p = {le or '0'}"]
-        if be:
-            out.append(f"    p |= _from(({be}).to_bytes({length}, 'big'), 'little')")
-        if add_crc:
-            out.append(with_crc)
-        return [*out, f"    return _bytearray(p.to_bytes({length}, 'little'))"]
-
-    src = packer("def pack(v):", [f"v[{i}]" for i in range(len(fields))], False)
-    if slots:  # Counter, then Reading, Saturated, Invalid per slot
-        values = ["c", *(f"{a}[{j}]" for j in slots for a in ("raw", "sat", "inv"))]
-        src += packer("def encode(c, raw, sat, inv, f):", values, True)
-    else:
-        src += packer("def encode(c, index):", ["c", "index"], True)
-    values = [get(f) for f in fields]
-    if slots:
-        n = len(slots)
-
-        def tup(items: list[str]) -> str:
-            return f"({', '.join(items)}{',' if len(items) == 1 else ''})"
-
-        raws = [f"(r{i} := {v})" for i, v in enumerate(values[1::3])]
-        scaled = [f"r{i} * {scale!r} + {offset!r}" for i, (scale, offset) in enumerate(scales)]
-        assert len(values) == 1 + 3 * n == 1 + 3 * len(scales)
-        result = ", ".join([get(crc), values[0], tup(raws), tup(scaled),
-                            tup([f"{v} != 0" for v in values[2::3]]),
-                            tup([f"{v} != 0" for v in values[3::3]])])
-    else:
-        result = ", ".join([get(crc), *values])
-    for name, ret in (("unpack", f"[{', '.join(values)}]"), ("read", f"({result})")):
-        src += [f"def {name}(data):", "    le = _from(data, 'little')"]
-        if any(f.big for f in fields):
-            src.append("    be = _from(data, 'big')")
-        src.append(f"    return {ret}")
-    space: dict[str, object] = {"_from": int.from_bytes, "_bytearray": bytearray,
-                                "_crc": body_crc}
-    exec("\n".join(src), space)  # noqa: S102 - source built above from ints only
-    return {k: v for k, v in space.items() if k in ("pack", "unpack", "encode", "read")}
-
-
-def _compile_checked_read(fields: tuple[_Field, ...], crc: _Field, crc_bytes: int,
-                          crc_byte: int, slots: tuple[int, ...],
-                          scales: tuple[tuple[float, float], ...], modulus: int, top: int,
-                          body_crc: Callable[..., int]) -> Callable:
-    """Straight-line ``checked`` for one message: decode's accept case only.
-
-    A SYNC's ``checked(data)`` gives ``(Counter, SampleIndex)``; a reading message's
-    ``checked(data, index_of)`` gives ``(Counter, k, values)`` with ``k =
-    index_of[Counter]`` the sample the frame is taken to be of. Either only when
-    :meth:`FrameCodec.decode` (given ``index=k`` for a reading) would accept the
-    payload (of the right length) with no status bit set: stored CRC equal to
-    ``body_crc`` of the other bytes (and, for a reading, of k's freshness value
-    ``k // modulus``), counter below ``modulus``, a SYNC's counter its index mod
-    ``modulus``, raw readings within +-``top``; None otherwise, or when ``index_of``
-    has no entry for the counter (the caller then asks ``decode``, which says why).
-    Values are the same expressions as ``read``'s.
-    """
-
-    def get(f: _Field) -> str:
-        v = "be" if f.big else "le"
-        v = f"(({v} >> {f.shift}) & {f.mask:#x})" if f.shift else f"({v} & {f.mask:#x})"
-        return f"(({v} ^ {f.sign:#x}) - {f.sign:#x})" if f.sign else v
-
-    after = crc_byte + crc_bytes
-    body = f"data[{after}:]" if crc_byte == 0 else f"data[:{crc_byte}] + data[{after}:]"
-    src = ["def checked(data):" if not slots else "def checked(data, index_of):",
-           "    le = _from(data, 'little')"]
-    if any(f.big for f in fields):
-        src.append("    be = _from(data, 'big')")
-    if not slots:
-        src += [f"    if {get(crc)} != _crc({body}):", "        return None",
-                f"    c = {get(fields[0])}", f"    if c >= {modulus}:", "        return None",
-                f"    i = {get(fields[1])}", f"    if i % {modulus} != c:", "        return None",
-                "    return c, i"]
-    else:
-        # the counter first: it names the sample whose freshness value the CRC covers
-        src += [f"    c = {get(fields[0])}", f"    if c >= {modulus}:", "        return None",
-                "    k = index_of.get(c)", "    if k is None:", "        return None",
-                f"    if {get(crc)} != _crc({body}, k // {modulus}):", "        return None"]
-        for endian in ("le", "be"):  # every Saturated / Invalid bit of one byte order
-            mask = sum(f.mask << f.shift for i, f in enumerate(fields)
-                       if i % 3 != 1 and i > 0 and f.big == (endian == "be"))
-            if mask:
-                src += [f"    if {endian} & {mask:#x}:", "        return None"]
-        for j in range(len(slots)):
-            src += [f"    r{j} = {get(fields[1 + 3 * j])}", f"    if not -{top} <= r{j} <= {top}:",
-                    "        return None"]
-        vals = ", ".join(f"r{j} * {sc!r} + {off!r}" for j, (sc, off) in enumerate(scales))
-        src.append(f"    return c, k, ({vals}{',' if len(slots) == 1 else ''})")
-    space: dict[str, object] = {"_from": int.from_bytes, "_crc": body_crc}
-    exec("\n".join(src), space)  # noqa: S102 - source built above from ints only
-    return space["checked"]  # type: ignore[return-value]
-
-
 # --------------------------------------------------------------------------- layout
 
 
@@ -271,19 +113,12 @@ class Layout:
         0..3 for reading frames.
     axes : tuple of int
         Axis indices 0..2 the frame carries (one for classic, three for FD).
-    e2e_profile : {"P01", "P05"}
-        AUTOSAR E2E profile (DBC attribute ``E2E_Profile``).
-    data_id : int
-    max_delta : int
-        ``E2E_MaxDeltaCounter``.
-    modulus : int
-        Counter range (DBC maximum of ``Counter`` + 1).
-    crc_byte : int
-        Byte offset of the CRC.
+    e2e : gradnav.bus.dbc.E2EHeader
+        The message's E2E description; its fields are copied here as ``e2e_profile``,
+        ``data_id``, ``max_delta``, ``modulus``, ``crc_byte`` and ``brs`` (read on every
+        frame: a plain attribute is faster).
     reading_signals, saturated_signals, invalid_signals : tuple of str
         Signal names per carried axis.
-    brs : bool
-        Bit-rate switch for FD frames (``CANFD_BRS``).
     index_max : int
         Largest ``SampleIndex`` (SYNC messages; 0 for readings).
     fields : tuple
@@ -299,22 +134,24 @@ class Layout:
     kind: Literal["sync", "reading"]
     newtonmeter: int | None
     axes: tuple[int, ...]
-    e2e_profile: Literal["P01", "P05"]
-    data_id: int
-    max_delta: int
-    modulus: int
-    crc_byte: int
+    e2e: E2EHeader
     reading_signals: tuple[str, ...]
     saturated_signals: tuple[str, ...]
     invalid_signals: tuple[str, ...]
-    brs: bool
     index_max: int
-    fields: tuple[_Field, ...] = field(repr=False)
+    fields: tuple[Field, ...] = field(repr=False)
     scales: tuple[tuple[float, float], ...] = field(repr=False)
     #: crc(data) of a SYNC, crc(data, F) of a reading (F: the sample's freshness value,
     #: :func:`gradnav.bus.e2e.freshness`): the E2E CRC of a whole payload.
     crc: Callable[..., int] = field(repr=False)
-    # copies of message attributes read on every frame (a plain attribute is faster)
+    # copies of message and E2E attributes read on every frame (a plain attribute is
+    # faster)
+    e2e_profile: Literal["P01", "P05"] = field(init=False)
+    data_id: int = field(init=False)
+    max_delta: int = field(init=False)
+    modulus: int = field(init=False)
+    crc_byte: int = field(init=False)
+    brs: bool = field(init=False)
     name: str = field(init=False)
     frame_id: int = field(init=False)
     extended: bool = field(init=False)
@@ -332,11 +169,16 @@ class Layout:
     #: encode(counter, index) (SYNC) or encode(counter, raw, sat, inv, F) (readings, from
     #: one sample's flat k * 3 + a lists) -> bytearray: the payload, E2E CRC included.
     encode: Callable[..., bytearray] = field(init=False, repr=False)
-    #: read(data) -> tuple: what decoding needs of a payload (see ``_compile``).
+    #: read(data) -> tuple: what decoding needs of a payload (see ``compile_codec``).
     read: Callable[[bytes | bytearray], tuple] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         msg, put = self.message, object.__setattr__
+        e2e = self.e2e
+        for name, value in (("e2e_profile", e2e.profile), ("data_id", e2e.data_id),
+                            ("max_delta", e2e.max_delta), ("modulus", e2e.modulus),
+                            ("crc_byte", e2e.crc_byte), ("brs", e2e.brs)):
+            put(self, name, value)
         put(self, "name", msg.name)
         put(self, "frame_id", int(msg.frame_id))
         put(self, "extended", bool(msg.is_extended_frame))
@@ -346,18 +188,15 @@ class Layout:
         put(self, "slots", tuple((self.newtonmeter or 0) * 3 + a for a in self.axes))
         put(self, "big", any(f.big for f in self.fields))
         slots = self.slots if self.kind == "reading" else ()
-        crc = _field(self.message.get_signal_by_name("CRC"), self.length)
-        code = _compile(self.fields, crc, self.length, slots, self.scales,
-                        body_crc_function(self.e2e_profile, self.data_id,
-                                          fresh=self.kind == "reading"))
+        crc = signal_field(self.message.get_signal_by_name("CRC"), self.length)
+        code = compile_codec(self.fields, crc, self.length, slots, self.scales,
+                        e2e.body_crc_function(fresh=self.kind == "reading"))
         for name in ("pack", "unpack", "encode", "read"):
             put(self, name, code[name])
 
     def stored_crc(self, data: bytes | bytearray) -> int:
         """CRC value carried in ``data``."""
-        if self.e2e_profile == "P01":
-            return data[self.crc_byte]
-        return data[self.crc_byte] | (data[self.crc_byte + 1] << 8)
+        return self.e2e.stored_crc(data)
 
     def crc_ok(self, data: bytes | bytearray, index: int) -> bool:
         """Whether ``data`` carries the E2E CRC of this message in sample ``index``."""
@@ -368,9 +207,7 @@ class Layout:
     def put_crc(self, data: bytearray, index: int = 0) -> None:
         """Write the E2E CRC (of sample ``index``, for a reading) into ``data`` in place."""
         crc = self.crc(data, index // self.modulus) if self.kind == "reading" else self.crc(data)
-        data[self.crc_byte] = crc & 0xFF
-        if self.e2e_profile == "P05":
-            data[self.crc_byte + 1] = crc >> 8
+        self.e2e.put_crc(data, crc)
 
 
 class Sync(NamedTuple):
@@ -508,15 +345,6 @@ class FrameCodec:
 
     # -- construction ---------------------------------------------------------------
 
-    def _attr(self, msg: cantools.database.Message, name: str) -> object:
-        attrs = msg.dbc.attributes if msg.dbc is not None else {}
-        if name in attrs:
-            return attrs[name].value
-        definition = self.db.dbc.attribute_definitions.get(name) if self.db.dbc else None
-        if definition is None:
-            raise InputError(f"{self.source}: attribute {name!r} is not defined")
-        return definition.default_value
-
     def _layout(self, msg: cantools.database.Message) -> Layout | None:
         where = f"{self.source}: message {msg.name}"
         names = {s.name: s for s in msg.signals}
@@ -536,29 +364,14 @@ class FrameCodec:
                 raise InputError(f"{where}: newtonmeter {nm} outside 0..{N_NEWTONMETERS - 1}")
         else:
             return None  # other traffic may share the database; it is not ours
-        definition = self.db.dbc.attribute_definitions.get("E2E_Profile") if self.db.dbc else None
-        if definition is None:
-            raise InputError(f"{self.source}: attribute 'E2E_Profile' is not defined")
-        profile = definition.choices[int(self._attr(msg, "E2E_Profile"))]
-        if profile not in ("P01", "P05"):
-            raise InputError(f"{where}: E2E_Profile must be P01 or P05, not {profile!r}")
-        for need in ("CRC", "Counter"):
-            if need not in names:
-                raise InputError(f"{where}: signal {need!r} missing")
-        crc, ctr = names["CRC"], names["Counter"]
-        width = 8 if profile == "P01" else 16
-        if crc.length != width or crc.start % 8 or crc.byte_order != "little_endian":
-            raise InputError(
-                f"{where}: CRC must be a byte-aligned little-endian {width}-bit signal"
-            )
+        e2e = e2e_header(self.db, msg, self.source)  # the E2E rules: gradnav.bus.e2e
+        ctr = names["Counter"]
         rs = tuple(f"Reading{s}" for s in suffixes)
         ss = tuple(f"Saturated{s}" for s in suffixes)
         iv = tuple(f"Invalid{s}" for s in suffixes)
         for s in rs + ss + iv:
             if s not in names:
                 raise InputError(f"{where}: signal {s!r} missing")
-        if bool(msg.is_fd) != (profile == "P05"):
-            raise InputError(f"{where}: classic frames use P01 and FD frames P05")
         if msg.is_fd and msg.length not in FD_LENGTHS:
             raise InputError(f"{where}: {msg.length} bytes is not a CAN FD length")
         for s in (ctr, *(names[n] for n in rs + ss + iv)):
@@ -573,20 +386,14 @@ class FrameCodec:
             kind=kind,
             newtonmeter=nm,
             axes=axes,
-            e2e_profile=profile,
-            data_id=int(self._attr(msg, "E2E_DataID")),
-            max_delta=int(self._attr(msg, "E2E_MaxDeltaCounter")),
-            modulus=int(ctr.maximum) + 1,
-            crc_byte=crc.start // 8,
+            e2e=e2e,
             reading_signals=rs,
             saturated_signals=ss,
             invalid_signals=iv,
-            brs=bool(int(self._attr(msg, "CANFD_BRS"))) if msg.is_fd else False,
             index_max=int(names["SampleIndex"].maximum) if kind == "sync" else 0,
-            fields=tuple(_field(names[n], int(msg.length)) for n in order),
+            fields=tuple(signal_field(names[n], int(msg.length)) for n in order),
             scales=tuple((float(names[n].scale), float(names[n].offset)) for n in rs),
-            crc=crc_function(profile, int(self._attr(msg, "E2E_DataID")), crc.start // 8,
-                             fresh=kind == "reading"),
+            crc=e2e.crc_function(fresh=kind == "reading"),
         )
 
     def select(self, sync: str, readings: Sequence[str]) -> FrameSet:
@@ -668,13 +475,12 @@ class FrameCodec:
         """
         fn = self._checked.get(layout)
         if fn is None:
-            crc = _field(layout.message.get_signal_by_name("CRC"), layout.length)
+            crc = signal_field(layout.message.get_signal_by_name("CRC"), layout.length)
             reading = layout.kind == "reading"
-            fn = self._checked[layout] = _compile_checked_read(
-                layout.fields, crc, CRC_BYTES[layout.e2e_profile], layout.crc_byte,
+            fn = self._checked[layout] = compile_checked_read(
+                layout.fields, crc, layout.e2e.crc_bytes, layout.crc_byte,
                 layout.slots if reading else (), layout.scales, layout.modulus,
-                self.raw_max, body_crc_function(layout.e2e_profile, layout.data_id,
-                                                fresh=reading))
+                self.raw_max, layout.e2e.body_crc_function(fresh=reading))
         return fn
 
     def layout_for(self, msg: can.Message) -> Layout | None:

@@ -70,7 +70,8 @@ import can
 import cantools
 import numpy as np
 
-from gradnav.bus.e2e import CRC_BYTES, E2EChecker, E2EStatus, crc_function
+from gradnav.bus.dbc import E2EHeader, e2e_header
+from gradnav.bus.e2e import E2EChecker, E2EStatus
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
 from gradnav.exceptions import InputError
 from gradnav.solution import NavSolution, NavStatus
@@ -142,19 +143,14 @@ class NavMessage:
     message : cantools.database.Message
     name : str
     frame_id : int
-    extended, fd, brs : bool
-        ID format, CAN FD, bit-rate switch (``CANFD_BRS``).
+    extended, fd : bool
+        ID format, CAN FD.
+    e2e : gradnav.bus.dbc.E2EHeader
+        The message's E2E description (profile, Data ID, max delta, counter range M,
+        CRC byte, bit-rate switch), copied here as ``e2e_profile``, ``data_id``,
+        ``max_delta``, ``modulus``, ``crc_byte`` and ``brs``.
     length : int
         Payload bytes.
-    e2e_profile : {"P01", "P05"}
-    data_id : int
-        ``E2E_DataID``.
-    max_delta : int
-        ``E2E_MaxDeltaCounter``.
-    modulus : int
-        Counter range M (DBC maximum of ``Counter`` + 1).
-    crc_byte : int
-        Byte offset of the CRC.
     head : bool
         Carries ``NavSampleIndex`` (and keeps the plain CRC).
     quantities : tuple of str
@@ -166,22 +162,29 @@ class NavMessage:
     frame_id: int
     extended: bool
     fd: bool
-    brs: bool
+    e2e: E2EHeader
     length: int
-    e2e_profile: Literal["P01", "P05"]
-    data_id: int
-    max_delta: int
-    modulus: int
-    crc_byte: int
     head: bool
     quantities: tuple[str, ...]
     #: crc(data) of the head, crc(data, k) of the others: the E2E CRC of a payload.
     crc: Callable[..., int] = field(repr=False)
+    e2e_profile: Literal["P01", "P05"] = field(init=False)
+    data_id: int = field(init=False)
+    max_delta: int = field(init=False)
+    modulus: int = field(init=False)
+    crc_byte: int = field(init=False)
+    brs: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        e2e, put = self.e2e, object.__setattr__
+        for name, value in (("e2e_profile", e2e.profile), ("data_id", e2e.data_id),
+                            ("max_delta", e2e.max_delta), ("modulus", e2e.modulus),
+                            ("crc_byte", e2e.crc_byte), ("brs", e2e.brs)):
+            put(self, name, value)
 
     def stored_crc(self, data: bytes | bytearray) -> int:
         """The CRC a payload carries."""
-        return int.from_bytes(data[self.crc_byte:self.crc_byte + CRC_BYTES[self.e2e_profile]],
-                              "little")
+        return self.e2e.stored_crc(data)
 
     def crc_ok(self, data: bytes | bytearray, index: int) -> bool:
         """Whether ``data`` carries this message's CRC for an epoch about sample ``index``."""
@@ -223,17 +226,6 @@ class NavFrameSet:
         return len(self.messages)
 
 
-def _attr(db: cantools.database.Database, msg: cantools.database.Message, name: str,
-          source: str) -> object:
-    attrs = msg.dbc.attributes if msg.dbc is not None else {}
-    if name in attrs:
-        return attrs[name].value
-    definition = db.dbc.attribute_definitions.get(name) if db.dbc else None
-    if definition is None:
-        raise InputError(f"{source}: attribute {name!r} is not defined")
-    return definition.default_value
-
-
 def nav_frame_set(db: cantools.database.Database, names: Sequence[str],
                   source: str) -> NavFrameSet:
     """Check and describe the navigator messages ``names`` of a DBC.
@@ -270,21 +262,7 @@ def nav_frame_set(db: cantools.database.Database, names: Sequence[str],
         if msg is None:
             raise InputError(f"{source}: message {name} missing")
         sigs = {s.name: s for s in msg.signals}
-        for need in ("CRC", "Counter"):
-            if need not in sigs:
-                raise InputError(f"{where}: signal {need!r} missing")
-        definition = db.dbc.attribute_definitions.get("E2E_Profile") if db.dbc else None
-        if definition is None:
-            raise InputError(f"{source}: attribute 'E2E_Profile' is not defined")
-        profile = definition.choices[int(_attr(db, msg, "E2E_Profile", source))]
-        if profile not in ("P01", "P05") or bool(msg.is_fd) != (profile == "P05"):
-            raise InputError(f"{where}: classic frames use E2E P01 and FD frames P05, "
-                             f"not {profile!r}")
-        crc = sigs["CRC"]
-        width = 8 * CRC_BYTES[profile]
-        if crc.length != width or crc.start % 8 or crc.byte_order != "little_endian":
-            raise InputError(f"{where}: CRC must be a byte-aligned little-endian "
-                             f"{width}-bit signal")
+        e2e = e2e_header(db, msg, source)  # the E2E rules: gradnav.bus.e2e
         carried = tuple(q for q in QUANTITIES if q in sigs)
         for q in carried:
             s = sigs[q]
@@ -303,16 +281,11 @@ def nav_frame_set(db: cantools.database.Database, names: Sequence[str],
             if q == STATUS:
                 status_raw = _status_table(s, where)
         head = INDEX in carried
-        data_id = int(_attr(db, msg, "E2E_DataID", source))
         found[name] = NavMessage(
             message=msg, name=name, frame_id=int(msg.frame_id),
-            extended=bool(msg.is_extended_frame), fd=bool(msg.is_fd),
-            brs=bool(int(_attr(db, msg, "CANFD_BRS", source))) if msg.is_fd else False,
-            length=int(msg.length), e2e_profile=profile, data_id=data_id,
-            max_delta=int(_attr(db, msg, "E2E_MaxDeltaCounter", source)),
-            modulus=int(sigs["Counter"].maximum) + 1, crc_byte=crc.start // 8, head=head,
-            quantities=carried,
-            crc=crc_function(profile, data_id, crc.start // 8, fresh=not head))
+            extended=bool(msg.is_extended_frame), fd=bool(msg.is_fd), e2e=e2e,
+            length=int(msg.length), head=head, quantities=carried,
+            crc=e2e.crc_function(fresh=not head))
     where = f"{source}: navigator messages {', '.join(names)}"
     missing = [q for q in QUANTITIES if q not in signals]
     if not names or missing:
@@ -495,9 +468,7 @@ class NavEncoder:
             values = {q: raw[q] for q in lay.quantities}
             values["Counter"], values["CRC"] = counter, 0
             data = bytearray(lay.message.encode(values, scaling=False, strict=False))
-            crc = lay.crc(data) if lay.head else lay.crc(data, k)
-            n = CRC_BYTES[lay.e2e_profile]
-            data[lay.crc_byte:lay.crc_byte + n] = crc.to_bytes(n, "little")
+            lay.e2e.put_crc(data, lay.crc(data) if lay.head else lay.crc(data, k))
             out.append(can.Message(timestamp=timestamp, arbitration_id=lay.frame_id,
                                    is_extended_id=lay.extended, is_fd=lay.fd,
                                    bitrate_switch=lay.brs, data=data, channel=channel,
