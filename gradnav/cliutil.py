@@ -9,10 +9,12 @@ Each subcommand is a module with
 
 Errors take one path (:func:`dispatch`): an :class:`~gradnav.exceptions.InputError`
 (bad input, including a CAN bus that cannot be opened) is one line on stderr and exit
-status 2; Ctrl-C is one line and 130; anything else is a bug and keeps its traceback
-(exit 1). Bus options are python-can's own (``-i/-c/-b``, ``--fd``, ``--data-bitrate``,
-``--bus-kwargs``, then ``CAN_INTERFACE``/``CAN_CHANNEL`` and python-can's
-configuration file), opened by :func:`open_bus`.
+status 2; Ctrl-C (SIGINT) and SIGTERM are one line and 130 / 143
+(:mod:`gradnav.interrupts`: the command keeps what ran, cut at a sample, and says so on
+that line); anything else is a bug and keeps its traceback (exit 1). Bus options are
+python-can's own (``-i/-c/-b``, ``--fd``, ``--data-bitrate``, ``--bus-kwargs``, then
+``CAN_INTERFACE``/``CAN_CHANNEL`` and python-can's configuration file), opened by
+:func:`open_bus`.
 """
 
 from __future__ import annotations
@@ -26,8 +28,8 @@ from collections.abc import Callable, Sequence
 import can
 import can.cli
 
-from gradnav import __version__
-from gradnav.exceptions import BusError, InputError
+from gradnav import __version__, interrupts
+from gradnav.exceptions import BusError, InputError, Interrupted
 
 
 def build_parser(prog: str, package: str, commands: Sequence[str], doc: str):
@@ -43,16 +45,26 @@ def build_parser(prog: str, package: str, commands: Sequence[str], doc: str):
 def dispatch(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
     """Parse ``argv``, run the chosen subcommand, turn bad input into one line (exit 2)."""
     args = parser.parse_args(argv)
+    head = f"{parser.prog} {args.command}"
     try:
-        return int(args.func(args) or 0)
+        with interrupts.handling():
+            status = int(args.func(args) or 0)
+            # a signal whose raise the interpreter swallowed (in a weakref callback or a
+            # __del__) still ends the run as interrupted, never as a success
+            signum = interrupts.received()
+            if signum is not None:
+                raise Interrupted(signum, "the run went on to its end")
+            return status
     except InputError as exc:
         # Plain print, not rich: rich would wrap the line and read "[..]" as markup.
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"{parser.prog} {args.command}: error: {msg}", file=sys.stderr)
+        print(f"{head}: error: {msg}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"{parser.prog} {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        stop = exc if isinstance(exc, Interrupted) else Interrupted()
+        print(f"{head}: {stop.what}" + (f": {stop.detail}" if stop.detail else ""),
+              file=sys.stderr)
+        return stop.exit_status
 
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:

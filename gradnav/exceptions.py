@@ -15,6 +15,8 @@ exception                              raised for
 :class:`ConfigError`                   a bad ``nav.toml``
 :class:`ScenarioError`                 a bad scenario (MJCF) file
 :class:`RecordError`                   a bad run directory (readings, truth, meta)
+:class:`OutputError`                   an output that cannot be written (no permission,
+                                       a full disk, a file-size limit)
 :class:`LogError`                      an unreadable CAN log
 :class:`BusError`                      a CAN bus that cannot be opened
 :class:`UnknownNameError`              a name no registry knows (lists the known ones)
@@ -25,10 +27,14 @@ exception                              raised for
 :class:`FrameError`                    a CAN frame rejected by the codec (a data fault:
                                        the receiver counts it, nothing prints it)
 :class:`PluginError`                   the MuJoCo plugin cannot be built or loaded
+:class:`Interrupted`                   Ctrl-C or SIGTERM (a ``KeyboardInterrupt``,
+                                       exit status 130 or 143; :mod:`gradnav.interrupts`)
 =====================================  ===============================================
 """
 
 from __future__ import annotations
+
+import signal
 
 
 class GradnavError(Exception):
@@ -49,6 +55,13 @@ class ScenarioError(InputError):
 
 class RecordError(InputError):
     """A run directory (readings, truth, nav.toml, run.json) is missing or malformed."""
+
+
+class OutputError(InputError):
+    """An output the command cannot write (no permission, no space, a file-size limit).
+
+    The machine's to fix, not a bug: one line naming the file and the reason, exit 2.
+    """
 
 
 class LogError(InputError):
@@ -102,3 +115,35 @@ class PluginError(InputError):
 
     The user's to fix (the message says how: reinstall), so it is one line, exit 2.
     """
+
+
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) or SIGTERM: the run stops, keeps what ran, says it is partial.
+
+    A ``KeyboardInterrupt``, so that code written for Ctrl-C handles SIGTERM alike.
+
+    Parameters
+    ----------
+    signum : int
+        ``signal.SIGINT`` or ``signal.SIGTERM``.
+    detail : str
+        What was kept (one line), added by whoever kept it.
+    """
+
+    def __init__(self, signum: int = signal.SIGINT, detail: str = "") -> None:
+        super().__init__(detail)
+        self.signum, self.detail = int(signum), detail
+
+    @property
+    def exit_status(self) -> int:
+        """128 + the signal number: 130 for SIGINT, 143 for SIGTERM (as a shell reports)."""
+        return 128 + self.signum
+
+    @property
+    def what(self) -> str:
+        """``interrupted`` (SIGINT) or ``terminated`` (SIGTERM)."""
+        return "terminated" if self.signum == signal.SIGTERM else "interrupted"
+
+    def with_detail(self, detail: str) -> Interrupted:
+        """The same interruption, saying what was kept."""
+        return Interrupted(self.signum, detail)

@@ -19,23 +19,34 @@ A run directory holds
 --truth``, ``testbed hil`` and ``gradnav paper-table`` read it (:meth:`RunRecord.from_dir`
 or the single-file readers), and every reader reports a bad file as one
 :class:`~gradnav.exceptions.RecordError` line naming the file and the field.
+
+Every file a command writes appears whole or not at all (:func:`atomic_files`: written
+under a temporary name in the same folder, then renamed with ``os.replace``); a write
+that fails (no permission, a full disk, ``ulimit -f``) is one
+:class:`~gradnav.exceptions.OutputError` line naming the file, and leaves nothing
+behind. A run cut short says so: ``run.json``'s ``complete`` is false.
 """
 
 from __future__ import annotations
 
+import io
 import json
+import os
 import tomllib
+import uuid
 import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import tomli_w
 from numpy.typing import NDArray
 
 from gradnav.estimation.navconfig import from_dict
-from gradnav.exceptions import RecordError
+from gradnav.exceptions import OutputError, RecordError
 
 READINGS = "readings.npz"
 TRUTH = "truth.npz"
@@ -165,18 +176,20 @@ class RunRecord:
         RecordError
             If ``out_dir`` exists and is not a directory.
         """
-        out = check_output_dir(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        np.savez(out / READINGS, t=self.t, specific_force=self.specific_force,
-                 saturated=self.saturated)
-        np.savez(out / TRUTH, **self.truth)
+        out = make_output_dir(out_dir)
         head = "# What the navigator is told (never the truth): written by testbed simulate\n"
         if "scenario" in self.meta:
             head += (f"# scenario {self.meta['scenario']} sha256 "
                      f"{str(self.meta.get('scenario_sha256', ''))[:16]} seed "
                      f"{self.meta.get('seed')}\n")
-        (out / NAV).write_text(head + tomli_w.dumps(self.nav))
-        (out / META).write_text(json.dumps(self.meta, indent=2) + "\n")
+        meta = {"complete": True, **self.meta}
+        # the four together: none is renamed into place until all are written
+        with atomic_files(out / READINGS, out / TRUTH, out / NAV, out / META) as fh:
+            np.savez(fh[0], t=self.t, specific_force=self.specific_force,
+                     saturated=self.saturated)
+            np.savez(fh[1], **self.truth)
+            fh[2].write((head + tomli_w.dumps(self.nav)).encode())
+            fh[3].write((json.dumps(meta, indent=2) + "\n").encode())
         self.directory = out
         return out
 
@@ -264,3 +277,159 @@ def check_output_file(path: str | Path) -> Path:
     if not p.parent.is_dir():
         raise RecordError(f"{p}: directory {p.parent} does not exist")
     return p
+
+
+def make_output_dir(path: str | Path) -> Path:
+    """Create an output directory (and its parents); a failure is one line.
+
+    Raises
+    ------
+    OutputError
+        If it cannot be created (a file in the way, no permission, a read-only disk).
+    """
+    p = check_output_dir(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{p}: cannot create the directory: {_why(exc)}") from None
+    return p
+
+
+def check_writable(path: str | Path, *, directory: bool = False, suffix: str = "",
+                   option: str = "") -> Path:
+    """Refuse an output that could not be written, before the long work.
+
+    A file's folder must exist and take a new file (a probe is created in it and
+    removed: root passes a permission test, not a read-only disk); a directory's first
+    existing ancestor likewise. An existing device or pipe (``/dev/stdout``) is taken
+    as it is: its write errors (``/dev/full``) come when it is written, one line too.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output.
+    directory : bool
+        ``path`` is a directory to be created (if need be) and filled.
+    suffix : str
+        The extension the file must have (``.npz``), if any.
+    option : str
+        The option that named it (``--json``), for the message.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    OutputError
+        Naming the option, the path and the reason.
+    """
+    p = Path(path)
+    name = f"{option} {p}" if option else str(p)
+    if suffix and p.suffix.lower() != suffix:
+        raise OutputError(f"{name}: must end in {suffix}")
+    try:
+        if directory:
+            check_output_dir(p)
+            where = next(q for q in (p, *p.parents) if q.exists())
+        else:
+            check_output_file(p)
+            if p.exists() and not p.is_file():
+                return p  # a device or a pipe: written in place
+            where = p.parent
+    except RecordError as exc:
+        raise OutputError(f"{option + ' ' if option else ''}{exc}") from None
+    probe = where / f".{p.name}.{uuid.uuid4().hex[:8]}.probe"
+    try:
+        probe.open("xb").close()
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(f"{name}: cannot write in {where}: {_why(exc)}") from None
+    return p
+
+
+def _why(exc: OSError) -> str:
+    return exc.strerror or type(exc).__name__
+
+
+@contextmanager
+def atomic_files(*paths: str | Path) -> Iterator[list[BinaryIO]]:
+    """Binary files that appear whole, all of them, or not at all.
+
+    Each is written under a temporary name in its own folder; when the block ends
+    without error every one is renamed into place (``os.replace``: atomic on POSIX),
+    in order; on any error, a signal included, the temporary files are removed and
+    the old files (if any) are left as they were. A path that is an existing device or
+    pipe (``/dev/stdout``, ``/dev/full``) is written in place.
+
+    Raises
+    ------
+    OutputError
+        If a file cannot be created or written (naming it and the reason).
+    """
+    targets = [Path(p) for p in paths]
+    temps: list[Path | None] = []
+    handles: list[BinaryIO] = []
+    current = targets[0] if targets else Path()
+    try:
+        try:
+            for p in targets:
+                current = p
+                if p.exists() and not p.is_file():
+                    temps.append(None)
+                    handles.append(open(p, "wb"))  # noqa: SIM115 - closed below
+                    continue
+                tmp = p.with_name(f".{p.name}.{uuid.uuid4().hex[:8]}.tmp")
+                temps.append(tmp)
+                handles.append(open(tmp, "xb"))  # noqa: SIM115 - closed below
+            current = targets[0] if targets else current
+            yield handles
+            for p, fh in zip(targets, handles, strict=True):
+                current = p
+                fh.close()
+            for p, tmp in zip(targets, temps, strict=True):
+                current = p
+                if tmp is not None:
+                    os.replace(tmp, p)
+        except OSError as exc:
+            which = Path(exc.filename).name if getattr(exc, "filename", None) else None
+            named = next((p for p, t in zip(targets, temps, strict=False)
+                          if which in (p.name, t.name if t else None)), current)
+            raise OutputError(f"{named}: cannot write: {_why(exc)}") from None
+    finally:
+        for fh in handles:
+            try:
+                fh.close()
+            except OSError:
+                pass
+        for tmp in temps:
+            if tmp is not None and tmp.exists():
+                tmp.unlink(missing_ok=True)
+
+
+@contextmanager
+def atomic_file(path: str | Path) -> Iterator[BinaryIO]:
+    """One binary file that appears whole or not at all (:func:`atomic_files`)."""
+    with atomic_files(path) as (fh,):
+        yield fh
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Write a text file whole or not at all (UTF-8); return its path."""
+    with atomic_file(path) as fh:
+        fh.write(text.encode("utf-8"))
+    return Path(path)
+
+
+def write_json(path: str | Path, obj: object, indent: int = 2) -> Path:
+    """Write ``obj`` as JSON (and a newline), whole or not at all; return its path."""
+    return write_text(path, json.dumps(obj, indent=indent) + "\n")
+
+
+def save_npz(path: str | Path, **arrays: Any) -> Path:
+    """``np.savez`` under exactly the name given, whole or not at all; return its path."""
+    buf = io.BytesIO()  # np.savez seeks in its file: a pipe or device could not take it
+    np.savez(buf, **arrays)
+    with atomic_file(path) as fh:
+        fh.write(buf.getbuffer())
+    return Path(path)

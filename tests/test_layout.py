@@ -40,7 +40,9 @@ MAY_IMPORT = {
     "gradnav.live": {"gradnav.exceptions", "gradnav.registry", "gradnav.attitude",
                      "gradnav.earth", "gradnav.solution", "gradnav.samples", "gradnav.bus",
                      "gradnav.model", "gradnav.estimation"},
-    "gradnav.cliutil": {"gradnav", "gradnav.exceptions"},
+    # signals: the command line installs the handler, a run polls it between samples
+    "gradnav.interrupts": {"gradnav.exceptions"},
+    "gradnav.cliutil": {"gradnav", "gradnav.exceptions", "gradnav.interrupts"},
     "gradnav.commands": {"gradnav", "gradnav.*"},
     "gradnav.cli": {"gradnav.cliutil"},
     "gradnav": set(),  # the package's __init__: conventions and __version__

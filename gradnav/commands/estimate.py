@@ -24,7 +24,7 @@ import numpy as np
 
 from gradnav.cliutil import add_bus_arguments, bus_config, bus_given, open_bus, positive_float
 from gradnav.exceptions import InputError, LogError, RecordError
-from gradnav.record import check_output_file, read_readings, read_truth
+from gradnav.record import check_writable, read_readings, read_truth, save_npz, write_json
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -77,9 +77,10 @@ def run(args: argparse.Namespace) -> int:
 
     source = _source(args)
     # Inputs and output paths first: a bad one must fail before minutes of estimation.
-    for out in (args.json, args.history):
-        if out is not None:
-            check_output_file(out)
+    if args.json is not None:
+        check_writable(args.json, option="--json")
+    if args.history is not None:
+        check_writable(args.history, option="--history", suffix=".npz")
     truth = None
     if args.truth is not None:
         if source == "bus":  # a live rig writes its truth as the record ends: read it then
@@ -129,9 +130,9 @@ def run(args: argparse.Namespace) -> int:
     out = res.to_dict(truth)
     _print(out, nav.model)
     if args.json is not None:
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        write_json(args.json, out)
     if args.history is not None:
-        np.savez(args.history, **res.history())
+        save_npz(args.history, **res.history())
     return 0
 
 

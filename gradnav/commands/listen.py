@@ -10,7 +10,6 @@ bus load and the health counters in a live table; ``--json`` writes them at the 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from collections import deque
@@ -24,6 +23,7 @@ from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 
+from gradnav import interrupts
 from gradnav.bus.busreader import BusReader
 from gradnav.bus.logs import log_frames
 from gradnav.bus.profiles import add_profile_argument, profile_from_args
@@ -31,7 +31,7 @@ from gradnav.bus.receiver import Receiver
 from gradnav.bus.rxstats import ReceiverStats
 from gradnav.cliutil import add_bus_arguments, bus_given, open_bus, positive_float
 from gradnav.exceptions import BusError, InputError, LogError
-from gradnav.record import check_output_file
+from gradnav.record import check_writable, save_npz, write_json
 from gradnav.samples import Gap, Sample
 
 
@@ -148,9 +148,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("give either -i/-c (a bus) or --log FILE, not both")
     if args.log is not None and not args.log.is_file():
         raise InputError(f"--log {args.log}: no such file")
-    for out in (args.json, args.samples):
-        if out is not None:
-            check_output_file(out)
+    if args.json is not None:
+        check_writable(args.json, option="--json")
+    if args.samples is not None:
+        check_writable(args.samples, option="--samples", suffix=".npz")
     profile = profile_from_args(args)  # unknown name: UnknownNameError, one line, exit 2
     bitrate = getattr(args, "bitrate", None) or profile.bitrate
     data_bitrate = getattr(args, "data_bitrate", None) or profile.data_bitrate
@@ -164,9 +165,28 @@ def run(args: argparse.Namespace) -> int:
     # of zeros.
     # (an FD profile needs an FD-capable bus, --fd given or not)
     bus = open_bus(args, profile) if args.log is None else None
+    source = str(args.log) if args.log is not None else str(bus.channel_info)
+    samples: list[Sample] = []
+    gaps: list[Gap] = []
+
+    def keep(events) -> None:
+        if args.samples is not None:
+            for ev in events:
+                (samples if isinstance(ev, Sample) else gaps).append(ev)
+
+    _receive(args, bus, rx, source, keep)
+    if args.json is not None:
+        write_json(args.json, _report(source, rx, bitrate, data_bitrate))
+    if args.samples is not None:
+        save_samples(args.samples, samples, gaps)
+    return 0
+
+
+def _receive(args: argparse.Namespace, bus: can.BusABC | None, rx: Receiver, source: str,
+             keep: Callable) -> bool:
+    """Feed the log or the bus to ``rx`` under the live table; True if interrupted."""
     console = Console()
     rates = _Rates()
-    source = str(args.log) if args.log is not None else str(bus.channel_info)
 
     def view(now: float | None) -> Group:
         silent = rx.silent_for(now) if now is not None else 0.0
@@ -180,14 +200,6 @@ def run(args: argparse.Namespace) -> int:
         if live is not None and time.monotonic() >= next_draw:
             live.update(view(now), refresh=True)
             next_draw = time.monotonic() + 0.25
-
-    samples: list[Sample] = []
-    gaps: list[Gap] = []
-
-    def keep(events) -> None:
-        if args.samples is not None:
-            for ev in events:
-                (samples if isinstance(ev, Sample) else gaps).append(ev)
 
     if live is not None:
         live.start()
@@ -208,6 +220,7 @@ def run(args: argparse.Namespace) -> int:
         # Samples still open were cut by the interrupt, not lost on the bus: they stay
         # pending (received = used + rejected + pending), never counted as missing.
         interrupted = True
+        interrupts.acknowledge()  # Ctrl-C is how a listener ends
     finally:
         if bus is not None:
             bus.shutdown()
@@ -218,19 +231,14 @@ def run(args: argparse.Namespace) -> int:
             live.stop()
         else:
             console.print(view(None))
-    if interrupted:
+    if interrupted is not None:  # Ctrl-C is how a listener ends: said, not an error
         console.print(f"interrupted: {rx.open_samples} samples still open "
                       f"({rx.stats.pending} frames pending), not counted as lost")
     elif args.log is not None:
         why = rx.why_no_samples()
         if why is not None:
             raise LogError(f"{args.log}: {why}")
-    if args.json is not None:
-        report = _report(source, rx, bitrate, data_bitrate)
-        args.json.write_text(json.dumps(report, indent=2) + "\n")
-    if args.samples is not None:
-        save_samples(args.samples, samples, gaps)
-    return 0
+    return interrupted
 
 
 def save_samples(path: Path, samples: list[Sample], gaps: list[Gap]) -> None:
@@ -239,7 +247,7 @@ def save_samples(path: Path, samples: list[Sample], gaps: list[Gap]) -> None:
     Arrays: ``index`` (n,), ``t`` (n,) s, ``specific_force`` (n, 4, 3) m/s^2,
     ``status`` (n, 4, 3) and ``gaps`` (m, 2) = (first index, count).
     """
-    np.savez(
+    save_npz(
         path,
         index=np.array([s.index for s in samples], dtype=np.int64),
         t=np.array([s.t for s in samples], dtype=float),

@@ -10,7 +10,6 @@ writes its last answer and counters.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -18,7 +17,7 @@ from pathlib import Path
 from gradnav.bus.profiles import add_profile_argument, profile_from_args
 from gradnav.cliutil import add_bus_arguments, open_bus, positive_float
 from gradnav.live.navigate import DEFAULT_RATE_HZ
-from gradnav.record import check_output_file
+from gradnav.record import check_writable, write_json
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -52,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from gradnav.live.navigate import BusNavigator, single_threaded_blas
 
     if args.json is not None:
-        check_output_file(args.json)
+        check_writable(args.json, option="--json")
     cfg = load(args.nav)
     profile = profile_from_args(args)
     bus = open_bus(args, profile)
@@ -86,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     if health["fault"] is not None:
         print(f"gradnav navigate: fault: {health['fault']}", file=sys.stderr)
     if args.json is not None:
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        write_json(args.json, out)
     return 0
 
 

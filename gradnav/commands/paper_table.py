@@ -9,7 +9,6 @@ case and method, the median and worst error over the seeds beside the paper's fi
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ from rich.table import Table
 
 from gradnav.estimation.papertable import CASE_BY_NAME, CASES, evaluate
 from gradnav.exceptions import InputError
+from gradnav.record import check_writable, write_json
 
 METRICS = (("dw0", "dw0 s^-1", "{:.1e}"), ("coef", "rho m | bias", "{:.1e}"),
            ("vertical_arcsec", "vertical \"", "{:.2f}"), ("azimuth_arcmin", "azimuth '", "{:.1f}"))
@@ -76,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
     """Run ``gradnav paper-table``."""
     if not args.runs.is_dir():
         raise InputError(f"--runs {args.runs}: no such directory")
+    if args.json is not None:
+        check_writable(args.json, option="--json")
     results: dict[str, list[dict]] = {}
     for case in CASES:
         cdir = args.runs / case.name
@@ -85,5 +87,5 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--runs {args.runs}: no runs found (expected <case>/seed-<n>/)")
     Console(width=220).print(table(results))
     if args.json is not None:
-        args.json.write_text(json.dumps(results, indent=1) + "\n")
+        write_json(args.json, results, indent=1)
     return 0

@@ -72,7 +72,6 @@ among the specs of that kind), like :mod:`testbed.world.sensor_models`'s streams
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import re
 from collections import Counter
@@ -87,6 +86,7 @@ import numpy as np
 
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
 from gradnav.exceptions import InputError
+from gradnav.record import write_json
 
 __all__ = [
     "FAULTS_FILE",
@@ -564,9 +564,7 @@ class FaultInjector:
 
     def save(self, directory: str | PathLike[str]) -> Path:
         """Write :data:`FAULTS_FILE` into ``directory``; return its path."""
-        path = Path(directory) / FAULTS_FILE
-        path.write_text(json.dumps(self.to_dict(), indent=1) + "\n")
-        return path
+        return write_json(Path(directory) / FAULTS_FILE, self.to_dict(), indent=1)
 
 
 def _copy(msg: can.Message, data: bytes | bytearray | None = None) -> can.Message:

@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import argparse
 import errno
+import os
 import time
+import uuid
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from os import PathLike
@@ -35,8 +37,10 @@ import can.cli
 import can.util
 import numpy as np
 
+from gradnav import interrupts
 from gradnav.bus.bustiming import bus_load, sample_frame_times
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
+from gradnav.exceptions import OutputError
 
 if TYPE_CHECKING:
     from testbed.bus.faults import FaultInjector
@@ -196,6 +200,65 @@ def _send(bus: can.BusABC, msg: can.Message, stats: StreamStats, send_timeout: f
         stats.longest_retry_s = max(stats.longest_retry_s, time.monotonic() - start)
 
 
+class _Log:
+    """The optional traffic log: written under a temporary name, renamed when whole.
+
+    A sample's frames are logged together once all of them are sent, so the log ends
+    at a sample boundary whenever the stream stops. :meth:`close` renames it into place
+    when the stream ended or was interrupted (what ran, cut at a sample) and removes
+    it otherwise; a write that fails (``ulimit -f``, a full disk) is one
+    :class:`~gradnav.exceptions.OutputError` naming the log.
+    """
+
+    def __init__(self, path: str | PathLike[str]) -> None:
+        self.path = Path(path)
+        self.tmp = self.path.with_name(f".{self.path.stem}.{uuid.uuid4().hex[:8]}.tmp"
+                                       f"{self.path.suffix}")  # the writer goes by suffix
+        try:
+            self.writer = can.Logger(str(self.tmp))
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+
+    def write(self, frames: Iterable[can.Message]) -> None:
+        try:
+            for msg in frames:
+                self.writer.on_message_received(msg)
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+
+    def close(self, keep: bool) -> None:
+        try:
+            self.writer.stop()
+            if keep:
+                os.replace(self.tmp, self.path)
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+        finally:
+            self.tmp.unlink(missing_ok=True)
+
+
+def _speed(pace: Pace) -> float | None:
+    """Samples per nominal period: 1.0 for realtime, N for xN, None for max."""
+    if pace == "realtime":
+        return 1.0
+    if pace == "max":
+        return None
+    if isinstance(pace, (int, float)) and not isinstance(pace, bool) and pace > 0:
+        return float(pace)
+    raise ValueError(f"pace: expected 'realtime', 'max' or a positive number, got {pace!r}")
+
+
+def _wait(deadline: float, period: float, stats: StreamStats) -> None:
+    """Sleep until ``deadline`` (monotonic s); count the sample late if behind a period."""
+    wait = deadline - time.monotonic()
+    if wait > 0:
+        time.sleep(wait)
+    lateness = time.monotonic() - deadline
+    stats.max_lateness_s = max(stats.max_lateness_s, lateness)
+    if lateness > period:  # behind by a whole (paced) period
+        stats.late_samples += 1
+
+
 def stream(
     samples: Iterable[tuple[int, np.ndarray]],
     bus: can.BusABC,
@@ -230,7 +293,9 @@ def stream(
         once it starts more than ``h / N`` behind its deadline); ``max``: as fast
         as the bus takes frames.
     log : path-like, optional
-        Also write every sent frame to this file (``.log``, ``.asc`` or ``.blf``).
+        Also write every sent frame to this file (``.log``, ``.asc`` or ``.blf``); it
+        appears when the stream ends (or is interrupted: then it ends with the last
+        sample sent whole), and not at all if the stream fails.
     progress : callable(done, total), optional
         Called after every sample; ``total`` is None for an unsized iterable.
     bitrate, data_bitrate : float, optional
@@ -255,108 +320,121 @@ def stream(
         Bad arguments, a sample of the wrong shape, or indices that do not increase.
     can.CanError
         The bus failed, or stayed full for ``max_retry_s``.
+    gradnav.exceptions.Interrupted
+        Ctrl-C or SIGTERM (:mod:`gradnav.interrupts`): it lands between two samples,
+        never inside one, and the log is kept.
+    gradnav.exceptions.OutputError
+        The log cannot be written.
     """
     profile = get_profile(profile)
     if not sample_step > 0:
         raise ValueError(f"sample_step: must be positive, got {sample_step}")
-    if pace == "realtime":
-        speed: float | None = 1.0
-    elif pace == "max":
-        speed = None
-    elif isinstance(pace, (int, float)) and not isinstance(pace, bool) and pace > 0:
-        speed = float(pace)
-    else:
-        raise ValueError(f"pace: expected 'realtime', 'max' or a positive number, got {pace!r}")
+    speed = _speed(pace)
     if log is not None and Path(log).suffix.lower() not in LOG_SUFFIXES:
         raise ValueError(f"log: {log}: extension must be one of {', '.join(LOG_SUFFIXES)}")
     total = len(samples) if hasattr(samples, "__len__") else None  # type: ignore[arg-type]
-    channel = getattr(bus, "channel", None) or getattr(bus, "channel_id", None)
-    channel = channel if isinstance(channel, (str, int)) else None
-    # Frame spacing inside a sample period, for log timestamps like a real bus.
-    offsets = np.cumsum([0.0, *sample_frame_times(profile, bitrate, data_bitrate)])[:-1].tolist()
     stats = StreamStats(sample_step=sample_step, profile=profile.name,
                         bus_load=bus_load(1.0 / sample_step, profile, bitrate, data_bitrate))
-    encode, frames = profile.codec.encode_sample, profile.frames
-    send, monotonic = bus.send, time.monotonic
-    timeout = _first_timeout(send_timeout, max_retry_s)
-    writer = can.Logger(log) if log is not None else None
-    wall0, mono0 = time.time(), time.monotonic()
-    inject = faults if faults is not None and not faults.empty else None
-
-    def put(msg: can.Message) -> None:  # the faults' path: any number of frames a period
-        start = monotonic()
-        try:
-            send(msg, timeout=timeout)
-        except (can.CanOperationError, OSError) as exc:
-            _send(bus, msg, stats, send_timeout, max_retry_s, start, exc)
-        stats.frames += 1
-        if writer is not None:
-            writer.on_message_received(msg)
-
+    sender = _Sender(bus, profile, stats, bitrate, data_bitrate, send_timeout, max_retry_s,
+                     faults)
+    writer = _Log(log) if log is not None else None
+    mono0 = time.monotonic()
     k0: int | None = None
     last: int | None = None
+    keep = False
     try:
-        for n, item in enumerate(samples):
-            try:
-                k, sf = item
-            except (TypeError, ValueError):
-                raise ValueError(f"samples[{n}]: expected (index, array (4, 3))") from None
-            k = int(k)
-            if last is not None and k <= last:
-                raise ValueError(f"samples[{n}]: index {k} does not increase (previous {last})")
-            if k0 is None:
-                k0 = k
-            last = k
-            t_nominal = (k - k0) * sample_step
-            if speed is not None:
-                deadline = mono0 + t_nominal / speed
-                wait = deadline - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
-                lateness = time.monotonic() - deadline
-                stats.max_lateness_s = max(stats.max_lateness_s, lateness)
-                if lateness > sample_step / speed:  # behind by a whole (paced) period
-                    stats.late_samples += 1
-            if inject is not None:
+        # a signal lands between two samples (interrupts.check below), never inside one
+        with interrupts.deferred():
+            for n, item in enumerate(samples):
                 try:
-                    sf, sat = inject.readings(k, sf)
-                    batch = encode(k, sf, frames, channel=channel, saturated=sat)
+                    k, sf = item
+                except (TypeError, ValueError):
+                    raise ValueError(f"samples[{n}]: expected (index, array (4, 3))") from None
+                k = int(k)
+                if last is not None and k <= last:
+                    raise ValueError(f"samples[{n}]: index {k} does not increase "
+                                     f"(previous {last})")
+                k0 = k if k0 is None else k0
+                last = k
+                t_nominal = (k - k0) * sample_step
+                if speed is not None:
+                    _wait(mono0 + t_nominal / speed, sample_step / speed, stats)
+                try:
+                    batch = sender.sample(k, sf, t_nominal)
                 except ValueError as exc:
                     raise ValueError(f"samples[{n}] (index {k}): {exc}") from None
-                base = wall0 + t_nominal
-                for msg, dt in zip(batch, offsets, strict=True):
-                    msg.timestamp = base + dt
-                for msg in inject.frames(k, batch):
-                    put(msg)
+                if writer is not None:
+                    writer.write(batch)
                 stats.samples += 1
                 if progress is not None:
                     progress(stats.samples, total)
-                continue
-            try:
-                batch = encode(k, sf, frames, channel=channel)
-            except ValueError as exc:
-                raise ValueError(f"samples[{n}] (index {k}): {exc}") from None
-            base = wall0 + t_nominal
-            for msg, dt in zip(batch, offsets, strict=True):
-                msg.timestamp = base + dt
-                start = monotonic()
-                try:  # the first attempt inline (timeout by position, BusABC.send's
-                    send(msg, timeout)  # 2nd): the retry loop only when it fails
-                except (can.CanOperationError, OSError) as exc:
-                    _send(bus, msg, stats, send_timeout, max_retry_s, start, exc)
-                stats.frames += 1
-                if writer is not None:
-                    writer.on_message_received(msg)
-            stats.samples += 1
-            if progress is not None:
-                progress(stats.samples, total)
-        if inject is not None:
-            for msg in inject.drain():
-                put(msg)
+                interrupts.check()
+            held = sender.drain()
+            if writer is not None:
+                writer.write(held)
+        keep = True
+    except KeyboardInterrupt:
+        keep = True  # what ran, cut at a sample: the caller marks the record incomplete
+        raise
     finally:
         if faults is not None:
             stats.faults = len(faults.events)
         stats.elapsed_s = time.monotonic() - mono0
         if writer is not None:
-            writer.stop()
+            writer.close(keep)
     return stats
+
+
+class _Sender:
+    """A sample's frames onto the bus: encoded, stamped, faults injected, sent."""
+
+    def __init__(self, bus: can.BusABC, profile: FrameProfile, stats: StreamStats,
+                 bitrate: float | None, data_bitrate: float | None, send_timeout: float,
+                 max_retry_s: float, faults: FaultInjector | None) -> None:
+        self.bus, self.stats = bus, stats
+        self.send_timeout, self.max_retry_s = send_timeout, max_retry_s
+        channel = getattr(bus, "channel", None) or getattr(bus, "channel_id", None)
+        self.channel = channel if isinstance(channel, (str, int)) else None
+        # Frame spacing inside a sample period, for log timestamps like a real bus.
+        self.offsets = np.cumsum([0.0, *sample_frame_times(profile, bitrate,
+                                                            data_bitrate)])[:-1].tolist()
+        self.encode, self.frames = profile.codec.encode_sample, profile.frames
+        self.timeout = _first_timeout(send_timeout, max_retry_s)
+        self.inject = faults if faults is not None and not faults.empty else None
+        self.wall0 = time.time()
+
+    def sample(self, k: int, sf: np.ndarray, t_nominal: float) -> list[can.Message]:
+        """Send sample ``k`` (at ``t_nominal`` s into the stream); return its frames sent."""
+        inject, sat = self.inject, None
+        if inject is not None:
+            sf, sat = inject.readings(k, sf)
+        batch = self.encode(k, sf, self.frames, channel=self.channel, saturated=sat)
+        base = self.wall0 + t_nominal
+        for msg, dt in zip(batch, self.offsets, strict=True):
+            msg.timestamp = base + dt
+        if inject is not None:
+            batch = list(inject.frames(k, batch))
+        send, monotonic, timeout, stats = self.bus.send, time.monotonic, self.timeout, self.stats
+        for msg in batch:
+            start = monotonic()
+            try:  # the first attempt inline (timeout by position, BusABC.send's 2nd):
+                send(msg, timeout)  # the retry loop only when it fails
+            except (can.CanOperationError, OSError) as exc:
+                _send(self.bus, msg, stats, self.send_timeout, self.max_retry_s, start, exc)
+            stats.frames += 1
+        return batch
+
+    def drain(self) -> list[can.Message]:
+        """Send the frames the fault injector still holds (after the last sample)."""
+        if self.inject is None:
+            return []
+        held = list(self.inject.drain())
+        for msg in held:
+            start = time.monotonic()
+            try:
+                self.bus.send(msg, self.timeout)
+            except (can.CanOperationError, OSError) as exc:
+                _send(self.bus, msg, self.stats, self.send_timeout, self.max_retry_s, start,
+                      exc)
+            self.stats.frames += 1
+        return held

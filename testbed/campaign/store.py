@@ -8,12 +8,12 @@ only whole rows and a resumed campaign knows exactly which runs finished
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gradnav.record import atomic_file, make_output_dir, write_json
 from testbed.campaign.grid import Campaign, CampaignError
 
 #: Columns of every row, whatever the methods.
@@ -66,8 +66,8 @@ def open_store(campaign: Campaign, out: Path) -> Path:
                     f"{f}: {key} is {old.get(key)!r} there but {spec[key]!r} now: this "
                     "folder holds another campaign (use another --out)")
     else:
-        (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
-        f.write_text(json.dumps(spec, indent=2) + "\n")
+        make_output_dir(out / RUNS_DIR)
+        write_json(f, spec)
     (out / RUNS_DIR).mkdir(exist_ok=True)
     return out
 
@@ -114,9 +114,8 @@ def write_row(out: Path, row: dict[str, Any]) -> Path:
     import pandas as pd
 
     path = out / RUNS_DIR / f"{row['run_id']}.parquet"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pd.DataFrame([row]).to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    with atomic_file(path) as fh:
+        pd.DataFrame([row]).to_parquet(fh, index=False)
     return path
 
 
