@@ -212,11 +212,14 @@ def test_implausible_sync_jump_is_held_and_confirmed_jump_is_a_gap():
     y = truth(10, seed=1)
     after = stream_frames(y, k0=N + 1000)
     samples, gaps, rx = run(flat(stream_frames(x)) + flat(after))
-    # 1000 silent samples, plus the first one after the outage: its SYNC is held as
-    # implausible until the next SYNC confirms the jump
-    assert gaps == [Gap(N, 1001, N * H)]
-    assert len(samples) == N + 9
-    assert rx.stats.rejected == {"implausible_index": 1, "no_sync": 12}
+    # 1000 silent samples and not one more: the first SYNC after the outage is held
+    # with its readings until the next SYNC confirms the jump, then makes its sample
+    assert gaps == [Gap(N, 1000, N * H)]
+    assert [s.index for s in samples] == [*range(N), *range(N + 1000, N + 1010)]
+    check_against_truth(samples[N:], y, k0=N + 1000)
+    assert rx.stats.rejected == {} and rx.stats.missing_samples == 1000
+    st_ = rx.stats
+    assert st_.pending == 0 and st_.received == st_.used == 13 * (N + 10)
     # one jump per Data ID: the readings of the held SYNC's sample are placed by it
     assert rx.stats.counter_jumps == 13 and rx.stats.out_of_order == 0
 
@@ -299,13 +302,13 @@ def test_held_jump_with_an_open_sample_s_counter_never_mixes_samples(profile, lo
     per = len(blocks[0])
     blocks[10] = blocks[10][:2]
     samples, gaps, rx = run(flat(blocks), profile=profile)
-    # sample 10 incomplete, sample k_after lost with its held SYNC
-    assert [s.index for s in samples] == [*range(10), *range(k_after + 1, k_after + 10)]
-    assert gaps == [Gap(10, lost + 2, 10 * H)]
+    # sample 10 incomplete; sample k_after, held with its SYNC, kept once confirmed
+    assert [s.index for s in samples] == [*range(10), *range(k_after, k_after + 10)]
+    assert gaps == [Gap(10, lost + 1, 10 * H)]
     check_against_truth(samples[:10], x[:10])
-    check_against_truth(samples[10:], x[12:], k0=k_after + 1)
+    check_against_truth(samples[10:], x[11:], k0=k_after)
     # their CRCs name the held sample, not sample 10 (another freshness value)
-    assert rx.stats.rejected == {"incomplete": 2, "implausible_index": 1, "no_sync": per - 1}
+    assert rx.stats.rejected == {"incomplete": 2}
     assert rx.stats.counter_jumps == per and rx.stats.out_of_order == 0
     assert rx.stats.duplicates == 0
 
@@ -320,15 +323,16 @@ def test_first_index_is_the_first_sample_handed_out():
 
 
 def test_late_frame_of_a_lost_sync_is_placed_backwards_not_ahead():
-    """A reading 3 samples late (no SYNC left to match) is out of order once, and the
-    frames after it stay in order: the counter places it 3 back, not 12 ahead."""
+    """A reading 3 samples late (no SYNC left to match) is stale, counted once (not also
+    out of order), and the frames after it stay in order: the counter places it 3
+    back, not 12 ahead."""
     x = truth()
     blocks = stream_frames(x)
     blocks[33].append(blocks[30].pop(5))
     samples, gaps, rx = run(flat(blocks))
     assert gaps == [Gap(30, 1, 30 * H)] and rx.stats.rejected == {"incomplete": 12,
                                                                    "stale": 1}
-    assert rx.stats.out_of_order == 1 and rx.stats.duplicates == 0
+    assert rx.stats.out_of_order == 0 and rx.stats.duplicates == 0
     assert rx.stats.counter_jumps == 1  # the slot's frame of sample 31 after 29
 
 
@@ -374,7 +378,9 @@ def test_arbitrary_frames_only_give_samples_or_counted_rejections(items, profile
     out += rx.flush()
     assert all(isinstance(e, (Sample, Gap)) for e in out)
     st_ = rx.stats
-    assert st_.received == len(frames) == st_.used + st_.rejected_total and st_.pending == 0
+    # a navigator's answer (NAV_*) is another node's traffic: seen, not received
+    assert st_.received + st_.navigator_frames == len(frames)
+    assert st_.received == st_.used + st_.rejected_total and st_.pending == 0
     idx = [e.index for e in out if isinstance(e, Sample)]
     assert idx == sorted(set(idx))
     assert st_.samples == len(idx)
@@ -492,8 +498,8 @@ def test_reading_re_sent_later_is_stale_and_never_replaces(profile, lag):
     samples, gaps, rx = run(flat(blocks), profile=profile)
     assert [s.index for s in samples] == list(range(lag + 20)) and gaps == []
     check_against_truth(samples, x)  # bit-exact: nothing replaced
-    assert rx.stats.rejected == {"stale": 1}
-    assert rx.stats.duplicates == 0 and rx.stats.out_of_order == 1
+    assert rx.stats.rejected == {"stale": 1}  # counted once: not also out of order
+    assert rx.stats.duplicates == 0 and rx.stats.out_of_order == 0
 
 
 # -- bad logs and interrupted listening (gradnav listen --log) ----------------------

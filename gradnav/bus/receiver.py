@@ -23,9 +23,16 @@ messages make up a sample):
   latency behind a loss (none when nothing is lost).
 * A SYNC jumping more than ``max_jump`` samples ahead is held as implausible (a CRC-8
   collision on a corrupted frame would otherwise end the stream) until the next SYNC
-  confirms it. While it is held, its readings are rejected (``no_sync``); one whose CRC
-  holds for both the held sample and an open one (a jump of a multiple of 256 M) is
+  confirms it. While it is held, so are the readings whose CRC holds for its sample
+  (pending); confirmed, they make up that sample as if the SYNC had been plausible (a
+  long outage costs its own samples, not one more); unconfirmed, the SYNC is rejected
+  (``implausible_index``) and its readings (``no_sync``). A reading whose CRC holds for
+  both the held sample and an open one (a jump of a multiple of 256 M) is
   ``ambiguous``.
+* The ends of a record: a receiver that knows the first sample sent
+  (``first_index``) counts the samples before the first SYNC it sees as lost, and
+  ``flush(end=...)`` those after the last one (a loss running past the end): a
+  listener that joins a bus knows neither, and counts from its first SYNC to its last.
 * Every frame is accounted for: ``received == used + rejected + pending``, each
   rejection counted by :class:`~gradnav.bus.frames.Reason`; after :meth:`Receiver.flush`
   nothing is pending.
@@ -177,6 +184,10 @@ class Receiver:
     stale_epochs : int
         Counter periods a reading whose CRC fails for its open sample is tried back
         as a stale frame (module docstring, Freshness); beyond, it counts ``bad_crc``.
+    first_index : int, optional
+        The index of the first sample sent, when the receiver knows it (a testbed
+        does, a listener joining a bus does not): samples before the first SYNC
+        received are then lost too.
 
     Notes
     -----
@@ -187,7 +198,7 @@ class Receiver:
     def __init__(self, profile: FrameProfile | str = DEFAULT, *, sample_step: float = 0.01,
                  window: int = 2, max_jump: int = 100, silence_periods: float = 10.0,
                  bitrate: float | None = None, data_bitrate: float | None = None,
-                 stale_epochs: int = 2) -> None:
+                 stale_epochs: int = 2, first_index: int | None = None) -> None:
         self.profile = get_profile(profile)
         self.codec = self.profile.codec
         self._frames = self.profile.frames
@@ -218,9 +229,12 @@ class Receiver:
         self._open: dict[int, _Open] = {}
         self._seq: dict[str, int] = {}  # Data ID (message name) -> newest sample index
         self._by_counter: dict[int, int] = {}  # counter -> open index
-        self._next: int | None = None  # next index to hand out
+        if first_index is not None and not first_index >= 0:
+            raise ValueError(f"first_index: must be >= 0, got {first_index}")
+        self._next: int | None = first_index  # next index to hand out
         self._newest: int | None = None  # largest accepted SYNC index
         self._candidate: int | None = None  # unconfirmed jump target
+        self._held: list[Reading] = []  # the readings of the candidate's sample
         self._gap_first: int | None = None
         self._gap_count = 0
         self.stats = ReceiverStats()
@@ -393,11 +407,22 @@ class Receiver:
             checker.resync(newest % lay.modulus)
         return out
 
-    def flush(self) -> list[Sample | Gap]:
-        """End of input: declare every open sample lost and return what remains."""
-        if self._newest is None:
+    def flush(self, end: int | None = None) -> list[Sample | Gap]:
+        """End of input: declare every open sample lost and return what remains.
+
+        Parameters
+        ----------
+        end : int, optional
+            The index after the last sample sent, when known: samples up to it that
+            never arrived (a loss running past the record's end) are lost too.
+        """
+        self._drop_held()  # a jump never confirmed
+        if self._next is None:  # no SYNC, and no first index known
             return []
-        return self._advance(horizon=self._newest + 1, flush=True)
+        horizon = self._newest + 1 if self._newest is not None else self._next
+        if end is not None:
+            horizon = max(horizon, int(end))
+        return self._advance(horizon=horizon, flush=True)
 
     def iter(self, frames: Iterable[can.Message], *, flush: bool = True) -> Iterator[Sample | Gap]:
         """Feed ``frames`` and yield samples and gaps as they complete (offline use)."""
@@ -571,12 +596,22 @@ class Receiver:
             self._reject(Reason.DUPLICATE if dup else Reason.LATE)
             return []
         elif self._newest is not None and k > self._newest + self.max_jump:
-            confirmed = self._candidate is not None and 0 < k - self._candidate <= self.window + 1
-            if not confirmed:
-                self._candidate = k  # not classified: it may be a CRC collision
-                self._reject(Reason.IMPLAUSIBLE_INDEX)
+            cand = self._candidate
+            if not (cand is not None and 0 < k - cand <= self.window + 1):
+                self._drop_held()
+                # not classified, held with its readings: it may be a CRC collision
+                self._candidate = k
+                self.stats.pending += 1
                 return []
-        self._candidate = None
+            out = self._open_held()  # k confirms the jump
+            out += self._open_sync(k, lay, ch)
+            return out
+        self._drop_held()  # k is plausible: the held jump was not
+        return self._open_sync(k, lay, ch)
+
+    def _open_sync(self, k: int, lay: Layout, ch: ChannelStats,
+                   held: bool = False) -> list[Sample | Gap]:
+        """Open sample ``k`` (its SYNC accepted); ``held``: its SYNC is already pending."""
         self._sequence(lay, k, ch)
         if self._newest is None or k > self._newest:
             self._newest = k
@@ -586,9 +621,32 @@ class Receiver:
         out = self._advance(horizon=self._newest - self.window)
         self._open[k] = _Open(k)
         self._by_counter[k % self._modulus] = k
-        self.stats.pending += 1
+        if not held:
+            self.stats.pending += 1
         ch.used += 1
         return out
+
+    def _open_held(self) -> list[Sample | Gap]:
+        """The held jump is confirmed: open its sample with the readings held for it."""
+        k, held = self._candidate, self._held
+        assert k is not None
+        self._candidate, self._held = None, []
+        sync = self._frames.sync
+        out = self._open_sync(k, sync, self._chan[sync], held=True)
+        op = self._open[k]
+        for frame in held:  # each classified (and its duplicates rejected) as it came
+            self._fill(op, frame, self._chan[frame.layout], pending=False)
+        return out
+
+    def _drop_held(self) -> None:
+        """The held jump is not confirmed: reject its SYNC and its readings."""
+        if self._candidate is None:
+            return
+        self._reject(Reason.IMPLAUSIBLE_INDEX)
+        if self._held:
+            self._reject(Reason.NO_SYNC, len(self._held))
+        self.stats.pending -= 1 + len(self._held)
+        self._candidate, self._held = None, []
 
     def _on_reading(self, frame: Reading, ch: ChannelStats, data: bytes | bytearray,
                     checker: E2EChecker) -> list[Sample | Gap]:
@@ -609,11 +667,23 @@ class Receiver:
                 self._reject(Reason.BAD_CRC)
                 return []
             ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
-            dup = self._sequence(lay, index, ch)
-            # a sample already handed out or declared lost: stale, never replacing
-            # anything; else its SYNC has not arrived (lost, or held as a jump)
-            self._reject(Reason.DUPLICATE if dup else Reason.STALE
-                         if self._next is not None and index < self._next else Reason.NO_SYNC)
+            if self._next is not None and index < self._next:
+                # a sample already handed out or declared lost: stale, never replacing
+                # anything, and counted once (not also out of order)
+                if index == self._seq.get(lay):  # the Data ID's newest sample again
+                    ch.duplicates += 1
+                    self.stats.duplicates += 1
+                    self._reject(Reason.DUPLICATE)
+                else:
+                    self._reject(Reason.STALE)
+                return []
+            if self._sequence(lay, index, ch):
+                self._reject(Reason.DUPLICATE)
+            elif index == self._candidate:  # of the held jump's sample: held with it
+                self._held.append(frame)
+                self.stats.pending += 1
+            else:  # its SYNC has not arrived (lost)
+                self._reject(Reason.NO_SYNC)
             return []
         ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
         cand = self._candidate
@@ -631,6 +701,17 @@ class Receiver:
         elif self._sequence(lay, k, ch, repeat=repeat):
             self._reject(Reason.DUPLICATE)
             return []
+        self._fill(op, frame, ch)
+        # Every _advance leaves _next at or above its horizon, and only a SYNC moves the
+        # horizon: after a reading, there is work only if it completed sample _next.
+        if k != self._next or op.filled != self._full:
+            return []
+        assert self._newest is not None  # an open sample implies a SYNC
+        return self._advance(horizon=self._newest - self.window)
+
+    def _fill(self, op: _Open, frame: Reading, ch: ChannelStats, pending: bool = True) -> None:
+        """Put a reading into its open sample (``pending``: count it pending now)."""
+        lay = frame.layout
         values = op.values
         for j, v in zip(lay.slots, frame.values, strict=True):
             values[j] = v
@@ -638,16 +719,11 @@ class Receiver:
             for j, s, iv in zip(lay.slots, frame.saturated, frame.invalid, strict=True):
                 op.status[j] = (Status.SATURATED if s else 0) | (Status.INVALID if iv else 0)
             op.flagged = True
-        op.filled |= 1 << slot
+        op.filled |= 1 << self._slot[lay]
         op.frames += 1
-        self.stats.pending += 1
+        if pending:
+            self.stats.pending += 1
         ch.used += 1
-        # Every _advance leaves _next at or above its horizon, and only a SYNC moves the
-        # horizon: after a reading, there is work only if it completed sample _next.
-        if k != self._next or op.filled != self._full:
-            return []
-        assert self._newest is not None  # an open sample implies a SYNC
-        return self._advance(horizon=self._newest - self.window)
 
     def _close(self, k: int) -> _Open | None:
         op = self._open.pop(k, None)

@@ -231,7 +231,7 @@ def _receive(args: argparse.Namespace, bus: can.BusABC | None, rx: Receiver, sou
             live.stop()
         else:
             console.print(view(None))
-    if interrupted is not None:  # Ctrl-C is how a listener ends: said, not an error
+    if interrupted:  # Ctrl-C is how a listener ends: said, not an error
         console.print(f"interrupted: {rx.open_samples} samples still open "
                       f"({rx.stats.pending} frames pending), not counted as lost")
     elif args.log is not None:
