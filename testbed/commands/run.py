@@ -18,11 +18,12 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from gradnav import interrupts
 from gradnav.bus.bustiming import bus_load, frames_per_second
 from gradnav.bus.profiles import add_profile_argument, profile_from_args
 from gradnav.cliutil import add_bus_arguments, bus_config, open_bus, positive_float, seed
-from gradnav.exceptions import BusError, InputError, ScenarioError
-from gradnav.record import check_output_dir, check_output_file
+from gradnav.exceptions import BusError, InputError, Interrupted, ScenarioError
+from gradnav.record import check_writable
 from testbed.bus.faults import add_fault_argument, injector_for, parse_faults
 from testbed.bus.streaming import LOG_SUFFIXES, default_pace, parse_pace, stream
 
@@ -60,30 +61,10 @@ def _simulate(args: argparse.Namespace) -> object:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``testbed run``; 0 (bad input and bus failures raise: exit 2)."""
-    if not args.scenario.is_file():
-        raise ScenarioError(f"{args.scenario}: no such scenario file")
-    if args.log is not None:
-        if args.log.suffix.lower() not in LOG_SUFFIXES:
-            raise InputError(f"--log {args.log}: extension must be one of "
-                             f"{', '.join(LOG_SUFFIXES)}")
-        check_output_file(args.log)
-    if args.out is not None:
-        check_output_dir(args.out)
-    profile = profile_from_args(args)  # unknown name: UnknownNameError, one line, exit 2
-    parse_faults(args.fault)  # a bad --fault: one line, before the bus and the simulation
-    try:
-        fd = profile.fd  # reads and checks the profile's DBC selection
-    except ValueError as exc:
-        raise InputError(f"--profile {profile.name}: {exc}") from None
+    profile, interface, pace = _check(args)
+    fd = profile.fd
     bitrate = getattr(args, "bitrate", None) or profile.bitrate
     data_bitrate = getattr(args, "data_bitrate", None) or profile.data_bitrate
-    cfg = bus_config(args)
-    if cfg is None:
-        raise BusError("no CAN interface: give -i/-c, set CAN_INTERFACE/CAN_CHANNEL "
-                       "or write python-can's config file")
-    interface = str(cfg["interface"])
-    pace = args.pace if args.pace is not None else default_pace(interface)
-
     # The bus first: a bus that does not open must fail before the simulation, not after.
     bus = open_bus(args, profile)
     try:
@@ -103,44 +84,85 @@ def run(args: argparse.Namespace) -> int:
             f"{100 * bus_load(1 / h, profile, bitrate, data_bitrate):.1f} % at {bitrate / 1e6:g}"
             + (f"/{data_bitrate / 1e6:g}" if fd else "") + " Mbit/s"
         )
-        sent = 0
-        try:
-            with Progress(TextColumn("[bold]streaming"), BarColumn(),
-                          TextColumn("{task.completed}/{task.total} samples"),
-                          TimeRemainingColumn(), console=console, transient=True) as prog:
-                task = prog.add_task("stream", total=len(samples))
-
-                def tick(done: int, total: int | None) -> None:
-                    nonlocal sent
-                    sent = done
-                    if done % 25 == 0 or done == total:
-                        prog.update(task, completed=done)
-
-                stats = stream(samples, bus, profile=profile, sample_step=h, pace=pace,
-                               log=args.log, progress=tick, bitrate=bitrate,
-                               data_bitrate=data_bitrate, faults=faults)
-        except KeyboardInterrupt:
-            # What went on the bus, and no more: the log is closed by stream(), the run
-            # directory holds the samples sent and says it is partial.
-            if args.out is not None:
-                sim.truncated(sent).save(args.out)
-                if faults is not None:
-                    faults.save(args.out)
-            console.print(f"interrupted after {sent} of {len(samples)} samples"
-                          + (f": {args.out}/ holds those samples (run.json: complete false)"
-                             if args.out is not None else "")
-                          + (f"; {args.log} ends there (its last sample may be incomplete)"
-                             if args.log is not None else ""))
-            raise
-        except can.CanError as exc:
-            raise BusError(f"{interface} {getattr(args, 'channel', '')}: {exc}") from exc
+        stats = _stream(args, sim, samples, bus, profile, h, pace, bitrate, data_bitrate,
+                        faults, console, interface)
     finally:
         bus.shutdown()
     if args.out is not None:
         sim.save(args.out)
         if faults is not None:
             faults.save(args.out)
+    _print_stats(console, stats, faults)
+    if args.log is not None:
+        console.print(f"log written to {args.log}")
+    return 0
 
+
+def _check(args: argparse.Namespace) -> tuple:
+    """Inputs and outputs before any work: (profile, interface, pace)."""
+    if not args.scenario.is_file():
+        raise ScenarioError(f"{args.scenario}: no such scenario file")
+    if args.log is not None:
+        if args.log.suffix.lower() not in LOG_SUFFIXES:
+            raise InputError(f"--log {args.log}: extension must be one of "
+                             f"{', '.join(LOG_SUFFIXES)}")
+        check_writable(args.log, option="--log")
+    if args.out is not None:
+        check_writable(args.out, option="--out", directory=True)
+    profile = profile_from_args(args)  # unknown name: UnknownNameError, one line, exit 2
+    parse_faults(args.fault)  # a bad --fault: one line, before the bus and the simulation
+    try:
+        profile.fd  # noqa: B018 - reads and checks the profile's DBC selection
+    except ValueError as exc:
+        raise InputError(f"--profile {profile.name}: {exc}") from None
+    cfg = bus_config(args)
+    if cfg is None:
+        raise BusError("no CAN interface: give -i/-c, set CAN_INTERFACE/CAN_CHANNEL "
+                       "or write python-can's config file")
+    interface = str(cfg["interface"])
+    pace = args.pace if args.pace is not None else default_pace(interface)
+    return profile, interface, pace
+
+
+def _stream(args, sim, samples, bus, profile, h, pace, bitrate, data_bitrate, faults,
+            console, interface):
+    """Stream under a progress bar; on Ctrl-C or SIGTERM keep what was sent."""
+    sent = 0
+    try:
+        with Progress(TextColumn("[bold]streaming"), BarColumn(),
+                      TextColumn("{task.completed}/{task.total} samples"),
+                      TimeRemainingColumn(), console=console, transient=True) as prog:
+            task = prog.add_task("stream", total=len(samples))
+
+            def tick(done: int, total: int | None) -> None:
+                nonlocal sent
+                sent = done
+                if done % 25 == 0 or done == total:
+                    prog.update(task, completed=done)
+
+            return stream(samples, bus, profile=profile, sample_step=h, pace=pace,
+                          log=args.log, progress=tick, bitrate=bitrate,
+                          data_bitrate=data_bitrate, faults=faults)
+    except KeyboardInterrupt as exc:
+        # What went on the bus, and no more: the log ends with the last sample sent
+        # (stream()), the run directory holds the same samples and says it is partial.
+        stop = exc if isinstance(exc, Interrupted) else Interrupted()
+        with interrupts.deferred():  # a second signal must not cut the record
+            if args.out is not None:
+                sim.truncated(sent).save(args.out)
+                if faults is not None:
+                    faults.save(args.out)
+        raise stop.with_detail(
+            f"after {sent} of {len(samples)} samples"
+            + (f"; {args.out}/ holds them (run.json: complete false)"
+               if args.out is not None else "")
+            + (f"; {args.log} ends with sample {samples[sent - 1][0] if sent else '-'}"
+               if args.log is not None else "")) from None
+    except can.CanError as exc:
+        raise BusError(f"{interface} {getattr(args, 'channel', '')}: {exc}") from exc
+
+
+def _print_stats(console: Console, stats, faults) -> None:
     table = Table(title="testbed run")
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -157,7 +179,3 @@ def run(args: argparse.Namespace) -> int:
     ):
         table.add_row(name, value)
     console.print(table)
-    if args.log is not None:
-        console.print(f"log written to {args.log}")
-    return 0
-

@@ -67,6 +67,7 @@ class LiveWorld:
         self._noise = None
         self._pending = False
         self._iterated = False
+        self._nav: dict[str, Any] | None = None
 
     @property
     def t(self) -> NDArray[np.float64]:
@@ -106,8 +107,11 @@ class LiveWorld:
     def nav(self) -> dict[str, Any]:
         """What the navigator is told (``nav.toml`` as a dict), known once sample 0 is."""
         self.start()
-        w = self.run.world
-        return self.run.nav(w.data.qvel[w.ball_dof:w.ball_dof + 3].copy(), self._mat_je[0])
+        if self._nav is None:  # at sample 0, whenever asked
+            w = self.run.world
+            self._nav = self.run.nav(w.data.qvel[w.ball_dof:w.ball_dof + 3].copy(),
+                                     self._mat_je[0])
+        return self._nav
 
     def _pull(self) -> bool:
         """Step one sample into the buffers; False once the law has no more."""
@@ -147,3 +151,13 @@ class LiveWorld:
             raise RuntimeError(f"the live world stopped after {self._done} of "
                                f"{len(self.run.t)} samples")
         return self.run.record(self._readings, self._saturated, self._traj)
+
+    def partial_record(self, n: int) -> RunRecord:
+        """The first ``n`` samples of a run stopped early, marked incomplete.
+
+        Readings, attitude and the truth's constants of samples ``0 .. n - 1`` (at most
+        those stepped; :meth:`testbed.world.simulation.Prepared.partial_record`).
+        """
+        n = max(0, min(int(n), self._done))
+        return self.run.partial_record(self._readings[:n], self._saturated[:n],
+                                       self._mat_je[:n], self.nav())

@@ -357,10 +357,8 @@ class Prepared:
                traj) -> RunRecord:
         """The run's record from the measured readings (n, 4, 3) and the trajectory."""
         # start-up: mujoco is heavy, imported only where it is used
-        import mujoco
 
         path, p, t, world = self.path, self.sc.params, self.t, self.world
-        model, data, fld, errs = world.model, world.data, self.fld, self.errs
         omega, omega_dot, mat_je = traj.omega, traj.omega_dot, traj.mat_je
         pivot = traj.pivot
         if pivot is None:
@@ -369,24 +367,47 @@ class Prepared:
                     f"{path}: <text name=\"gradnav/carriage\">: motion law {p['motion']!r} "
                     "returns no pivot track, so it cannot ride a carriage")
             pivot = motions.PivotTrack.still(len(t))
-        h = p["sample_step"]
+        truth = {"t": t, "omega": omega, "omega_dot": omega_dot, "mat_je": mat_je,
+                 **self._truth_constants(),
+                 "pivot_pos": pivot.pos, "pivot_vel": pivot.vel, "pivot_acc": pivot.acc}
+        return RunRecord(t, readings, saturated, p["sample_step"], truth,
+                         self.nav(omega[0], mat_je[0]), self._meta())
+
+    def partial_record(self, readings: NDArray[np.float64], saturated: NDArray[np.bool_],
+                       mat_je: NDArray[np.float64], nav: dict[str, Any]) -> RunRecord:
+        """The record of a run stopped after ``n = len(readings)`` samples, marked so.
+
+        What is known of the first n samples: readings, attitude (``mat_je``, (n, 3, 3))
+        and the constants of the truth; the rates and the pivot's track come from the
+        motion law when it ends, and are left out (``truth_omitted`` in the metadata).
+        ``nav`` is what the navigator was told at the start.
+        """
+        n = len(readings)
+        t = self.t[:n]
+        truth = {"t": t, "mat_je": mat_je, **self._truth_constants()}
+        meta = {**self._meta(), "complete": False, "samples_of_planned": [n, len(self.t)],
+                "duration_s": float(t[-1]) if n else 0.0,
+                "truth_omitted": ["omega", "omega_dot", "pivot_pos", "pivot_vel",
+                                  "pivot_acc"]}
+        return RunRecord(t, readings, saturated, self.sc.params["sample_step"], truth, nav,
+                         meta)
+
+    def _truth_constants(self) -> dict[str, Any]:
+        """The truth's constants: field, arms, sensor errors, place (not time series)."""
+        # start-up: mujoco is heavy, imported only where it is used
+        import mujoco
+
+        p, world, fld, errs = self.sc.params, self.world, self.fld, self.errs
+        model, data = world.model, world.data
         mujoco.mj_kinematics(model, data)
         rho = _arms(model)
         m0_from_o = model.site_pos[_sites(model)[0]] - model.jnt_pos[_ball(model)]
-
-        truth = {
-            "t": t,
-            "omega": omega,
-            "omega_dot": omega_dot,
-            "mat_je": mat_je,
+        return {
             "T_J": fld.T_J,
             "T_normal": fld.T_normal,
             "U": fld.U,
             "rho": rho,
             "m0_from_o": m0_from_o,
-            "pivot_pos": pivot.pos,
-            "pivot_vel": pivot.vel,
-            "pivot_acc": pivot.acc,
             "bias": errs.bias,
             "scale": errs.scale,
             "misalignment": errs.misalignment,
@@ -397,9 +418,14 @@ class Prepared:
             "earth_rate": np.float64(np.linalg.norm(fld.earth_rate)),
             "noise_std": np.float64(errs.noise_std),
         }
-        nav = self.nav(omega[0], mat_je[0])
 
-        meta = {
+    def _meta(self) -> dict[str, Any]:
+        """``run.json`` of the run."""
+        # start-up: mujoco is heavy, imported only where it is used
+        import mujoco
+
+        path, p, t, world = self.path, self.sc.params, self.t, self.world
+        return {
             "scenario": str(path),
             "scenario_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
             "seed": self.seed,
@@ -412,4 +438,3 @@ class Prepared:
             "closed_loop": world.control is not None,
             "versions": {"gradnav": __version__, "mujoco": mujoco.__version__},
         }
-        return RunRecord(t, readings, saturated, h, truth, nav, meta)
