@@ -25,6 +25,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def report(directory: Path, console, json_path: Path | None = None) -> list[dict]:
     """Print the summary of ``directory``, write its plots (and JSON); return the rows."""
     # start-up: imported when the command runs, not when the parser is built
+    from gradnav.record import write_json
     from testbed.campaign import store, summary
 
     df = store.read_rows(directory)
@@ -39,16 +40,16 @@ def report(directory: Path, console, json_path: Path | None = None) -> list[dict
     if plots:
         console.print(f"plots: {', '.join(str(p) for p in plots)}")
     if json_path is not None:
-        json_path.write_text(json.dumps({"spec": spec, "summary": rows}, indent=2) + "\n")
+        write_json(json_path, {"spec": spec, "summary": rows})
     return rows
 
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary."""
     # start-up: imported when the command runs, not when the parser is built
-    from gradnav.record import check_output_file
+    from gradnav.record import check_writable
 
     if args.json is not None:
-        check_output_file(args.json)
+        check_writable(args.json, option="--json")
     report(args.directory, Console(width=160), args.json)
     return 0

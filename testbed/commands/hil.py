@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 from pathlib import Path
@@ -12,7 +11,7 @@ from rich.console import Console
 
 from gradnav.cliutil import add_bus_arguments, bus_config, positive_float, seed
 from gradnav.exceptions import BusError
-from gradnav.record import check_output_dir
+from gradnav.record import check_writable, write_json
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -74,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     if interface != "virtual" and channel is None:
         raise BusError(f"-c CHANNEL is required with -i {interface}")
     if args.report is not None:
-        check_output_dir(args.report)
+        check_writable(args.report, option="--report", directory=True)
 
     # Rich assumes 80 columns when not on a terminal: the table needs ~125.
     console = Console(width=None if sys.stdout.isatty() else 130)
@@ -94,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         report = {**run_.estimate, "run": run_.meta, "live": run_.live,
                   "files": {"traffic": "traffic.log", "plots": [p.name for p in plots],
                             "run": "run/"}}
-        (out / "report.json").write_text(json.dumps(report, indent=2) + "\n")
+        write_json(out / "report.json", report)
         console.print(f"report written to {out}/ (report.json, traffic.log, "
                       f"{', '.join(p.name for p in plots)})")
     # the device under test failed its run: a status a CI job can act on

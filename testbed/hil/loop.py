@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -45,16 +47,32 @@ import tomli_w
 from rich.live import Live
 from rich.table import Table
 
-from gradnav import __version__
+from gradnav import __version__, interrupts
 from gradnav.bus.busreader import BusReader
 from gradnav.bus.navframes import NavDecoder
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
 from gradnav.bus.receiver import Receiver
 from gradnav.estimation.navconfig import load as load_config
 from gradnav.estimation.navigator import Navigator, feed_events
-from gradnav.exceptions import BusError, EstimationRefused, GradnavError, InputError
+from gradnav.exceptions import (
+    BusError,
+    EstimationRefused,
+    GradnavError,
+    InputError,
+    Interrupted,
+    OutputError,
+)
 from gradnav.live.navigate import DEFAULT_RATE_HZ, BusNavigator, single_threaded_blas
-from gradnav.record import NAV, TRUTH, read_npz, read_truth
+from gradnav.record import (
+    NAV,
+    TRUTH,
+    make_output_dir,
+    read_npz,
+    read_truth,
+    save_npz,
+    write_json,
+    write_text,
+)
 from testbed.bus.faults import injector_for
 from testbed.bus.streaming import stream
 from testbed.hil.dut import LiveScore
@@ -215,8 +233,8 @@ def run_hil(
     t_start = time.monotonic()
     profile = get_profile(profile)
     scenario = Path(scenario)
-    out = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="hil-"))
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_output_dir(directory if directory is not None else
+                          tempfile.mkdtemp(prefix="hil-"))
     interface = interface or "virtual"
     if interface != "virtual" and channel is None:
         raise BusError(f"-c CHANNEL is required with -i {interface}")
@@ -229,22 +247,39 @@ def run_hil(
     inj = injector_for(world.params["faults"], faults, seed=seed,
                        sample_step=world.sample_step, profile=profile)
     live = _Live(world, ctrl, profile, nav_rate_hz)
-
-    with single_threaded_blas():
-        if interface == "virtual":
-            stats = _virtual(world, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}",
-                             profile, console, bitrate, data_bitrate, traffic_log, inj, live,
-                             dut, batch)
-        else:
-            stats = _separate_processes(world, out, interface, channel, profile, console,
-                                        bitrate, data_bitrate, inj, live, dut, batch)
+    meta = _meta(scenario, seed, overrides, interface, channel, profile, dut, nav_rate_hz,
+                 world)
+    try:
+        with single_threaded_blas():
+            if interface == "virtual":
+                stats = _virtual(world, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}",
+                                 profile, console, bitrate, data_bitrate, traffic_log, inj,
+                                 live, dut, batch)
+            else:
+                stats = _separate_processes(world, out, interface, channel, profile, console,
+                                            bitrate, data_bitrate, inj, live, dut, batch)
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM: keep what ran, cut at a sample
+        raise _keep_partial(exc, out, world, inj, live, dut, meta, t_start) from None
     if inj is not None:
         inj.save(out / "run")
     live.save(out, dut)
+    write_json(out / "meta.json", {
+        **meta, "complete": True, "stream": stats,
+        "faults": inj.counts() if inj is not None else {},
+        "wall_time_s": time.monotonic() - t_start})
+    if live.refused is not None:  # the batch estimate refused: one line, exit 2
+        raise live.refused
+    return load_run(out)
+
+
+def _meta(scenario: Path, seed: int, overrides: dict[str, Any] | None, interface: str,
+          channel: str | None, profile: FrameProfile, dut: str, nav_rate_hz: float,
+          world: LiveWorld) -> dict[str, Any]:
+    """``meta.json``'s fields known before the run."""
     # start-up: mujoco is heavy, imported only where it is used
     import mujoco
 
-    meta = {
+    return {
         "scenario": str(scenario),
         "scenario_sha256": hashlib.sha256(scenario.read_bytes()).hexdigest(),
         "seed": seed,
@@ -258,22 +293,42 @@ def run_hil(
         "controller": world.params["controller"],
         "versions": {"gradnav": __version__, "mujoco": mujoco.__version__,
                      "python": sys.version.split()[0]},
-        "stream": stats,
-        "faults": inj.counts() if inj is not None else {},
-        "wall_time_s": time.monotonic() - t_start,
     }
-    (out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
-    if live.refused is not None:  # the batch estimate refused: one line, exit 2
-        raise live.refused
-    return load_run(out)
+
+
+def _keep_partial(exc: KeyboardInterrupt, out: Path, world: LiveWorld, inj, live: _Live,
+                  dut: str, meta: dict[str, Any], t_start: float) -> Interrupted:
+    """An interrupted run's files, cut at the last sample sent whole; its exception.
+
+    The readings and the truth (``run/``), the live score (``live.json``, ``live.npz``)
+    and the traffic log (``traffic.log``, cut by :func:`testbed.bus.streaming.stream`)
+    end with the same sample; ``meta.json`` says ``complete: false``; no estimate.
+    """
+    stop = exc if isinstance(exc, Interrupted) else Interrupted()
+    n, total = live.k + 1, len(world.t)
+    with interrupts.deferred():  # a second signal must not cut the record
+        if not live.recorded:
+            world.partial_record(n).save(out / "run")
+        if inj is not None:
+            inj.save(out / "run")
+        live.save(out, dut, n)
+        write_json(out / "meta.json", {
+            **meta, "complete": False, "samples_of_planned": [n, total],
+            "duration_s": n * world.sample_step, "stopped_by": stop.what,
+            "estimate": "not run: the run was stopped",
+            "faults": inj.counts() if inj is not None else {},
+            "wall_time_s": time.monotonic() - t_start})
+    logged = ", traffic.log" if (out / "traffic.log").exists() else ""
+    return stop.with_detail(f"after {n} of {total} samples: {out}/ holds them, cut at "
+                            f"that sample (run/, live.json{logged}; meta.json: complete "
+                            "false)")
 
 
 def _write_nav(run_dir: Path, world: LiveWorld) -> None:
     """``nav.toml`` before the first frame: the navigators read it as they start."""
-    run_dir.mkdir(parents=True, exist_ok=True)
-
-    (run_dir / NAV).write_text("# What the navigator is told (never the truth): written by "
-                               "testbed hil\n" + tomli_w.dumps(world.nav()))
+    make_output_dir(run_dir)
+    write_text(run_dir / NAV, "# What the navigator is told (never the truth): written by "
+               "testbed hil\n" + tomli_w.dumps(world.nav()))
 
 
 class _Live:
@@ -299,8 +354,12 @@ class _Live:
         self.bus: can.BusABC | None = None  # the testbed's listening socket
         self.discard: can.BusABC | None = None  # a socket whose frames nobody reads
         self.latest = None
-        self.k = -1
+        self.k = -1  # the last sample sent whole
         self.refused: InputError | None = None  # the batch estimate's refusal
+        self.recorded = False  # the whole run's record is written
+        #: Set by the main thread when it stops (Ctrl-C, SIGTERM, a failure): the world
+        #: thread stops after the sample it is sending.
+        self.stop = threading.Event()
 
     def listen(self, bus: can.BusABC, discard: can.BusABC | None = None) -> None:
         """Score the answers on ``bus``; empty ``discard`` as it goes.
@@ -321,6 +380,8 @@ class _Live:
             while self.discard.recv(0.0) is not None:
                 pass
         self.ctrl.step(k * self.h)
+        if self.stop.is_set():
+            raise Interrupted(interrupts.received() or signal.SIGINT)
 
     def drain(self) -> None:
         """Read and score the answers waiting (at most :attr:`MAX_DRAIN` frames)."""
@@ -359,15 +420,21 @@ class _Live:
                      f"azimuth {a[-1].azimuth:+.3g}′ (σ {a[-1].sigma_azimuth:.2g})")
         return line
 
-    def save(self, out: Path, dut: str) -> None:
-        """``live.json`` (the score) and ``live.npz`` (its series, the tilt, the commands)."""
-        streamed = self.world.done * self.h
+    def save(self, out: Path, dut: str, n: int | None = None) -> None:
+        """``live.json`` (the score) and ``live.npz`` (its series, the tilt, the commands).
+
+        ``n``: the samples sent (a run stopped early); every one stepped otherwise.
+        """
+        n = self.world.done if n is None else min(n, self.world.done)
+        streamed = n * self.h
         summary = {"dut": dut, **self.score.summary(streamed),
                    "controller": self.world.params["controller"]}
-        truth = self.world.stepped_mat_je()
+        if n < len(self.world.t):
+            summary.update(complete=False, samples_of_planned=[n, len(self.world.t)])
+        truth = self.world.stepped_mat_je()[:n]
         tilt = np.degrees(np.arccos(np.clip(truth[:, 2, 2], -1.0, 1.0)))
         series = {f"answer.{k}": v for k, v in self.score.series().items()}
-        series["truth.t"] = self.world.t[:self.world.done]
+        series["truth.t"] = self.world.t[:n]
         series["truth.tilt_deg"] = tilt
         if self.ctrl.acts:
             hist = self.ctrl.history()
@@ -381,8 +448,8 @@ class _Live:
                                if after.any() else None,
                                "engaged_fraction": float(np.mean(hist["engaged"]))
                                if len(hist["engaged"]) else 0.0}
-        (out / "live.json").write_text(json.dumps(summary, indent=2) + "\n")
-        np.savez(out / "live.npz", **series)
+        write_json(out / "live.json", summary)
+        save_npz(out / "live.npz", **series)
 
 
 def load_run(directory: str | Path) -> HilRun:
@@ -402,8 +469,9 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
     """World, streamer and in-process device in a thread, batch navigator here."""
     cfg = load_config(out / "run" / "nav.toml")
     nav = Navigator(cfg) if batch else None
+    # the testbed knows the record's first sample (0): a loss at either end is counted
     rx = Receiver(profile, sample_step=world.sample_step, bitrate=bitrate,
-                  data_bitrate=data_bitrate)
+                  data_bitrate=data_bitrate, first_index=0)
     buses = [can.Bus(interface="virtual", channel=channel, fd=profile.fd) for _ in range(3)]
     rx_bus, tx_bus, score_bus = buses
     live.listen(score_bus, discard=tx_bus)
@@ -412,53 +480,20 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
         buses.append(dev_bus)
         live.device = BusNavigator(dev_bus, cfg, profile, rate_hz=live.score.rate_hz)
     result: dict[str, Any] = {}
-
-    def send() -> None:
-        try:
-            result["stats"] = stream(iter(world), tx_bus, profile=profile,
-                                     sample_step=world.sample_step, pace="max",
-                                     log=out / "traffic.log" if traffic_log else None,
-                                     bitrate=bitrate, data_bitrate=data_bitrate, faults=faults,
-                                     progress=lambda done, _n: live.after(done - 1))
-            live.finish(0.0 if dut != "external" else GRACE_S)
-            world.record().save(out / "run")
-        except Exception as exc:  # handed to the main thread, which raises it
-            result["error"] = exc
-
-    total = float(world.t[-1])
+    log = out / "traffic.log" if traffic_log else None
+    sender = threading.Thread(target=_world_thread, name="hil-world", daemon=True,
+                              args=(world, tx_bus, out, profile, bitrate, data_bitrate, log,
+                                    faults, live, dut, result))
     display = _Display(console, f"testbed hil: {world.run.path.name} on virtual {channel}",
-                       total)
-    sender = threading.Thread(target=send, name="hil-world", daemon=True)
+                       float(world.t[-1]))
     try:
         with display, BusReader(rx_bus, rx) as reader:
             sender.start()
-
-            def events():
-                quiet = 0  # polls without frames since the world thread ended
-                for ev in reader.events():
-                    if ev is None:
-                        # the world may pause for seconds (a device's start-up fit):
-                        # the stream ends only when its thread has, and the bus is quiet
-                        quiet = quiet + 1 if not sender.is_alive() else 0
-                        if quiet >= 4:
-                            return
-                    st = rx.stats
-                    if st.last_index is not None:
-                        t = st.last_index * world.sample_step
-                        span = max(t, world.sample_step)
-                        display.update(**{
-                            "simulated time": f"{t:7.2f} / {total:.2f} s",
-                            "frames": f"{st.received} received, {st.rejected_total} rejected",
-                            "samples": f"{st.samples}, {st.missing_samples} missing",
-                            "bus load": f"{100 * st.bus_time_s / span:.1f} %",
-                            f"navigator ({dut}, live)": live.text(),
-                        })
-                    yield ev
-
+            events = _events(reader, rx, sender, display, world, live, dut)
             if nav is not None:
-                feed_events(nav, events())
+                feed_events(nav, events)
             else:
-                for _ in events():
+                for _ in events:
                     pass
             sender.join()
             if "error" in result:  # the world's failure first: what follows depends on it
@@ -471,9 +506,12 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
                     live.refused = exc
                     nav = None
     finally:
+        # the world stops after the sample it is sending (its log ends there), before
+        # its bus goes: a send on a closed bus would fail it mid-sample
+        live.stop.set()
+        sender.join(10)
         for b in buses:
             b.shutdown()
-        sender.join(10)  # a failed main thread: the world's next send fails, it ends
     if "error" in result:
         raise result["error"]
     if nav is not None:
@@ -482,10 +520,55 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
     return _stream_dict(result["stats"])
 
 
+def _world_thread(world, tx_bus, out: Path, profile: FrameProfile, bitrate, data_bitrate,
+                  log: Path | None, faults, live: _Live, dut: str,
+                  result: dict[str, Any]) -> None:
+    """The world's thread: step, stream and score each sample; the record at the end."""
+    try:
+        result["stats"] = stream(iter(world), tx_bus, profile=profile,
+                                 sample_step=world.sample_step, pace="max", log=log,
+                                 bitrate=bitrate, data_bitrate=data_bitrate, faults=faults,
+                                 progress=lambda done, _n: live.after(done - 1))
+        live.finish(0.0 if dut != "external" else GRACE_S)
+        world.record().save(out / "run")
+        live.recorded = True
+    except BaseException as exc:  # noqa: BLE001 - handed to the main thread, which raises it
+        result["error"] = exc
+
+
+def _events(reader: BusReader, rx: Receiver, sender: threading.Thread, display: _Display,
+            world, live: _Live, dut: str):
+    """The receiver's samples and gaps while the world runs, then the rest (flushed)."""
+    total = float(world.t[-1])
+    quiet = 0  # polls without frames since the world thread ended
+    for ev in reader.events():
+        if ev is None:
+            # the world may pause for seconds (a device's start-up fit): the stream
+            # ends only when its thread has, and the bus is quiet
+            quiet = quiet + 1 if not sender.is_alive() else 0
+            if quiet >= 4:
+                break
+        st = rx.stats
+        if st.last_index is not None:
+            t = st.last_index * world.sample_step
+            span = max(t, world.sample_step)
+            display.update(**{
+                "simulated time": f"{t:7.2f} / {total:.2f} s",
+                "frames": f"{st.received} received, {st.rejected_total} rejected",
+                "samples": f"{st.samples}, {st.missing_samples} missing",
+                "bus load": f"{100 * st.bus_time_s / span:.1f} %",
+                f"navigator ({dut}, live)": live.text(),
+            })
+        yield ev
+    # the end of the record: what is still open is lost, and so is a loss running past
+    # the last SYNC received, up to the last sample sent
+    yield from rx.flush(end=live.k + 1)
+
+
 def _write_estimate(out: Path, res) -> None:
     truth = read_truth(out / "run" / TRUTH)
-    (out / "estimate.json").write_text(json.dumps(res.to_dict(truth), indent=2) + "\n")
-    np.savez(out / "history.npz", **res.history())
+    write_json(out / "estimate.json", res.to_dict(truth))
+    save_npz(out / "history.npz", **res.history())
 
 
 def _stream_dict(st) -> dict:
@@ -552,31 +635,10 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
                         console, bitrate, data_bitrate, faults, live: _Live, dut: str,
                         batch: bool) -> dict:
     """The navigators as their own processes on the bus; the world here, in real time."""
-    gradnav = str(Path(sys.executable).with_name("gradnav"))
-    bus_args = ["-i", interface, "-c", channel, "--profile", profile.name]
-    nav_toml = str(out / "run" / "nav.toml")
-    procs: dict[str, _Process] = {}
-    try:
-        if batch:
-            procs["gradnav estimate"] = _start(
-                [gradnav, "estimate", *bus_args, "--nav", nav_toml, "--truth", str(out / "run"),
-                 "--json", str(out / "estimate.json"), "--history", str(out / "history.npz"),
-                 "--idle", "3"], "gradnav estimate", interface, channel)
-        if dut == "builtin":
-            procs["gradnav navigate"] = _start(
-                [gradnav, "navigate", *bus_args, "--nav", nav_toml, "--idle", "3", "--quiet",
-                 "--wait", "60",
-                 "--rate", repr(live.score.rate_hz), "--json", str(out / "navigate.json")],
-                "gradnav navigate", interface, channel)
-    except BaseException:
-        for p in procs.values():
-            p.kill()
-        raise
-
+    procs = _start_navigators(out, interface, channel, profile, live, dut, batch)
     # The capture: another socket on the bus, as candump would be; and the scorer's.
     cap_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
-    logger = can.Logger(str(out / "traffic.log"))
-    notifier = can.Notifier(cap_bus, [logger], timeout=0.05)
+    capture = _Capture(cap_bus, out / "traffic.log")
     tx_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
     # filtered in the kernel: the scorer shares a process with the paced world, and a
     # loaded host must not overflow its queue with the readings it would ignore
@@ -600,32 +662,102 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
                for k, p in procs.items()},
         })
 
+    kept = False
     try:
         with display:
             st = stream(iter(world), tx_bus, profile=profile, sample_step=world.sample_step,
                         pace="realtime", progress=progress, bitrate=bitrate,
                         data_bitrate=data_bitrate, faults=faults)
             world.record().save(out / "run")
-            # the built-in device answers until its stream has been idle for its --idle:
-            # listen while it runs (a device behind real time still has answers to give)
-            dev = procs.get("gradnav navigate")
-            deadline = time.monotonic() + 120
-            while dev is not None and dev.proc.poll() is None and time.monotonic() < deadline:
-                live.drain()
-                time.sleep(0.05)
-            live.finish(GRACE_S)
-            display.update(force=True, estimator="solving (whole record and paper)…")
-            for what, p in procs.items():
-                try:
-                    _finish(p, what, 600)
-                except InputError as exc:  # a refusal: the live score is kept, raised later
-                    live.refused = exc
+            live.recorded = True
+            _await_navigators(procs, live, display)
+        kept = True
+    except KeyboardInterrupt:
+        kept = True  # what ran: the capture holds the samples sent whole
+        raise
     finally:
         for p in procs.values():
             if p.proc.poll() is None:
                 p.kill()
-        notifier.stop()
-        logger.stop()
-        for b in (cap_bus, tx_bus, score_bus):
+        capture.close(kept)
+        for b in (tx_bus, score_bus):
             b.shutdown()
     return _stream_dict(st)
+
+
+def _start_navigators(out: Path, interface: str, channel: str, profile: FrameProfile,
+                      live: _Live, dut: str, batch: bool) -> dict[str, _Process]:
+    """``gradnav estimate`` (``batch``) and ``gradnav navigate`` (the built-in device)."""
+    gradnav = str(Path(sys.executable).with_name("gradnav"))
+    bus_args = ["-i", interface, "-c", channel, "--profile", profile.name]
+    nav_toml = str(out / "run" / "nav.toml")
+    procs: dict[str, _Process] = {}
+    try:
+        if batch:
+            procs["gradnav estimate"] = _start(
+                [gradnav, "estimate", *bus_args, "--nav", nav_toml, "--truth", str(out / "run"),
+                 "--json", str(out / "estimate.json"), "--history", str(out / "history.npz"),
+                 "--idle", "3"], "gradnav estimate", interface, channel)
+        if dut == "builtin":
+            procs["gradnav navigate"] = _start(
+                [gradnav, "navigate", *bus_args, "--nav", nav_toml, "--idle", "3", "--quiet",
+                 "--wait", "60",
+                 "--rate", repr(live.score.rate_hz), "--json", str(out / "navigate.json")],
+                "gradnav navigate", interface, channel)
+    except BaseException:
+        for p in procs.values():
+            p.kill()
+        raise
+    return procs
+
+
+def _await_navigators(procs: dict[str, _Process], live: _Live, display: _Display) -> None:
+    """The stream ended: score the device's last answers, wait for both processes."""
+    # the built-in device answers until its stream has been idle for its --idle:
+    # listen while it runs (a device behind real time still has answers to give)
+    dev = procs.get("gradnav navigate")
+    deadline = time.monotonic() + 120
+    while dev is not None and dev.proc.poll() is None and time.monotonic() < deadline:
+        live.drain()
+        time.sleep(0.05)
+    live.finish(GRACE_S)
+    display.update(force=True, estimator="solving (whole record and paper)…")
+    for what, p in procs.items():
+        try:
+            _finish(p, what, 600)
+        except InputError as exc:  # a refusal: the live score is kept, raised later
+            live.refused = exc
+
+
+class _Capture:
+    """The traffic as candump would record it, written under a temporary name.
+
+    :meth:`close` renames it into place (``keep``: the run ended or was stopped between
+    two samples) or removes it (the run failed); a write that fails is one
+    :class:`~gradnav.exceptions.OutputError` naming the log.
+    """
+
+    def __init__(self, bus: can.BusABC, path: Path) -> None:
+        self.bus, self.path = bus, path
+        self.tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
+        try:
+            self.logger = can.Logger(str(self.tmp))
+        except OSError as exc:
+            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+        self.notifier = can.Notifier(bus, [self.logger], timeout=0.05)
+
+    def close(self, keep: bool) -> None:
+        time.sleep(0.1)  # the last frames sent reach the capture socket
+        try:
+            self.notifier.stop()
+            self.logger.stop()
+            self.bus.shutdown()
+            failed = self.notifier.exception  # a write error in the notifier's thread
+            if isinstance(failed, OSError):
+                raise failed
+            if keep:
+                os.replace(self.tmp, self.path)
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+        finally:
+            self.tmp.unlink(missing_ok=True)

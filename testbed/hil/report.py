@@ -24,7 +24,7 @@ from gradnav.estimation.methods import METHODS
 from gradnav.estimation.navconfig import load as load_config
 from gradnav.model.errormodels import error_model
 from gradnav.model.orientation import average_rotations
-from gradnav.record import read_nav, read_npz
+from gradnav.record import atomic_file, read_nav, read_npz
 from gradnav.samples import Sample
 
 if TYPE_CHECKING:
@@ -60,12 +60,20 @@ def _plt():
     return plt
 
 
+def savefig(plt, fig, path: Path) -> None:
+    """Write a figure whole or not at all (its format from the name), then close it."""
+    try:
+        with atomic_file(path) as fh:
+            fig.savefig(fh, format=path.suffix.lstrip(".") or None)
+    finally:
+        plt.close(fig)
+
+
 def _save(plt, fig, path: Path, title: str) -> Path:
     """Title, lay out, write and close a figure; return its path."""
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    savefig(plt, fig, path)
     return path
 
 
@@ -370,8 +378,7 @@ def budget(path: Path, *, curves: dict[str, dict[str, tuple]], units: dict[str, 
     fig.legend(handles, labels, loc="lower center", ncol=min(6, len(labels)), fontsize=9)
     fig.suptitle(title or "Error budget")
     fig.tight_layout(rect=(0, 0.06, 1, 1))
-    fig.savefig(path)
-    plt.close(fig)
+    savefig(plt, fig, path)
     return path
 
 
