@@ -143,7 +143,8 @@ class BusReader:
         Raises
         ------
         can.CanError
-            If the bus failed (after the frames received before are handed out).
+            If the bus failed (after the frames received before are handed out); any
+            other exception of the drain thread (a bug) as it was raised there.
         """
         self.start()
         feed = self.receiver.feed
@@ -161,7 +162,9 @@ class BusReader:
                 continue
             if got is None:
                 err = self._error
-                raise can.CanOperationError(f"bus receive failed: {err}") from err
+                if isinstance(err, (can.CanError, OSError)):
+                    raise can.CanOperationError(f"bus receive failed: {err}") from err
+                raise err  # not the bus's failure: a bug, with its own traceback
             before = st.received
             self.max_backlog = max(self.max_backlog, len(got))
             for msg in got:

@@ -311,7 +311,7 @@ class FrameCodec:
             raise InputError(f"{self.source}: cannot read DBC: {exc}") from None
         try:
             self.db = cantools.database.load_string(text, "dbc", strict=True)
-        except Exception as exc:  # cantools raises several types for bad files
+        except cantools.database.Error as exc:  # a parse error, or a strict check failed
             raise InputError(f"{self.source}: cannot load DBC: {exc}") from exc
         #: The data-path messages of the DBC, by name (other traffic is left out).
         self.layouts: dict[str, Layout] = {}

@@ -10,11 +10,14 @@ log into samples.
 from __future__ import annotations
 
 import re
+import struct
+import zlib
 from collections.abc import Iterator
 from os import PathLike
 from pathlib import Path
 
 import can
+from can.io.blf import BLFParseError
 
 from gradnav.exceptions import LogError
 
@@ -101,6 +104,7 @@ def log_frames(path: str | PathLike[str]) -> Iterator[can.Message]:
                 yield msg
     except FileNotFoundError:
         raise LogError(f"{path}: no such file") from None
-    except Exception as exc:  # noqa: BLE001 - any parser failure becomes one line
+    except (ValueError, IndexError, EOFError, OSError, struct.error, zlib.error,
+            BLFParseError) as exc:  # what python-can's readers raise on a bad file
         why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise LogError(f"{path}: unreadable after {count} frames: {why}") from None

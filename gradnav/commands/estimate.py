@@ -95,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
                [m.strip() for m in args.methods.split(",") if m.strip()])
     nav = Navigator(cfg, methods)
     readings = read_readings(args.readings / READINGS) if source == "readings" else None
+    if readings is not None:
+        _check_full_scale(args.readings / READINGS, readings[1], args)
     partial = _partial(args.readings) if source == "readings" else None
     rx = None
     if readings is not None:
@@ -134,6 +136,22 @@ def run(args: argparse.Namespace) -> int:
     if args.history is not None:
         save_npz(args.history, **res.history())
     return 0
+
+
+def _check_full_scale(path: Path, specific_force: np.ndarray, args) -> None:
+    """Refuse readings no newtonmeter could have sent: beyond the DBC's full scale."""
+    # start-up: imported when the command runs, not when the parser is built
+    from gradnav.bus.profiles import profile_from_args
+
+    codec = profile_from_args(args).codec
+    top = codec.raw_max * codec.lsb
+    over = np.flatnonzero(np.any(np.abs(specific_force) > top, axis=(1, 2)))
+    if len(over):
+        k = int(over[0])
+        raise RecordError(f"{path}: specific_force: sample {k} holds "
+                          f"{np.abs(specific_force[k]).max():.3g} m/s^2, beyond the "
+                          f"newtonmeters' full scale ({top:.4g} m/s^2, the DBC's range; "
+                          f"{len(over)} such samples)")
 
 
 def _report_truth(truth: dict) -> dict:

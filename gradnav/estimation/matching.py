@@ -601,7 +601,7 @@ class PiecewiseSolver:
         while k < self.max_refinements:
             k += 1
             d = np.sqrt(np.diag(ata))
-            if np.any(d == 0):
+            if np.any(d == 0) or not np.all(np.isfinite(ata)):  # overflowed: no solution
                 self.condition = float("inf")
                 return
             ev = np.linalg.eigvalsh(ata / np.outer(d, d))

@@ -476,6 +476,14 @@ class Navigator:
                                                                             self._released)
         if frontier <= self._released:
             return
+        gap = np.flatnonzero(~self._ok[self._released:frontier])
+        if len(gap):  # a gap too few samples around it could bridge (only when closing)
+            k = self._released + int(gap[0])
+            present = int(np.count_nonzero(self._pb[:self._n]))
+            raise EstimationRefused(
+                f"sample {k} (t = {k * self.h:.2f} s): too few samples around its gap to "
+                f"bridge it ({present} of {self._n} samples present): the record is too "
+                "damaged to estimate from")
         f = self._fb[self._released:frontier]
         d = differences(f)
         rates = np.concatenate(

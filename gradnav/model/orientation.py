@@ -20,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from gradnav.attitude import check_rotation
-from gradnav.exceptions import BranchError
+from gradnav.exceptions import BranchError, IllConditionedError
 
 BRANCH_SIGNS = np.array([np.diag(d) for d in ([1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1])],
                         dtype=float)
@@ -44,14 +44,16 @@ def eigenframe(t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 
     Raises
     ------
-    ValueError
-        If two eigenvalues coincide to 1e-12 of the tensor's scale (no ordering).
+    IllConditionedError
+        If two eigenvalues coincide to 1e-12 of the tensor's scale (no ordering): an
+        estimate the data cannot orient (a refusal, one line).
     """
     t = np.asarray(t, dtype=float)
     lam, vec = np.linalg.eigh(t)
     gap = np.min(np.diff(lam, axis=-1), axis=-1)
     if np.any(gap <= 1e-12 * np.max(np.abs(lam), axis=-1)):
-        raise ValueError("tensor has a repeated eigenvalue: its principal axes are undefined")
+        raise IllConditionedError("the tensor has a repeated eigenvalue: its principal "
+                                  "axes are undefined")
     v = np.swapaxes(vec, -1, -2).copy()
     flip = np.linalg.det(v) < 0
     v[flip, 2] *= -1  # the third eigenvector's sign is free: make V proper

@@ -329,6 +329,12 @@ class FaultInjector:
         # newtonmeter of each reading frame, by ID
         self._nm = {(lay.extended, lay.frame_id): lay.newtonmeter
                     for lay in self.profile.frames.readings}
+        shortest = min(self.profile.frames.layouts, key=lambda lay: lay.length)
+        for s in self.specs:
+            if s.kind == "bitflip" and s.params["bits"] > 8 * shortest.length:
+                raise InputError(f"--fault {s.text}: bits={s.params['bits']} is more than "
+                                 f"the {8 * shortest.length} data bits of {shortest.name} "
+                                 f"({shortest.length} bytes, profile {self.profile.name})")
         self.events: list[FaultEvent] = []
         seen: Counter[str] = Counter()
         self._live: list[_Live] = []

@@ -11,9 +11,12 @@ default, or a running scheduler) and stores each row as it comes back
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import platform
+import signal
 import tempfile
+import threading
 import time
 import traceback
 from collections.abc import Callable
@@ -23,7 +26,7 @@ from typing import Any
 from gradnav import __version__
 from gradnav.estimation.methods import primary
 from gradnav.estimation.papertable import CASE_BY_NAME, evaluate
-from gradnav.exceptions import InputError
+from gradnav.exceptions import GradnavError, InputError
 from testbed.campaign.grid import Campaign, CampaignError, Job, overrides_for, uuid_of
 from testbed.campaign.store import (
     finished,
@@ -34,21 +37,16 @@ from testbed.campaign.store import (
 from testbed.hil.loop import run_hil
 from testbed.world.simulation import simulate
 
-# -- what varies -----------------------------------------------------------------------
-
-
-
-# -- the campaign ------------------------------------------------------------------------
-
-
-
-
 # -- one run (executed on a worker) ------------------------------------------------------
 
 
 def execute(scenario: str, seed: int, duration: float | None, values: dict[str, Any],
             point: int, case: str = "", save: str = "") -> dict[str, Any]:
     """Run one campaign run end to end and return its row (never raises for a bad run).
+
+    A refusal or bad input is a stored row (``status`` "failed", ``error`` its line);
+    a bug is a row with ``status`` "error" and its traceback, which
+    :func:`run_campaign` does not store (a resume runs it again) and reports.
 
     Parameters
     ----------
@@ -99,10 +97,11 @@ def execute(scenario: str, seed: int, duration: float | None, values: dict[str, 
             row["duration_s"] = float(run.meta["duration_s"])
     except InputError as exc:  # the run's own refusal: recorded, the campaign goes on
         row.update(status="failed", error=_one_line(exc))
-    except Exception as exc:  # a bug, recorded with its place so that it can be found
+    except Exception as exc:  # noqa: BLE001 - a bug: handed back whole, never stored
         where = traceback.extract_tb(exc.__traceback__)[-1]
-        row.update(status="failed", error=f"{type(exc).__name__}: {_one_line(exc)} "
-                   f"({Path(where.filename).name}:{where.lineno})")
+        row.update(status="error", error=f"{type(exc).__name__}: {_one_line(exc)} "
+                   f"({Path(where.filename).name}:{where.lineno})",
+                   traceback="".join(traceback.format_exception(exc)))
     row["wall_time_s"] = time.monotonic() - t0
     return row
 
@@ -158,8 +157,17 @@ def client_for(scheduler: str | None, workers: int | None):
         except (OSError, TimeoutError) as exc:
             raise CampaignError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
     n = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0", silence_logs=40)
+    # The workers ignore SIGINT (inherited: an ignored signal stays ignored in a child):
+    # Ctrl-C at a terminal reaches the whole process group, and the campaign, not each
+    # worker, answers it (one line; the workers go with the cluster).
+    main = threading.current_thread() is threading.main_thread()
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=40)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, before)
     return Client(cluster)
 
 
@@ -188,7 +196,15 @@ def run_campaign(campaign: Campaign, out: Path, *, scheduler: str | None = None,
     -------
     dict
         ``{"total", "skipped", "done", "failed"}``: runs in the campaign, found already
-        finished, finished now, failed now.
+        finished, finished now (stored), refused now (stored as "failed" rows).
+
+    Raises
+    ------
+    CampaignBug
+        After every other run is done and stored, if runs failed from a bug: they are
+        not stored (a resume runs them again); the first one's traceback is kept.
+    gradnav.exceptions.Interrupted
+        Ctrl-C or SIGTERM: the rows stored so far stay (a resume goes on from them).
     """
     # start-up: distributed is heavy, imported only where it is used
     from distributed import as_completed
@@ -203,6 +219,7 @@ def run_campaign(campaign: Campaign, out: Path, *, scheduler: str | None = None,
     if not todo:
         return counts
     client = client_for(scheduler, workers)
+    bugs: list[dict[str, Any]] = []
     try:
         futures = [client.submit(execute, str(campaign.scenario.resolve()), j.seed,
                                  campaign.duration, dict(j.values), j.point, campaign.case,
@@ -212,17 +229,58 @@ def run_campaign(campaign: Campaign, out: Path, *, scheduler: str | None = None,
                    for j in todo]
         for fut in as_completed(futures):
             row = fut.result()
+            if row["status"] == "error":  # a bug: not a result, never stored
+                bugs.append(row)
+                continue
             write_row(out, row)
             counts["done"] += 1
             counts["failed"] += row["status"] != "ok"
             if progress is not None:
                 progress(counts["done"], counts["failed"], len(todo), counts["skipped"])
+    except KeyboardInterrupt:
+        for fut in futures:
+            fut.cancel()
+        raise
     finally:
-        cluster = getattr(client, "cluster", None)
+        _close(client, scheduler)
+    if bugs:
+        raise CampaignBug(bugs, counts)
+    return counts
+
+
+class CampaignBug(GradnavError):
+    """Runs of a campaign failed from a bug (not a refusal): not stored, run again on resume.
+
+    Attributes
+    ----------
+    rows : list of dict
+        The failed runs' rows (``run_id``, ``error``, ``traceback``).
+    counts : dict
+        What :func:`run_campaign` would have returned.
+    """
+
+    def __init__(self, rows: list[dict[str, Any]], counts: dict[str, int]) -> None:
+        first = rows[0]
+        super().__init__(f"{len(rows)} run(s) failed from a bug, not stored (a resume runs "
+                         f"them again): {', '.join(r['run_id'] for r in rows[:10])}; the "
+                         f"first, {first['run_id']}:\n{first['traceback']}")
+        self.rows, self.counts = rows, counts
+
+
+def _close(client, scheduler: str | None) -> None:
+    """Close the client and a LocalCluster of our own, quietly (its workers die with it)."""
+    cluster = getattr(client, "cluster", None)
+    quiet = [logging.getLogger(n) for n in ("distributed", "tornado", "asyncio")]
+    levels = [lg.level for lg in quiet]
+    for lg in quiet:  # tasks cut by Ctrl-C: their cancellation is no news
+        lg.setLevel(logging.CRITICAL)
+    try:
         client.close()
         if cluster is not None and scheduler is None:
             cluster.close()
-    return counts
+    finally:
+        for lg, level in zip(quiet, levels, strict=True):
+            lg.setLevel(level)
 
 
 

@@ -259,7 +259,7 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     plugin.load()
     try:
         spec = mujoco.MjSpec.from_file(str(path))
-    except Exception as exc:  # MuJoCo's parser says what and where: keep it on one line
+    except ValueError as exc:  # MuJoCo's parser says what and where: keep it on one line
         why = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
         raise ScenarioError(f"{path}: {why}") from None
 
@@ -275,7 +275,12 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
         if key not in schema:
             raise _fail(path, f"override {key!r}", "unknown parameter")
         kind = schema[key][0]
-        raw[key] = (kind, value if kind == "text" else list(np.ravel(value)))
+        if kind == "num":
+            try:
+                value = [float(v) for v in np.ravel(value)]
+            except (TypeError, ValueError):
+                raise _fail(path, f"override {key!r}", f"must be a number, got {value!r}") from None
+        raw[key] = (kind, value)
 
     params: dict[str, Any] = {}
     for key in list(raw):
