@@ -314,6 +314,10 @@ class MethodContext:
         if ep is None:
             ep = self.epochs(np.arange(self.n))
         arms = self.model.effective_arms(self.problem.split(theta)[1])
+        if not np.all(np.isfinite(arms) & (arms > 0)):  # a fit the record does not support
+            raise IllConditionedError(
+                "the fitted arm lengths " + ", ".join(f"{a:.3g}" for a in arms)
+                + " m are not positive lengths: the record does not determine them")
         e1 = self.problem.residuals(ep, theta)[:, 0]
         sigma = white_noise_rms(e1) / np.sqrt(2.0 * np.sum(1.0 / arms**2))
         q = (rate_noise_covariance(arms, sigma) * self.h**2

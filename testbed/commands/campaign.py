@@ -17,6 +17,7 @@ from rich.progress import (
 
 from gradnav.cliutil import count, positive_float
 from gradnav.exceptions import InputError, ScenarioError
+from gradnav.record import check_writable
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -65,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.scenario.is_file():
         raise ScenarioError(f"{args.scenario}: no such scenario file")
+    check_writable(args.out, option="--out", directory=True)  # before the cluster starts
     check_varies(args.vary, args.scenario)
     camp = Campaign(args.scenario, args.runs, args.duration, tuple(args.vary))
     console = Console(width=160)

@@ -32,11 +32,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args) -> int:
     """Simulate and save."""
     # start-up: imported when the command runs, not when the parser is built
-    from gradnav.record import check_output_dir
+    from gradnav.record import check_writable
     from testbed.world.controllers import CONTROLLERS
     from testbed.world.simulation import simulate
 
-    check_output_dir(args.out)  # before the simulation, not after it
+    check_writable(args.out, option="--out", directory=True)  # before the simulation
     r = simulate(args.scenario, args.duration, args.seed, args.ideal, not args.quiet)
     out = r.save(args.out)
     print(f"{len(r.t)} samples ({r.t[-1]:.2f} s at {r.sample_step} s) written to {out}/")
