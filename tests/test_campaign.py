@@ -97,15 +97,19 @@ def test_interrupted_campaign_resumes_where_it_stopped(tmp_path):
     out = tmp_path / "camp"
     cmd = [str(BIN / "testbed"), "campaign", str(PAPER), "--runs", "6", "--duration", "8",
            "--workers", "1", "--out", str(out), "--quiet"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # its own process group, as a shell job: Ctrl-C at a terminal reaches every process
+    # of it, the Dask workers too
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
     deadline = time.monotonic() + 300
     while not list(out.glob("runs/*.parquet")):
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline
         time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)  # Ctrl-C
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130 and "interrupted" in err
+    # one line: no worker's traceback (there were about 40 lines of them)
+    assert proc.returncode == 130 and err.strip().splitlines() == ["testbed campaign: interrupted"]
     kept = sorted(p.name for p in (out / "runs").glob("*.parquet"))
     assert 1 <= len(kept) < 6
     assert not list((out / "runs").glob(".*"))  # no partial file left behind
@@ -165,3 +169,38 @@ def test_campaign_on_a_cluster_started_by_dasks_own_cli(tmp_path):
             if p is not None:
                 p.terminate()
                 p.wait(timeout=30)
+
+
+def test_a_run_failing_from_a_bug_fails_the_campaign_and_is_run_again(tmp_path, monkeypatch):
+    """A bug is not data: the run is not stored (a resume runs it again), the other runs
+    are, and the campaign fails with the bug's traceback (it was a "failed" row, exit 0,
+    never run again). A refusal stays a stored row (the test above). The cluster runs
+    in this process, so the run's HIL loop can be replaced by one with a bug."""
+    from types import SimpleNamespace
+
+    from distributed import LocalCluster
+
+    from testbed.campaign import runner
+
+    def hil(path, *, seed, **kwargs):
+        if seed == buggy_seed:
+            raise ZeroDivisionError("a bug in the run")
+        return SimpleNamespace(estimate={"method": "paper", "n_samples": 201},
+                               meta={"duration_s": 2.0})
+
+    monkeypatch.setattr(runner, "run_hil", hil)
+    camp = Campaign(PAPER, 3, 2.0, ())
+    out = tmp_path / "camp"
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                      dashboard_address=":0") as cluster:
+        buggy_seed = 1
+        with pytest.raises(runner.CampaignBug, match=r"1 run\(s\) failed from a bug") as bug:
+            runner.run_campaign(camp, out, scheduler=cluster.scheduler_address)
+        assert "ZeroDivisionError: a bug in the run" in str(bug.value)  # its traceback
+        assert bug.value.counts["done"] == 2
+        assert sorted(p.stem for p in (out / "runs").glob("*.parquet")) == [
+            "p0000-s00000", "p0000-s00002"]
+        buggy_seed = None  # fixed: the resume runs the one the bug stopped, and only it
+        counts = runner.run_campaign(camp, out, scheduler=cluster.scheduler_address)
+    assert counts == {"total": 3, "skipped": 2, "done": 1, "failed": 0}
+    assert set(_rows(out)["status"]) == {"ok"}

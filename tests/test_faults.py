@@ -63,14 +63,16 @@ class TestFaultsVirtual:
     CHANNEL: str | None = None
 
     def roundtrip(self, specs, n: int = 120, profile: str = "classic", seed: int = 1,
-                  x: np.ndarray | None = None) -> Run:
+                  x: np.ndarray | None = None, ends: bool = False) -> Run:
+        """Stream ``n`` samples with faults to a receiver; ``ends``: it knows the record's
+        first sample (0) and its end (``n``), as the testbed's own receiver does."""
         x = truth(n) if x is None else x
         chan = self.CHANNEL or f"faults-{uuid.uuid4().hex[:8]}"
         fd = get_profile(profile).fd
         rxbus = can.Bus(interface=self.INTERFACE, channel=chan, fd=fd)
         txbus = can.Bus(interface=self.INTERFACE, channel=chan, fd=fd)
         inj = FaultInjector(parse_faults(specs), seed=seed, sample_step=H, profile=profile)
-        rx = Receiver(profile, sample_step=H)
+        rx = Receiver(profile, sample_step=H, first_index=0 if ends else None)
         try:
             with BusReader(rxbus, rx) as reader:
                 sent = stream(list(enumerate(x)), txbus, profile=profile, sample_step=H,
@@ -79,7 +81,7 @@ class TestFaultsVirtual:
         finally:
             txbus.shutdown()
             rxbus.shutdown()
-        got += rx.flush()
+        got += rx.flush(end=n if ends else None)
         st_ = rx.stats
         assert st_.pending == 0 and st_.received == st_.used + st_.rejected_total
         assert st_.received == sent.frames and sent.faults == len(inj.events)
@@ -114,6 +116,31 @@ class TestFaultsVirtual:
         assert len(r.events("burst")) == 13 * 10
         assert r.gaps == [Gap(30, 10, 30 * H)] and r.st.rejected == {}
         assert r.st.samples == 110
+        r.exact_where_used()
+
+    @pytest.mark.parametrize("at, length", [(110, 30), (0, 5), (119, 1)])
+    def test_burst_at_the_record_s_ends_is_counted_exactly(self, at, length):
+        """A burst running past the last sample, or from the first: counted 0 lost of
+        601 before; a receiver that knows the record's ends counts them exactly."""
+        r = self.roundtrip(f"burst:at={at},for={length}", ends=True)
+        lost = sorted({e.sample for e in r.events("burst")})  # the injector's record
+        assert lost == list(range(at, min(at + length, 120)))
+        assert r.gaps == [Gap(at, len(lost), at * H)]
+        assert r.st.missing_samples == len(lost) and r.st.samples == 120 - len(lost)
+        assert r.st.rejected == {}
+        r.exact_where_used()
+
+    @pytest.mark.parametrize("length", [101, 150, 400])
+    def test_a_gap_longer_than_max_jump_costs_its_own_samples(self, length):
+        """The first SYNC after an outage of more than max_jump (100) samples is held
+        until the next confirms it: held with its readings, not lost (it cost one more
+        sample, rejected implausible_index)."""
+        n = length + 60
+        r = self.roundtrip(f"burst:at=30,for={length}", n=n)
+        lost = sorted({e.sample for e in r.events("burst")})
+        assert r.gaps == [Gap(30, len(lost), 30 * H)] and len(lost) == length
+        assert r.st.missing_samples == length and r.st.samples == n - length
+        assert r.st.rejected == {}
         r.exact_where_used()
 
     def test_burst_in_seconds(self):
@@ -183,6 +210,7 @@ class TestFaultsVirtual:
         k = len(r.events("stale"))
         assert k > 5
         assert r.st.rejected == {"stale": k} and r.st.samples == n
+        assert r.st.out_of_order == 0  # counted once, as stale (it was out_of_order too)
         r.exact_where_used()  # a stale reading never replaces the genuine one
 
     @pytest.mark.parametrize("profile", ["classic", "fd"])
@@ -513,3 +541,28 @@ def test_crc8_misses_exactly_the_patterns_the_polynomial_divides():
         combos = list(itertools.combinations(range(8, 64), k))
         missed = [c for c in combos if crc8_misses("bits " + " ".join(map(str, c)))]
         assert len(missed) == want and missed == [c for c in combos if divides(c)]
+
+
+def test_hil_receiver_is_flushed_and_counts_a_burst_past_the_end(tmp_path):
+    """testbed hil's receiver was never flushed (38 frames pending, a sample fewer than
+    gradnav estimate --log of its own traffic) and a burst past the end counted 0 lost:
+    the counts are exact against the injector's faults.json."""
+    from testbed.hil.loop import run_hil
+
+    out = tmp_path / "hil"
+    run = run_hil(PAPER, duration=6.0, directory=out, dut="none",
+                  faults=["burst:at=5.5s,for=1s"])
+    rec = json.loads((out / "run" / FAULTS_FILE).read_text())
+    lost = sorted({e["sample"] for e in rec["events"] if e["kind"] == "burst"})
+    n = len(run.truth["mat_je"])
+    assert n == 601 and lost == list(range(550, 601))
+    h = run.estimate["health"]
+    assert h["pending"] == 0 and h["received"] == h["used"] + h["rejected_total"]
+    assert h["received_samples"] == n - len(lost) and h["missing_samples"] == len(lost)
+    assert h["received"] == 13 * (n - len(lost))
+    # the same traffic read back from its log: the same samples
+    js = tmp_path / "log.json"
+    run_cli("gradnav", "estimate", "--log", str(out / "traffic.log"), "--nav",
+            str(out / "run" / "nav.toml"), "--json", str(js))
+    back = json.loads(js.read_text())["health"]
+    assert back["received_samples"] == h["received_samples"] and back["pending"] == 0
