@@ -447,8 +447,22 @@ class FaultInjector:
             for j in range(self._last + 1, k):
                 msgs = self._later.pop(j, []) + msgs if j in self._later else msgs
         self._last = k
-        name = self._name
-        keep: list[tuple[can.Message, bool]] = []  # (frame, is an original)
+        # the stages in a fixed order (each kind draws from its own generator, in turn)
+        out = self._copies(k, self._drops(k, msgs))
+        self._corrupt(k, out)
+        frames = self._timing(k, [m for m, _ in out])
+        for lv in self._of("jitter"):
+            std = lv.spec.params["std"]
+            for msg in frames:
+                dt = float(lv.rng.normal(0.0, std))
+                msg.timestamp += dt
+                self._log("jitter", k, self._name[(msg.is_extended_id, msg.arbitration_id)],
+                          f"{dt:+.3e} s")
+        return frames
+
+    def _drops(self, k: int, msgs: list[can.Message]) -> list[can.Message]:
+        """Sample k's frames that survive ``silent``, ``loss``, ``burst`` and ``sync_loss``."""
+        keep = []
         for msg in msgs:
             key = (msg.is_extended_id, msg.arbitration_id)
             nm = self._nm.get(key)
@@ -467,51 +481,62 @@ class FaultInjector:
                                          and lv.rng.random() < s.params["rate"])):
                     dropped = True
                 if dropped:
-                    self._log(kind, k, name[key])
+                    self._log(kind, k, self._name[key])
                     break
             if not dropped:
-                keep.append((msg, True))
-        # copies
+                keep.append(msg)
+        return keep
+
+    def _copies(self, k: int, keep: list[can.Message]) -> list[tuple[can.Message, bool]]:
+        """``duplicate`` copies after each frame, ``stale`` copies for later samples.
+
+        Returns (frame, whether it is an original) pairs.
+        """
         out: list[tuple[can.Message, bool]] = []
-        for msg, orig in keep:
-            out.append((msg, orig))
+        for msg in keep:
+            out.append((msg, True))
             key = (msg.is_extended_id, msg.arbitration_id)
             for lv in self._of("duplicate"):
                 if lv.rng.random() < lv.spec.params["rate"]:
                     out.append((_copy(msg), False))
-                    self._log("duplicate", k, name[key])
+                    self._log("duplicate", k, self._name[key])
             if key != self._sync_id:
                 for lv in self._of("stale"):
                     if lv.rng.random() < lv.spec.params["rate"]:
                         lag = lv.spec.samples("lag", self.h)
                         self._later.setdefault(k + lag, []).append(_copy(msg))
-                        self._log("stale", k, name[key], f"re-sent in sample {k + lag}")
-        # corruption: one per original frame at most
+                        self._log("stale", k, self._name[key], f"re-sent in sample {k + lag}")
+        return out
+
+    def _corrupt(self, k: int, out: list[tuple[can.Message, bool]]) -> None:
+        """``bitflip`` and ``dlc``, in place: one corruption per original frame at most."""
         corrupt = [lv for lv in self._live if lv.spec.kind in ("bitflip", "dlc")]
-        if corrupt:
-            for i, (msg, orig) in enumerate(out):
-                if not orig:
+        if not corrupt:
+            return
+        for i, (msg, orig) in enumerate(out):
+            if not orig:
+                continue
+            for lv in corrupt:
+                if lv.rng.random() >= lv.spec.params["rate"]:
                     continue
-                for lv in corrupt:
-                    if lv.rng.random() >= lv.spec.params["rate"]:
-                        continue
-                    key = (msg.is_extended_id, msg.arbitration_id)
-                    data = bytearray(msg.data)
-                    if lv.spec.kind == "bitflip":
-                        bits = lv.rng.choice(8 * len(data), size=lv.spec.params["bits"],
-                                             replace=False)
-                        for b in sorted(int(b) for b in bits):
-                            data[b // 8] ^= 1 << (b % 8)
-                        detail = "bits " + " ".join(str(int(b)) for b in sorted(bits))
-                    else:
-                        n = int(lv.rng.integers(0, len(data)))
-                        detail = f"{len(data)} -> {n} bytes"
-                        data = data[:n]
-                    out[i] = (_copy(msg, data), False)
-                    self._log(lv.spec.kind, k, name[key], detail)
-                    break
-        frames = [m for m, _ in out]
-        # timing: delay (frame held), then frames due now after this sample's SYNC
+                key = (msg.is_extended_id, msg.arbitration_id)
+                data = bytearray(msg.data)
+                if lv.spec.kind == "bitflip":
+                    bits = lv.rng.choice(8 * len(data), size=lv.spec.params["bits"],
+                                         replace=False)
+                    for b in sorted(int(b) for b in bits):
+                        data[b // 8] ^= 1 << (b % 8)
+                    detail = "bits " + " ".join(str(int(b)) for b in sorted(bits))
+                else:
+                    n = int(lv.rng.integers(0, len(data)))
+                    detail = f"{len(data)} -> {n} bytes"
+                    data = data[:n]
+                out[i] = (_copy(msg, data), False)
+                self._log(lv.spec.kind, k, self._name[key], detail)
+                break
+
+    def _timing(self, k: int, frames: list[can.Message]) -> list[can.Message]:
+        """``delay`` (frames held), the frames due now after the SYNC, ``reorder``."""
         for lv in self._of("delay"):
             by = lv.spec.samples("by", self.h)
             still = []
@@ -519,7 +544,7 @@ class FaultInjector:
                 if lv.rng.random() < lv.spec.params["rate"]:
                     self._later.setdefault(k + by, []).append(msg)
                     key = (msg.is_extended_id, msg.arbitration_id)
-                    self._log("delay", k, name[key], f"sent in sample {k + by}")
+                    self._log("delay", k, self._name[key], f"sent in sample {k + by}")
                 else:
                     still.append(msg)
             frames = still
@@ -537,13 +562,6 @@ class FaultInjector:
                     self._held_block, frames = frames, []
                     self._log("reorder", k, "*", f"sent after sample {k + 1}")
                     break
-        for lv in self._of("jitter"):
-            std = lv.spec.params["std"]
-            for msg in frames:
-                dt = float(lv.rng.normal(0.0, std))
-                msg.timestamp += dt
-                key = (msg.is_extended_id, msg.arbitration_id)
-                self._log("jitter", k, name[key], f"{dt:+.3e} s")
         return frames
 
     def drain(self) -> list[can.Message]:
