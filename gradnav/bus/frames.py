@@ -521,7 +521,7 @@ class FrameCodec:
         """Raw readings and status bits of one sample, flat (k * 3 + a) Python ints."""
         x = np.asarray(specific_force, dtype=np.float64)
         if x.shape != (N_NEWTONMETERS, 3):
-            raise ValueError(f"specific_force: shape must be (4, 3), got {x.shape}")
+            raise InputError(f"specific_force: shape must be (4, 3), got {x.shape}")
         sat_in = _flags(saturated, "saturated")
         inv = _flags(invalid, "invalid")
         lsb, top = self.lsb, self.raw_max
@@ -536,7 +536,7 @@ class FrameCodec:
         bad = nan & ~np.asarray(inv, dtype=bool)
         if bad.any():
             j = int(np.argmax(bad))
-            raise ValueError(f"specific_force[{j // 3}, {j % 3}] is NaN: mark it "
+            raise InputError(f"specific_force[{j // 3}, {j % 3}] is NaN: mark it "
                              "invalid=True to send it as invalid")
         _, q, clamp = self.quantize(x)
         sat = (np.asarray(sat_in, dtype=bool) | clamp.ravel()).astype(int).tolist()
@@ -582,12 +582,12 @@ class FrameCodec:
 
         Raises
         ------
-        ValueError
+        InputError
             On a wrong shape, a negative or too large index, or an unmarked NaN.
         """
         sync = frames.sync
         if not isinstance(index, (int, np.integer)) or not 0 <= index <= sync.index_max:
-            raise ValueError(f"index: must be an integer in 0..{sync.index_max}, got {index!r}")
+            raise InputError(f"index: must be an integer in 0..{sync.index_max}, got {index!r}")
         raw, sat, inv = self._quantize_sample(specific_force, saturated, invalid)
         index = int(index)
         counter = index % frames.modulus
@@ -683,7 +683,7 @@ def _flags(arr: ArrayLike | None, name: str) -> Sequence[int]:
         return _NO_FLAGS
     out = np.asarray(arr, dtype=bool)
     if out.shape != (N_NEWTONMETERS, 3):
-        raise ValueError(f"{name}: shape must be (4, 3), got {out.shape}")
+        raise InputError(f"{name}: shape must be (4, 3), got {out.shape}")
     return out.ravel().astype(int).tolist()
 
 

@@ -86,7 +86,7 @@ from gradnav.bus.logs import log_frames
 from gradnav.bus.navframes import nav_frames_of
 from gradnav.bus.profiles import DEFAULT, PROFILES, FrameProfile, get_profile
 from gradnav.bus.rxstats import ChannelStats, ReceiverStats
-from gradnav.exceptions import FrameError
+from gradnav.exceptions import FrameError, InputError
 from gradnav.samples import Gap, Sample, Status
 
 __all__ = [
@@ -205,13 +205,13 @@ class Receiver:
         readings = self._frames.readings
         self._modulus = self._frames.modulus
         if not sample_step > 0:
-            raise ValueError(f"sample_step: must be positive, got {sample_step}")
+            raise InputError(f"sample_step: must be positive, got {sample_step}")
         if not 0 <= window < self._modulus // 2:
-            raise ValueError(f"window: must be in 0..{self._modulus // 2 - 1}, got {window}")
+            raise InputError(f"window: must be in 0..{self._modulus // 2 - 1}, got {window}")
         if max_jump < window + 1:
-            raise ValueError(f"max_jump: must be > window, got {max_jump}")
+            raise InputError(f"max_jump: must be > window, got {max_jump}")
         if stale_epochs < 0:
-            raise ValueError(f"stale_epochs: must be >= 0, got {stale_epochs}")
+            raise InputError(f"stale_epochs: must be >= 0, got {stale_epochs}")
         self.stale_epochs = int(stale_epochs)
         self.h = float(sample_step)
         self.window, self.max_jump = int(window), int(max_jump)
@@ -230,7 +230,7 @@ class Receiver:
         self._seq: dict[str, int] = {}  # Data ID (message name) -> newest sample index
         self._by_counter: dict[int, int] = {}  # counter -> open index
         if first_index is not None and not first_index >= 0:
-            raise ValueError(f"first_index: must be >= 0, got {first_index}")
+            raise InputError(f"first_index: must be >= 0, got {first_index}")
         self._next: int | None = first_index  # next index to hand out
         self._newest: int | None = None  # largest accepted SYNC index
         self._candidate: int | None = None  # unconfirmed jump target

@@ -76,6 +76,9 @@ def run(args: argparse.Namespace) -> int:
     from gradnav.record import READINGS, TRUTH
 
     source = _source(args)
+    if source == "readings" and args.readings.is_file():
+        raise RecordError(f"--readings {args.readings}: give the run directory that holds "
+                          "readings.npz, not the file")
     # Inputs and output paths first: a bad one must fail before minutes of estimation.
     if args.json is not None:
         check_writable(args.json, option="--json")

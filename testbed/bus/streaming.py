@@ -40,7 +40,7 @@ import numpy as np
 from gradnav import interrupts
 from gradnav.bus.bustiming import bus_load, sample_frame_times
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
-from gradnav.exceptions import OutputError
+from gradnav.exceptions import InputError, OutputError
 
 if TYPE_CHECKING:
     from testbed.bus.faults import FaultInjector
@@ -245,7 +245,7 @@ def _speed(pace: Pace) -> float | None:
         return None
     if isinstance(pace, (int, float)) and not isinstance(pace, bool) and pace > 0:
         return float(pace)
-    raise ValueError(f"pace: expected 'realtime', 'max' or a positive number, got {pace!r}")
+    raise InputError(f"pace: expected 'realtime', 'max' or a positive number, got {pace!r}")
 
 
 def _wait(deadline: float, period: float, stats: StreamStats) -> None:
@@ -316,7 +316,7 @@ def stream(
 
     Raises
     ------
-    ValueError
+    gradnav.exceptions.InputError
         Bad arguments, a sample of the wrong shape, or indices that do not increase.
     can.CanError
         The bus failed, or stayed full for ``max_retry_s``.
@@ -328,10 +328,10 @@ def stream(
     """
     profile = get_profile(profile)
     if not sample_step > 0:
-        raise ValueError(f"sample_step: must be positive, got {sample_step}")
+        raise InputError(f"sample_step: must be positive, got {sample_step}")
     speed = _speed(pace)
     if log is not None and Path(log).suffix.lower() not in LOG_SUFFIXES:
-        raise ValueError(f"log: {log}: extension must be one of {', '.join(LOG_SUFFIXES)}")
+        raise InputError(f"log: {log}: extension must be one of {', '.join(LOG_SUFFIXES)}")
     total = len(samples) if hasattr(samples, "__len__") else None  # type: ignore[arg-type]
     stats = StreamStats(sample_step=sample_step, profile=profile.name,
                         bus_load=bus_load(1.0 / sample_step, profile, bitrate, data_bitrate))
@@ -349,10 +349,10 @@ def stream(
                 try:
                     k, sf = item
                 except (TypeError, ValueError):
-                    raise ValueError(f"samples[{n}]: expected (index, array (4, 3))") from None
+                    raise InputError(f"samples[{n}]: expected (index, array (4, 3))") from None
                 k = int(k)
                 if last is not None and k <= last:
-                    raise ValueError(f"samples[{n}]: index {k} does not increase "
+                    raise InputError(f"samples[{n}]: index {k} does not increase "
                                      f"(previous {last})")
                 k0 = k if k0 is None else k0
                 last = k
@@ -362,7 +362,7 @@ def stream(
                 try:
                     batch = sender.sample(k, sf, t_nominal)
                 except ValueError as exc:
-                    raise ValueError(f"samples[{n}] (index {k}): {exc}") from None
+                    raise InputError(f"samples[{n}] (index {k}): {exc}") from None
                 if writer is not None:
                     writer.write(batch)
                 stats.samples += 1

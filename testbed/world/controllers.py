@@ -39,6 +39,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gradnav.earth import earth_rate_j
+from gradnav.exceptions import InputError
 from gradnav.registry import Registry
 from gradnav.solution import NavSolution
 
@@ -62,7 +63,7 @@ class Lag4:
 
     def __init__(self, tau: float, t0: float = 0.0) -> None:
         if not tau > 0:
-            raise ValueError(f"actuator_lag_s: must be positive, got {tau}")
+            raise InputError(f"actuator_lag_s: must be positive, got {tau}")
         self.tau = float(tau)
         self.t0 = float(t0)
         self.x = np.zeros((self.STAGES, 3))  # stage outputs at t0

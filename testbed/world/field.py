@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gradnav.earth import earth_rate_j, ellipsoid, normal_gravity, normal_tensor_71
+from gradnav.exceptions import InputError
 
 # Step of the difference stencil. boule's potential carries ~1e-5 m^2/s^2 of rounding
 # noise (its Cartesian to ellipsoidal-harmonic conversion), so small steps amplify it
@@ -111,11 +112,11 @@ def normal_tensor(
 
     Raises
     ------
-    ValueError
+    InputError
         If ``model`` is not one of :data:`MODELS`.
     """
     if model not in MODELS:
-        raise ValueError(f"field model must be one of {', '.join(MODELS)}, got {model!r}")
+        raise InputError(f"field model must be one of {', '.join(MODELS)}, got {model!r}")
     return MODELS[model](latitude, height, ellipsoid_name)
 
 
@@ -141,10 +142,10 @@ def check_anomaly(u: NDArray, where: str = "U") -> NDArray[np.float64]:
     if u.shape == (6,):  # e e, n n, u u, e n, e u, n u
         u = np.array([[u[0], u[3], u[4]], [u[3], u[1], u[5]], [u[4], u[5], u[2]]])
     if u.shape != (3, 3):
-        raise ValueError(f"{where}: expected 6 or 3x3 values, got shape {u.shape}")
+        raise InputError(f"{where}: expected 6 or 3x3 values, got shape {u.shape}")
     scale = max(np.abs(u).max(), 1e-300)
     if np.abs(u - u.T).max() > 1e-12 * scale or abs(np.trace(u)) > 1e-12 * scale:
-        raise ValueError(f"{where}: the anomaly must be symmetric with trace 0")
+        raise InputError(f"{where}: the anomaly must be symmetric with trace 0")
     return u
 
 

@@ -23,6 +23,7 @@ from gradnav import __version__
 from gradnav.attitude import ARCSEC
 from gradnav.bus import frames
 from gradnav.estimation.navconfig import NavConfig, phases_for
+from gradnav.exceptions import InputError
 from gradnav.record import RunRecord
 from testbed.world import motions, scenario, sensor_models
 from testbed.world.field import Field, make_field, random_anomaly
@@ -287,7 +288,7 @@ class Prepared:
             raise scenario.ScenarioError(
                 f"{path}: duration {duration:g} s is shorter than one sample step ({h:g} s)")
         if seed < 0:
-            raise ValueError(f"seed must be >= 0, got {seed}")
+            raise InputError(f"seed must be >= 0, got {seed}")
         t = np.arange(n) * h
         fld = scenario_field(sc, seed)
         model, data = compile_model(sc, fld)
