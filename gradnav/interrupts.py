@@ -85,3 +85,4 @@ def handling() -> Iterator[None]:
     finally:
         for s, h in before.items():
             signal.signal(s, h)
+        _received.clear()  # what came under it is its own: a later run starts clean

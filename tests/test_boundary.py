@@ -220,6 +220,12 @@ def test_a_swallowed_sigint_still_ends_the_run_as_interrupted(capsys):
     ignored in ..." and lost: the run went on and exited 0. dispatch remembers it."""
     import argparse
     import signal
+    import threading
+
+    from gradnav import interrupts
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("a signal handler is installed from the main thread only")
 
     def swallowing(args) -> int:
         try:
@@ -235,3 +241,6 @@ def test_a_swallowed_sigint_still_ends_the_run_as_interrupted(capsys):
     assert dispatch(parser, ["x"]) == 130
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["testbed x: interrupted: the run went on to its end"]
+    # what came under the command is its own: a later stream in this process runs on
+    assert interrupts.received() is None
+    interrupts.check()
