@@ -38,6 +38,7 @@ def whole_record(rec, theta=None):
     return res.methods["whole_record"], res.errors(rec.truth)["whole_record"]
 
 
+@pytest.mark.slow
 def test_continuation_escapes_the_local_minimum_and_size_does_not_matter():
     """From zero, LM stops in a local minimum (refused); in stages it finds the truth.
 
@@ -62,6 +63,7 @@ def test_continuation_escapes_the_local_minimum_and_size_does_not_matter():
     np.testing.assert_allclose(errors[2], errors[0], rtol=0, atol=1e-13)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [4, 6])
 def test_azimuth_is_limited_by_the_symmetric_part_of_the_bias_error(seed):
     """The error left in sym(B), not its skew part, is what costs the attitude."""

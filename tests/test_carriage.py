@@ -34,6 +34,7 @@ def _pivot_by_differences(law, t, u):
     return pos(t), np.einsum("k,kni->ni", d1, stack), np.einsum("k,kni->ni", d2, stack)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", [HEAVE, VEHICLE], ids=lambda p: p.stem)
 def test_the_pivot_truth_is_the_carriage_law_in_inertial_space(model):
     run = simulate(model, duration=12.0, seed=2, ideal=True)
@@ -72,6 +73,7 @@ def _body_point_force(tr, fld, r_body, t):
     return np.einsum("nji,nj->ni", m_ie, f_w)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", [HEAVE, VEHICLE], ids=lambda p: p.stem)
 def test_newtonmeter_0_reads_the_specific_force_of_the_moving_point(model):
     run = simulate(model, duration=12.0, seed=3, ideal=True)
@@ -103,6 +105,7 @@ def test_a_heaving_carriage_changes_newtonmeter_0_only():
     assert np.abs(heave.specific_force[:, 0] - fixed.specific_force[:, 0]).max() > 0.5
 
 
+@pytest.mark.slow
 def test_the_body_swings_under_the_vehicle_s_inertial_load():
     # Euler's equation about the accelerating pivot O, body axes, from the truth alone:
     # I_O w' + w x I_O w = m r_c x R'(g - a_O) - d w (d: the ball's damping). Without

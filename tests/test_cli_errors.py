@@ -34,6 +34,7 @@ def test_bad_input_is_one_line(tmp_path, args, needle):
     assert len([ln for ln in err.splitlines() if not ln.startswith(("usage:", " "))]) == 1, err
 
 
+@pytest.mark.slow
 def test_wrong_truth_is_refused_before_estimating(tmp_path):
     short, long_ = tmp_path / "short", tmp_path / "long"
     run_cli("testbed", "simulate", PAPER, "--duration", "2", "--out", str(short), "--quiet")

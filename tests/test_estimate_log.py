@@ -34,6 +34,7 @@ def estimate(d, *source):
     return json.loads(out.read_text())
 
 
+@pytest.mark.slow
 def test_estimate_from_a_blf_log_against_the_truth(logged, capsys):
     d = estimate(logged, "--log", str(logged / "run.blf"))
     assert "azimuth" in capsys.readouterr().out

@@ -76,6 +76,7 @@ def _run(site: Path, *args: str, check: bool = True) -> subprocess.CompletedProc
     return proc
 
 
+@pytest.mark.slow
 def test_third_party_profile_streams_and_decodes_bit_exactly(site, tmp_path):
     log, run = tmp_path / "x.log", tmp_path / "run"
     out = _run(site, "testbed", "run", str(PAPER), "-i", "virtual", "-c", "alt-test",

@@ -26,6 +26,7 @@ def world():
     return run, cfg, estimate(cfg, run.t, run.specific_force), nav, nav.result()
 
 
+@pytest.mark.slow
 def test_bridged_omega_matches_the_gap_free_one_to_its_estimate(world):
     run, cfg, _, nav, res = world
     full = Navigator(cfg)
@@ -63,6 +64,7 @@ def test_every_method_uses_the_samples_after_the_gap(world):
                                    atol=3e-11)
 
 
+@pytest.mark.slow
 def test_flagged_samples_are_missing_and_name_their_newtonmeter(world, capsys):
     from gradnav.commands.estimate import _print
 
@@ -120,6 +122,7 @@ def test_a_frozen_newtonmeter_is_excluded_from_its_first_repeat(world):
     assert still.lost_samples == 0 and FROZEN_RUN < 40
 
 
+@pytest.mark.slow
 def test_a_gap_at_the_end_is_cut_and_one_at_the_start_extrapolated(world):
     run, cfg, clean, _, _ = world
     nav = Navigator(cfg)

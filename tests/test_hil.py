@@ -57,6 +57,7 @@ def check_report(d, duration: float, interface: str, seed: int) -> dict:
     return report
 
 
+@pytest.mark.slow
 def test_hil_on_the_virtual_bus(tmp_path):
     out = tmp_path / "report"
     proc = run_cli("testbed", "hil", str(PAPER), "--duration", "30", "--seed", "3",

@@ -27,6 +27,7 @@ PAPER = ROOT / "models" / "paper1993.xml"
 PLATFORM = ROOT / "models" / "level_platform.xml"
 
 
+@pytest.mark.slow
 def test_an_external_device_is_scored_with_the_errors_its_fixed_attitude_implies(tmp_path):
     # the body held fixed on the Earth: the truth is C(0) at every sample, so a device
     # answering C(0) turned by 20" of tilt and 30' of heading errs by that, every time
@@ -90,6 +91,7 @@ def test_an_external_device_process_is_scored_on_socketcan(vcan, tmp_path):
     check_fixed_device_score(tmp_path / "r", run.live, mat0, None)
 
 
+@pytest.mark.slow
 def test_a_device_that_never_answers_ends_the_run_with_its_verdict(tmp_path):
     proc = run_cli("testbed", "hil", str(PAPER), "--duration", "2", "--dut", "external",
                    "--quiet", "--report", str(tmp_path / "r"), check=False)
@@ -100,6 +102,7 @@ def test_a_device_that_never_answers_ends_the_run_with_its_verdict(tmp_path):
     assert report["errors"]["smoothed"]["vertical_arcsec"] < 20  # the batch report is there
 
 
+@pytest.mark.slow
 def test_the_builtin_online_answer_ends_where_the_batch_smoothed_fit_does(tmp_path):
     run = run_hil(PAPER, duration=60.0, seed=1, directory=tmp_path)
     live = run.live
@@ -151,6 +154,7 @@ def true_tilt_arcsec(run) -> tuple[np.ndarray, np.ndarray]:
     return truth["t"], tilt
 
 
+@pytest.mark.slow
 def test_the_closed_loop_holds_the_platform_level_with_the_navigator(platform_runs):
     run = platform_runs["builtin"]
     t, tilt = true_tilt_arcsec(run)
@@ -164,6 +168,7 @@ def test_the_closed_loop_holds_the_platform_level_with_the_navigator(platform_ru
     assert run.live["within_3_sigma"] == {"vertical": 1.0, "azimuth": 1.0}
 
 
+@pytest.mark.slow
 def test_without_a_navigator_the_controller_falls_back_and_the_platform_drifts(platform_runs):
     run = platform_runs["none"]
     assert run.live["verdict"] == "no answer"
@@ -174,6 +179,7 @@ def test_without_a_navigator_the_controller_falls_back_and_the_platform_drifts(p
     assert tilt[after].max() > 0.5 * 3600  # far past 300"
 
 
+@pytest.mark.slow
 def test_when_the_navigator_stops_answering_the_controller_falls_back(platform_runs):
     """Every frame lost from 45 s to 55 s: the navigator has nothing to answer about."""
     run = platform_runs["builtin"]

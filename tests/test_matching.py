@@ -92,6 +92,7 @@ def test_piecewise_complete_converges_and_literal_42_stalls_far_away(short):
     np.testing.assert_allclose(near.finish(ep).theta[3:], truth[3:], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_ill_conditioned_system_is_refused():
     rec = paper_record(6.0, seed=1, noise=0.0, amplitude=(0, 0, 0))  # no swinging
     prob, ep, _ = setup(rec)

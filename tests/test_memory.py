@@ -52,12 +52,14 @@ def peaks():
     return _peak(60.0), _peak(120.0)
 
 
+@pytest.mark.slow
 def test_the_report_costs_a_bounded_amount_per_sample(peaks):
     (p1, n1), (p2, n2) = peaks
     per_sample = (p2 - p1) / (n2 - n1)
     assert 0 < per_sample < BOUND, f"{per_sample:.0f} B a sample"
 
 
+@pytest.mark.slow
 def test_the_report_is_linear_in_the_record(peaks):
     """Twice the record, at most ~twice the memory (a constant part makes it less)."""
     (p1, _), (p2, _) = peaks

@@ -21,6 +21,7 @@ def world():
     return run, cfg, estimate(cfg, run.t, run.specific_force)
 
 
+@pytest.mark.slow
 def test_shortened_paper_scenario_through_the_world(world):
     """40 s instead of 150 s: bounds ~3x the spread seen over seeds 0-2."""
     run, _, res = world
@@ -55,6 +56,7 @@ def test_uncompensated_arm_errors_ruin_the_attitude(world):
     assert np.median(best) > 60
 
 
+@pytest.mark.slow
 def test_online_sample_by_sample_equals_offline():
     rec = paper_record(12.0, seed=6, estimation_s=8.0, averaging_s=2.0, segments_s=(3.0, 8.0))
     off = estimate(rec.config, rec.t, rec.specific_force)
@@ -100,6 +102,7 @@ def test_short_or_bad_input():
         Navigator(rec.config, methods=("kalman",))
 
 
+@pytest.mark.slow
 def test_one_refusing_method_does_not_discard_the_other():
     # Biases of 1e-5 m/s^2 put the paper scheme's first segment in a wrong minimum
     # (it refuses, saying so); the whole-record fit still converges and is reported.

@@ -68,6 +68,7 @@ def records():
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", SEEDS)
 def test_end_of_record_matches_the_batch_smoothed_fit(records, seed):
     run, batch, nav, _ = records[seed]
@@ -97,6 +98,7 @@ def test_end_of_record_matches_the_batch_smoothed_fit(records, seed):
     assert np.all(np.abs(rate_err) < 3 * np.sqrt(online["delta_omega0"] ** 2 + 4e-20))
 
 
+@pytest.mark.slow
 def test_status_goes_initialising_aligning_navigating_and_sigma_shrinks(records):
     _, _, nav, statuses = records[0]
     kinds = [s for _, s, _ in statuses]
@@ -117,6 +119,7 @@ def test_status_goes_initialising_aligning_navigating_and_sigma_shrinks(records)
     assert nav.solution().status == NavStatus.NAVIGATING
 
 
+@pytest.mark.slow
 def test_a_gap_in_the_middle(records):
     """A 30-sample burst at 60 s: DEGRADED for a while, the end still within 3 sigma."""
     run, batch, _, _ = records[1]
@@ -149,6 +152,7 @@ def test_a_gap_in_the_middle(records):
     assert abs(azimuth_error_arcmin(nav.mat_je, b.mat_je)) < 0.5 * b.sigma["azimuth_arcmin"]
 
 
+@pytest.mark.slow
 def test_memory_is_constant_in_the_record_length(records):
     """tracemalloc peak while pushing 30 s and 120 s after the start-up: no growth."""
     run, _, _, _ = records[2]
@@ -172,6 +176,7 @@ def test_memory_is_constant_in_the_record_length(records):
     assert abs(c120 - c30) < 100_000, peaks
 
 
+@pytest.mark.slow
 def test_push_one_at_a_time_is_push_many_a_block_at_a_time(records):
     """push() checks each sample at once and takes them in a block at a time."""
     from gradnav.exceptions import InputError
@@ -224,6 +229,7 @@ def _online_health(cfg, run, pieces):
     return nav, seen, batch.result().health
 
 
+@pytest.mark.slow
 def test_gap_reasons_are_kept_in_health(records):
     """Lost, invalid and saturated samples: counted by reason, as the batch navigator does."""
     run, batch, _, _ = records[1]
@@ -247,6 +253,7 @@ def test_gap_reasons_are_kept_in_health(records):
     assert abs(azimuth_error_arcmin(nav.mat_je, b.mat_je)) < 0.5 * b.sigma["azimuth_arcmin"]
 
 
+@pytest.mark.slow
 def test_a_frozen_newtonmeter_is_missing_measurements(records):
     """Newtonmeter 2 repeats its reading for 39 samples at 70 s: found, bridged, DEGRADED."""
     run, batch, _, _ = records[2]
@@ -275,6 +282,7 @@ def test_a_frozen_newtonmeter_is_missing_measurements(records):
     assert abs(azimuth_error_arcmin(nav.mat_je, b.mat_je)) < 0.5 * b.sigma["azimuth_arcmin"]
 
 
+@pytest.mark.slow
 def test_what_cannot_be_bridged_is_a_fault_with_its_reason(records):
     run = records[0][0]
     cfg = from_dict(run.nav, "run.nav")
@@ -343,6 +351,7 @@ def test_srif_update_returns_what_each_sample_adds_to_the_least_squares_cost():
         assert total == pytest.approx(float(np.sum((a_ @ x - b_) ** 2)), rel=1e-9)
 
 
+@pytest.mark.slow
 def test_a_reading_spike_is_a_fault_not_a_confident_wrong_answer(records):
     """One reading off by 1e-7 m/s^2 at sample 3000 (a CRC-8 collision would do it)."""
     import gradnav.live.online as online

@@ -38,6 +38,7 @@ KEYS = {"dw0": "delta_omega0", "coef": "coefficients", "vertical_arcsec": "verti
         "azimuth_arcmin": "azimuth_arcmin"}
 
 
+@pytest.mark.slow
 def test_paper_table_rereads_saved_runs(saved, capsys):
     for case in CASES:
         assert sorted(p.name for p in (saved / "runs" / case).iterdir()) == ["seed-0", "seed-1"]

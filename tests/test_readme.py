@@ -51,6 +51,7 @@ def test_every_tag_is_known():
     assert {kind for kind, _ in BLOCK.findall(README)} <= {"", "vcan", "setup", "make"}
 
 
+@pytest.mark.slow
 def test_readme_commands_run(tmp_path):
     for cmds in blocks(""):
         run_block(cmds, tmp_path)

@@ -373,7 +373,10 @@ def test_arbitrary_frames_only_give_samples_or_counted_rejections(items, profile
     out += rx.flush()
     assert all(isinstance(e, (Sample, Gap)) for e in out)
     st_ = rx.stats
-    assert st_.received == len(frames) == st_.used + st_.rejected_total and st_.pending == 0
+    # a random ID may be one of the profile's navigator frames: another node's traffic,
+    # counted apart (ReceiverStats.navigator_frames), not received
+    assert st_.received + st_.navigator_frames == len(frames)
+    assert st_.received == st_.used + st_.rejected_total and st_.pending == 0
     idx = [e.index for e in out if isinstance(e, Sample)]
     assert idx == sorted(set(idx))
     assert st_.samples == len(idx)

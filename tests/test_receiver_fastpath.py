@@ -114,6 +114,7 @@ junk = st.builds(
        st.sampled_from(["classic", "fd"]),
        st.integers(0, 3),
        st.sampled_from([0, 7, 250, 2**20]))
+@pytest.mark.slow
 def test_fast_path_matches_the_general_path(damage, junk_frames, profile, seed, k0):
     frames = encoded(profile, 24, seed, k0)
     fps = get_profile(profile).frames.frames_per_sample

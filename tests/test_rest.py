@@ -39,6 +39,7 @@ def test_fixed_point_noise_is_that_of_the_reading_combination():
 
 # Azimuth bounds: ~2x the worst of seeds 0-9 (RESULTS.md: 0.021' and 0.24'), against the
 # smoothed fit's medians of 0.22' and 0.57'.
+@pytest.mark.slow
 @pytest.mark.parametrize(("model", "azimuth_arcmin"), [("paper1993", 0.05), ("pendulum", 0.5)])
 def test_at_rest_newtonmeter_0_levels_far_below_the_tensor(model, azimuth_arcmin):
     run = simulate(MODELS / f"{model}.xml", seed=1)
@@ -55,6 +56,7 @@ def test_at_rest_newtonmeter_0_levels_far_below_the_tensor(model, azimuth_arcmin
     np.testing.assert_allclose(r, run.truth["m0_from_o"], rtol=0, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_the_detector_refuses_a_moving_pivot_naming_the_residual():
     # Even a 1 mm heave at 9 s (5e-4 m/s^2) is ~1e6x the noise: refused, smoothed stays.
     for amp in ([0.8, 0.6, 1.5], [0.0, 0.0, 1e-3]):
@@ -68,6 +70,7 @@ def test_the_detector_refuses_a_moving_pivot_naming_the_residual():
         assert ratio > 1e4 * rest.REST_MAX_RATIO
 
 
+@pytest.mark.slow
 def test_the_detector_at_rest_sits_at_the_noise():
     # Every window of a fixed-pivot run fits to the white-noise level: the ratio is ~1
     # (its spread over 2 s windows ~0.03), far under the threshold 3.
@@ -102,6 +105,7 @@ def _truth_branch_inputs(run):
     return cand, np.stack([f_mat, psi], 1)[sub], run.specific_force[sub, 0], n[sub], c0
 
 
+@pytest.mark.slow
 def test_the_branch_rule_says_when_a0_is_no_fixed_point():
     # Fixed pivot: the fixed-point rule picks the true branch. A vehicle at ~1 m/s^2:
     # the "up" rule still holds (the refusal is the fixed-point one, not the up one)

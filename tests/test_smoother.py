@@ -76,6 +76,7 @@ def test_chunks_cover_the_record_in_order_with_no_single_sample():
     assert [(sl.start, sl.stop) for sl in chunks(4097, 4096)] == [(0, 2048), (2048, 4097)]
 
 
+@pytest.mark.slow
 def test_normal_equations_assembled_in_blocks_equal_all_rows_at_once():
     """The smoother's block-by-block assembly solves the very problem of solve_linear.
 
@@ -195,6 +196,7 @@ def world80():
     return run, estimate(cfg, run.t, run.specific_force, methods=("whole_record", "smoothed"))
 
 
+@pytest.mark.slow
 def test_smoothed_beats_whole_record_on_a_shortened_scenario(world80):
     """80 s of the section-7 scenario, seed 1.
 
@@ -220,6 +222,7 @@ def test_smoothed_beats_whole_record_on_a_shortened_scenario(world80):
     assert 0.5 < m.noise_ratio < 2  # the Laplace residual is white at the solution
 
 
+@pytest.mark.slow
 def test_smoothed_repairs_the_biases_case():
     """150 s, constant biases of 1e-5 m/s^2 instead of arm errors (9 coefficients), seed 1.
 
@@ -243,6 +246,7 @@ def test_smoothed_repairs_the_biases_case():
     assert np.abs(s["bias"]).max() < np.abs(w["bias"]).max() / 3
 
 
+@pytest.mark.slow
 def test_smoothed_fit_is_the_same_whatever_the_block_size(world80, monkeypatch):
     """The record's Jacobians formed a block of samples at a time (matching.CHUNK)
     give the same estimates, to rounding, as in one block (80 s: 8001 samples; blocks of

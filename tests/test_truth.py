@@ -21,6 +21,7 @@ def test_rk4_is_fourth_order():
     assert np.all((ratios > 13) & (ratios < 19)), ratios  # 2^4 = 16
 
 
+@pytest.mark.slow
 def test_default_steps_agree_with_finer_over_the_paper_run():
     t = np.arange(15001) * 0.01
     q0 = np.array([1.0, 0, 0, 0])

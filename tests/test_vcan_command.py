@@ -58,6 +58,7 @@ def _vcan(*argv: str, cwd: Path) -> subprocess.CompletedProcess:
                           text=True, cwd=cwd, timeout=900)
 
 
+@pytest.mark.slow
 def test_command_gets_a_real_vcan0(tmp_path):
     (tmp_path / "probe.py").write_text(PROBE)
     proc = _vcan("--", "sh", "-c", f"ip -details link show vcan0 && {BIN / 'python'} probe.py",
@@ -72,6 +73,7 @@ def test_command_gets_a_real_vcan0(tmp_path):
     assert "to stderr" in proc.stderr and "to stderr" not in out
 
 
+@pytest.mark.slow
 def test_exit_status_and_both_streams_pass_through(tmp_path):
     proc = _vcan("--", "sh", "-c", "echo out; echo err >&2; exit 3", cwd=tmp_path)
     assert (proc.returncode, proc.stdout, proc.stderr.strip().splitlines()[-1:]) == (

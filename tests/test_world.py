@@ -25,6 +25,7 @@ def newton_tensor(readings: np.ndarray, rho: np.ndarray) -> np.ndarray:
     return np.stack([(readings[:, i] - readings[:, 0]) / rho[i - 1] for i in (1, 2, 3)], -1)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", [m.stem for m in MODELS])
 def test_ideal_readings_satisfy_3_1(model, ideal_runs):
     # (3.1) with the truth: N = Phi(omega_dot) + Phi(omega)^2 - T_E, T_E = C' T_J C.
@@ -256,6 +257,7 @@ def test_bad_scenario_is_one_line_naming_the_element(tmp_path, edit, needle):
 DYNAMICS = [m for m in MODELS if 'data="dynamics"' in m.read_text()]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", DYNAMICS, ids=lambda p: p.stem)
 def test_dynamics_truth_is_one_trajectory(model):
     # The (3.1) check compares quantities of the same instant; this one ties the
