@@ -57,10 +57,35 @@ def vertical_error_arcsec(mat_est: ArrayLike, mat_true: ArrayLike) -> NDArray[np
 
 
 def azimuth_error_arcmin(mat_est: ArrayLike, mat_true: ArrayLike) -> NDArray[np.float64]:
-    """Signed azimuth error (estimated minus true heading), arcmin, in (-10800, 10800].
+    """Signed azimuth error: estimated minus true heading, arcmin, in (-10800, 10800].
 
-    It is minus the rotation about the up axis of ``dC = C_est C_true'`` (a rotation
-    counterclockwise about up turns the heading from north toward west). Shape (...).
+    The heading is the ``azimuth`` of :func:`euler_from_mat_je` (the direction of body x
+    projected on the horizontal, from north toward east), the quantity the navigator
+    frames carry; the difference is wrapped. Shape (...).
+
+    Notes
+    -----
+    It is not the rotation about up of the error rotation ``dC = C_est C_true'``
+    (:func:`up_rotation_arcmin`). For a small error rotation e (ENU, ``dC = I + Phi(e)``)
+    the heading difference is ``-e_up + tan(pitch) (e_h . x_h)``, x_h the horizontal
+    unit vector of body x: a tilt error about the heading direction (a roll error of
+    a pitched body, for one) moves the rotation about up by ``sin(pitch)`` of it and
+    the heading not at all. The two agree for a pure turn about up and at zero pitch;
+    the heading is undefined where body x is vertical.
+    """
+    est, true = euler_from_mat_je(mat_est)[..., 0], euler_from_mat_je(mat_true)[..., 0]
+    d = (est - true) * 60.0
+    return d - 21600.0 * np.ceil((d - 10800.0) / 21600.0)
+
+
+def up_rotation_arcmin(mat_est: ArrayLike, mat_true: ArrayLike) -> NDArray[np.float64]:
+    """Minus the rotation about the up axis of ``dC = C_est C_true'``, arcmin.
+
+    The up component of the error rotation (a rotation counterclockwise about up turns
+    a heading from north toward west, hence the sign): what the navigators' azimuth
+    sigma is the sigma of (:mod:`gradnav.estimation.sigma`). It differs from the
+    heading difference :func:`azimuth_error_arcmin` by ``tan(pitch)`` times the tilt
+    error about the heading direction. Shape (...).
     """
     d = check_rotation(mat_est) @ np.swapaxes(check_rotation(mat_true), -1, -2)
     psi = np.arctan2(d[..., 1, 0] - d[..., 0, 1], d[..., 0, 0] + d[..., 1, 1])
