@@ -289,9 +289,9 @@ def test_every_single_bit_flip_is_rejected_never_a_wrong_solution():
             assert [s.sample for s in out] == [sols[0].sample, sols[2].sample]
             assert all(_same(a, b) for a, b in zip(out, (sols[0], sols[2]), strict=True))
             counter_bit = bit // 8 == 1 and bit % 8 < 4
-            if i == 0:  # the head: its epoch's other frames have no open epoch, and
-                # the next head's counter says one epoch was lost
-                _assert_only(dec, bad_crc=1, no_status=7, epochs_skipped=1)
+            if i == 0:  # the head: its epoch's other frames are behind a rejected head
+                # (not lost), and the next head's counter says one epoch was lost
+                _assert_only(dec, bad_crc=1, behind_bad_head=7, epochs_skipped=1)
             else:
                 new = (epochs[1][i].data[1] & 0xF) ^ (1 << bit % 8)
                 why = ("bad_counter" if counter_bit and new == 15 else
@@ -432,7 +432,7 @@ def test_status_outside_the_value_table_is_rejected():
                      0)] + epochs[0][1:]
     dec = NavDecoder("classic")
     assert _feed(dec, msgs) == []
-    _assert_only(dec, bad_value=1, no_status=7)
+    _assert_only(dec, bad_value=1, behind_bad_head=7)
 
 
 # ----------------------------------------------------------------------- profiles

@@ -109,7 +109,8 @@ STATS_KEYS = (
     "bad_crc",  # CRC fails (a data frame: for the open epoch's k)
     "bad_counter",  # counter outside 0..M-1
     "wrong_counter",  # data frame whose counter is not the open epoch's
-    "no_status",  # data frame with no open epoch (its head lost or rejected)
+    "no_status",  # data frame with no open epoch (its head lost)
+    "behind_bad_head",  # data frame after a rejected head, not of the open epoch
     "duplicate",  # data frame of a message the open epoch already has
     "stale",  # head whose sample index is not above the newest head's
     "bad_value",  # status not in the value table, or a value outside the DBC range
@@ -118,8 +119,8 @@ STATS_KEYS = (
     "counter_jumps",  # heads whose counter did not advance by 1 (repeated or jumped)
     "epochs_skipped",  # epochs the heads' counters say were lost (steps 2..MaxDelta)
 )
-_REJECTS = ("bad_crc", "bad_counter", "wrong_counter", "no_status", "duplicate", "stale",
-            "bad_value", "wrong_format", "wrong_length")
+_REJECTS = ("bad_crc", "bad_counter", "wrong_counter", "no_status", "behind_bad_head",
+            "duplicate", "stale", "bad_value", "wrong_format", "wrong_length")
 
 
 @dataclass(frozen=True)
@@ -554,7 +555,9 @@ class NavDecoder:
       (else ``wrong_counter``), its CRC holds for the epoch's sample index (else
       ``bad_crc``), the epoch lacks its message (else ``duplicate``) and its values
       are within the DBC ranges (else ``bad_value``). Without an open epoch it is
-      ``no_status``.
+      ``no_status``; after a head that was rejected (until the next accepted one), a
+      frame that is not of the open epoch is ``behind_bad_head``: its own head failed a
+      check, it was not lost.
     * Once every message of the epoch has come, the solution is returned and the
       epoch closed. A solution is never made of frames of two epochs, nor of a frame
       that failed a check.
@@ -571,6 +574,7 @@ class NavDecoder:
         self._checker = E2EChecker(self.frames.modulus, self.frames.head.max_delta)
         self._open: _Epoch | None = None
         self._newest: int | None = None  # sample index of the newest accepted head
+        self._bad_head = False  # the newest head frame was rejected
         #: Counts, keys :data:`STATS_KEYS`.
         self.stats: dict[str, int] = dict.fromkeys(STATS_KEYS, 0)
 
@@ -606,6 +610,8 @@ class NavDecoder:
             return None
         st["frames"] += 1
         data = bytes(msg.data) if msg.data is not None else b""
+        if lay.head:
+            self._bad_head = True  # until it passes every check
         if msg.is_remote_frame or bool(msg.is_fd) != lay.fd:
             return self._reject("wrong_format")
         if len(data) != lay.length:
@@ -623,6 +629,7 @@ class NavDecoder:
             k = int(raw[INDEX])
             if self._newest is not None and k <= self._newest:
                 return self._reject("stale")
+            self._bad_head = False
             self._drop_open()
             self._newest = k
             status = self._checker.check(counter)
@@ -637,11 +644,11 @@ class NavDecoder:
         else:
             op = self._open
             if op is None:
-                return self._reject("no_status")
+                return self._reject("behind_bad_head" if self._bad_head else "no_status")
             if counter >= lay.modulus:
                 return self._reject("bad_counter")
             if counter != op.counter:
-                return self._reject("wrong_counter")
+                return self._reject("behind_bad_head" if self._bad_head else "wrong_counter")
             if not lay.crc_ok(data, op.index):
                 return self._reject("bad_crc")
             if lay.name in op.have:
