@@ -25,7 +25,7 @@ import argparse
 import errno
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -86,6 +86,9 @@ class StreamStats:
         Worst-case-stuffing load of the data path at the given bit rates, 0..1.
     faults : int
         Faults injected (:attr:`testbed.bus.faults.FaultInjector.events`).
+    lateness_s : list of float
+        Paced modes: each sample's delay behind its deadline, s (for percentiles; not in
+        :meth:`to_dict`).
     """
 
     samples: int = 0
@@ -100,6 +103,7 @@ class StreamStats:
     profile: str = DEFAULT
     bus_load: float = 0.0
     faults: int = 0
+    lateness_s: list[float] = field(default_factory=list, repr=False)
 
     @property
     def frames_per_s(self) -> float:
@@ -108,7 +112,9 @@ class StreamStats:
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready copy."""
-        return {**asdict(self), "frames_per_s": self.frames_per_s}
+        out = asdict(self)
+        del out["lateness_s"]
+        return {**out, "frames_per_s": self.frames_per_s}
 
 
 def parse_pace(text: str) -> Pace:
@@ -203,7 +209,7 @@ def stream(
     profile: FrameProfile | str = DEFAULT,
     sample_step: float,
     pace: Pace = "max",
-    log: str | PathLike[str] | None = None,
+    log: str | PathLike[str] | can.Listener | None = None,
     progress: Callable[[int, int | None], None] | None = None,
     bitrate: float | None = None,
     data_bitrate: float | None = None,
@@ -229,8 +235,10 @@ def stream(
         ``realtime``: one sample per h; a float N: N times faster (a sample is late
         once it starts more than ``h / N`` behind its deadline); ``max``: as fast
         as the bus takes frames.
-    log : path-like, optional
-        Also write every sent frame to this file (``.log``, ``.asc`` or ``.blf``).
+    log : path-like or can.Listener, optional
+        Also write every sent frame to this file (``.log``, ``.asc`` or ``.blf``), or
+        hand it to this listener (a log the caller shares with other frames of the bus;
+        it is not stopped here).
     progress : callable(done, total), optional
         Called after every sample; ``total`` is None for an unsized iterable.
     bitrate, data_bitrate : float, optional
@@ -267,7 +275,8 @@ def stream(
         speed = float(pace)
     else:
         raise ValueError(f"pace: expected 'realtime', 'max' or a positive number, got {pace!r}")
-    if log is not None and Path(log).suffix.lower() not in LOG_SUFFIXES:
+    shared = isinstance(log, can.Listener)
+    if log is not None and not shared and Path(log).suffix.lower() not in LOG_SUFFIXES:
         raise ValueError(f"log: {log}: extension must be one of {', '.join(LOG_SUFFIXES)}")
     total = len(samples) if hasattr(samples, "__len__") else None  # type: ignore[arg-type]
     channel = getattr(bus, "channel", None) or getattr(bus, "channel_id", None)
@@ -279,7 +288,7 @@ def stream(
     encode, frames = profile.codec.encode_sample, profile.frames
     send, monotonic = bus.send, time.monotonic
     timeout = _first_timeout(send_timeout, max_retry_s)
-    writer = can.Logger(log) if log is not None else None
+    writer = log if shared else can.Logger(log) if log is not None else None
     wall0, mono0 = time.time(), time.monotonic()
     inject = faults if faults is not None and not faults.empty else None
 
@@ -314,6 +323,7 @@ def stream(
                 if wait > 0:
                     time.sleep(wait)
                 lateness = time.monotonic() - deadline
+                stats.lateness_s.append(lateness)
                 stats.max_lateness_s = max(stats.max_lateness_s, lateness)
                 if lateness > sample_step / speed:  # behind by a whole (paced) period
                     stats.late_samples += 1
@@ -357,6 +367,6 @@ def stream(
         if faults is not None:
             stats.faults = len(faults.events)
         stats.elapsed_s = time.monotonic() - mono0
-        if writer is not None:
+        if writer is not None and not shared:
             writer.stop()
     return stats
