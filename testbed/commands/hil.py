@@ -9,6 +9,7 @@ import tempfile
 from pathlib import Path
 
 from rich.console import Console
+from rich.text import Text
 
 from gradnav.cliutil import add_bus_arguments, bus_config, positive_float, seed
 from gradnav.exceptions import BusError
@@ -44,7 +45,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help="the navigator under test, scored live: gradnav's online navigator "
                    "(builtin, the default; its own process on SocketCAN), any other process "
                    "that speaks the DBC's navigator frames (external), or none; exit status "
-                   "3 when it gave no answer with an attitude")
+                   "3 unless its verdict is 'answered' (no answer, garbage, ahead of data, "
+                   "no attitude, inconsistent, stopped)")
     # start-up: imported only when this command's parser is built
     from gradnav.live.navigate import DEFAULT_RATE_HZ
 
@@ -54,6 +56,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     from testbed.bus.faults import add_fault_argument
 
     add_fault_argument(p)
+    p.add_argument("--no-batch", action="store_true",
+                   help="skip the batch estimate of the end-of-record report (the live score "
+                   "only)")
     p.set_defaults(func=run)
     return p
 
@@ -63,8 +68,9 @@ def run(args: argparse.Namespace) -> int:
     # start-up: imported when the command runs, not when the parser is built
     from gradnav.bus.profiles import profile_from_args
     from testbed.bus.faults import parse_faults
+    from testbed.hil.dut import exit_status
     from testbed.hil.loop import run_hil
-    from testbed.hil.report import print_table, write_plots
+    from testbed.hil.report import pacing_warning, print_table, write_plots
 
     parse_faults(args.fault)  # a bad --fault: one line, before the simulation
 
@@ -86,9 +92,12 @@ def run(args: argparse.Namespace) -> int:
                    duration=args.duration, seed=args.seed, directory=out,
                    console=None if args.quiet else console, bitrate=bitrate,
                    data_bitrate=data_bitrate, faults=args.fault, dut=args.dut,
-                   nav_rate_hz=args.nav_rate)
+                   nav_rate_hz=args.nav_rate, batch=not args.no_batch)
     console.print()
     print_table(run_, console)
+    warn = pacing_warning(run_.live, float(run_.truth["t"][1] - run_.truth["t"][0]))
+    if warn:
+        console.print(Text(warn, style="bold yellow"))
     if args.report is not None:
         plots = write_plots(run_)
         report = {**run_.estimate, "run": run_.meta, "live": run_.live,
@@ -98,4 +107,4 @@ def run(args: argparse.Namespace) -> int:
         console.print(f"report written to {out}/ (report.json, traffic.log, "
                       f"{', '.join(p.name for p in plots)})")
     # the device under test failed its run: a status a CI job can act on
-    return 3 if run_.live and run_.live.get("verdict") != "answered" and args.dut != "none" else 0
+    return exit_status(run_.live, args.dut)

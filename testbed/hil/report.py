@@ -493,28 +493,40 @@ def live_text(live: dict) -> str:
     """The live score in a few lines (:meth:`testbed.hil.dut.LiveScore.summary`)."""
     head = f"device under test ({live.get('dut')}): {live['verdict']}"
     if live["verdict"] != "answered":
-        return f"{head}: {live.get('why', '')}"
+        head += f": {live.get('why', '')}"
+    lines = [head]
+    if "device_error" in live:
+        lines.append(f"  the device stopped: {live['device_error']}")
+    if "first_answer_s" not in live:
+        return "\n".join(lines)
 
     def at(key: str) -> str:
         v = live.get(key)
         return "never" if v is None else f"{v:.1f} s"
 
-    last = live["last"]
-    lines = [head,
-             f"  first answer {live['first_answer_s']:.2f} s, first attitude "
-             f"{live['first_attitude_s']:.2f} s, azimuth within 10′ from "
-             f"{at('time_to_10_arcmin_s')}, within 1′ from {at('time_to_1_arcmin_s')}",
-             f"  last answer (t {last['t']:.2f} s): vertical {last['vertical_arcsec']:.3g}″ "
-             f"(σ {last['sigma_vertical_arcsec']:.2g}″), azimuth {last['azimuth_arcmin']:+.3g}′ "
-             f"(σ {last['sigma_azimuth_arcmin']:.2g}′)",
-             f"  {live['answers']} answers ({live['answer_rate_hz'] or 0:.1f} Hz), "
-             f"{live['missing_answers']} missing of {live['expected_answers']} "
-             f"({live['lost_on_the_bus']} lost on the bus); latency median "
-             f"{live['latency_s']['median']:.2f} s, max {live['latency_s']['max']:.2f} s"]
+    if "first_attitude_s" in live:
+        last = live["last"]
+        lines += [
+            f"  first answer {live['first_answer_s']:.2f} s, first attitude "
+            f"{live['first_attitude_s']:.2f} s, azimuth within 10′ from "
+            f"{at('time_to_10_arcmin_s')}, within 1′ from {at('time_to_1_arcmin_s')}",
+            f"  last answer (t {last['t']:.2f} s): vertical {last['vertical_arcsec']:.3g}″ "
+            f"(σ {last['sigma_vertical_arcsec']:.2g}″), azimuth {last['azimuth_arcmin']:+.3g}′ "
+            f"(σ {last['sigma_azimuth_arcmin']:.2g}′)"]
+    lines.append(
+        f"  {live['answers']} answers ({live['answer_rate_hz'] or 0:.1f} Hz), "
+        f"{live['missing_answers']} missing of {live['expected_answers']} due "
+        f"({live['lost_on_the_bus']} lost on the bus); latency median "
+        f"{live['latency_s']['median']:.2f} s, max {live['latency_s']['max']:.2f} s; "
+        f"longest silence {live['longest_silence_s']:.2f} s, {live['silence_at_end_s']:.2f} s "
+        "at the end")
     if "within_3_sigma" in live:
         w = live["within_3_sigma"]
         lines.append(f"  within 3σ: vertical {100 * w['vertical']:.0f} %, azimuth "
-                     f"{100 * w['azimuth']:.0f} % of the answers")
+                     f"{100 * w['azimuth']:.0f} % of the answers; {live.get('hmi', 0)} "
+                     f"hazardously misleading (over {live.get('hmi_sigma', 5):g}σ)")
+    if live.get("ahead_of_data"):
+        lines.append(f"  {live['ahead_of_data']} answers ahead of their data")
     if "tilt" in live and live["tilt"]["max_deg_after_settle"] is not None:
         tl = live["tilt"]
         lines.append(f"  platform tilt after {tl['settle_s']:g} s: max "
@@ -522,6 +534,17 @@ def live_text(live: dict) -> str:
                      f"{tl['rms_deg_after_settle'] * 3600:.3g}″; controller engaged "
                      f"{100 * tl['engaged_fraction']:.0f} % of the samples")
     return "\n".join(lines)
+
+
+def pacing_warning(live: dict, sample_step: float) -> str | None:
+    """One line when a paced world fell behind real time by more than a sample step."""
+    p = live.get("pacing")
+    if not p or not p.get("behind"):
+        return None
+    return (f"warning: the world ran up to {p['lateness_max_s']:.2f} s behind real time "
+            f"(p50 {p['lateness_p50_s'] * 1e3:.1f} ms, p99 {p['lateness_p99_s'] * 1e3:.1f} ms; "
+            f"{p['late_samples']} of {p['samples']} samples late by more than a "
+            f"{sample_step * 1e3:g} ms step): the wall-clock latency is not a real-time figure")
 
 
 # -- plots ------------------------------------------------------------------------------
