@@ -1,7 +1,7 @@
 """``testbed hil``: scenario to report over a CAN bus, checked against the truth.
 
 The report's numbers are checked with an independent reading of the truth files
-(scipy's Rotation for the attitude error), not with the estimator's own error code.
+(the attitude error from the matrices themselves), not with the estimator's own error code.
 """
 
 import hashlib
@@ -10,7 +10,6 @@ import json
 import numpy as np
 import pytest
 from _support import ROOT, run_cli
-from scipy.spatial.transform import Rotation
 
 PAPER = ROOT / "models" / "paper1993.xml"
 PLOTS = ("attitude_error.png", "convergence.png", "eigen_gaps.png", "bus_health.png")
@@ -31,13 +30,14 @@ def check_report(d, duration: float, interface: str, seed: int) -> dict:
     h = report["health"]
     assert h["received"] == h["used"] == 13 * n and h["missing_samples"] == 0
     # The attitude at the end of the record, against the truth: the error rotation's
-    # tilt (angle of the up axis) and its turn about up.
+    # tilt (angle of the up axis) and the heading difference of body x (east, north).
     c_est = np.array(report["mat_je"])
     c_true = truth["mat_je"][n - 1]
     d_c = c_est @ c_true.T
     up = d_c @ [0, 0, 1.0]
     vertical = np.degrees(np.arccos(np.clip(up[2], -1, 1))) * 3600
-    azimuth = abs(np.degrees(Rotation.from_matrix(d_c).as_euler("ZYX")[0])) * 60
+    heading = [np.arctan2(c[0, 0], c[1, 0]) for c in (c_est, c_true)]
+    azimuth = abs(np.degrees(np.angle(np.exp(1j * (heading[0] - heading[1]))))) * 60
     # The primary method (whole record or smoothed) on a 30 s record: the whole record's
     # noise limit is ~sqrt(150/30) x 1.2' = 2.7'.
     assert vertical < 2.0 and azimuth < 10.0, (vertical, azimuth)
@@ -74,6 +74,9 @@ def test_hil_on_the_virtual_bus(tmp_path):
     assert replay["samples"] == 3001 and replay["missing_samples"] == 0
     assert replay["received"] == replay["used"] == live["received"] == 13 * 3001
     assert replay["first_index"] == 0 and replay["last_index"] == 3000
+    # ... and every frame the device under test sent: 8 per answer
+    assert replay["navigator_frames"] == 8 * report["live"]["answers"] > 0
+    assert report["live"]["expected_answers"] == 301
 
 
 @pytest.mark.socketcan

@@ -33,8 +33,9 @@ import sys
 import tempfile
 import threading
 import time
+import traceback
 import uuid
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -46,6 +47,7 @@ from rich.live import Live
 from rich.table import Table
 
 from gradnav import __version__
+from gradnav.bus.frames import FrameError
 from gradnav.bus.navframes import NavDecoder
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
 from gradnav.bus.receiver import BusReader, Receiver
@@ -133,6 +135,35 @@ class _Display:
             self._live.stop()
 
 
+class _TrafficLog(can.Listener):
+    """The candump log of an in-process run: every frame on the bus, in bus order.
+
+    The streamer writes the readings (stamped with the nominal sample schedule); the
+    scorer adds every other frame it reads (the device's answers), stamped just after
+    the newest frame logged, so that the log's times never go back.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self._log = can.Logger(str(path))
+        self._last = -np.inf
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self._last = max(self._last, msg.timestamp)
+        self._log.on_message_received(msg)
+
+    def answer(self, msg: can.Message) -> None:
+        """Log a frame another node sent, after the newest frame logged."""
+        stamp = self._last + 1e-6 if np.isfinite(self._last) else msg.timestamp
+        self._last = stamp
+        self._log.on_message_received(can.Message(
+            timestamp=stamp, arbitration_id=msg.arbitration_id,
+            is_extended_id=msg.is_extended_id, is_fd=msg.is_fd,
+            bitrate_switch=msg.bitrate_switch, data=msg.data, is_rx=True))
+
+    def stop(self) -> None:
+        self._log.stop()
+
+
 def _theta_text(theta: np.ndarray | None, labels: list[str]) -> str:
     if theta is None:
         return "waiting for the first estimation segment"
@@ -165,6 +196,8 @@ def run_hil(
     dut: str = "builtin",
     nav_rate_hz: float = DEFAULT_RATE_HZ,
     batch: bool = True,
+    dut_start_s: float = 0.0,
+    dut_restarts_s: Sequence[float] = (),
 ) -> HilRun:
     """Step the world live, stream, score the device under test, estimate; read it back.
 
@@ -202,6 +235,11 @@ def run_hil(
         The rate the device answers at (the built-in one is run at it), Hz.
     batch : bool
         Also run the batch estimator for the end-of-record report (``estimate.json``).
+    dut_start_s : float
+        The built-in device starts this late, s of sample time (it joins a running bus:
+        its first sample is the one due then).
+    dut_restarts_s : sequence of float
+        The built-in device is restarted (a new one, nothing kept) at these times, s.
 
     Returns
     -------
@@ -211,6 +249,9 @@ def run_hil(
         raise InputError(f"--dut: {dut!r}: expected one of {', '.join(DUTS)}")
     if not nav_rate_hz > 0:
         raise InputError(f"--nav-rate: must be positive, got {nav_rate_hz}")
+    if (dut_start_s or dut_restarts_s) and dut != "builtin":
+        raise InputError(f"a device start or restart needs --dut builtin (the testbed does "
+                         f"not control a {dut!r} device)")
     t_start = time.monotonic()
     profile = get_profile(profile)
     scenario = Path(scenario)
@@ -228,6 +269,7 @@ def run_hil(
     inj = injector_for(world.params["faults"], faults, seed=seed,
                        sample_step=world.sample_step, profile=profile)
     live = _Live(world, ctrl, profile, nav_rate_hz)
+    live.schedule(dut_start_s, dut_restarts_s)
 
     with single_threaded_blas():
         if interface == "virtual":
@@ -254,6 +296,8 @@ def run_hil(
         "profile": profile.name,
         "dut": dut,
         "nav_rate_hz": nav_rate_hz,
+        "dut_start_s": float(dut_start_s),
+        "dut_restarts_s": [float(r) for r in dut_restarts_s],
         "controller": world.params["controller"],
         "versions": {"gradnav": __version__, "mujoco": mujoco.__version__,
                      "python": sys.version.split()[0]},
@@ -279,7 +323,9 @@ class _Live:
     """What happens between two samples.
 
     The in-process device (if any) is polled, the answers on the bus are read and
-    scored, and the controller acts on them.
+    scored, and the controller acts on them. The scorer's socket also sees each
+    sample's SYNC and last reading frame: their bus timestamps say when a sample's data
+    had all gone out (an answer completed before that is ahead of its data).
     """
 
     #: Frames read at most per call of :meth:`drain`: a babbling device cannot stall the
@@ -290,16 +336,46 @@ class _Live:
                  rate_hz: float) -> None:
 
         self.world, self.ctrl, self.h = world, ctrl, world.sample_step
+        self.profile = profile
         self.decoder = NavDecoder(profile)
+        n = len(world.t)
         # when each sample went out, wall clock: an answer's latency is from there
-        self.sent = np.full(len(world.t), np.nan)
-        self.score = LiveScore(world.mat_je, self.h, rate_hz, sent_at=self.sent)
+        self.sent = np.full(n, np.nan)
+        # bus timestamp of each sample's last reading frame (or of the next SYNC)
+        self.data_out = np.full(n, np.nan)
+        self.score = LiveScore(world.mat_je, self.h, rate_hz, sent_at=self.sent,
+                               data_out=self.data_out)
+        sync, last = profile.frames.sync, profile.frames.readings[-1]
+        self._sync_key = (sync.extended, sync.frame_id)
+        self._last_key = (last.extended, last.frame_id)
+        self._reading_keys = {(lay.extended, lay.frame_id) for lay in profile.layouts}
+        self._cur: int | None = None  # the newest SYNC's sample index
         self.device = None  # an in-process BusNavigator, polled here
+        self.make_device: Callable[[], Any] | None = None  # a new one (start, restart)
+        self.start_k, self.restart_ks = 0, set()
         self.bus: can.BusABC | None = None  # the testbed's listening socket
         self.discard: can.BusABC | None = None  # a socket whose frames nobody reads
+        self.log: _TrafficLog | None = None  # the traffic log the answers join (virtual)
         self.latest = None
         self.k = -1
         self.refused: InputError | None = None  # the batch estimate's refusal
+
+    def schedule(self, start_s: float, restarts_s: Sequence[float]) -> None:
+        """When the built-in device starts and is restarted, s (:func:`run_hil`)."""
+        n = len(self.world.t)
+        for t, what in ((start_s, "start"), *((r, "restart") for r in restarts_s)):
+            k = round(float(t) / self.h)
+            if not 0 <= k < n:
+                raise InputError(f"device {what} at {t} s: outside the run (0 to "
+                                 f"{self.world.t[-1]:g} s)")
+        self.start_k = round(float(start_s) / self.h)
+        self.restart_ks = {round(float(r) / self.h) for r in restarts_s}
+
+    def device_due(self, k: int) -> str | None:
+        """``start`` or ``restart`` when the device is due to (re)start before sample k."""
+        if k == self.start_k:
+            return "start"
+        return "restart" if k in self.restart_ks and k > self.start_k else None
 
     def listen(self, bus: can.BusABC, discard: can.BusABC | None = None) -> None:
         """Score the answers on ``bus``; empty ``discard`` as it goes.
@@ -309,17 +385,48 @@ class _Live:
         """
         self.bus, self.discard = bus, discard
 
+    def attach(self, make_device: Callable[[], Any]) -> None:
+        """The in-process device: ``make_device()`` makes a new one.
+
+        At its start and on each restart; the first is made now if it is due from
+        sample 0.
+        """
+        self.make_device = make_device
+        if self.device_due(0):
+            self.device = make_device()
+
+    def _new_device(self) -> None:
+        if self.device is not None:
+            self.device.bus.shutdown()
+        self.device = self.make_device()
+
     def after(self, k: int) -> None:
         """Sample k went out."""
         self.k = k
         self.sent[k] = time.monotonic()
         if self.device is not None:
-            self.device.poll()
+            try:
+                self.device.poll()
+            except Exception as exc:  # the device under test died: it is silent from now
+                self._device_died(exc)
         self.drain()
         if self.discard is not None:
             while self.discard.recv(0.0) is not None:
                 pass
         self.ctrl.step(k * self.h)
+        if self.make_device is not None and self.device_due(k + 1):
+            self._new_device()  # it joins the bus before sample k + 1
+
+    def _device_died(self, exc: Exception) -> None:
+        """An in-process device raised: keep why (its traceback: a bug to find), drop it."""
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        text = str(exc).strip()
+        self.score.device_error = (f"{type(exc).__name__}: "
+                                   f"{text.splitlines()[0] if text else ''} "
+                                   f"({Path(where.filename).name}:{where.lineno}, "
+                                   f"after sample {self.k})")
+        self.device.bus.shutdown()
+        self.device = None
 
     def drain(self) -> None:
         """Read and score the answers waiting (at most :attr:`MAX_DRAIN` frames)."""
@@ -328,22 +435,45 @@ class _Live:
             msg = recv(0.0)
             if msg is None:
                 return
+            key = (bool(msg.is_extended_id), msg.arbitration_id)
+            if key == self._sync_key or key == self._last_key:
+                self._data(msg, key == self._sync_key)
+                continue
             sol = feed(msg)
+            if self.log is not None and key not in self._reading_keys:
+                self.log.answer(msg)  # the streamer logs the readings itself
             if sol is not None:
-                self.score.add(sol, self.k, time.monotonic())
+                self.score.add(sol, self.k, time.monotonic(), msg.timestamp)
                 self.ctrl.observe(sol, self.k * self.h)
                 self.latest = sol
+
+    def _data(self, msg: can.Message, is_sync: bool) -> None:
+        """A SYNC or a last reading frame: when the data of a sample had all gone out."""
+        cur, out = self._cur, self.data_out
+        if cur is not None and 0 <= cur < len(out) and np.isnan(out[cur]):
+            out[cur] = msg.timestamp  # its last frame, or the next sample's SYNC
+        if is_sync:
+            try:
+                self._cur = int(self.profile.decode(msg).index)
+            except (FrameError, AttributeError):  # a corrupted SYNC: no index to go by
+                self._cur = None
 
     def finish(self, wait_s: float) -> None:
         """The last sample went out: let the device answer it, listen ``wait_s`` more."""
         if self.device is not None:
-            self.device.finish()
+            try:
+                self.device.finish()
+            except Exception as exc:  # the device under test died at the end
+                self._device_died(exc)
         end = time.monotonic() + wait_s
         while True:
             self.drain()
             if time.monotonic() >= end:
                 break
             time.sleep(0.05)
+        cur = self._cur  # the last sample's data: out by now
+        if cur is not None and 0 <= cur < len(self.data_out) and np.isnan(self.data_out[cur]):
+            self.data_out[cur] = time.time()
         self.decoder.flush()  # an epoch still open is incomplete
         self.score.decoder_stats = dict(self.decoder.stats)
 
@@ -360,7 +490,7 @@ class _Live:
 
     def save(self, out: Path, dut: str) -> None:
         """``live.json`` (the score) and ``live.npz`` (its series, the tilt, the commands)."""
-        streamed = self.world.done * self.h
+        streamed = (self.world.done - 1) * self.h  # the last sample's time
         summary = {"dut": dut, **self.score.summary(streamed),
                    "controller": self.world.params["controller"]}
         truth = self.world.stepped_mat_je()
@@ -407,22 +537,35 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
     rx_bus, tx_bus, score_bus = buses
     live.listen(score_bus, discard=tx_bus)
     if dut == "builtin":
-        dev_bus = can.Bus(interface="virtual", channel=channel, fd=profile.fd)
-        buses.append(dev_bus)
-        live.device = BusNavigator(dev_bus, cfg, profile, rate_hz=live.score.rate_hz)
+        devices: list[BusNavigator] = []
+
+        def make_device() -> BusNavigator:
+            # a device of its own on the bus: a restart keeps nothing of the last one
+            dev = BusNavigator(can.Bus(interface="virtual", channel=channel, fd=profile.fd),
+                               cfg, profile, rate_hz=live.score.rate_hz)
+            devices.append(dev)
+            return dev
+
+        live.attach(make_device)
+    # the traffic log: the readings as the streamer sends them, every other frame on
+    # the bus (the device's answers) as the scorer reads it, in that order
+    log = _TrafficLog(out / "traffic.log") if traffic_log else None
+    live.log = log
     result: dict[str, Any] = {}
 
     def send() -> None:
         try:
             result["stats"] = stream(iter(world), tx_bus, profile=profile,
-                                     sample_step=world.sample_step, pace="max",
-                                     log=out / "traffic.log" if traffic_log else None,
+                                     sample_step=world.sample_step, pace="max", log=log,
                                      bitrate=bitrate, data_bitrate=data_bitrate, faults=faults,
                                      progress=lambda done, _n: live.after(done - 1))
             live.finish(0.0 if dut != "external" else GRACE_S)
             world.record().save(out / "run")
         except Exception as exc:  # handed to the main thread, which raises it
             result["error"] = exc
+        finally:
+            if log is not None:
+                log.stop()
 
     total = float(world.t[-1])
     display = _Display(console, f"testbed hil: {world.run.path.name} on virtual {channel}",
@@ -473,6 +616,9 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
         for b in buses:
             b.shutdown()
         sender.join(10)  # a failed main thread: the world's next send fails, it ends
+        if dut == "builtin":
+            for dev in devices:
+                dev.bus.shutdown()
     if "error" in result:
         raise result["error"]
     if nav is not None:
@@ -505,8 +651,13 @@ class _Process:
         self.proc.wait()
 
 
-def _start(cmd: list[str], what: str, interface: str, channel: str) -> _Process:
-    """Start a navigator process and wait for its "listening on" line."""
+def _start(cmd: list[str], what: str, interface: str, channel: str,
+           wait: bool = True) -> _Process:
+    """Start a navigator process and wait for its "listening on" line.
+
+    Not ``wait``: a device that joins a running bus starts as it would, while the world
+    goes on.
+    """
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     ready = threading.Event()
     lines: list[str] = []
@@ -520,7 +671,7 @@ def _start(cmd: list[str], what: str, interface: str, channel: str) -> _Process:
     p = _Process(proc, lines, threading.Thread(target=pump, daemon=True))
     p.pump.start()
     deadline = time.monotonic() + 60
-    while not ready.wait(0.1):
+    while wait and not ready.wait(0.1):
         if proc.poll() is not None or time.monotonic() > deadline:
             p.kill()
             why = "".join(lines).strip().splitlines()
@@ -555,18 +706,22 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
     bus_args = ["-i", interface, "-c", channel, "--profile", profile.name]
     nav_toml = str(out / "run" / "nav.toml")
     procs: dict[str, _Process] = {}
+    restarted: list[_Process] = []  # devices killed by a restart
+
+    def navigate(k: int) -> list[str]:
+        name = "navigate.json" if k == 0 else f"navigate-{k}.json"
+        return [gradnav, "navigate", *bus_args, "--nav", nav_toml, "--idle", "3", "--quiet",
+                "--wait", "60", "--rate", repr(live.score.rate_hz), "--json", str(out / name)]
+
     try:
         if batch:
             procs["gradnav estimate"] = _start(
                 [gradnav, "estimate", *bus_args, "--nav", nav_toml, "--truth", str(out / "run"),
                  "--json", str(out / "estimate.json"), "--history", str(out / "history.npz"),
                  "--idle", "3"], "gradnav estimate", interface, channel)
-        if dut == "builtin":
-            procs["gradnav navigate"] = _start(
-                [gradnav, "navigate", *bus_args, "--nav", nav_toml, "--idle", "3", "--quiet",
-                 "--wait", "60",
-                 "--rate", repr(live.score.rate_hz), "--json", str(out / "navigate.json")],
-                "gradnav navigate", interface, channel)
+        if dut == "builtin" and live.device_due(0):
+            procs["gradnav navigate"] = _start(navigate(0), "gradnav navigate", interface,
+                                               channel)
     except BaseException:
         for p in procs.values():
             p.kill()
@@ -579,8 +734,14 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
     tx_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
     # filtered in the kernel: the scorer shares a process with the paced world, and a
     # loaded host must not overflow its queue with the readings it would ignore
+    # loaded host must not overflow its queue with the readings it would ignore; each
+    # sample's SYNC and last reading frame say when its data had gone out
+    data_filters = [{"can_id": lay.frame_id, "can_mask": 0x1FFFFFFF if lay.extended else 0x7FF,
+                     "extended": lay.extended}
+                    for lay in (profile.frames.sync, profile.frames.readings[-1])]
     score_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd,
-                        receive_own_messages=False, can_filters=live.decoder.can_filters)
+                        receive_own_messages=False,
+                        can_filters=live.decoder.can_filters + data_filters)
     live.listen(score_bus)  # the kernel bounds a socket's queue: tx_bus needs no draining
     total = float(world.t[-1])
     pids = ", ".join(f"{k.split()[1]} pid {p.proc.pid}" for k, p in procs.items())
@@ -590,8 +751,16 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
 
     def progress(done: int, n: int | None) -> None:
         live.after(done - 1)
+        due = live.device_due(done) if dut == "builtin" else None
+        if due:  # the device joins (again) before sample `done`, without stopping the world
+            old = procs.pop("gradnav navigate", None)
+            if old is not None:
+                old.kill()
+                restarted.append(old)
+            procs["gradnav navigate"] = _start(navigate(done), "gradnav navigate", interface,
+                                               channel, wait=False)
         display.update(**{
-            "simulated time": f"{done * world.sample_step:7.2f} / {total:.2f} s",
+            "simulated time": f"{(done - 1) * world.sample_step:7.2f} / {total:.2f} s",
             "wall time": f"{time.monotonic() - t0:7.2f} s (real-time pace)",
             "samples sent": f"{done}",
             f"navigator ({dut}, live)": live.text(),
@@ -604,6 +773,7 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
             st = stream(iter(world), tx_bus, profile=profile, sample_step=world.sample_step,
                         pace="realtime", progress=progress, bitrate=bitrate,
                         data_bitrate=data_bitrate, faults=faults)
+            live.score.lateness_s = np.asarray(st.lateness_s, dtype=float)
             world.record().save(out / "run")
             # the built-in device answers until its stream has been idle for its --idle:
             # listen while it runs (a device behind real time still has answers to give)
