@@ -198,6 +198,7 @@ def run_hil(
     batch: bool = True,
     dut_start_s: float = 0.0,
     dut_restarts_s: Sequence[float] = (),
+    wall_limit_s: float | None = None,
 ) -> HilRun:
     """Step the world live, stream, score the device under test, estimate; read it back.
 
@@ -240,6 +241,11 @@ def run_hil(
         its first sample is the one due then).
     dut_restarts_s : sequence of float
         The built-in device is restarted (a new one, nothing kept) at these times, s.
+    wall_limit_s : float, optional
+        In-process: give up (:class:`WallLimitExceeded`) when the world has not finished
+        after this long, s of wall clock. The in-process device is polled between
+        samples, so a device that computes for minutes holds the world meanwhile (on a
+        real bus the world would go on without it).
 
     Returns
     -------
@@ -275,7 +281,8 @@ def run_hil(
         if interface == "virtual":
             stats = _virtual(world, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}",
                              profile, console, bitrate, data_bitrate, traffic_log, inj, live,
-                             dut, batch)
+                             dut, batch,
+                             None if wall_limit_s is None else t_start + wall_limit_s)
         else:
             stats = _separate_processes(world, out, interface, channel, profile, console,
                                         bitrate, data_bitrate, inj, live, dut, batch)
@@ -525,9 +532,13 @@ def load_run(directory: str | Path) -> HilRun:
                   json.loads((d / "meta.json").read_text()), d, live)
 
 
+class WallLimitExceeded(InputError):
+    """An in-process run that did not finish within its wall-clock limit."""
+
+
 def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bitrate,
              data_bitrate, traffic_log: bool, faults, live: _Live, dut: str,
-             batch: bool) -> dict:
+             batch: bool, deadline: float | None = None) -> dict:
     """World, streamer and in-process device in a thread, batch navigator here."""
     cfg = load_config(out / "run" / "nav.toml")
     nav = Navigator(cfg) if batch else None
@@ -578,6 +589,13 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
             def events():
                 quiet = 0  # polls without frames since the world thread ended
                 for ev in reader.events():
+                    if deadline is not None and time.monotonic() > deadline and \
+                            sender.is_alive():
+                        raise WallLimitExceeded(
+                            f"the world stopped at sample {live.k + 1} of {len(world.t)}: "
+                            f"not done within its wall-clock limit "
+                            f"(the in-process device under test held it: "
+                            f"{_where(sender)})")
                     if ev is None:
                         # the world may pause for seconds (a device's start-up fit):
                         # the stream ends only when its thread has, and the bus is quiet
@@ -625,6 +643,16 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
         res.add_receiver(rx.stats.to_dict())
         _write_estimate(out, res)
     return _stream_dict(result["stats"])
+
+
+def _where(thread: threading.Thread) -> str:
+    """The innermost gradnav frame a thread is in (why a world stands still)."""
+    frame = sys._current_frames().get(thread.ident)
+    found = "unknown"
+    for fs in traceback.extract_stack(frame) if frame is not None else ():
+        if "gradnav" in fs.filename and "testbed" not in fs.filename:
+            found = f"{fs.name} in {Path(fs.filename).name}:{fs.lineno}"
+    return found
 
 
 def _write_estimate(out: Path, res) -> None:
