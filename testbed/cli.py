@@ -6,8 +6,8 @@ import sys
 
 from gradnav.cliutil import build_parser, dispatch
 
-COMMANDS: tuple[str, ...] = ("field", "simulate", "run", "hil", "campaign", "campaign_report",
-                             "vcan")
+COMMANDS: tuple[str, ...] = ("field", "simulate", "run", "hil", "verify", "campaign",
+                             "campaign_report", "vcan")
 
 
 def main(argv: list[str] | None = None) -> int:

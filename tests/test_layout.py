@@ -50,6 +50,9 @@ MAY_IMPORT = {
     "testbed.world": {"gradnav", "gradnav.*", "testbed.plugin", "testbed.bus"},
     "testbed.hil": {"gradnav", "gradnav.*", "testbed.plugin", "testbed.world", "testbed.bus"},
     "testbed.campaign": {"gradnav", "gradnav.*", "testbed.world", "testbed.bus", "testbed.hil"},
+    # a suite's runs are campaign-like Dask runs of the HIL loop, judged
+    "testbed.verify": {"gradnav", "gradnav.*", "testbed.world", "testbed.bus", "testbed.hil",
+                       "testbed.campaign"},
     "testbed.commands": {"gradnav", "gradnav.*", "testbed.*"},
     "testbed.cli": {"gradnav.cliutil"},
     "testbed": set(),
