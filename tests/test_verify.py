@@ -13,9 +13,11 @@ import json
 import re
 import shutil
 import subprocess
+import sys
 import threading
 import uuid
 from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -302,3 +304,104 @@ def test_the_chi_square_test_counts_correlated_answers_once():
         assert nees_test(2.0 * z, 0.05)["verdict"] == "fail"  # sigma half the error's
     # honest: accepted about 95 % of the time at alpha 0.05 (binomial: 40 runs)
     assert passed >= 33
+
+
+def _wait_line(proc: subprocess.Popen, needle: str, timeout: float) -> None:
+    found = threading.Event()
+
+    def pump():
+        for line in proc.stdout:
+            if needle in line:
+                found.set()
+
+    threading.Thread(target=pump, daemon=True).start()
+    if not found.wait(timeout):
+        proc.kill()
+        raise AssertionError(f"no {needle!r} from {proc.args}")
+
+
+@pytest.mark.socketcan
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["honest", "wrong"])
+def test_external_devices_on_socketcan(vcan, suite, truth, tmp_path, mode):
+    """The same devices as their own processes on a real vcan0, the world in real time."""
+    device = subprocess.Popen(
+        [sys.executable, str(Path(__file__).with_name("dbc_device.py")), "socketcan", vcan,
+         DBC, truth, mode, str(SECONDS + 300)], stdout=subprocess.PIPE, text=True)
+    try:
+        _wait_line(device, "listening", 60)
+        report = tmp_path / "report"
+        proc = run_cli("testbed", "verify", str(suite.path), "--dut", "external", "-i",
+                       "socketcan", "-c", vcan, "--report", str(report), "--quiet",
+                       check=False)
+    finally:
+        device.terminate()
+        device.wait(10)
+    out = json.loads((report / "verdicts.json").read_text())
+    (case,) = out["cases"]
+    v = {x["requirement"]: x for x in case["verdicts"]}
+    if mode == "honest":
+        assert proc.returncode == 0, {k: (x["verdict"], x["detail"]) for k, x in v.items()}
+        assert case["verdict"] == "pass"
+    else:
+        assert proc.returncode == 3
+        failed = {k for k, x in v.items() if x["verdict"] == "fail"}
+        assert {"within_3_sigma", "nees", "hmi"} <= failed, failed
+        assert v["staleness"]["verdict"] == "pass" and v["answered"]["verdict"] == "pass"
+
+
+def _run_data(**live):
+    """A run of 101 answers (0..10 s at 10 Hz) with an attitude, errors half their sigma."""
+    from testbed.verify.requirements import RunData
+
+    t = np.arange(101) * 0.1
+    s = {"t": t, "arrival_t": t + 0.05, "status": np.full(101, 2),
+         "vertical_arcsec": np.full(101, 0.5), "azimuth_arcmin": np.full(101, 0.5),
+         "tilt_arcsec": np.full((101, 2), 0.5 / np.sqrt(2)),
+         "sigma_vertical_arcsec": np.ones(101), "sigma_azimuth_arcmin": np.ones(101)}
+    base = {"verdict": "answered", "answers": 101, "streamed_s": 10.0,
+            "latency_s": {"median": 0.05, "max": 0.05},
+            "latency_wall_s": {"median": 0.01, "max": 0.02}}
+    return RunData(live={**base, **live}, series=s, sample_step=0.01)
+
+
+def test_a_wall_clock_latency_on_a_run_behind_real_time_is_never_a_pass():
+    from testbed.verify.requirements import Requirement
+
+    req = Requirement.parse("latency", {"max": 0.3, "wall_max": 0.5}, "t")
+    assert req.evaluate(_run_data()).verdict == "pass"
+    late = {"pacing": {"behind": True, "lateness_max_s": 1.1}}
+    v = req.evaluate(_run_data(**late))
+    assert v.verdict == "inconclusive" and "1.10 s behind real time" in v.detail
+    slow = {**late, "latency_wall_s": {"median": 0.4, "max": 0.9}}
+    assert req.evaluate(_run_data(**slow)).verdict == "fail"  # a fail stays a fail
+
+
+def test_reaction_and_recovery_are_timed_from_the_fault_and_the_data_s_return():
+    from testbed.verify.requirements import Requirement
+
+    run = _run_data()
+    react = Requirement.parse("reaction", {"max": 0.5}, "t")
+    recover = Requirement.parse("recovery", {"max": 3.0}, "t")
+    assert react.evaluate(run).verdict == "inconclusive"  # nothing froze in this run
+    assert recover.evaluate(run).verdict == "inconclusive"
+    run.series["status"][40:] = 3  # degraded for the answers from 4.0 s
+    run.onsets = [3.8]
+    v = react.evaluate(run)  # the answer for 4.0 s arrived at 4.05 s: 0.25 s
+    assert v.verdict == "pass" and v.measured == pytest.approx(0.25)
+    run.series["azimuth_arcmin"][50:70] = np.nan  # no attitude from 5.0 s to 6.9 s
+    run.returns = [5.5]
+    v = recover.evaluate(run)  # first attitude again: the answer for 7.0 s, at 7.05 s
+    assert v.verdict == "pass" and v.measured == pytest.approx(1.55)
+    assert v.margin == pytest.approx(3.0 - 1.55)
+
+
+def test_outages_come_from_the_faults_record():
+    from testbed.verify.runner import outages
+
+    ev = [{"kind": "stuck", "sample": k} for k in range(2000, 2200)] + \
+         [{"kind": "burst", "sample": k} for k in (500, 500, 501, 502)] + \
+         [{"kind": "loss", "sample": 7}]
+    onsets, returns = outages(ev, 0.01)
+    assert onsets == [20.0]
+    assert returns == pytest.approx([5.03, 22.0])
