@@ -13,6 +13,7 @@ Each run's files go to ``DIR/runs/<case>/seed-<k>/`` with ``--report DIR`` (``li
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import tempfile
 import time
@@ -28,7 +29,7 @@ from gradnav.exceptions import InputError
 from gradnav.record import read_npz
 from testbed.campaign.grid import overrides_for
 from testbed.campaign.runner import client_for
-from testbed.hil.loop import run_hil
+from testbed.hil.loop import WallLimitExceeded, run_hil
 from testbed.verify.requirements import (
     FAIL,
     INCONCLUSIVE,
@@ -46,6 +47,14 @@ __all__ = ["CaseResult", "SuiteResult", "execute", "outages", "run_suite"]
 ONSET_KINDS = ("stuck", "silent")
 #: Fault kinds with a start and an end (the data returns after them).
 OUTAGE_KINDS = ("burst", "silent", "stuck", "saturate")
+#: Set in a worker process whose world was cut off by its wall-clock limit: the device
+#: that held it is still computing in a thread there, and MuJoCo's state with it, so the
+#: process runs nothing more. Its result is gathered first (a worker that dies with a
+#: result in its memory makes Dask run that task again), then the client restarts it;
+#: a run handed to it meanwhile waits for that, and Dask runs it elsewhere.
+_spoilt = ""
+#: How long a run handed to a spoilt worker waits for the client to restart it, s.
+SPOILT_WAIT_S = 60.0
 
 
 @dataclass
@@ -131,10 +140,15 @@ def execute(case: Case, seed: int, directory: str | None, *, dut: str, interface
         summary), ``series`` (its arrays), ``onsets``, ``returns``, ``sample_step``,
         ``wall_s``, ``directory`` (None when the run's files were temporary).
     """
+    global _spoilt
+    worker = _worker_address()
+    if _spoilt and worker:
+        time.sleep(SPOILT_WAIT_S)  # the client restarts this worker meanwhile
+        os._exit(75)  # it did not: the nanny starts a fresh one, this run goes elsewhere
     t0 = time.monotonic()
     out: dict[str, Any] = {"case": case.name, "seed": seed, "error": "", "live": {},
                            "series": {}, "onsets": [], "returns": [], "sample_step": 0.0,
-                           "directory": directory}
+                           "directory": directory, "worker": worker, "spoilt": False}
     tmp = None
     if directory is None:
         tmp = tempfile.mkdtemp(prefix="verify-")
@@ -163,6 +177,10 @@ def execute(case: Case, seed: int, directory: str | None, *, dut: str, interface
             out["batch"] = {m: {"vertical_arcsec": e["vertical_arcsec"],
                                 "azimuth_arcmin": e["azimuth_arcmin"]}
                             for m, e in run.estimate.get("errors", {}).items()}
+    except WallLimitExceeded as exc:
+        out["error"] = _one_line(exc)
+        _spoilt = out["error"]
+        out["spoilt"] = True
     except InputError as exc:  # the run's own refusal: inconclusive, the suite goes on
         out["error"] = _one_line(exc)
     except Exception as exc:  # a bug: kept with its place
@@ -174,6 +192,17 @@ def execute(case: Case, seed: int, directory: str | None, *, dut: str, interface
             shutil.rmtree(tmp, ignore_errors=True)
     out["wall_s"] = time.monotonic() - t0
     return out
+
+
+def _worker_address() -> str:
+    """The Dask worker this runs on ("" in the command's own process)."""
+    try:
+        # start-up: distributed is heavy, imported only where it is used
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        return ""
 
 
 def _one_line(exc: BaseException) -> str:
@@ -266,6 +295,8 @@ def run_suite(suite: Suite, cases: Sequence[Case] | None = None, *, dut: str = "
                        for c, s in todo]
             for fut in as_completed(futures):
                 r = fut.result()
+                if r.get("spoilt") and r.get("worker"):  # gathered: now a fresh process
+                    client.restart_workers([r["worker"]], raise_for_error=False)
                 results[(r["case"], r["seed"])] = r
                 done += 1
                 if progress is not None:
