@@ -646,13 +646,18 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
 
 
 def _where(thread: threading.Thread) -> str:
-    """The innermost gradnav frame a thread is in (why a world stands still)."""
+    """Where in gradnav a thread is: its innermost frame there, and the navigator's step."""
     frame = sys._current_frames().get(thread.ident)
-    found = "unknown"
-    for fs in traceback.extract_stack(frame) if frame is not None else ():
-        if "gradnav" in fs.filename and "testbed" not in fs.filename:
-            found = f"{fs.name} in {Path(fs.filename).name}:{fs.lineno}"
-    return found
+    stack = traceback.extract_stack(frame) if frame is not None else []
+    ours = [fs for fs in stack if "gradnav" in fs.filename and "testbed" not in fs.filename]
+    if not ours:
+        return "unknown"
+
+    def at(fs: traceback.FrameSummary) -> str:
+        return f"{fs.name} ({Path(fs.filename).name}:{fs.lineno})"
+
+    live = [fs for fs in ours[:-1] if f"{Path(fs.filename).parent.name}" == "live"]
+    return at(ours[-1]) + (f" in {at(live[-1])}" if live else "")
 
 
 def _write_estimate(out: Path, res) -> None:
