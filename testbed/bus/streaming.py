@@ -27,7 +27,7 @@ import os
 import time
 import uuid
 from collections.abc import Callable, Iterable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from os import PathLike
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -90,6 +90,9 @@ class StreamStats:
         Worst-case-stuffing load of the data path at the given bit rates, 0..1.
     faults : int
         Faults injected (:attr:`testbed.bus.faults.FaultInjector.events`).
+    lateness_s : list of float
+        Paced modes: each sample's delay behind its deadline, s (for percentiles; not in
+        :meth:`to_dict`).
     """
 
     samples: int = 0
@@ -104,6 +107,7 @@ class StreamStats:
     profile: str = DEFAULT
     bus_load: float = 0.0
     faults: int = 0
+    lateness_s: list[float] = field(default_factory=list, repr=False)
 
     @property
     def frames_per_s(self) -> float:
@@ -112,7 +116,9 @@ class StreamStats:
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready copy."""
-        return {**asdict(self), "frames_per_s": self.frames_per_s}
+        out = asdict(self)
+        del out["lateness_s"]
+        return {**out, "frames_per_s": self.frames_per_s}
 
 
 def parse_pace(text: str) -> Pace:
@@ -237,6 +243,20 @@ class _Log:
             self.tmp.unlink(missing_ok=True)
 
 
+class _Shared:
+    """A log the caller owns (a listener shared with other frames): fed, never closed."""
+
+    def __init__(self, listener: can.Listener) -> None:
+        self.listener = listener
+
+    def write(self, frames: Iterable[can.Message]) -> None:
+        for msg in frames:
+            self.listener.on_message_received(msg)
+
+    def close(self, keep: bool) -> None:
+        """The caller stops it."""
+
+
 def _speed(pace: Pace) -> float | None:
     """Samples per nominal period: 1.0 for realtime, N for xN, None for max."""
     if pace == "realtime":
@@ -254,6 +274,7 @@ def _wait(deadline: float, period: float, stats: StreamStats) -> None:
     if wait > 0:
         time.sleep(wait)
     lateness = time.monotonic() - deadline
+    stats.lateness_s.append(lateness)
     stats.max_lateness_s = max(stats.max_lateness_s, lateness)
     if lateness > period:  # behind by a whole (paced) period
         stats.late_samples += 1
@@ -266,7 +287,7 @@ def stream(
     profile: FrameProfile | str = DEFAULT,
     sample_step: float,
     pace: Pace = "max",
-    log: str | PathLike[str] | None = None,
+    log: str | PathLike[str] | can.Listener | None = None,
     progress: Callable[[int, int | None], None] | None = None,
     bitrate: float | None = None,
     data_bitrate: float | None = None,
@@ -295,7 +316,9 @@ def stream(
     log : path-like, optional
         Also write every sent frame to this file (``.log``, ``.asc`` or ``.blf``); it
         appears when the stream ends (or is interrupted: then it ends with the last
-        sample sent whole), and not at all if the stream fails.
+        sample sent whole), and not at all if the stream fails. A ``can.Listener``
+        instead: a log the caller shares with other frames of the bus (it gets every
+        sample's frames and is not stopped here).
     progress : callable(done, total), optional
         Called after every sample; ``total`` is None for an unsized iterable.
     bitrate, data_bitrate : float, optional
@@ -330,14 +353,15 @@ def stream(
     if not sample_step > 0:
         raise InputError(f"sample_step: must be positive, got {sample_step}")
     speed = _speed(pace)
-    if log is not None and Path(log).suffix.lower() not in LOG_SUFFIXES:
+    shared = isinstance(log, can.Listener)
+    if log is not None and not shared and Path(log).suffix.lower() not in LOG_SUFFIXES:
         raise InputError(f"log: {log}: extension must be one of {', '.join(LOG_SUFFIXES)}")
     total = len(samples) if hasattr(samples, "__len__") else None  # type: ignore[arg-type]
     stats = StreamStats(sample_step=sample_step, profile=profile.name,
                         bus_load=bus_load(1.0 / sample_step, profile, bitrate, data_bitrate))
     sender = _Sender(bus, profile, stats, bitrate, data_bitrate, send_timeout, max_retry_s,
                      faults)
-    writer = _Log(log) if log is not None else None
+    writer = _Shared(log) if shared else _Log(log) if log is not None else None
     mono0 = time.monotonic()
     k0: int | None = None
     last: int | None = None
