@@ -40,7 +40,9 @@ MAY_IMPORT = {
     "gradnav.live": {"gradnav.exceptions", "gradnav.registry", "gradnav.attitude",
                      "gradnav.earth", "gradnav.solution", "gradnav.samples", "gradnav.bus",
                      "gradnav.model", "gradnav.estimation"},
-    "gradnav.cliutil": {"gradnav", "gradnav.exceptions"},
+    # signals: the command line installs the handler, a run polls it between samples
+    "gradnav.interrupts": {"gradnav.exceptions"},
+    "gradnav.cliutil": {"gradnav", "gradnav.exceptions", "gradnav.interrupts"},
     "gradnav.commands": {"gradnav", "gradnav.*"},
     "gradnav.cli": {"gradnav.cliutil"},
     "gradnav": set(),  # the package's __init__: conventions and __version__
@@ -50,6 +52,9 @@ MAY_IMPORT = {
     "testbed.world": {"gradnav", "gradnav.*", "testbed.plugin", "testbed.bus"},
     "testbed.hil": {"gradnav", "gradnav.*", "testbed.plugin", "testbed.world", "testbed.bus"},
     "testbed.campaign": {"gradnav", "gradnav.*", "testbed.world", "testbed.bus", "testbed.hil"},
+    # a suite's runs are campaign-like Dask runs of the HIL loop, judged
+    "testbed.verify": {"gradnav", "gradnav.*", "testbed.world", "testbed.bus", "testbed.hil",
+                       "testbed.campaign"},
     "testbed.commands": {"gradnav", "gradnav.*", "testbed.*"},
     "testbed.cli": {"gradnav.cliutil"},
     "testbed": set(),

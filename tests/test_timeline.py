@@ -105,17 +105,27 @@ def test_a_long_gap_splits_at_once_and_one_growing_past_bridging_does_not_wait(r
     ev = tl.advance()
     assert [type(e) for e in ev if not isinstance(e, Chunk)] == [Split]
     assert "longer than a bridge covers" in ev[-1].reason
-    # 3 s missing on the paper's motion: a bridge of that length tried before the gap
-    # errs by far more than it may, so the split comes with the first samples after it
-    tl = Timeline(cfg, cfg.build_error_model())
-    for a in range(0, 2000, 100):
-        tl.push(f[a:a + 100], a)
-        tl.advance()
-    tl.push_gap(300)
-    tl.push(f[2300:2320], 2300)
-    ev = tl.advance()
-    (sp,) = [e for e in ev if isinstance(e, Split)]
-    assert (sp.first, sp.count) == (2000, 300) and "errs by more" in sp.reason
+    # 4 s missing on the paper's motion: a bridge of that length tried before the gap
+    # errs by far more than ten times the limit (4e-4 s^-1 measured), so the split comes
+    # with the first samples after it; 3 s errs 3.5e-6 there, within ten times: that
+    # one waits for the samples after it, and splits on the bridge's own estimate
+    for g, at_once in ((400, True), (300, False)):
+        tl = Timeline(cfg, cfg.build_error_model())
+        for a in range(0, 2000, 100):
+            tl.push(f[a:a + 100], a)
+            tl.advance()
+        tl.push_gap(g)
+        tl.push(f[2000 + g:2020 + g], 2000 + g)
+        ev = tl.advance()
+        splits = [e for e in ev if isinstance(e, Split)]
+        assert len(splits) == at_once, g
+        if not at_once:
+            tl.push(f[2020 + g:3000 + g], 2020 + g)
+            splits = [e for e in tl.advance() if isinstance(e, Split)]
+        (sp,) = splits
+        assert (sp.first, sp.count) == (2000, g)
+        why = "tried on the samples before it" if at_once else "would add"
+        assert why in sp.reason, sp.reason
 
 
 @pytest.mark.parametrize("model", MODELS)

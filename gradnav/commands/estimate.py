@@ -24,7 +24,7 @@ import numpy as np
 
 from gradnav.cliutil import add_bus_arguments, bus_config, bus_given, open_bus, positive_float
 from gradnav.exceptions import InputError, LogError, RecordError
-from gradnav.record import check_output_file, read_readings, read_truth
+from gradnav.record import check_writable, read_readings, read_truth, save_npz, write_json
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -76,10 +76,14 @@ def run(args: argparse.Namespace) -> int:
     from gradnav.record import READINGS, TRUTH
 
     source = _source(args)
+    if source == "readings" and args.readings.is_file():
+        raise RecordError(f"--readings {args.readings}: give the run directory that holds "
+                          "readings.npz, not the file")
     # Inputs and output paths first: a bad one must fail before minutes of estimation.
-    for out in (args.json, args.history):
-        if out is not None:
-            check_output_file(out)
+    if args.json is not None:
+        check_writable(args.json, option="--json")
+    if args.history is not None:
+        check_writable(args.history, option="--history", suffix=".npz")
     truth = None
     if args.truth is not None:
         if source == "bus":  # a live rig writes its truth as the record ends: read it then
@@ -94,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
                [m.strip() for m in args.methods.split(",") if m.strip()])
     nav = Navigator(cfg, methods)
     readings = read_readings(args.readings / READINGS) if source == "readings" else None
+    if readings is not None:
+        _check_full_scale(args.readings / READINGS, readings[1], args)
     partial = _partial(args.readings) if source == "readings" else None
     rx = None
     if readings is not None:
@@ -107,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         rx = Receiver(profile_from_args(args), sample_step=cfg.sample_step_s)
         if source == "log":
             # start-up: imported when the command runs, not when the parser is built
-            from gradnav.bus.receiver import log_frames
+            from gradnav.bus.logs import log_frames
 
             feed_events(nav, rx.iter(log_frames(args.log)))
             why = rx.why_no_samples()
@@ -129,10 +135,26 @@ def run(args: argparse.Namespace) -> int:
     out = res.to_dict(truth)
     _print(out, nav.model)
     if args.json is not None:
-        args.json.write_text(json.dumps(out, indent=2) + "\n")
+        write_json(args.json, out)
     if args.history is not None:
-        np.savez(args.history, **res.history())
+        save_npz(args.history, **res.history())
     return 0
+
+
+def _check_full_scale(path: Path, specific_force: np.ndarray, args) -> None:
+    """Refuse readings no newtonmeter could have sent: beyond the DBC's full scale."""
+    # start-up: imported when the command runs, not when the parser is built
+    from gradnav.bus.profiles import profile_from_args
+
+    codec = profile_from_args(args).codec
+    top = codec.raw_max * codec.lsb
+    over = np.flatnonzero(np.any(np.abs(specific_force) > top, axis=(1, 2)))
+    if len(over):
+        k = int(over[0])
+        raise RecordError(f"{path}: specific_force: sample {k} holds "
+                          f"{np.abs(specific_force[k]).max():.3g} m/s^2, beyond the "
+                          f"newtonmeters' full scale ({top:.4g} m/s^2, the DBC's range; "
+                          f"{len(over)} such samples)")
 
 
 def _report_truth(truth: dict) -> dict:
@@ -163,7 +185,7 @@ def _partial(directory: Path) -> str | None:
 
 def _run_bus(args, rx, nav) -> None:
     # start-up: imported when the command runs, not when the parser is built
-    from gradnav.bus.receiver import BusReader
+    from gradnav.bus.busreader import BusReader
     from gradnav.estimation.navigator import feed_events
 
     bus = open_bus(args, rx.profile)

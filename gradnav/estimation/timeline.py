@@ -68,8 +68,8 @@ from gradnav.model.quadrature import Bridge, OnlineIntegrator, bridge, bridge_no
 from gradnav.model.tensor import check_readings, differences, sym, vee
 from gradnav.samples import Gap, Status
 
-__all__ = ["BRIDGE_MAX_ERROR", "FROZEN_RUN", "MAX_BRIDGE_WIDTH", "OUTLIER_SIGMAS", "Chunk",
-           "Split", "Timeline", "events_to", "gap_attitude_sd", "initial_rate"]
+__all__ = ["BRIDGE_MAX_ERROR", "FROZEN_RUN", "MAX_BRIDGE_WIDTH", "NOISE_GAP", "OUTLIER_SIGMAS",
+           "Chunk", "Split", "Timeline", "events_to", "gap_attitude_sd", "initial_rate"]
 
 FROZEN_RUN = 10
 """Samples of bit-identical readings after which a newtonmeter counts as frozen."""
@@ -77,6 +77,8 @@ BRIDGE_MAX_ERROR = 1e-6
 """Largest estimated error of omega* (s^-1) a bridge may add (module docstring)."""
 MAX_BRIDGE_WIDTH = 1000
 """Present samples a bridge looks at on each side of a gap, at most; a longer gap splits."""
+NOISE_GAP = 50
+"""Gaps of at most this many samples wait for the bridge's wider windows (noise-bound)."""
 LOOKBACK = 2 * MAX_BRIDGE_WIDTH
 """Samples kept behind the integrator, for bridges."""
 OUTLIER_SIGMAS = 8.0
@@ -572,36 +574,47 @@ class Timeline:
                     closing: bool) -> str:
         """Bridge a gap if honest: ``""`` if done, ``"wait"``, or why not (it splits).
 
-        ``"wait"``: the samples after it a window needs are still to come. Each window in turn (:meth:`_widths`), as its samples are certain; the first
-        whose estimated error is within the limit is used. A wider one is waited for
-        only while the error falls with the width.
+        ``"wait"``: the samples after it a window needs are still to come. Each window in
+        turn (:meth:`_widths`), as its samples are certain; the first whose estimated error
+        is within the limit is used, except on a gap of :data:`NOISE_GAP` samples or
+        fewer: there the noise the fit carries into the gap dominates, which the wider
+        windows lower (2g errs 2-3x less than g/2 on a 0.3 s gap), and they are waited
+        for (1.5 g samples more at most) while the error falls with the width. A wider
+        one is waited for otherwise only while the error falls and none was within it.
         """
-        prev, why = None, "too few measured samples around it to bridge"
+        prev, why, best = None, "too few measured samples around it to bridge", None
         for width in self._widths(count):
             if first + count + width > certain and not closing:
-                return "wait"
+                if best is None or count <= NOISE_GAP:
+                    return "wait"
+                break
             key = (first, count, width)
             if key not in self._tried:
                 self._tried[key] = self._fit_bridge(first, count, width, certain)
             filled, info, err = self._tried[key]
             if info is not None and err <= self.bridge_max_error:
-                b0 = self.base
-                self._f[first - b0:first + count - b0] = filled
-                self._ok[first - b0:first + count - b0] = True
-                self.bridges += 1
-                self.one_sided += info.one_sided
-                self.bridged_max = (max(self.bridged_max[0], count),
-                                    max(self.bridged_max[1], err))
-                self._tried = {k: v for k, v in self._tried.items() if k[0] > first}
-                out.append(info)
-                return ""
-            if info is not None:
+                if best is None or err < best[2]:
+                    best = (filled, info, err)
+                if count > NOISE_GAP:
+                    break
+            elif info is not None:
                 why = (f"a bridge would add {err:.2g} s^-1 to omega*, more than "
                        f"{self.bridge_max_error:g}")
             if prev is not None and err >= prev:
                 break  # wider windows only err more
             prev = err
-        return why
+        if best is None:
+            return why
+        filled, info, err = best
+        b0 = self.base
+        self._f[first - b0:first + count - b0] = filled
+        self._ok[first - b0:first + count - b0] = True
+        self.bridges += 1
+        self.one_sided += info.one_sided
+        self.bridged_max = (max(self.bridged_max[0], count), max(self.bridged_max[1], err))
+        self._tried = {k: v for k, v in self._tried.items() if k[0] > first}
+        out.append(info)
+        return ""
 
     def _fit_bridge(self, first: int, count: int, width: int, limit: int
                     ) -> tuple[NDArray | None, Bridge | None, float]:
@@ -621,7 +634,13 @@ class Timeline:
         rates = vee(differences(f) / self.cfg.arms_m)
         filled, info = bridge(known, rates, np.arange(first, end), self.h, order,
                               fill=f.reshape(len(f), 12))
-        return filled.reshape(count, 4, 3), info, float(np.max(info.added_error[:3]))
+        # each component's truncation estimate is one difference of two degrees, small
+        # by chance on one axis (measured: 3.4x low on level_platform's x while its y
+        # estimate held); the error of the rate vector is not tied to the body axes, so
+        # every component gets the largest one
+        err = float(np.max(info.added_error[:3]))
+        info.added_error = np.full(len(info.added_error), err)
+        return filled.reshape(count, 4, 3), info, err
 
     def _growing_hopeless(self, first: int, count: int) -> bool:
         """Whether a gap of ``count`` from ``first`` is past bridging already.

@@ -88,6 +88,8 @@ def _start_track(cfg: NavConfig, problem: Problem, f: NDArray, y: NDArray, p: ND
     EstimationRefused
         From the start-up fit, or with too few samples.
     """
+    if isinstance(carry, Future):  # the part before's, fitted first on the same thread
+        carry = carry.result()
     offset = np.zeros(3)
     y = y.copy()
     if start != 0:
@@ -112,6 +114,31 @@ def _start_track(cfg: NavConfig, problem: Problem, f: NDArray, y: NDArray, p: ND
         raise EstimationRefused(why)
     track.shift()
     return track, offset, nb
+
+
+def _carry_of(cfg: NavConfig, problem: Problem, f: NDArray, y: NDArray, p: NDArray,
+              bridges: list[Bridge], start: int, carry: Carry | Future | None, step: int
+              ) -> Carry | None:
+    """What a part that ended before its track ran tells of the constants.
+
+    Its samples through the start-up fit and a track (:func:`_start_track`); the carry
+    before where that refuses. A pure function of its arguments, as that one.
+    """
+    try:
+        track, _, _ = _start_track(cfg, problem, f, y, p, bridges, start, carry, step)
+    except EstimationRefused:
+        return carry.result() if isinstance(carry, Future) else carry
+    return track.carry() or (carry.result() if isinstance(carry, Future) else carry)
+
+
+def _carry_after(job: Future, carry: Carry | Future | None) -> Carry | None:
+    """The carry of a start-up's track once it ran; ``carry`` where it refused."""
+    try:
+        track = job.result()[0]
+    except EstimationRefused:
+        track = None
+    got = None if track is None else track.carry()
+    return got or (carry.result() if isinstance(carry, Future) else carry)
 
 
 class OnlineNavigator:
@@ -200,7 +227,7 @@ class OnlineNavigator:
         self._track: Track | None = None
         self._last_track: Track | None = None
         self._offset = np.zeros(3)  # the part's omega* offset (the rate at its start)
-        self._carry: Carry | None = None
+        self._carry: Carry | Future | None = None  # a Future: being fitted
         self._job: Future | None = None
         self._pool: ThreadPoolExecutor | None = None
         self._why = "start-up: collecting the first samples"
@@ -320,10 +347,26 @@ class OnlineNavigator:
         self._consume()
 
     def _end_part(self, why: str) -> None:
-        """The current part ends: what its track told stays, the rest starts afresh."""
+        """The current part ends: what its track told stays, the rest starts afresh.
+
+        A part that ended before its start-up ran (a split within its first ``init_s``)
+        still tells of the constants: its samples are fitted as they are, at least
+        ``reinit_s`` of them, in the background where start-ups run there (the next
+        part's start-up, queued behind it, takes its carry).
+        """
         if self._track is not None:
             self._carry = self._track.carry() or self._carry
             self._last_track = self._track
+        elif self._job is not None:  # its start-up under way: its track's carry
+            self._carry = self._executor().submit(_carry_after, self._job, self._carry)
+        elif self._queued() >= self._reinit_first:
+            f, y, p = self._queue()
+            args = (self.cfg, self.problem, f, y, p, list(self._bridges), self._q0,
+                    self._carry, self._step)
+            if self.background:
+                self._carry = self._executor().submit(_carry_of, *args)
+            else:
+                self._carry = _carry_of(*args)
         self._track = None
         self._job = None  # a start-up under way is of this part: its result is dropped
         self._qf, self._qy, self._qp = [], [], []
@@ -405,9 +448,7 @@ class OnlineNavigator:
                 self._step)
         job: Future = Future()
         if self.background and not final:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(1, thread_name_prefix="gradnav-startup")
-            self._job = job = self._pool.submit(_start_track, *args)
+            self._job = job = self._executor().submit(_start_track, *args)
         else:
             try:
                 job.set_result(_start_track(*args))
@@ -415,6 +456,12 @@ class OnlineNavigator:
                 job.set_exception(exc)
         job.n_buffer, job.n_bridges = len(f), len(self._bridges)
         return False if self._job is not None else self._started(job, final)
+
+    def _executor(self) -> ThreadPoolExecutor:
+        """The start-up fits' thread (one: a fit queued behind another sees its result)."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="gradnav-startup")
+        return self._pool
 
     def _started(self, job: Future, final: bool = False) -> bool:
         try:

@@ -28,13 +28,16 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
+import signal
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+import traceback
 import uuid
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -45,15 +48,33 @@ import tomli_w
 from rich.live import Live
 from rich.table import Table
 
-from gradnav import __version__
+from gradnav import __version__, interrupts
+from gradnav.bus.busreader import BusReader
 from gradnav.bus.navframes import NavDecoder
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
-from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.bus.receiver import Receiver
 from gradnav.estimation.navconfig import load as load_config
 from gradnav.estimation.navigator import Navigator, feed_events
-from gradnav.exceptions import BusError, EstimationRefused, GradnavError, InputError
+from gradnav.exceptions import (
+    BusError,
+    EstimationRefused,
+    FrameError,
+    GradnavError,
+    InputError,
+    Interrupted,
+    OutputError,
+)
 from gradnav.live.navigate import DEFAULT_RATE_HZ, BusNavigator, single_threaded_blas
-from gradnav.record import NAV, TRUTH, read_npz, read_truth
+from gradnav.record import (
+    NAV,
+    TRUTH,
+    make_output_dir,
+    read_npz,
+    read_truth,
+    save_npz,
+    write_json,
+    write_text,
+)
 from testbed.bus.faults import injector_for
 from testbed.bus.streaming import stream
 from testbed.hil.dut import LiveScore
@@ -133,6 +154,55 @@ class _Display:
             self._live.stop()
 
 
+class _TrafficLog(can.Listener):
+    """The candump log of an in-process run: every frame on the bus, in bus order.
+
+    The streamer writes the readings (stamped with the nominal sample schedule); the
+    scorer adds every other frame it reads (the device's answers), stamped just after
+    the newest frame logged, so that the log's times never go back.
+    """
+
+    def __init__(self, path: Path) -> None:
+        # written under a temporary name, renamed when whole (or cut at a sample)
+        self.path = path
+        self.tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
+        try:
+            self._log = can.Logger(str(self.tmp))
+        except OSError as exc:
+            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+        self._last = -np.inf
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self._last = max(self._last, msg.timestamp)
+        self._write(msg)
+
+    def _write(self, msg: can.Message) -> None:
+        try:
+            self._log.on_message_received(msg)
+        except OSError as exc:  # ulimit -f, a full disk: one line naming the log
+            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+
+    def answer(self, msg: can.Message) -> None:
+        """Log a frame another node sent, after the newest frame logged."""
+        stamp = self._last + 1e-6 if np.isfinite(self._last) else msg.timestamp
+        self._last = stamp
+        self._write(can.Message(
+            timestamp=stamp, arbitration_id=msg.arbitration_id,
+            is_extended_id=msg.is_extended_id, is_fd=msg.is_fd,
+            bitrate_switch=msg.bitrate_switch, data=msg.data, is_rx=True))
+
+    def close(self, keep: bool) -> None:
+        """Stop; rename into place if ``keep``, else remove."""
+        try:
+            self._log.stop()
+            if keep:
+                os.replace(self.tmp, self.path)
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+        finally:
+            self.tmp.unlink(missing_ok=True)
+
+
 def _theta_text(theta: np.ndarray | None, labels: list[str]) -> str:
     if theta is None:
         return "waiting for the first estimation segment"
@@ -165,6 +235,9 @@ def run_hil(
     dut: str = "builtin",
     nav_rate_hz: float = DEFAULT_RATE_HZ,
     batch: bool = True,
+    dut_start_s: float = 0.0,
+    dut_restarts_s: Sequence[float] = (),
+    wall_limit_s: float | None = None,
 ) -> HilRun:
     """Step the world live, stream, score the device under test, estimate; read it back.
 
@@ -202,6 +275,16 @@ def run_hil(
         The rate the device answers at (the built-in one is run at it), Hz.
     batch : bool
         Also run the batch estimator for the end-of-record report (``estimate.json``).
+    dut_start_s : float
+        The built-in device starts this late, s of sample time (it joins a running bus:
+        its first sample is the one due then).
+    dut_restarts_s : sequence of float
+        The built-in device is restarted (a new one, nothing kept) at these times, s.
+    wall_limit_s : float, optional
+        In-process: give up (:class:`WallLimitExceeded`) when the world has not finished
+        after this long, s of wall clock. The in-process device is polled between
+        samples, so a device that computes for minutes holds the world meanwhile (on a
+        real bus the world would go on without it).
 
     Returns
     -------
@@ -211,11 +294,14 @@ def run_hil(
         raise InputError(f"--dut: {dut!r}: expected one of {', '.join(DUTS)}")
     if not nav_rate_hz > 0:
         raise InputError(f"--nav-rate: must be positive, got {nav_rate_hz}")
+    if (dut_start_s or dut_restarts_s) and dut != "builtin":
+        raise InputError(f"a device start or restart needs --dut builtin (the testbed does "
+                         f"not control a {dut!r} device)")
     t_start = time.monotonic()
     profile = get_profile(profile)
     scenario = Path(scenario)
-    out = Path(directory) if directory is not None else Path(tempfile.mkdtemp(prefix="hil-"))
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_output_dir(directory if directory is not None else
+                          tempfile.mkdtemp(prefix="hil-"))
     interface = interface or "virtual"
     if interface != "virtual" and channel is None:
         raise BusError(f"-c CHANNEL is required with -i {interface}")
@@ -228,23 +314,43 @@ def run_hil(
     inj = injector_for(world.params["faults"], faults, seed=seed,
                        sample_step=world.sample_step, profile=profile)
     live = _Live(world, ctrl, profile, nav_rate_hz)
-
-    with single_threaded_blas():
-        if interface == "virtual":
-            stats = _virtual(world, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}",
-                             profile, console, bitrate, data_bitrate, traffic_log, inj, live,
-                             dut, batch)
-        else:
-            stats = _separate_processes(world, out, interface, channel, profile, console,
-                                        bitrate, data_bitrate, inj, live, dut, batch)
+    live.schedule(dut_start_s, dut_restarts_s)
+    meta = _meta(scenario, seed, overrides, interface, channel, profile, dut, nav_rate_hz,
+                 world, dut_start_s, dut_restarts_s)
+    try:
+        with single_threaded_blas():
+            if interface == "virtual":
+                stats = _virtual(world, out, channel or f"gradnav-hil-{uuid.uuid4().hex[:8]}",
+                                 profile, console, bitrate, data_bitrate, traffic_log, inj,
+                                 live, dut, batch,
+                                 None if wall_limit_s is None else t_start + wall_limit_s)
+            else:
+                stats = _separate_processes(world, out, interface, channel, profile, console,
+                                            bitrate, data_bitrate, inj, live, dut, batch)
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM: keep what ran, cut at a sample
+        raise _keep_partial(exc, out, world, inj, live, dut, meta, t_start) from None
     if inj is not None:
         inj.save(out / "run")
         live.outages = [(a, b) for _, a, b in inj.windows()]
     live.save(out, dut)
+    write_json(out / "meta.json", {
+        **meta, "complete": True, "stream": stats,
+        "faults": inj.counts() if inj is not None else {},
+        "wall_time_s": time.monotonic() - t_start})
+    if live.refused is not None:  # the batch estimate refused: one line, exit 2
+        raise live.refused
+    return load_run(out)
+
+
+def _meta(scenario: Path, seed: int, overrides: dict[str, Any] | None, interface: str,
+          channel: str | None, profile: FrameProfile, dut: str, nav_rate_hz: float,
+          world: LiveWorld, dut_start_s: float,
+          dut_restarts_s: Sequence[float]) -> dict[str, Any]:
+    """``meta.json``'s fields known before the run."""
     # start-up: mujoco is heavy, imported only where it is used
     import mujoco
 
-    meta = {
+    return {
         "scenario": str(scenario),
         "scenario_sha256": hashlib.sha256(scenario.read_bytes()).hexdigest(),
         "seed": seed,
@@ -255,32 +361,57 @@ def run_hil(
         "profile": profile.name,
         "dut": dut,
         "nav_rate_hz": nav_rate_hz,
+        "dut_start_s": float(dut_start_s),
+        "dut_restarts_s": [float(r) for r in dut_restarts_s],
         "controller": world.params["controller"],
         "versions": {"gradnav": __version__, "mujoco": mujoco.__version__,
                      "python": sys.version.split()[0]},
-        "stream": stats,
-        "faults": inj.counts() if inj is not None else {},
-        "wall_time_s": time.monotonic() - t_start,
     }
-    (out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
-    if live.refused is not None:  # the batch estimate refused: one line, exit 2
-        raise live.refused
-    return load_run(out)
+
+
+def _keep_partial(exc: KeyboardInterrupt, out: Path, world: LiveWorld, inj, live: _Live,
+                  dut: str, meta: dict[str, Any], t_start: float) -> Interrupted:
+    """An interrupted run's files, cut at the last sample sent whole; its exception.
+
+    The readings and the truth (``run/``), the live score (``live.json``, ``live.npz``)
+    and the traffic log (``traffic.log``, cut by :func:`testbed.bus.streaming.stream`)
+    end with the same sample; ``meta.json`` says ``complete: false``; no estimate.
+    """
+    stop = exc if isinstance(exc, Interrupted) else Interrupted()
+    n, total = live.k + 1, len(world.t)
+    with interrupts.deferred():  # a second signal must not cut the record
+        if not live.recorded:
+            world.partial_record(n).save(out / "run")
+        if inj is not None:
+            inj.save(out / "run")
+            live.outages = [(a, b) for _, a, b in inj.windows()]
+        live.save(out, dut, n)
+        write_json(out / "meta.json", {
+            **meta, "complete": False, "samples_of_planned": [n, total],
+            "duration_s": n * world.sample_step, "stopped_by": stop.what,
+            "estimate": "not run: the run was stopped",
+            "faults": inj.counts() if inj is not None else {},
+            "wall_time_s": time.monotonic() - t_start})
+    logged = ", traffic.log" if (out / "traffic.log").exists() else ""
+    return stop.with_detail(f"after {n} of {total} samples: {out}/ holds them, cut at "
+                            f"that sample (run/, live.json{logged}; meta.json: complete "
+                            "false)")
 
 
 def _write_nav(run_dir: Path, world: LiveWorld) -> None:
     """``nav.toml`` before the first frame: the navigators read it as they start."""
-    run_dir.mkdir(parents=True, exist_ok=True)
-
-    (run_dir / NAV).write_text("# What the navigator is told (never the truth): written by "
-                               "testbed hil\n" + tomli_w.dumps(world.nav()))
+    make_output_dir(run_dir)
+    write_text(run_dir / NAV, "# What the navigator is told (never the truth): written by "
+               "testbed hil\n" + tomli_w.dumps(world.nav()))
 
 
 class _Live:
     """What happens between two samples.
 
     The in-process device (if any) is polled, the answers on the bus are read and
-    scored, and the controller acts on them.
+    scored, and the controller acts on them. The scorer's socket also sees each
+    sample's SYNC and last reading frame: their bus timestamps say when a sample's data
+    had all gone out (an answer completed before that is ahead of its data).
     """
 
     #: Frames read at most per call of :meth:`drain`: a babbling device cannot stall the
@@ -291,17 +422,51 @@ class _Live:
                  rate_hz: float) -> None:
 
         self.world, self.ctrl, self.h = world, ctrl, world.sample_step
+        self.profile = profile
         self.decoder = NavDecoder(profile)
+        n = len(world.t)
         # when each sample went out, wall clock: an answer's latency is from there
-        self.sent = np.full(len(world.t), np.nan)
-        self.score = LiveScore(world.mat_je, self.h, rate_hz, sent_at=self.sent)
+        self.sent = np.full(n, np.nan)
+        # bus timestamp of each sample's last reading frame (or of the next SYNC)
+        self.data_out = np.full(n, np.nan)
+        self.score = LiveScore(world.mat_je, self.h, rate_hz, sent_at=self.sent,
+                               data_out=self.data_out)
+        sync, last = profile.frames.sync, profile.frames.readings[-1]
+        self._sync_key = (sync.extended, sync.frame_id)
+        self._last_key = (last.extended, last.frame_id)
+        self._reading_keys = {(lay.extended, lay.frame_id) for lay in profile.layouts}
+        self._cur: int | None = None  # the newest SYNC's sample index
         self.device = None  # an in-process BusNavigator, polled here
+        self.make_device: Callable[[], Any] | None = None  # a new one (start, restart)
+        self.start_k, self.restart_ks = 0, set()
         self.bus: can.BusABC | None = None  # the testbed's listening socket
         self.discard: can.BusABC | None = None  # a socket whose frames nobody reads
+        self.log: _TrafficLog | None = None  # the traffic log the answers join (virtual)
         self.latest = None
-        self.k = -1
+        self.k = -1  # the last sample sent whole
         self.refused: InputError | None = None  # the batch estimate's refusal
         self.outages: list[tuple[int, int]] = []  # faults' windows, samples [first, stop)
+        self.recorded = False  # the whole run's record is written
+        #: Set by the main thread when it stops (Ctrl-C, SIGTERM, a failure): the world
+        #: thread stops after the sample it is sending.
+        self.stop = threading.Event()
+
+    def schedule(self, start_s: float, restarts_s: Sequence[float]) -> None:
+        """When the built-in device starts and is restarted, s (:func:`run_hil`)."""
+        n = len(self.world.t)
+        for t, what in ((start_s, "start"), *((r, "restart") for r in restarts_s)):
+            k = round(float(t) / self.h)
+            if not 0 <= k < n:
+                raise InputError(f"device {what} at {t} s: outside the run (0 to "
+                                 f"{self.world.t[-1]:g} s)")
+        self.start_k = round(float(start_s) / self.h)
+        self.restart_ks = {round(float(r) / self.h) for r in restarts_s}
+
+    def device_due(self, k: int) -> str | None:
+        """``start`` or ``restart`` when the device is due to (re)start before sample k."""
+        if k == self.start_k:
+            return "start"
+        return "restart" if k in self.restart_ks and k > self.start_k else None
 
     def listen(self, bus: can.BusABC, discard: can.BusABC | None = None) -> None:
         """Score the answers on ``bus``; empty ``discard`` as it goes.
@@ -311,17 +476,50 @@ class _Live:
         """
         self.bus, self.discard = bus, discard
 
+    def attach(self, make_device: Callable[[], Any]) -> None:
+        """The in-process device: ``make_device()`` makes a new one.
+
+        At its start and on each restart; the first is made now if it is due from
+        sample 0.
+        """
+        self.make_device = make_device
+        if self.device_due(0):
+            self.device = make_device()
+
+    def _new_device(self) -> None:
+        if self.device is not None:
+            self.device.bus.shutdown()
+        self.device = self.make_device()
+
     def after(self, k: int) -> None:
         """Sample k went out."""
         self.k = k
         self.sent[k] = time.monotonic()
         if self.device is not None:
-            self.device.poll()
+            try:
+                self.device.poll()
+            except Exception as exc:  # the device under test died: it is silent from now
+                self._device_died(exc)
         self.drain()
         if self.discard is not None:
             while self.discard.recv(0.0) is not None:
                 pass
         self.ctrl.step(k * self.h)
+        if self.make_device is not None and self.device_due(k + 1):
+            self._new_device()  # it joins the bus before sample k + 1
+        if self.stop.is_set():
+            raise Interrupted(interrupts.received() or signal.SIGINT)
+
+    def _device_died(self, exc: Exception) -> None:
+        """An in-process device raised: keep why (its traceback: a bug to find), drop it."""
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        text = str(exc).strip()
+        self.score.device_error = (f"{type(exc).__name__}: "
+                                   f"{text.splitlines()[0] if text else ''} "
+                                   f"({Path(where.filename).name}:{where.lineno}, "
+                                   f"after sample {self.k})")
+        self.device.bus.shutdown()
+        self.device = None
 
     def drain(self) -> None:
         """Read and score the answers waiting (at most :attr:`MAX_DRAIN` frames)."""
@@ -330,22 +528,45 @@ class _Live:
             msg = recv(0.0)
             if msg is None:
                 return
+            key = (bool(msg.is_extended_id), msg.arbitration_id)
+            if key == self._sync_key or key == self._last_key:
+                self._data(msg, key == self._sync_key)
+                continue
             sol = feed(msg)
+            if self.log is not None and key not in self._reading_keys:
+                self.log.answer(msg)  # the streamer logs the readings itself
             if sol is not None:
-                self.score.add(sol, self.k, time.monotonic())
+                self.score.add(sol, self.k, time.monotonic(), msg.timestamp)
                 self.ctrl.observe(sol, self.k * self.h)
                 self.latest = sol
+
+    def _data(self, msg: can.Message, is_sync: bool) -> None:
+        """A SYNC or a last reading frame: when the data of a sample had all gone out."""
+        cur, out = self._cur, self.data_out
+        if cur is not None and 0 <= cur < len(out) and np.isnan(out[cur]):
+            out[cur] = msg.timestamp  # its last frame, or the next sample's SYNC
+        if is_sync:
+            try:
+                self._cur = int(self.profile.decode(msg).index)
+            except (FrameError, AttributeError):  # a corrupted SYNC: no index to go by
+                self._cur = None
 
     def finish(self, wait_s: float) -> None:
         """The last sample went out: let the device answer it, listen ``wait_s`` more."""
         if self.device is not None:
-            self.device.finish()
+            try:
+                self.device.finish()
+            except Exception as exc:  # the device under test died at the end
+                self._device_died(exc)
         end = time.monotonic() + wait_s
         while True:
             self.drain()
             if time.monotonic() >= end:
                 break
             time.sleep(0.05)
+        cur = self._cur  # the last sample's data: out by now
+        if cur is not None and 0 <= cur < len(self.data_out) and np.isnan(self.data_out[cur]):
+            self.data_out[cur] = time.time()
         self.decoder.flush()  # an epoch still open is incomplete
         self.score.decoder_stats = dict(self.decoder.stats)
 
@@ -360,16 +581,22 @@ class _Live:
                      f"azimuth {a[-1].azimuth:+.3g}′ (σ {a[-1].sigma_azimuth:.2g})")
         return line
 
-    def save(self, out: Path, dut: str) -> None:
-        """``live.json`` (the score) and ``live.npz`` (its series, the tilt, the commands)."""
-        streamed = self.world.done * self.h
+    def save(self, out: Path, dut: str, n: int | None = None) -> None:
+        """``live.json`` (the score) and ``live.npz`` (its series, the tilt, the commands).
+
+        ``n``: the samples sent (a run stopped early); every one stepped otherwise.
+        """
+        n = self.world.done if n is None else min(n, self.world.done)
+        streamed = (n - 1) * self.h  # the last sample's time
         outages = [(a * self.h, b * self.h) for a, b in self.outages]
         summary = {"dut": dut, **self.score.summary(streamed, outages),
                    "controller": self.world.params["controller"]}
-        truth = self.world.stepped_mat_je()
+        if n < len(self.world.t):
+            summary.update(complete=False, samples_of_planned=[n, len(self.world.t)])
+        truth = self.world.stepped_mat_je()[:n]
         tilt = np.degrees(np.arccos(np.clip(truth[:, 2, 2], -1.0, 1.0)))
         series = {f"answer.{k}": v for k, v in self.score.series().items()}
-        series["truth.t"] = self.world.t[:self.world.done]
+        series["truth.t"] = self.world.t[:n]
         series["truth.tilt_deg"] = tilt
         if self.ctrl.acts:
             hist = self.ctrl.history()
@@ -383,8 +610,8 @@ class _Live:
                                if after.any() else None,
                                "engaged_fraction": float(np.mean(hist["engaged"]))
                                if len(hist["engaged"]) else 0.0}
-        (out / "live.json").write_text(json.dumps(summary, indent=2) + "\n")
-        np.savez(out / "live.npz", **series)
+        write_json(out / "live.json", summary)
+        save_npz(out / "live.npz", **series)
 
 
 def load_run(directory: str | Path) -> HilRun:
@@ -398,69 +625,51 @@ def load_run(directory: str | Path) -> HilRun:
                   json.loads((d / "meta.json").read_text()), d, live)
 
 
+class WallLimitExceeded(InputError):
+    """An in-process run that did not finish within its wall-clock limit."""
+
+
 def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bitrate,
              data_bitrate, traffic_log: bool, faults, live: _Live, dut: str,
-             batch: bool) -> dict:
+             batch: bool, deadline: float | None = None) -> dict:
     """World, streamer and in-process device in a thread, batch navigator here."""
     cfg = load_config(out / "run" / "nav.toml")
     nav = Navigator(cfg) if batch else None
+    # the testbed knows the record's first sample (0): a loss at either end is counted
     rx = Receiver(profile, sample_step=world.sample_step, bitrate=bitrate,
-                  data_bitrate=data_bitrate)
+                  data_bitrate=data_bitrate, first_index=0)
     buses = [can.Bus(interface="virtual", channel=channel, fd=profile.fd) for _ in range(3)]
     rx_bus, tx_bus, score_bus = buses
     live.listen(score_bus, discard=tx_bus)
     if dut == "builtin":
-        dev_bus = can.Bus(interface="virtual", channel=channel, fd=profile.fd)
-        buses.append(dev_bus)
-        live.device = BusNavigator(dev_bus, cfg, profile, rate_hz=live.score.rate_hz)
+        devices: list[BusNavigator] = []
+
+        def make_device() -> BusNavigator:
+            # a device of its own on the bus: a restart keeps nothing of the last one
+            dev = BusNavigator(can.Bus(interface="virtual", channel=channel, fd=profile.fd),
+                               cfg, profile, rate_hz=live.score.rate_hz)
+            devices.append(dev)
+            return dev
+
+        live.attach(make_device)
+    # the traffic log: the readings as the streamer sends them, every other frame on
+    # the bus (the device's answers) as the scorer reads it, in that order
+    log = _TrafficLog(out / "traffic.log") if traffic_log else None
+    live.log = log
     result: dict[str, Any] = {}
-
-    def send() -> None:
-        try:
-            result["stats"] = stream(iter(world), tx_bus, profile=profile,
-                                     sample_step=world.sample_step, pace="max",
-                                     log=out / "traffic.log" if traffic_log else None,
-                                     bitrate=bitrate, data_bitrate=data_bitrate, faults=faults,
-                                     progress=lambda done, _n: live.after(done - 1))
-            live.finish(0.0 if dut != "external" else GRACE_S)
-            world.record().save(out / "run")
-        except Exception as exc:  # handed to the main thread, which raises it
-            result["error"] = exc
-
-    total = float(world.t[-1])
+    sender = threading.Thread(target=_world_thread, name="hil-world", daemon=True,
+                              args=(world, tx_bus, out, profile, bitrate, data_bitrate, log,
+                                    faults, live, dut, result))
     display = _Display(console, f"testbed hil: {world.run.path.name} on virtual {channel}",
-                       total)
-    sender = threading.Thread(target=send, name="hil-world", daemon=True)
+                       float(world.t[-1]))
     try:
         with display, BusReader(rx_bus, rx) as reader:
             sender.start()
-
-            def events():
-                quiet = 0  # polls without frames since the world thread ended
-                for ev in reader.events():
-                    if ev is None:
-                        # the world may pause for seconds (a device's start-up fit):
-                        # the stream ends only when its thread has, and the bus is quiet
-                        quiet = quiet + 1 if not sender.is_alive() else 0
-                        if quiet >= 4:
-                            return
-                    st = rx.stats
-                    if st.last_index is not None:
-                        t = st.last_index * world.sample_step
-                        span = max(t, world.sample_step)
-                        display.update(**{
-                            "simulated time": f"{t:7.2f} / {total:.2f} s",
-                            "frames": f"{st.received} received, {st.rejected_total} rejected",
-                            "samples": f"{st.samples}, {st.missing_samples} missing",
-                            "bus load": f"{100 * st.bus_time_s / span:.1f} %",
-                            f"navigator ({dut}, live)": live.text(),
-                        })
-                    yield ev
-
+            events = _events(reader, rx, sender, display, world, live, dut, deadline)
             if nav is not None:
-                feed_events(nav, events())
+                feed_events(nav, events)
             else:
-                for _ in events():
+                for _ in events:
                     pass
             sender.join()
             if "error" in result:  # the world's failure first: what follows depends on it
@@ -473,9 +682,15 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
                     live.refused = exc
                     nav = None
     finally:
+        # the world stops after the sample it is sending (its log ends there), before
+        # its bus goes: a send on a closed bus would fail it mid-sample
+        live.stop.set()
+        sender.join(10)
         for b in buses:
             b.shutdown()
-        sender.join(10)  # a failed main thread: the world's next send fails, it ends
+        if dut == "builtin":
+            for dev in devices:
+                dev.bus.shutdown()
     if "error" in result:
         raise result["error"]
     if nav is not None:
@@ -484,10 +699,88 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
     return _stream_dict(result["stats"])
 
 
+def _world_thread(world, tx_bus, out: Path, profile: FrameProfile, bitrate, data_bitrate,
+                  log: _TrafficLog | None, faults, live: _Live, dut: str,
+                  result: dict[str, Any]) -> None:
+    """The world's thread: step, stream and score each sample; the record at the end."""
+    keep = False  # the traffic log: kept whole, or cut at a sample when interrupted
+    try:
+        result["stats"] = stream(iter(world), tx_bus, profile=profile,
+                                 sample_step=world.sample_step, pace="max", log=log,
+                                 bitrate=bitrate, data_bitrate=data_bitrate, faults=faults,
+                                 progress=lambda done, _n: live.after(done - 1))
+        live.finish(0.0 if dut != "external" else GRACE_S)
+        world.record().save(out / "run")
+        live.recorded = True
+        keep = True
+    except BaseException as exc:  # noqa: BLE001 - handed to the main thread, which raises it
+        result["error"] = exc
+        keep = isinstance(exc, KeyboardInterrupt)
+    finally:
+        if log is not None:
+            try:
+                log.close(keep)
+            except OutputError as exc:
+                result.setdefault("error", exc)
+
+
+def _events(reader: BusReader, rx: Receiver, sender: threading.Thread, display: _Display,
+            world, live: _Live, dut: str, deadline: float | None = None):
+    """The receiver's samples and gaps while the world runs, then the rest (flushed).
+
+    ``deadline`` (monotonic s): :class:`WallLimitExceeded` when the world is still
+    running then.
+    """
+    total = float(world.t[-1])
+    quiet = 0  # polls without frames since the world thread ended
+    for ev in reader.events():
+        if deadline is not None and time.monotonic() > deadline and sender.is_alive():
+            raise WallLimitExceeded(
+                f"the world stopped at sample {live.k + 1} of {len(world.t)}: not done "
+                f"within its wall-clock limit (the in-process device under test held it: "
+                f"{_where(sender)})")
+        if ev is None:
+            # the world may pause for seconds (a device's start-up fit): the stream
+            # ends only when its thread has, and the bus is quiet
+            quiet = quiet + 1 if not sender.is_alive() else 0
+            if quiet >= 4:
+                break
+        st = rx.stats
+        if st.last_index is not None:
+            t = st.last_index * world.sample_step
+            span = max(t, world.sample_step)
+            display.update(**{
+                "simulated time": f"{t:7.2f} / {total:.2f} s",
+                "frames": f"{st.received} received, {st.rejected_total} rejected",
+                "samples": f"{st.samples}, {st.missing_samples} missing",
+                "bus load": f"{100 * st.bus_time_s / span:.1f} %",
+                f"navigator ({dut}, live)": live.text(),
+            })
+        yield ev
+    # the end of the record: what is still open is lost, and so is a loss running past
+    # the last SYNC received, up to the last sample sent
+    yield from rx.flush(end=live.k + 1)
+
+
+def _where(thread: threading.Thread) -> str:
+    """Where in gradnav a thread is: its innermost frame there, and the navigator's step."""
+    frame = sys._current_frames().get(thread.ident)
+    stack = traceback.extract_stack(frame) if frame is not None else []
+    ours = [fs for fs in stack if "gradnav" in fs.filename and "testbed" not in fs.filename]
+    if not ours:
+        return "unknown"
+
+    def at(fs: traceback.FrameSummary) -> str:
+        return f"{fs.name} ({Path(fs.filename).name}:{fs.lineno})"
+
+    live = [fs for fs in ours[:-1] if f"{Path(fs.filename).parent.name}" == "live"]
+    return at(ours[-1]) + (f" in {at(live[-1])}" if live else "")
+
+
 def _write_estimate(out: Path, res) -> None:
     truth = read_truth(out / "run" / TRUTH)
-    (out / "estimate.json").write_text(json.dumps(res.to_dict(truth), indent=2) + "\n")
-    np.savez(out / "history.npz", **res.history())
+    write_json(out / "estimate.json", res.to_dict(truth))
+    save_npz(out / "history.npz", **res.history())
 
 
 def _stream_dict(st) -> dict:
@@ -508,8 +801,13 @@ class _Process:
         self.proc.wait()
 
 
-def _start(cmd: list[str], what: str, interface: str, channel: str) -> _Process:
-    """Start a navigator process and wait for its "listening on" line."""
+def _start(cmd: list[str], what: str, interface: str, channel: str,
+           wait: bool = True) -> _Process:
+    """Start a navigator process and wait for its "listening on" line.
+
+    Not ``wait``: a device that joins a running bus starts as it would, while the world
+    goes on.
+    """
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
     ready = threading.Event()
     lines: list[str] = []
@@ -523,7 +821,7 @@ def _start(cmd: list[str], what: str, interface: str, channel: str) -> _Process:
     p = _Process(proc, lines, threading.Thread(target=pump, daemon=True))
     p.pump.start()
     deadline = time.monotonic() + 60
-    while not ready.wait(0.1):
+    while wait and not ready.wait(0.1):
         if proc.poll() is not None or time.monotonic() > deadline:
             p.kill()
             why = "".join(lines).strip().splitlines()
@@ -554,36 +852,20 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
                         console, bitrate, data_bitrate, faults, live: _Live, dut: str,
                         batch: bool) -> dict:
     """The navigators as their own processes on the bus; the world here, in real time."""
-    gradnav = str(Path(sys.executable).with_name("gradnav"))
-    bus_args = ["-i", interface, "-c", channel, "--profile", profile.name]
-    nav_toml = str(out / "run" / "nav.toml")
-    procs: dict[str, _Process] = {}
-    try:
-        if batch:
-            procs["gradnav estimate"] = _start(
-                [gradnav, "estimate", *bus_args, "--nav", nav_toml, "--truth", str(out / "run"),
-                 "--json", str(out / "estimate.json"), "--history", str(out / "history.npz"),
-                 "--idle", "3"], "gradnav estimate", interface, channel)
-        if dut == "builtin":
-            procs["gradnav navigate"] = _start(
-                [gradnav, "navigate", *bus_args, "--nav", nav_toml, "--idle", "3", "--quiet",
-                 "--wait", "60",
-                 "--rate", repr(live.score.rate_hz), "--json", str(out / "navigate.json")],
-                "gradnav navigate", interface, channel)
-    except BaseException:
-        for p in procs.values():
-            p.kill()
-        raise
-
+    procs, navigate = _start_navigators(out, interface, channel, profile, live, dut, batch)
     # The capture: another socket on the bus, as candump would be; and the scorer's.
     cap_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
-    logger = can.Logger(str(out / "traffic.log"))
-    notifier = can.Notifier(cap_bus, [logger], timeout=0.05)
+    capture = _Capture(cap_bus, out / "traffic.log")
     tx_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
     # filtered in the kernel: the scorer shares a process with the paced world, and a
-    # loaded host must not overflow its queue with the readings it would ignore
+    # loaded host must not overflow its queue with the readings it would ignore; each
+    # sample's SYNC and last reading frame say when its data had gone out
+    data_filters = [{"can_id": lay.frame_id, "can_mask": 0x1FFFFFFF if lay.extended else 0x7FF,
+                     "extended": lay.extended}
+                    for lay in (profile.frames.sync, profile.frames.readings[-1])]
     score_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd,
-                        receive_own_messages=False, can_filters=live.decoder.can_filters)
+                        receive_own_messages=False,
+                        can_filters=live.decoder.can_filters + data_filters)
     live.listen(score_bus)  # the kernel bounds a socket's queue: tx_bus needs no draining
     total = float(world.t[-1])
     pids = ", ".join(f"{k.split()[1]} pid {p.proc.pid}" for k, p in procs.items())
@@ -593,8 +875,15 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
 
     def progress(done: int, n: int | None) -> None:
         live.after(done - 1)
+        due = live.device_due(done) if dut == "builtin" else None
+        if due:  # the device joins (again) before sample `done`, without stopping the world
+            old = procs.pop("gradnav navigate", None)
+            if old is not None:
+                old.kill()  # a reboot: nothing of it is kept
+            procs["gradnav navigate"] = _start(navigate(done), "gradnav navigate", interface,
+                                               channel, wait=False)
         display.update(**{
-            "simulated time": f"{done * world.sample_step:7.2f} / {total:.2f} s",
+            "simulated time": f"{(done - 1) * world.sample_step:7.2f} / {total:.2f} s",
             "wall time": f"{time.monotonic() - t0:7.2f} s (real-time pace)",
             "samples sent": f"{done}",
             f"navigator ({dut}, live)": live.text(),
@@ -602,32 +891,111 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
                for k, p in procs.items()},
         })
 
+    kept = False
     try:
         with display:
             st = stream(iter(world), tx_bus, profile=profile, sample_step=world.sample_step,
                         pace="realtime", progress=progress, bitrate=bitrate,
                         data_bitrate=data_bitrate, faults=faults)
+            live.score.lateness_s = np.asarray(st.lateness_s, dtype=float)
             world.record().save(out / "run")
-            # the built-in device answers until its stream has been idle for its --idle:
-            # listen while it runs (a device behind real time still has answers to give)
-            dev = procs.get("gradnav navigate")
-            deadline = time.monotonic() + 120
-            while dev is not None and dev.proc.poll() is None and time.monotonic() < deadline:
-                live.drain()
-                time.sleep(0.05)
-            live.finish(GRACE_S)
-            display.update(force=True, estimator="solving (whole record and paper)…")
-            for what, p in procs.items():
-                try:
-                    _finish(p, what, 600)
-                except InputError as exc:  # a refusal: the live score is kept, raised later
-                    live.refused = exc
+            live.recorded = True
+            _await_navigators(procs, live, display)
+        kept = True
+    except KeyboardInterrupt:
+        kept = True  # what ran: the capture holds the samples sent whole
+        raise
     finally:
         for p in procs.values():
             if p.proc.poll() is None:
                 p.kill()
-        notifier.stop()
-        logger.stop()
-        for b in (cap_bus, tx_bus, score_bus):
+        capture.close(kept)
+        for b in (tx_bus, score_bus):
             b.shutdown()
     return _stream_dict(st)
+
+
+def _start_navigators(out: Path, interface: str, channel: str, profile: FrameProfile,
+                      live: _Live, dut: str, batch: bool,
+                      ) -> tuple[dict[str, _Process], Callable[[int], list[str]]]:
+    """``gradnav estimate`` (``batch``) and ``gradnav navigate`` (the built-in device).
+
+    Also returns the command line of a device that starts before sample k (a late start
+    or a restart writes ``navigate-<k>.json``).
+    """
+    gradnav = str(Path(sys.executable).with_name("gradnav"))
+    bus_args = ["-i", interface, "-c", channel, "--profile", profile.name]
+    nav_toml = str(out / "run" / "nav.toml")
+    procs: dict[str, _Process] = {}
+
+    def navigate(k: int) -> list[str]:
+        name = "navigate.json" if k == 0 else f"navigate-{k}.json"
+        return [gradnav, "navigate", *bus_args, "--nav", nav_toml, "--idle", "3", "--quiet",
+                "--wait", "60", "--rate", repr(live.score.rate_hz), "--json", str(out / name)]
+
+    try:
+        if batch:
+            procs["gradnav estimate"] = _start(
+                [gradnav, "estimate", *bus_args, "--nav", nav_toml, "--truth", str(out / "run"),
+                 "--json", str(out / "estimate.json"), "--history", str(out / "history.npz"),
+                 "--idle", "3"], "gradnav estimate", interface, channel)
+        if dut == "builtin" and live.device_due(0):
+            procs["gradnav navigate"] = _start(navigate(0), "gradnav navigate", interface,
+                                               channel)
+    except BaseException:
+        for p in procs.values():
+            p.kill()
+        raise
+    return procs, navigate
+
+
+def _await_navigators(procs: dict[str, _Process], live: _Live, display: _Display) -> None:
+    """The stream ended: score the device's last answers, wait for both processes."""
+    # the built-in device answers until its stream has been idle for its --idle:
+    # listen while it runs (a device behind real time still has answers to give)
+    dev = procs.get("gradnav navigate")
+    deadline = time.monotonic() + 120
+    while dev is not None and dev.proc.poll() is None and time.monotonic() < deadline:
+        live.drain()
+        time.sleep(0.05)
+    live.finish(GRACE_S)
+    display.update(force=True, estimator="solving (whole record and paper)…")
+    for what, p in procs.items():
+        try:
+            _finish(p, what, 600)
+        except InputError as exc:  # a refusal: the live score is kept, raised later
+            live.refused = exc
+
+
+class _Capture:
+    """The traffic as candump would record it, written under a temporary name.
+
+    :meth:`close` renames it into place (``keep``: the run ended or was stopped between
+    two samples) or removes it (the run failed); a write that fails is one
+    :class:`~gradnav.exceptions.OutputError` naming the log.
+    """
+
+    def __init__(self, bus: can.BusABC, path: Path) -> None:
+        self.bus, self.path = bus, path
+        self.tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
+        try:
+            self.logger = can.Logger(str(self.tmp))
+        except OSError as exc:
+            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+        self.notifier = can.Notifier(bus, [self.logger], timeout=0.05)
+
+    def close(self, keep: bool) -> None:
+        time.sleep(0.1)  # the last frames sent reach the capture socket
+        try:
+            self.notifier.stop()
+            self.logger.stop()
+            self.bus.shutdown()
+            failed = self.notifier.exception  # a write error in the notifier's thread
+            if isinstance(failed, OSError):
+                raise failed
+            if keep:
+                os.replace(self.tmp, self.path)
+        except OSError as exc:
+            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+        finally:
+            self.tmp.unlink(missing_ok=True)
