@@ -105,10 +105,11 @@ class BusNavigator:
         # for a replay): when the estimate has not moved on yet, answer at the next
         # sample; before its first sample is through (held back to spot a frozen
         # newtonmeter) it has nothing to name. The filter's own sample is checked first:
-        # its sigma is not free. In fault the filter stands still: the answer says so at
-        # the newest sample.
-        if (self.last is not None and self.last.has_attitude and nav.sample <= self.last.sample
-                and nav.fault is None):
+        # its sigma is not free. In fault the filter stands still, and initialising again
+        # (after a split) there is none: the answer says so at the newest sample.
+        if (self.last is not None and self.last.has_attitude
+                and 0 <= nav.sample <= self.last.sample and nav.fault is None
+                and not nav.held):
             return
         sol = nav.solution()
         if not self._newer(sol):

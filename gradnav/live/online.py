@@ -170,6 +170,12 @@ class OnlineNavigator:
     fault_s : float
         A newtonmeter frozen or flagged for this long, up to the newest sample, is a
         FAULT while it lasts, s.
+    hold_s : float
+        Where the filter stands this long behind the newest sample (a gap whose bridge
+        waits for the samples after it; at least the usual lag of the answer), the
+        answer is INITIALISING at the newest sample, s: the attitude it has is of a
+        sample too old to vouch for now, and a device that says nothing for long is
+        taken for stopped.
     background : bool
         Run the start-up fits in a thread of their own (module docstring).
 
@@ -192,7 +198,7 @@ class OnlineNavigator:
     def __init__(self, config: NavConfig, init_s: float = 10.0, max_init_s: float = 40.0,
                  align_arcmin: float = 1.0, degraded_s: float = 5.0, block: int = 32,
                  max_block: int = 512, fault_s: float = 1.0, reinit_s: float = 3.0,
-                 background: bool = False) -> None:
+                 hold_s: float = 0.5, background: bool = False) -> None:
         self.cfg = config
         self.h = h = config.sample_step_s
         self.model = config.build_error_model()
@@ -211,6 +217,8 @@ class OnlineNavigator:
         self._step = step = 2 * half_width(config.kinematics_order)
         self._block = step * max(1, -(-int(block) // step))
         self._max_block = max(self._block, step * (int(max_block) // step))
+        # the answer's usual lag behind the newest sample stays below this
+        self._hold_n = max(int(round(hold_s / h)), FROZEN_RUN + 2 * self._block + 4 * step)
         self.timeline = Timeline(config, self.model)
         self._closed = False
         # push()'s samples not yet taken in (at most a block)
@@ -528,7 +536,22 @@ class OnlineNavigator:
             return NavStatus.FAULT, f"{self._fault}; {self._why}"
         if self._track is None:
             return NavStatus.INITIALISING, self._why
+        if self._held():
+            behind = self.timeline.n - 1 - self._track.k
+            return NavStatus.INITIALISING, (
+                f"the estimate stands at sample {self._track.k}, {behind * self.h:.2f} s "
+                "behind the newest: samples missing after it, their bridge still undecided")
         return self._status_of_track, ""
+
+    def _held(self) -> bool:
+        return (self._track is not None
+                and self.timeline.n - 1 - self._track.k > self._hold_n)
+
+    @property
+    def held(self) -> bool:
+        """Whether the estimate stands more than ``hold_s`` behind the newest sample."""
+        self._poll()
+        return self._held()
 
     @property
     def status(self) -> NavStatus:
@@ -656,7 +679,7 @@ class OnlineNavigator:
         self._poll()
         status, _ = self._now()
         tr = self._track
-        if tr is None or status == NavStatus.FAULT:
+        if tr is None or status in (NavStatus.FAULT, NavStatus.INITIALISING):
             return NavSolution(max(self.timeline.n - 1, 0), status, 0.0, 0.0, 0.0)
         degraded = tr.k <= self.timeline.last_missing + self._degraded_n
         key = (id(tr), tr.k, self._status_of_track, degraded)

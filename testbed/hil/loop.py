@@ -436,6 +436,7 @@ class _Live:
         self._last_key = (last.extended, last.frame_id)
         self._reading_keys = {(lay.extended, lay.frame_id) for lay in profile.layouts}
         self._cur: int | None = None  # the newest SYNC's sample index
+        self._done_upto = 0  # data_out is set below this sample index
         self.device = None  # an in-process BusNavigator, polled here
         self.make_device: Callable[[], Any] | None = None  # a new one (start, restart)
         self.start_k, self.restart_ks = 0, set()
@@ -550,6 +551,14 @@ class _Live:
                 self._cur = int(self.profile.decode(msg).index)
             except (FrameError, AttributeError):  # a corrupted SYNC: no index to go by
                 self._cur = None
+                return
+            # the samples before it whose SYNC was lost (or corrupted): whatever of their
+            # data went out, it went before this one
+            lo, hi = self._done_upto, min(self._cur, len(out))
+            if hi > lo:
+                seg = out[lo:hi]
+                seg[np.isnan(seg)] = msg.timestamp
+            self._done_upto = max(self._done_upto, hi)
 
     def finish(self, wait_s: float) -> None:
         """The last sample went out: let the device answer it, listen ``wait_s`` more."""
