@@ -286,6 +286,10 @@ class Timeline:
         # corruption test: a ring of |6th differences| per difference channel
         self._spread = np.empty((_SPREAD_RING, 9))
         self._spread_n = 0
+        # the robust spread, recomputed once a sixteenth of the ring is new (a median of
+        # 1024 x 9 at every call was a sixth of the online navigator's time at 10 Hz)
+        self._sd = np.full(9, OUTLIER_FLOOR)
+        self._sd_at = -1
         self._tested = 0  # samples the corruption test has looked at
         self._hopeless: dict[tuple[int, int], tuple | None] = {}
         self._tried: dict[tuple[int, int, int], tuple] = {}  # bridges tried, by window
@@ -732,13 +736,22 @@ class Timeline:
             return
         win = np.flatnonzero(ok)
         d = (self._f[lo - b0:hi - b0, 1:] - self._f[lo - b0:hi - b0, :1]).reshape(-1, 9)
-        d6 = np.abs(np.einsum("i,kic->kc", _D6, d[win[:, None] + np.arange(7)]))
+        m = len(ok)  # the 7-point stencil as shifted sums over every window, then those
+        d6 = _D6[0] * d[:m]  # whose samples are all present (no (n, 7, 9) copy)
+        for i in range(1, 7):
+            d6 += _D6[i] * d[i:i + m]
+        d6 = np.abs(d6[win])
         centres = lo + 3 + win
         decide = (centres >= t0) & (centres < certain)
         flagged: list[int] = []
         if self._spread_n >= OUTLIER_MIN:
-            nr = min(self._spread_n, _SPREAD_RING)
-            sd = np.maximum(np.median(self._spread[:nr], axis=0) / 0.6745, OUTLIER_FLOOR)
+            if self._sd_at < 0 or self._spread_n - self._sd_at >= min(
+                    _SPREAD_RING // 16, self._sd_at):
+                nr = min(self._spread_n, _SPREAD_RING)
+                self._sd = np.maximum(np.median(self._spread[:nr], axis=0) / 0.6745,
+                                      OUTLIER_FLOOR)
+                self._sd_at = self._spread_n
+            sd = self._sd
             z = np.max(d6 / sd, axis=1)
             for i in np.flatnonzero(decide & (z > OUTLIER_SIGMAS)).tolist():
                 near = np.abs(centres - centres[i]) <= 3

@@ -256,8 +256,13 @@ class OnlineNavigator:
         Checked at once; taken in when a block is pending or the answer is asked for.
         """
         nxt = self.timeline.next_index()
-        k = sample_indices(self.cfg, np.atleast_1d(float(t)),
-                           None if nxt is None else nxt + self._pend)
+        t = float(t)
+        if nxt is not None:  # the next sample's time, checked in scalars (a sample a call)
+            k = nxt + self._pend
+            if abs(t - (self.cfg.t0_s + k * self.h)) <= 1e-3 * self.h:
+                self.push_sample(k, specific_force)
+                return
+        k = sample_indices(self.cfg, np.atleast_1d(t), None if nxt is None else nxt + self._pend)
         self.push_sample(k, specific_force)
 
     def push_sample(self, index: int, specific_force: ArrayLike) -> None:

@@ -67,17 +67,18 @@ _SERIES_TERMS = 24  # (|omega| H)^24 / 24! is far below rounding for any sane st
 
 def qmul(a: NDArray, b: NDArray) -> NDArray[np.float64]:
     """Quaternion product, scalar first, broadcasting over leading axes; shape (..., 4)."""
-    a0, a1, a2, a3 = np.moveaxis(a, -1, 0)
-    b0, b1, b2, b3 = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
-            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
-            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
-        ],
-        axis=-1,
-    )
+    # components by indexing, not moveaxis and stack: the same products, and the
+    # online navigator calls this on a few quaternions at a time
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    a0, a1, a2, a3 = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    b0, b1, b2, b3 = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3
+    out[..., 1] = a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2
+    out[..., 2] = a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1
+    out[..., 3] = a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0
+    return out
 
 
 def qconj(q: NDArray) -> NDArray[np.float64]:
@@ -209,12 +210,21 @@ def _step_increments(a: NDArray, h: float, s: int) -> NDArray[np.float64]:
     return _step_series(coef, s)
 
 
+def _cross(a: NDArray, b: NDArray) -> NDArray[np.float64]:
+    """``np.cross`` of (n, 3) rows: the same products, without its axis handling."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
 def _step_panov(a: NDArray, h: float, s: int) -> NDArray[np.float64]:
     if s != 2:
         return _step_series(h * a, s)
     # Derivatives at t_2 times powers of h: d_k = omega^(k) h^k = a_k k!
     w, w1, w2, w3, w4 = a[:, 0], a[:, 1], 2 * a[:, 2], 6 * a[:, 3], 24 * a[:, 4]
-    cr = np.cross
+    cr = _cross
     f1 = h * (4 * w + 8 / 3 * w2 + 8 / 15 * w4)
     # The OCR prints 8/15 before omega x omega'''; the Magnus term is 16/15 (see
     # PANOV_W3_COEFF and tests/test_kinematics.py: with 8/15 the method is order 4).
