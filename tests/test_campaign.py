@@ -204,3 +204,29 @@ def test_a_run_failing_from_a_bug_fails_the_campaign_and_is_run_again(tmp_path, 
         counts = runner.run_campaign(camp, out, scheduler=cluster.scheduler_address)
     assert counts == {"total": 3, "skipped": 2, "done": 1, "failed": 0}
     assert set(_rows(out)["status"]) == {"ok"}
+
+
+@pytest.mark.slow
+def test_a_run_with_the_navigator_on_the_bus_carries_its_live_score(tmp_path):
+    """The row's live columns against the run's own live.json (testbed hil, same seed)."""
+    from testbed.campaign.runner import execute
+
+    faults = ("burst:at=12s,for=1s",)
+    row = execute(str(PAPER), 1, 20.0, {}, 0, dut="builtin", faults=faults)
+    assert row["status"] == "ok", row["error"]
+    out = tmp_path / "single"
+    run_cli("testbed", "hil", str(PAPER), "--duration", "20", "--seed", "1",
+            "--fault", faults[0], "--report", str(out), "--quiet", check=False)
+    live = json.loads((out / "live.json").read_text())
+    assert row["live.hmi"] == live["hmi"] == 0 and row["live.verdict"] == live["verdict"]
+    shares = {k[len("live.share."):]: v for k, v in row.items() if k.startswith("live.share.")}
+    assert shares == pytest.approx(live["status_share"]) and sum(shares.values()) == \
+        pytest.approx(1.0)
+    (o,) = live["recovery"]["outages"]
+    assert row["live.outages"] == 1
+    assert row["live.recovery.first_attitude_s"] == pytest.approx(o["first_attitude_s"])
+    assert row["live.last.sigma_azimuth_arcmin"] == live["last"]["sigma_azimuth_arcmin"]
+    # a campaign without a device keeps the identity it had before these columns
+    spec = Campaign(PAPER, 2).spec()
+    assert "dut" not in spec and "faults" not in spec
+    assert Campaign(PAPER, 2, dut="builtin", faults=faults).spec()["faults"] == list(faults)

@@ -162,6 +162,11 @@ class Campaign:
     save : str
         With ``case``: keep each run's record in ``save/seed-<k>/`` (for
         ``gradnav paper-table --runs``); not part of the campaign's identity.
+    dut : str
+        The device under test of a plain HIL run (``none``, or ``builtin``: the online
+        navigator on the bus, its live score in the rows, ``live.*``).
+    faults : tuple of str
+        Fault specs injected on the bus of every run (:mod:`testbed.bus.faults`).
     """
 
     scenario: Path
@@ -170,6 +175,8 @@ class Campaign:
     varies: tuple[Vary, ...] = ()
     case: str = ""
     save: str = ""
+    dut: str = "none"
+    faults: tuple[str, ...] = ()
 
     def points(self) -> list[dict[str, Any]]:
         """The grid: one dict of varied values per point (one empty point if none)."""
@@ -192,6 +199,9 @@ class Campaign:
             "vary": [{"name": v.name, "spec": v.spec, "values": list(v.values), "log": v.log}
                      for v in self.varies],
             "case": self.case,
+            # only where set: the stores of campaigns before these keep their identity
+            **({"dut": self.dut} if self.dut != "none" else {}),
+            **({"faults": list(self.faults)} if self.faults else {}),
         }
 
 

@@ -30,18 +30,20 @@ from gradnav.exceptions import GradnavError, InputError
 from testbed.campaign.grid import Campaign, CampaignError, Job, overrides_for, uuid_of
 from testbed.campaign.store import (
     finished,
+    live_row,
     open_store,
     row_of,
     write_row,
 )
-from testbed.hil.loop import run_hil
+from testbed.hil.loop import load_run, run_hil
 from testbed.world.simulation import simulate
 
 # -- one run (executed on a worker) ------------------------------------------------------
 
 
 def execute(scenario: str, seed: int, duration: float | None, values: dict[str, Any],
-            point: int, case: str = "", save: str = "") -> dict[str, Any]:
+            point: int, case: str = "", save: str = "", dut: str = "none",
+            faults: tuple[str, ...] = ()) -> dict[str, Any]:
     """Run one campaign run end to end and return its row (never raises for a bad run).
 
     A refusal or bad input is a stored row (``status`` "failed", ``error`` its line);
@@ -64,6 +66,10 @@ def execute(scenario: str, seed: int, duration: float | None, values: dict[str, 
         A paper-table case name, or empty for a plain HIL run (see :class:`Campaign`).
     save : str
         With ``case``: the folder to keep the run's record in (``seed-<k>/``).
+    dut : str
+        ``none``, or ``builtin``: the online navigator on the bus, scored live.
+    faults : tuple of str
+        Fault specs injected on the bus.
 
     Returns
     -------
@@ -90,10 +96,20 @@ def execute(scenario: str, seed: int, duration: float | None, values: dict[str, 
             row.update(_case_row(path, seed, duration, values, case, save))
         else:
             with tempfile.TemporaryDirectory(prefix="campaign-") as tmp:
-                run = run_hil(path, seed=seed, duration=duration, directory=tmp,
-                              overrides=overrides_for(path, values) or None, traffic_log=False,
-                              dut="none")
-            row.update(row_of(run.estimate))
+                try:
+                    run = run_hil(path, seed=seed, duration=duration, directory=tmp,
+                                  overrides=overrides_for(path, values) or None,
+                                  traffic_log=False, dut=dut, faults=tuple(faults))
+                except InputError as exc:
+                    if dut == "none" or not (Path(tmp) / "live.json").exists():
+                        raise
+                    # the batch refused; the live score stands on its own
+                    run = load_run(tmp)
+                    row["batch_refused"] = _one_line(exc)
+            if run.estimate:
+                row.update(row_of(run.estimate))
+            if dut != "none":
+                row.update(live_row(run.live))
             row["duration_s"] = float(run.meta["duration_s"])
     except InputError as exc:  # the run's own refusal: recorded, the campaign goes on
         row.update(status="failed", error=_one_line(exc))
@@ -223,7 +239,7 @@ def run_campaign(campaign: Campaign, out: Path, *, scheduler: str | None = None,
     try:
         futures = [client.submit(execute, str(campaign.scenario.resolve()), j.seed,
                                  campaign.duration, dict(j.values), j.point, campaign.case,
-                                 campaign.save,
+                                 campaign.save, campaign.dut, campaign.faults,
                                  key=f"gradnav-run-{j.run_id}-{uuid_of(campaign)}", pure=False,
                                  retries=1)
                    for j in todo]

@@ -77,6 +77,35 @@ def finished(out: Path) -> set[str]:
     return {p.stem for p in (out / RUNS_DIR).glob("p*-s*.parquet")}
 
 
+def live_row(live: dict[str, Any]) -> dict[str, Any]:
+    """The live score's columns (``live.*``) of a run with a device under test.
+
+    The verdict, the HMI count and the worst error in sigmas, the share of the streamed
+    time per status (``live.share.<status>``), the first attitude and the times to 10'
+    and 1', the recovery after the outages (the slowest of them, from the data's return)
+    and the last answer's errors and sigmas.
+    """
+    row: dict[str, Any] = {"live.verdict": live.get("verdict", ""),
+                           "live.hmi": int(live.get("hmi", 0)),
+                           "live.worst_sigma_ratio": float(live.get("worst_sigma_ratio",
+                                                                    float("nan")))}
+    for status, share in (live.get("status_share") or {}).items():
+        row[f"live.share.{status}"] = float(share)
+    for key in ("first_attitude_s", "time_to_10_arcmin_s", "time_to_1_arcmin_s"):
+        v = live.get(key)
+        row[f"live.{key}"] = float("nan") if v is None else float(v)
+    outages = (live.get("recovery") or {}).get("outages") or []
+    row["live.outages"] = len(outages)
+    for key in ("first_attitude_s", "to_10_arcmin_s", "to_1_arcmin_s"):
+        vals = [o.get(key) for o in outages]
+        # never recovered (None) is infinitely slow
+        row[f"live.recovery.{key}"] = (max(float("inf") if v is None else float(v)
+                                           for v in vals) if vals else float("nan"))
+    for key, v in (live.get("last") or {}).items():
+        row[f"live.last.{key}"] = float(v)
+    return row
+
+
 def row_of(estimate: dict[str, Any]) -> dict[str, Any]:
     """The result columns of a run from its estimate JSON (``gradnav estimate --json``).
 

@@ -52,6 +52,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="the store")
     p.add_argument("--limit", type=count, metavar="M",
                    help="run at most M of the unfinished runs, then stop (resume later)")
+    p.add_argument("--dut", choices=("none", "builtin"), default="none",
+                   help="the device under test on the bus: none (the batch estimate only, "
+                   "the default) or builtin (the online navigator, its live score in the "
+                   "rows: verdict, HMI, share of time per status, recovery)")
+    # start-up: imported only when this command's parser is built
+    from testbed.bus.faults import add_fault_argument
+
+    add_fault_argument(p)  # on every run's bus
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=run)
     return p
@@ -60,6 +68,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args: argparse.Namespace) -> int:
     """Run or resume the campaign; print the summary."""
     # start-up: imported when the command runs, not when the parser is built
+    from testbed.bus.faults import parse_faults
     from testbed.campaign.grid import Campaign, check_varies
     from testbed.campaign.runner import run_campaign
     from testbed.commands.campaign_report import report
@@ -68,7 +77,10 @@ def run(args: argparse.Namespace) -> int:
         raise ScenarioError(f"{args.scenario}: no such scenario file")
     check_writable(args.out, option="--out", directory=True)  # before the cluster starts
     check_varies(args.vary, args.scenario)
-    camp = Campaign(args.scenario, args.runs, args.duration, tuple(args.vary))
+    if args.fault:  # before the cluster starts: a bad spec is one line
+        parse_faults(args.fault)
+    camp = Campaign(args.scenario, args.runs, args.duration, tuple(args.vary),
+                    dut=args.dut, faults=tuple(args.fault))
     console = Console(width=160)
     total = len(camp.jobs())
     t0 = time.monotonic()
