@@ -13,7 +13,7 @@ STAMP  := $(VENV)/.installed
 LOCK   := constraints.txt
 REPORT ?= reports/demo-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: install demo test test-fast test-latest lock lint bench paper-table budget clean
+.PHONY: install demo test test-fast test-latest lock lint bench paper-table budget integrity clean
 
 install: $(STAMP)
 
@@ -89,6 +89,13 @@ paper-table: $(STAMP)
 # the dose at which the median error reaches 1" / 1' (a Dask campaign per source).
 budget: $(STAMP)
 	$(BIN)/python benchmarks/budget.py --seeds 10 --out reports/budget --json reports/budget.json
+
+# Integrity: every fault kind of testbed/bus/faults.py at two doses x 20 seeds, the
+# built-in navigator on the bus, scored live (HMI, share of time per status, recovery);
+# a Dask campaign per fault and dose under reports/integrity/ (resumable), the table in
+# reports/integrity/table.md.
+integrity: $(STAMP)
+	$(BIN)/python benchmarks/integrity_campaign.py --seeds 20 --out reports/integrity
 
 clean:
 	rm -rf $(VENV) .venv-lock .venv-latest build *.egg-info reports

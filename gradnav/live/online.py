@@ -105,6 +105,9 @@ def _start_track(cfg: NavConfig, problem: Problem, f: NDArray, y: NDArray, p: ND
     rel_b = [dataclasses.replace(b, first=b.first - start) for b in bridges]
     point = start_point(cfg, problem, f, y, p, rel_b, start,
                         None if carry is None else carry.prior(problem))
+    if carry is not None:
+        noise, n = carry.pooled_noise(point.reading_noise, point.noise_samples)
+        point = dataclasses.replace(point, reading_noise=noise, noise_samples=n)
     track = Track(cfg, problem, point, start, carry)
     for b in bridges:
         track.add_bridge(b)

@@ -92,6 +92,7 @@ class StartPoint:
     basis: NDArray[np.float64]
     u_sd: NDArray[np.float64]
     reading_noise: float
+    noise_samples: int = 0
 
 
 def start_point(cfg: NavConfig, problem: Problem, f: NDArray, y: NDArray, present: NDArray,
@@ -120,7 +121,7 @@ def start_point(cfg: NavConfig, problem: Problem, f: NDArray, y: NDArray, presen
     ep = ctx.epochs(np.flatnonzero(present))
     noise = float(estimate_reading_noise(problem, ep, start.match.theta))
     return StartPoint(start.match.theta.copy(), start.mat_je_ref.copy(), start.branch, basis,
-                      u_sd, noise)
+                      u_sd, noise, int(np.count_nonzero(present)))
 
 
 @dataclass
@@ -141,6 +142,21 @@ class Carry:
     theta: NDArray[np.float64]
     u: NDArray[np.float64]
     info: NDArray[np.float64]
+    reading_noise: float | None = None
+    noise_samples: int = 0
+
+    def pooled_noise(self, noise: float, samples: int) -> tuple[float, int]:
+        """The reading noise pooled with a new part's estimate from ``samples`` samples.
+
+        The sensors' noise is one of the constants: its variance estimates, weighted
+        by the samples they are from (a 3 s re-initialisation alone estimates it from
+        a third of a cold start's samples, and every sigma scales with it).
+        """
+        if self.reading_noise is None or self.noise_samples <= 0:
+            return noise, samples
+        n = self.noise_samples + samples
+        var = (self.noise_samples * self.reading_noise**2 + samples * noise**2) / n
+        return float(np.sqrt(var)), n
 
     def prior(self, problem: Problem) -> Prior:
         """The prior it gives the start-up fit's theta (c only)."""
@@ -176,6 +192,7 @@ class Track:
         self._t_j, self._u_j = cfg.t_j, cfg.earth_rate
         self.branch = point.branch
         self.reading_noise = point.reading_noise
+        self.noise_samples = point.noise_samples
         self._theta = point.theta.copy()
         self._mat = point.mat.copy()
         self._basis, self._u = point.basis, np.zeros(len(point.basis))
@@ -375,4 +392,5 @@ class Track:
             d = np.sqrt(np.diag(sub))
             info[np.ix_(idx, idx)] = np.linalg.pinv(sub / np.outer(d, d),
                                                     hermitian=True) / np.outer(d, d)
-        return Carry(self._theta.copy(), self._u.copy(), 0.5 * (info + info.T))
+        return Carry(self._theta.copy(), self._u.copy(), 0.5 * (info + info.T),
+                     self.reading_noise, self.noise_samples)
