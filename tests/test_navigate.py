@@ -135,8 +135,12 @@ def test_navigate_json_is_plain_json_with_the_navigators_health(tmp_path, capsys
     d = json.loads(out.read_text(), parse_constant=strict)
     assert d["samples"] == 50 and d["answers"] >= 1
     # half a second is too little for its start-up fit: at the end it says fault, with
-    # no attitude (none written) and the reason in its health and on stderr
-    assert d["last"] == {"sample": 49, "status": "fault"}
-    assert d["health"]["fault"].startswith("start-up fit refused on 50 samples: ")
+    # no attitude (none written) and the reason in its health and on stderr; its answer
+    # about the last sample went out as that sample came (initialising), before the
+    # stream's end was known (a second answer about the same sample would be stale)
+    assert d["last"] in ({"sample": 49, "status": "fault"},
+                         {"sample": 49, "status": "initialising"})
+    assert d["health"]["fault"].startswith("start-up fit refused on 50 samples from "
+                                           "sample 0: ")
     assert d["health"]["residual_per_row_max"] is None and d["health"]["lost_samples"] == 0
     assert f"gradnav navigate: fault: {d['health']['fault']}\n" in capsys.readouterr().err

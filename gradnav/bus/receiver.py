@@ -476,6 +476,15 @@ class Receiver:
         reasons = ", ".join(f"{k} {v}" for k, v in sorted(rej.items()))
         return f"{head}: rejected {reasons}"
 
+    @property
+    def newest_index(self) -> int | None:
+        """The largest SYNC index accepted so far (None before one): the stream's "now".
+
+        Samples up to ``newest_index - window`` are decided, handed out or lost (a run
+        of lost samples is handed out whole, as one gap, when it ends).
+        """
+        return self._newest
+
     def silent_for(self, now: float) -> float:
         """Seconds since the last frame, by the frames' clock (0 before any frame)."""
         last = self.stats.last_timestamp

@@ -28,7 +28,7 @@ from gradnav.bus.receiver import Receiver
 from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.navigator import feed_events
 from gradnav.live.online import OnlineNavigator
-from gradnav.solution import NavSolution
+from gradnav.solution import NavSolution, NavStatus
 
 if TYPE_CHECKING:
     import can
@@ -89,16 +89,25 @@ class BusNavigator:
         navigator answer: those are not ours and keep no stream alive).
         """
         rx = self.receiver
-        before = rx.stats.received
+        before, newest = rx.stats.received, rx.newest_index
         events = rx.feed(msg)
         if events:
             feed_events(self.navigator, events)
+        if events or rx.newest_index != newest:  # samples, or a SYNC: time went on
             self._answer_if_due()
         return rx.stats.received > before
 
     def _answer_if_due(self) -> None:
         nav = self.navigator
         n = nav.n_samples
+        last = self.receiver.newest_index
+        if last is not None and last - self.receiver.window - (n - 1) > nav.hold_samples:
+            # the receiver holds a run of lost samples (it hands a run out whole, when
+            # it ends: a newtonmeter silent, every reading frame lost) while the SYNCs
+            # go on: the navigator has nothing newer to vouch for, and says so about the
+            # newest sample decided
+            self._answer_without_attitude(last - self.receiver.window)
+            return
         if n < self._next:
             return
         # An answer names a newer sample than the last (a receiver takes a repeated one
@@ -116,6 +125,14 @@ class BusNavigator:
             return
         self.publish(sol)
         self._next = (n // self.every + 1) * self.every
+
+    def _answer_without_attitude(self, k: int) -> None:
+        if k + 1 < self._next:
+            return
+        sol = NavSolution(k, NavStatus.INITIALISING, 0.0, 0.0, 0.0)
+        if self._newer(sol):
+            self.publish(sol)
+            self._next = ((k + 1) // self.every + 1) * self.every
 
     def publish(self, sol: NavSolution | None = None) -> NavSolution:
         """Send an answer (the current one if omitted) now; return it."""

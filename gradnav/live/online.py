@@ -556,6 +556,11 @@ class OnlineNavigator:
                 and self.timeline.n - 1 - self._track.k > self._hold_n)
 
     @property
+    def hold_samples(self) -> int:
+        """``hold_s`` in samples (at least the answer's usual lag behind the newest)."""
+        return self._hold_n
+
+    @property
     def held(self) -> bool:
         """Whether the estimate stands more than ``hold_s`` behind the newest sample."""
         self._poll()

@@ -94,7 +94,8 @@ def live_row(live: dict[str, Any]) -> dict[str, Any]:
     for key in ("first_attitude_s", "time_to_10_arcmin_s", "time_to_1_arcmin_s"):
         v = live.get(key)
         row[f"live.{key}"] = float("nan") if v is None else float(v)
-    outages = (live.get("recovery") or {}).get("outages") or []
+    outages = [o for o in (live.get("recovery") or {}).get("outages") or []
+               if not o.get("open")]  # one lasting to the end has no recovery
     row["live.outages"] = len(outages)
     for key in ("first_attitude_s", "to_10_arcmin_s", "to_1_arcmin_s"):
         vals = [o.get(key) for o in outages]

@@ -401,6 +401,9 @@ def _recovery(s: dict[str, NDArray], outages, streamed_s: float) -> dict[str, An
     first = outages[0][0] if outages else streamed_s
     out: dict[str, Any] = {"cold_start": _times_from(s, 0.0, first), "outages": []}
     for i, (a, b) in enumerate(outages):
+        if b >= streamed_s:  # lasting to the end (a bias step): nothing to recover from
+            out["outages"].append({"start_s": a, "end_s": b, "open": True})
+            continue
         nxt = outages[i + 1][0] if i + 1 < len(outages) else streamed_s + 1.0
         out["outages"].append({"start_s": a, "end_s": b, **_times_from(s, b, nxt)})
     return out
