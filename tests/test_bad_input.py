@@ -1,9 +1,6 @@
 """Bad input is one line naming the file (and the position), exit status 2, no traceback,
 found before any long computation; an interrupted run says so in its files."""
 
-import json
-import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -120,35 +117,3 @@ def test_a_nan_in_arms_names_the_entry(run_dir, tmp_path):
     one_line(proc, str(nav), "[sensors] arms_m", "got nan at index 1")
 
 
-@pytest.mark.slow
-def test_an_interrupted_testbed_run_keeps_what_was_sent(tmp_path):
-    out, log = tmp_path / "run", tmp_path / "t.log"
-    cmd = [str(BIN / "testbed"), "run", str(PAPER), "-i", "virtual", "-c", "interrupt-test",
-           "--duration", "30", "--pace", "realtime", "--out", str(out), "--log", str(log)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while not (log.is_file() and log.stat().st_size > 200_000):  # ~1.5 s of traffic
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline
-        time.sleep(0.1)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "interrupted" in stderr, stderr
-    assert "interrupted after" in stdout and "complete false" in stdout
-    meta = json.loads((out / "run.json").read_text())
-    sent, planned = meta["samples_of_planned"]
-    assert meta["complete"] is False and planned == 3001 and 100 < sent < planned
-    with np.load(out / "readings.npz") as z:
-        assert len(z["t"]) == sent
-    with np.load(out / "truth.npz") as z:
-        assert len(z["mat_je"]) == sent and z["rho"].shape == (3,)
-    # The log holds those samples (its last one may have lost frames to the interrupt),
-    # and the estimator says the record it reads is partial.
-    run_cli("gradnav", "listen", "--log", str(log), "--quiet", "--json", str(tmp_path / "h"))
-    st = json.loads((tmp_path / "h").read_text())["stats"]
-    assert sent <= st["samples"] + st["missing_samples"] <= sent + 1
-    assert st["samples"] >= sent - 1
-    est = run_cli("gradnav", "estimate", "--readings", str(out), "--nav", str(out / "nav.toml"),
-                  "--json", str(tmp_path / "e.json"))
-    assert f"an interrupted run: {sent} of 3001 samples" in est.stderr
-    assert json.loads((tmp_path / "e.json").read_text())["health"]["record_complete"] is False

@@ -7,9 +7,13 @@ The report's numbers are checked with an independent reading of the truth files
 import hashlib
 import json
 
+import can
 import numpy as np
 import pytest
 from _support import ROOT, run_cli
+
+from gradnav.bus.profiles import get_profile
+from testbed.hil.loop import run_hil
 
 PAPER = ROOT / "models" / "paper1993.xml"
 PLOTS = ("attitude_error.png", "convergence.png", "eigen_gaps.png", "bus_health.png")
@@ -109,3 +113,20 @@ def test_hil_on_socketcan_in_separate_processes(vcan, tmp_path):
     assert abs(last["azimuth_arcmin"]) < 3 * last["sigma_azimuth_arcmin"]
     assert live["latency_wall_s"]["median"] < 0.5  # real time: from its sample going out
     assert (out / "live_error.png").stat().st_size > 20_000
+
+
+@pytest.mark.slow
+def test_an_answer_for_a_sample_whose_sync_was_lost_is_not_ahead_of_data(tmp_path):
+    """A device that bridges a sample whose SYNC never reached the bus answers after the
+    next SYNC: its data (what went out) was all out then, so it is not ahead of it."""
+    run = run_hil(PAPER, duration=15.0, seed=2, directory=tmp_path / "r", batch=False,
+                  faults=["sync_loss:rate=0.05"])
+    profile = get_profile("classic")
+    sent = {profile.codec.decode(m).index for m in can.LogReader(str(run.directory / "traffic.log"))
+            if m.arbitration_id == profile.frames.sync.frame_id}
+    lost = set(range(1501)) - sent
+    live = np.load(run.directory / "live.npz")
+    answered = {int(round(t / 0.01)) for t in live["answer.t"]}
+    assert len(lost) > 40 and answered & lost  # the case occurs: answers for such samples
+    summary = json.loads((run.directory / "live.json").read_text())
+    assert summary["ahead_of_data"] == 0 and summary["verdict"] == "answered", summary["why"]

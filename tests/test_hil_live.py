@@ -135,9 +135,9 @@ def test_the_builtin_online_answer_ends_where_the_batch_smoothed_fit_does(tmp_pa
 @pytest.fixture(scope="module")
 def platform_runs(tmp_path_factory):
     """Two closed-loop runs: the built-in navigator, whose frames are all lost from 45 s
-    to 55 s (it holds the platform until then), and no navigator at all."""
+    to 55.5 s (it holds the platform until then), and no navigator at all."""
     out = {}
-    for name, dut, duration, faults in (("builtin", "builtin", 60.0, ("burst:at=45s,for=10s",)),
+    for name, dut, duration, faults in (("builtin", "builtin", 60.0, ("burst:at=45s,for=10.5s",)),
                                         ("none", "none", 40.0, ())):
         d = tmp_path_factory.mktemp(f"platform-{name}")
         out[name] = run_hil(PLATFORM, duration=duration, seed=0, directory=d, dut=dut,
@@ -181,7 +181,11 @@ def test_without_a_navigator_the_controller_falls_back_and_the_platform_drifts(p
 
 @pytest.mark.slow
 def test_when_the_navigator_stops_answering_the_controller_falls_back(platform_runs):
-    """Every frame lost from 45 s to 55 s: the navigator has nothing to answer about."""
+    """Every frame lost from 45 s to 55.5 s: the navigator has nothing to answer about.
+
+    1050 samples: beyond the longest gap the online navigator bridges (MAX_GAP, 1000),
+    counted exactly by the receiver (it once counted a long gap one sample long).
+    """
     run = platform_runs["builtin"]
     d = np.load(run.directory / "live.npz")
     ct, engaged = d["control.t"], d["control.engaged"]
@@ -192,7 +196,7 @@ def test_when_the_navigator_stops_answering_the_controller_falls_back(platform_r
     # no answer names a sample inside the outage
     answered = d["answer.t"][np.isfinite(d["answer.azimuth_arcmin"])]
     assert not np.any((answered > 45.0) & (answered < 55.0))
-    # a gap of 10 s is more than it bridges: after it, it says fault at its rate (10 Hz)
+    # a gap of 10.5 s is more than it bridges: after it, it says fault at its rate (10 Hz)
     after = d["answer.t"] >= 56.0
     assert (d["answer.status"][after] == NavStatus.FAULT).all()
     assert np.count_nonzero(after) >= 35

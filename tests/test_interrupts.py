@@ -82,7 +82,9 @@ def test_hil_keeps_what_ran_cut_at_one_sample(tmp_path, signum, status, word):
     rep = tmp_path / "rep"
     proc = _start("testbed", "hil", PAPER, "--duration", "300", "--quiet", "--report",
                   str(rep), cwd=tmp_path)
-    _wait_for_log(proc, rep, 13 * 300)
+    # the log holds the device's answers too: 8 frames per 10 samples beside the 13
+    # reading frames of each, so 14 lines a sample bound 300 samples from below
+    _wait_for_log(proc, rep, 14 * 300)
     code, err = _stop(proc, signum)
     assert code == status, err
     assert len(err) == 1 and err[0].startswith(f"testbed hil: {word}: after "), err

@@ -72,7 +72,7 @@ holds only a few hundred frames) and feeds the receiver in the caller's thread.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from os import PathLike
 
 import can
@@ -85,6 +85,7 @@ from gradnav.bus.frames import Layout, Reading, Reason, Sync
 from gradnav.bus.logs import log_frames
 from gradnav.bus.navframes import nav_frames_of
 from gradnav.bus.profiles import DEFAULT, PROFILES, FrameProfile, get_profile
+from gradnav.bus.rxstate import HotMessage, OpenSample
 from gradnav.bus.rxstats import ChannelStats, ReceiverStats
 from gradnav.exceptions import FrameError, InputError
 from gradnav.samples import Gap, Sample, Status
@@ -106,58 +107,6 @@ _new_tuple = tuple.__new__  # a NamedTuple without its Python-level __new__
 #: The status of every sample without status bits: one read-only array, shared.
 _CLEAN = np.zeros((4, 3), dtype=np.uint8)
 _CLEAN.flags.writeable = False
-
-
-
-
-class _Open:
-    """A sample whose SYNC arrived and whose readings are being collected.
-
-    Plain lists, flat by ``k * 3 + a``: the arrays of a :class:`Sample` are made once,
-    when it is complete (per-element numpy writes cost more than the whole sample).
-    """
-
-    __slots__ = ("filled", "flagged", "frames", "index", "status", "values")
-
-    def __init__(self, index: int) -> None:
-        self.index = index
-        self.values = [0.0] * 12
-        self.status = [0] * 12
-        self.filled = 0  # bit i set: reading slot i received
-        self.flagged = False  # some reading has a status bit
-        self.frames = 1  # the SYNC
-
-    def has(self, slot: int) -> bool:
-        """Whether reading slot ``slot`` arrived."""
-        return bool(self.filled >> slot & 1)
-
-
-class _Hot:
-    """What the per-frame fast path of :meth:`Receiver.feed` needs of one message.
-
-    One per message of the profile, found by frame ID: copies of the layout's fields,
-    its checker and counters, and its wire times, so that a clean frame costs one dict
-    lookup and slot reads (no codec call, no decoded tuple, no dict per attribute).
-    """
-
-    __slots__ = ("bit", "brs_time", "ch", "checker", "checked", "e2e_inline", "fd", "hi",
-                 "layout", "length", "lo", "modulus", "sync", "time")
-
-    def __init__(self, lay: Layout, checked: Callable[..., tuple | None],
-                 slot: int | None, ch: ChannelStats, checker: E2EChecker,
-                 times: tuple[float, float]) -> None:
-        self.layout, self.checked = lay, checked
-        self.fd, self.length, self.modulus = lay.fd, lay.length, lay.modulus
-        self.sync = lay.kind == "sync"
-        self.bit = 0 if slot is None else 1 << slot  # its bit of _Open.filled
-        # its readings' flat positions as one slice (None: not contiguous, general path)
-        lo = lay.slots[0] if lay.slots else 0
-        contiguous = lay.slots == tuple(range(lo, lo + len(lay.slots)))
-        self.lo, self.hi = (lo, lo + len(lay.slots)) if contiguous else (None, None)
-        self.ch, self.checker = ch, checker
-        # a counter step of 1 is E2E OK (E2EChecker.check) unless MaxDeltaCounter is 0
-        self.e2e_inline = checker.max_delta >= 1
-        self.time, self.brs_time = times  # message_time without / with bit-rate switch
 
 
 class Receiver:
@@ -219,14 +168,14 @@ class Receiver:
         self.bitrate = self.profile.bitrate if bitrate is None else bitrate
         self.data_bitrate = self.profile.data_bitrate if data_bitrate is None else data_bitrate
         self._slot = {lay: i for i, lay in enumerate(readings)}
-        self._full = (1 << len(readings)) - 1  # _Open.filled once every reading arrived
+        self._full = (1 << len(readings)) - 1  # OpenSample.filled once every reading arrived
         # slots of each newtonmeter's reading frames, for the per-channel loss count
         self._nm_slots = [[self._slot[lay] for lay in readings if lay.newtonmeter == nm]
                           for nm in range(4)]
         # per DBC message (Data ID): its E2E checker and its health counters
         self._checkers = {lay: E2EChecker(lay.modulus, lay.max_delta)
                           for lay in self.codec.layouts.values()}
-        self._open: dict[int, _Open] = {}
+        self._open: dict[int, OpenSample] = {}
         self._seq: dict[str, int] = {}  # Data ID (message name) -> newest sample index
         self._by_counter: dict[int, int] = {}  # counter -> open index
         if first_index is not None and not first_index >= 0:
@@ -313,7 +262,7 @@ class Receiver:
             st.bus_time_s += t
         return self._general(msg, frame)
 
-    def _sync_in_order(self, hot: _Hot, got: tuple[int, int]) -> list[Sample | Gap] | None:
+    def _sync_in_order(self, hot: HotMessage, got: tuple[int, int]) -> list[Sample | Gap] | None:
         """Fast path: the next SYNC in order, nothing pending before it; None otherwise.
 
         What :meth:`_on_sync` does for it (its ``_advance`` has nothing to hand out or
@@ -335,13 +284,13 @@ class Receiver:
         checker.last = counter  # the resync: k mod M is the counter
         seq[lay] = k
         self._newest = k
-        self._open[k] = _Open(k)
+        self._open[k] = OpenSample(k)
         self._by_counter[counter] = k
         self.stats.pending += 1
         ch.used += 1
         return []
 
-    def _reading_in_order(self, hot: _Hot,
+    def _reading_in_order(self, hot: HotMessage,
                           got: tuple[int, int, tuple]) -> list[Sample | Gap] | None:
         """Fast path: a clean reading continuing its open sample in order; None otherwise.
 
@@ -483,17 +432,17 @@ class Receiver:
 
     # -- internals -----------------------------------------------------------------
 
-    def _hot_tables(self) -> tuple[dict[int, _Hot], dict[int, _Hot]]:
+    def _hot_tables(self) -> tuple[dict[int, HotMessage], dict[int, HotMessage]]:
         """The fast path's records of the profile's messages, by standard / extended ID."""
-        std: dict[int, _Hot] = {}
-        ext: dict[int, _Hot] = {}
+        std: dict[int, HotMessage] = {}
+        ext: dict[int, HotMessage] = {}
         for lay in self._frames.layouts:
             times = tuple(message_time(can.Message(arbitration_id=lay.frame_id,
                                                    is_extended_id=lay.extended, is_fd=lay.fd,
                                                    bitrate_switch=brs, data=bytes(lay.length)),
                                        self.bitrate, self.data_bitrate)
                           for brs in (False, True))
-            (ext if lay.extended else std)[lay.frame_id] = _Hot(
+            (ext if lay.extended else std)[lay.frame_id] = HotMessage(
                 lay, self.codec.checked_read(lay), self._slot.get(lay), self._chan[lay],
                 self._checkers[lay],
                 times)  # type: ignore[arg-type]
@@ -619,7 +568,7 @@ class Receiver:
         # sample with k's counter (after an outage of a multiple of M) must not take
         # k's readings or, when it closes, k's counter entry.
         out = self._advance(horizon=self._newest - self.window)
-        self._open[k] = _Open(k)
+        self._open[k] = OpenSample(k)
         self._by_counter[k % self._modulus] = k
         if not held:
             self.stats.pending += 1
@@ -709,7 +658,7 @@ class Receiver:
         assert self._newest is not None  # an open sample implies a SYNC
         return self._advance(horizon=self._newest - self.window)
 
-    def _fill(self, op: _Open, frame: Reading, ch: ChannelStats, pending: bool = True) -> None:
+    def _fill(self, op: OpenSample, frame: Reading, ch: ChannelStats, pending: bool = True) -> None:
         """Put a reading into its open sample (``pending``: count it pending now)."""
         lay = frame.layout
         values = op.values
@@ -725,7 +674,7 @@ class Receiver:
             self.stats.pending += 1
         ch.used += 1
 
-    def _close(self, k: int) -> _Open | None:
+    def _close(self, k: int) -> OpenSample | None:
         op = self._open.pop(k, None)
         if op is not None and self._by_counter.get(k % self._modulus) == k:
             self._by_counter.pop(k % self._modulus)
@@ -782,7 +731,7 @@ class Receiver:
             self.stats.gaps += 1
             self._gap_first, self._gap_count = None, 0
 
-    def _sample(self, op: _Open) -> Sample:
+    def _sample(self, op: OpenSample) -> Sample:
         st = self.stats
         st.samples += 1
         st.used += op.frames
@@ -804,7 +753,6 @@ class Receiver:
                 st.newtonmeters[nm].saturated_readings += sat
                 st.newtonmeters[nm].invalid_readings += inv
         return Sample(op.index, op.index * self.h, values, status)
-
 
 
 def read_log(path: str | PathLike[str], receiver: Receiver | None = None,

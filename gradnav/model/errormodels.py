@@ -37,6 +37,7 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gradnav.exceptions import InputError
 from gradnav.model.tensor import check_arms, differences, skew, sym, vee
 from gradnav.registry import Registry
 
@@ -261,7 +262,7 @@ class ArmLengths(ErrorModel):
     def truth(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
         """``1/rho - 1/rho*`` from the true arms ``truth["rho"]`` (3,) m."""
         if truth.get("rho") is None:
-            raise ValueError("the arm-length model needs the true arms rho")
+            raise InputError("the arm-length model needs the true arms rho")
         return 1.0 / check_arms(truth["rho"]) - 1.0 / self.arms
 
     def report(self, c: ArrayLike) -> dict[str, NDArray[np.float64]]:
@@ -315,10 +316,10 @@ class Biases(ErrorModel):
 
     def _true_bias(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
         if truth.get("bias") is None:
-            raise ValueError("the bias model needs the true biases (4, 3)")
+            raise InputError("the bias model needs the true biases (4, 3)")
         b = np.asarray(truth["bias"], dtype=float)
         if b.shape != (4, 3):
-            raise ValueError(f"bias must have shape (4, 3), got {b.shape}")
+            raise InputError(f"bias must have shape (4, 3), got {b.shape}")
         return b - b[0]
 
     def truth(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
@@ -448,7 +449,7 @@ class Calibration(ErrorModel):
         """beta, G, H from the truth's ``rho``, ``bias``, ``scale`` and ``misalignment``."""
         for k in ("rho", "bias", "scale", "misalignment"):
             if truth.get(k) is None:
-                raise ValueError(f"the calibration model needs the true {k}")
+                raise InputError(f"the calibration model needs the true {k}")
         rho = check_arms(truth["rho"])
         b = np.asarray(truth["bias"], dtype=float)
         e = (np.einsum("ki,ij->kij", np.asarray(truth["scale"], dtype=float), np.eye(3))
@@ -504,13 +505,13 @@ def error_model(name: str, arms: ArrayLike, budget_scale: float = 1.0) -> ErrorM
     ------
     UnknownNameError
         If no model is registered as ``name`` (the message lists the registered ones).
-    ValueError
+    InputError
         For a ``budget_scale`` other than 1 on a model that has no budget to scale.
     """
     model = ERROR_MODELS.get(name)(arms)
     if budget_scale != 1.0:
         if not model.budget_scaled.any():
-            raise ValueError(f"error model {name!r} has no a priori budget to scale "
+            raise InputError(f"error model {name!r} has no a priori budget to scale "
                              f"(budget_scale = {budget_scale:g})")
         model.budget_scale = float(budget_scale)
     return model

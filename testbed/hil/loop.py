@@ -28,9 +28,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -50,7 +47,6 @@ from rich.table import Table
 
 from gradnav import __version__, interrupts
 from gradnav.bus.busreader import BusReader
-from gradnav.bus.navframes import NavDecoder
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
 from gradnav.bus.receiver import Receiver
 from gradnav.estimation.navconfig import load as load_config
@@ -58,8 +54,6 @@ from gradnav.estimation.navigator import Navigator, feed_events
 from gradnav.exceptions import (
     BusError,
     EstimationRefused,
-    FrameError,
-    GradnavError,
     InputError,
     Interrupted,
     OutputError,
@@ -77,12 +71,19 @@ from gradnav.record import (
 )
 from testbed.bus.faults import injector_for
 from testbed.bus.streaming import stream
-from testbed.hil.dut import LiveScore
+from testbed.hil.exchange import Exchange
+from testbed.hil.traffic import (
+    NavProcess,
+    TrafficCapture,
+    TrafficLog,
+    finish_process,
+    start_process,
+)
 from testbed.world.controllers import CONTROLLERS
 from testbed.world.live import LiveWorld
 
 if TYPE_CHECKING:
-    from testbed.world.controllers import Controller
+    pass
 
 
 @dataclass
@@ -152,55 +153,6 @@ class _Display:
         if self._live is not None:
             self._live.update(self._render(), refresh=True)
             self._live.stop()
-
-
-class _TrafficLog(can.Listener):
-    """The candump log of an in-process run: every frame on the bus, in bus order.
-
-    The streamer writes the readings (stamped with the nominal sample schedule); the
-    scorer adds every other frame it reads (the device's answers), stamped just after
-    the newest frame logged, so that the log's times never go back.
-    """
-
-    def __init__(self, path: Path) -> None:
-        # written under a temporary name, renamed when whole (or cut at a sample)
-        self.path = path
-        self.tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
-        try:
-            self._log = can.Logger(str(self.tmp))
-        except OSError as exc:
-            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
-        self._last = -np.inf
-
-    def on_message_received(self, msg: can.Message) -> None:
-        self._last = max(self._last, msg.timestamp)
-        self._write(msg)
-
-    def _write(self, msg: can.Message) -> None:
-        try:
-            self._log.on_message_received(msg)
-        except OSError as exc:  # ulimit -f, a full disk: one line naming the log
-            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
-
-    def answer(self, msg: can.Message) -> None:
-        """Log a frame another node sent, after the newest frame logged."""
-        stamp = self._last + 1e-6 if np.isfinite(self._last) else msg.timestamp
-        self._last = stamp
-        self._write(can.Message(
-            timestamp=stamp, arbitration_id=msg.arbitration_id,
-            is_extended_id=msg.is_extended_id, is_fd=msg.is_fd,
-            bitrate_switch=msg.bitrate_switch, data=msg.data, is_rx=True))
-
-    def close(self, keep: bool) -> None:
-        """Stop; rename into place if ``keep``, else remove."""
-        try:
-            self._log.stop()
-            if keep:
-                os.replace(self.tmp, self.path)
-        except OSError as exc:
-            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
-        finally:
-            self.tmp.unlink(missing_ok=True)
 
 
 def _theta_text(theta: np.ndarray | None, labels: list[str]) -> str:
@@ -313,7 +265,7 @@ def run_hil(
     _write_nav(out / "run", world)
     inj = injector_for(world.params["faults"], faults, seed=seed,
                        sample_step=world.sample_step, profile=profile)
-    live = _Live(world, ctrl, profile, nav_rate_hz)
+    live = Exchange(world, ctrl, profile, nav_rate_hz)
     live.schedule(dut_start_s, dut_restarts_s)
     meta = _meta(scenario, seed, overrides, interface, channel, profile, dut, nav_rate_hz,
                  world, dut_start_s, dut_restarts_s)
@@ -368,7 +320,7 @@ def _meta(scenario: Path, seed: int, overrides: dict[str, Any] | None, interface
     }
 
 
-def _keep_partial(exc: KeyboardInterrupt, out: Path, world: LiveWorld, inj, live: _Live,
+def _keep_partial(exc: KeyboardInterrupt, out: Path, world: LiveWorld, inj, live: Exchange,
                   dut: str, meta: dict[str, Any], t_start: float) -> Interrupted:
     """An interrupted run's files, cut at the last sample sent whole; its exception.
 
@@ -403,213 +355,6 @@ def _write_nav(run_dir: Path, world: LiveWorld) -> None:
                "testbed hil\n" + tomli_w.dumps(world.nav()))
 
 
-class _Live:
-    """What happens between two samples.
-
-    The in-process device (if any) is polled, the answers on the bus are read and
-    scored, and the controller acts on them. The scorer's socket also sees each
-    sample's SYNC and last reading frame: their bus timestamps say when a sample's data
-    had all gone out (an answer completed before that is ahead of its data).
-    """
-
-    #: Frames read at most per call of :meth:`drain`: a babbling device cannot stall the
-    #: world (the rest wait for the next sample).
-    MAX_DRAIN = 20_000
-
-    def __init__(self, world: LiveWorld, ctrl: Controller, profile: FrameProfile,
-                 rate_hz: float) -> None:
-
-        self.world, self.ctrl, self.h = world, ctrl, world.sample_step
-        self.profile = profile
-        self.decoder = NavDecoder(profile)
-        n = len(world.t)
-        # when each sample went out, wall clock: an answer's latency is from there
-        self.sent = np.full(n, np.nan)
-        # bus timestamp of each sample's last reading frame (or of the next SYNC)
-        self.data_out = np.full(n, np.nan)
-        self.score = LiveScore(world.mat_je, self.h, rate_hz, sent_at=self.sent,
-                               data_out=self.data_out)
-        sync, last = profile.frames.sync, profile.frames.readings[-1]
-        self._sync_key = (sync.extended, sync.frame_id)
-        self._last_key = (last.extended, last.frame_id)
-        self._reading_keys = {(lay.extended, lay.frame_id) for lay in profile.layouts}
-        self._cur: int | None = None  # the newest SYNC's sample index
-        self.device = None  # an in-process BusNavigator, polled here
-        self.make_device: Callable[[], Any] | None = None  # a new one (start, restart)
-        self.start_k, self.restart_ks = 0, set()
-        self.bus: can.BusABC | None = None  # the testbed's listening socket
-        self.discard: can.BusABC | None = None  # a socket whose frames nobody reads
-        self.log: _TrafficLog | None = None  # the traffic log the answers join (virtual)
-        self.latest = None
-        self.k = -1  # the last sample sent whole
-        self.refused: InputError | None = None  # the batch estimate's refusal
-        self.recorded = False  # the whole run's record is written
-        #: Set by the main thread when it stops (Ctrl-C, SIGTERM, a failure): the world
-        #: thread stops after the sample it is sending.
-        self.stop = threading.Event()
-
-    def schedule(self, start_s: float, restarts_s: Sequence[float]) -> None:
-        """When the built-in device starts and is restarted, s (:func:`run_hil`)."""
-        n = len(self.world.t)
-        for t, what in ((start_s, "start"), *((r, "restart") for r in restarts_s)):
-            k = round(float(t) / self.h)
-            if not 0 <= k < n:
-                raise InputError(f"device {what} at {t} s: outside the run (0 to "
-                                 f"{self.world.t[-1]:g} s)")
-        self.start_k = round(float(start_s) / self.h)
-        self.restart_ks = {round(float(r) / self.h) for r in restarts_s}
-
-    def device_due(self, k: int) -> str | None:
-        """``start`` or ``restart`` when the device is due to (re)start before sample k."""
-        if k == self.start_k:
-            return "start"
-        return "restart" if k in self.restart_ks and k > self.start_k else None
-
-    def listen(self, bus: can.BusABC, discard: can.BusABC | None = None) -> None:
-        """Score the answers on ``bus``; empty ``discard`` as it goes.
-
-        A virtual bus's queue has no bound: the streamer's own socket, never read,
-        would keep every answer.
-        """
-        self.bus, self.discard = bus, discard
-
-    def attach(self, make_device: Callable[[], Any]) -> None:
-        """The in-process device: ``make_device()`` makes a new one.
-
-        At its start and on each restart; the first is made now if it is due from
-        sample 0.
-        """
-        self.make_device = make_device
-        if self.device_due(0):
-            self.device = make_device()
-
-    def _new_device(self) -> None:
-        if self.device is not None:
-            self.device.bus.shutdown()
-        self.device = self.make_device()
-
-    def after(self, k: int) -> None:
-        """Sample k went out."""
-        self.k = k
-        self.sent[k] = time.monotonic()
-        if self.device is not None:
-            try:
-                self.device.poll()
-            except Exception as exc:  # the device under test died: it is silent from now
-                self._device_died(exc)
-        self.drain()
-        if self.discard is not None:
-            while self.discard.recv(0.0) is not None:
-                pass
-        self.ctrl.step(k * self.h)
-        if self.make_device is not None and self.device_due(k + 1):
-            self._new_device()  # it joins the bus before sample k + 1
-        if self.stop.is_set():
-            raise Interrupted(interrupts.received() or signal.SIGINT)
-
-    def _device_died(self, exc: Exception) -> None:
-        """An in-process device raised: keep why (its traceback: a bug to find), drop it."""
-        where = traceback.extract_tb(exc.__traceback__)[-1]
-        text = str(exc).strip()
-        self.score.device_error = (f"{type(exc).__name__}: "
-                                   f"{text.splitlines()[0] if text else ''} "
-                                   f"({Path(where.filename).name}:{where.lineno}, "
-                                   f"after sample {self.k})")
-        self.device.bus.shutdown()
-        self.device = None
-
-    def drain(self) -> None:
-        """Read and score the answers waiting (at most :attr:`MAX_DRAIN` frames)."""
-        recv, feed = self.bus.recv, self.decoder.feed
-        for _ in range(self.MAX_DRAIN):
-            msg = recv(0.0)
-            if msg is None:
-                return
-            key = (bool(msg.is_extended_id), msg.arbitration_id)
-            if key == self._sync_key or key == self._last_key:
-                self._data(msg, key == self._sync_key)
-                continue
-            sol = feed(msg)
-            if self.log is not None and key not in self._reading_keys:
-                self.log.answer(msg)  # the streamer logs the readings itself
-            if sol is not None:
-                self.score.add(sol, self.k, time.monotonic(), msg.timestamp)
-                self.ctrl.observe(sol, self.k * self.h)
-                self.latest = sol
-
-    def _data(self, msg: can.Message, is_sync: bool) -> None:
-        """A SYNC or a last reading frame: when the data of a sample had all gone out."""
-        cur, out = self._cur, self.data_out
-        if cur is not None and 0 <= cur < len(out) and np.isnan(out[cur]):
-            out[cur] = msg.timestamp  # its last frame, or the next sample's SYNC
-        if is_sync:
-            try:
-                self._cur = int(self.profile.decode(msg).index)
-            except (FrameError, AttributeError):  # a corrupted SYNC: no index to go by
-                self._cur = None
-
-    def finish(self, wait_s: float) -> None:
-        """The last sample went out: let the device answer it, listen ``wait_s`` more."""
-        if self.device is not None:
-            try:
-                self.device.finish()
-            except Exception as exc:  # the device under test died at the end
-                self._device_died(exc)
-        end = time.monotonic() + wait_s
-        while True:
-            self.drain()
-            if time.monotonic() >= end:
-                break
-            time.sleep(0.05)
-        cur = self._cur  # the last sample's data: out by now
-        if cur is not None and 0 <= cur < len(self.data_out) and np.isnan(self.data_out[cur]):
-            self.data_out[cur] = time.time()
-        self.decoder.flush()  # an epoch still open is incomplete
-        self.score.decoder_stats = dict(self.decoder.stats)
-
-    def text(self) -> str:
-        """The live answer for the display."""
-        sol, a = self.latest, self.score.answers
-        if sol is None:
-            return "no answer yet"
-        line = f"{sol.status.name.lower()} (t {sol.sample * self.h:.1f} s)"
-        if a and np.isfinite(a[-1].azimuth):
-            line += (f": vertical {a[-1].vertical:.3g}″ (σ {a[-1].sigma_vertical:.2g}), "
-                     f"azimuth {a[-1].azimuth:+.3g}′ (σ {a[-1].sigma_azimuth:.2g})")
-        return line
-
-    def save(self, out: Path, dut: str, n: int | None = None) -> None:
-        """``live.json`` (the score) and ``live.npz`` (its series, the tilt, the commands).
-
-        ``n``: the samples sent (a run stopped early); every one stepped otherwise.
-        """
-        n = self.world.done if n is None else min(n, self.world.done)
-        streamed = (n - 1) * self.h  # the last sample's time
-        summary = {"dut": dut, **self.score.summary(streamed),
-                   "controller": self.world.params["controller"]}
-        if n < len(self.world.t):
-            summary.update(complete=False, samples_of_planned=[n, len(self.world.t)])
-        truth = self.world.stepped_mat_je()[:n]
-        tilt = np.degrees(np.arccos(np.clip(truth[:, 2, 2], -1.0, 1.0)))
-        series = {f"answer.{k}": v for k, v in self.score.series().items()}
-        series["truth.t"] = self.world.t[:n]
-        series["truth.tilt_deg"] = tilt
-        if self.ctrl.acts:
-            hist = self.ctrl.history()
-            series.update({f"control.{k}": v for k, v in hist.items()})
-            settle = float(self.world.params.get("level_settle_s", 0.0) or 0.0)
-            after = series["truth.t"] >= settle
-            summary["tilt"] = {"settle_s": settle,
-                               "max_deg_after_settle": float(tilt[after].max()) if after.any()
-                               else None,
-                               "rms_deg_after_settle": float(np.sqrt(np.mean(tilt[after] ** 2)))
-                               if after.any() else None,
-                               "engaged_fraction": float(np.mean(hist["engaged"]))
-                               if len(hist["engaged"]) else 0.0}
-        write_json(out / "live.json", summary)
-        save_npz(out / "live.npz", **series)
-
-
 def load_run(directory: str | Path) -> HilRun:
     """Read a HIL run's files back."""
     d = Path(directory)
@@ -626,7 +371,7 @@ class WallLimitExceeded(InputError):
 
 
 def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bitrate,
-             data_bitrate, traffic_log: bool, faults, live: _Live, dut: str,
+             data_bitrate, traffic_log: bool, faults, live: Exchange, dut: str,
              batch: bool, deadline: float | None = None) -> dict:
     """World, streamer and in-process device in a thread, batch navigator here."""
     cfg = load_config(out / "run" / "nav.toml")
@@ -650,7 +395,7 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
         live.attach(make_device)
     # the traffic log: the readings as the streamer sends them, every other frame on
     # the bus (the device's answers) as the scorer reads it, in that order
-    log = _TrafficLog(out / "traffic.log") if traffic_log else None
+    log = TrafficLog(out / "traffic.log") if traffic_log else None
     live.log = log
     result: dict[str, Any] = {}
     sender = threading.Thread(target=_world_thread, name="hil-world", daemon=True,
@@ -696,7 +441,7 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
 
 
 def _world_thread(world, tx_bus, out: Path, profile: FrameProfile, bitrate, data_bitrate,
-                  log: _TrafficLog | None, faults, live: _Live, dut: str,
+                  log: TrafficLog | None, faults, live: Exchange, dut: str,
                   result: dict[str, Any]) -> None:
     """The world's thread: step, stream and score each sample; the record at the end."""
     keep = False  # the traffic log: kept whole, or cut at a sample when interrupted
@@ -721,7 +466,7 @@ def _world_thread(world, tx_bus, out: Path, profile: FrameProfile, bitrate, data
 
 
 def _events(reader: BusReader, rx: Receiver, sender: threading.Thread, display: _Display,
-            world, live: _Live, dut: str, deadline: float | None = None):
+            world, live: Exchange, dut: str, deadline: float | None = None):
     """The receiver's samples and gaps while the world runs, then the rest (flushed).
 
     ``deadline`` (monotonic s): :class:`WallLimitExceeded` when the world is still
@@ -784,74 +529,14 @@ def _stream_dict(st) -> dict:
             if isinstance(v, int | float | bool | str)}
 
 
-@dataclass
-class _Process:
-    """A navigator process and its stderr, read by one thread (never by two)."""
-
-    proc: subprocess.Popen
-    lines: list[str]
-    pump: threading.Thread
-
-    def kill(self) -> None:
-        self.proc.kill()
-        self.proc.wait()
-
-
-def _start(cmd: list[str], what: str, interface: str, channel: str,
-           wait: bool = True) -> _Process:
-    """Start a navigator process and wait for its "listening on" line.
-
-    Not ``wait``: a device that joins a running bus starts as it would, while the world
-    goes on.
-    """
-    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
-    ready = threading.Event()
-    lines: list[str] = []
-
-    def pump() -> None:
-        for line in proc.stderr:
-            lines.append(line)
-            if "listening on" in line:
-                ready.set()
-
-    p = _Process(proc, lines, threading.Thread(target=pump, daemon=True))
-    p.pump.start()
-    deadline = time.monotonic() + 60
-    while wait and not ready.wait(0.1):
-        if proc.poll() is not None or time.monotonic() > deadline:
-            p.kill()
-            why = "".join(lines).strip().splitlines()
-            raise BusError(f"{what} did not start on {interface} {channel}: "
-                           + (why[-1] if why else "no output"))
-    return p
-
-
-def _finish(p: _Process, what: str, timeout: float) -> None:
-    """Wait for a navigator process; its refusal is one line, its crash a traceback."""
-    proc = p.proc
-    try:
-        proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        raise GradnavError(f"{what} did not finish within {timeout:g} s") from None
-    p.pump.join(5)  # its stderr to the end
-    lines = p.lines
-    if proc.returncode == 2:  # its input was refused: one line, the user's to act on
-        why = "".join(lines).strip().splitlines()
-        raise InputError(why[-1] if why else f"{what} refused its input")
-    if proc.returncode != 0:  # a crash: keep its traceback for whoever debugs it
-        raise GradnavError(f"{what} failed ({proc.returncode}):\n"
-                           + "".join(lines)[-3000:].strip())
-
-
 def _separate_processes(world, out: Path, interface: str, channel: str, profile: FrameProfile,
-                        console, bitrate, data_bitrate, faults, live: _Live, dut: str,
+                        console, bitrate, data_bitrate, faults, live: Exchange, dut: str,
                         batch: bool) -> dict:
     """The navigators as their own processes on the bus; the world here, in real time."""
     procs, navigate = _start_navigators(out, interface, channel, profile, live, dut, batch)
     # The capture: another socket on the bus, as candump would be; and the scorer's.
     cap_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
-    capture = _Capture(cap_bus, out / "traffic.log")
+    capture = TrafficCapture(cap_bus, out / "traffic.log")
     tx_bus = can.Bus(interface=interface, channel=channel, fd=profile.fd)
     # filtered in the kernel: the scorer shares a process with the paced world, and a
     # loaded host must not overflow its queue with the readings it would ignore; each
@@ -876,7 +561,7 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
             old = procs.pop("gradnav navigate", None)
             if old is not None:
                 old.kill()  # a reboot: nothing of it is kept
-            procs["gradnav navigate"] = _start(navigate(done), "gradnav navigate", interface,
+            procs["gradnav navigate"] = start_process(navigate(done), "gradnav navigate", interface,
                                                channel, wait=False)
         display.update(**{
             "simulated time": f"{(done - 1) * world.sample_step:7.2f} / {total:.2f} s",
@@ -912,8 +597,8 @@ def _separate_processes(world, out: Path, interface: str, channel: str, profile:
 
 
 def _start_navigators(out: Path, interface: str, channel: str, profile: FrameProfile,
-                      live: _Live, dut: str, batch: bool,
-                      ) -> tuple[dict[str, _Process], Callable[[int], list[str]]]:
+                      live: Exchange, dut: str, batch: bool,
+                      ) -> tuple[dict[str, NavProcess], Callable[[int], list[str]]]:
     """``gradnav estimate`` (``batch``) and ``gradnav navigate`` (the built-in device).
 
     Also returns the command line of a device that starts before sample k (a late start
@@ -922,7 +607,7 @@ def _start_navigators(out: Path, interface: str, channel: str, profile: FramePro
     gradnav = str(Path(sys.executable).with_name("gradnav"))
     bus_args = ["-i", interface, "-c", channel, "--profile", profile.name]
     nav_toml = str(out / "run" / "nav.toml")
-    procs: dict[str, _Process] = {}
+    procs: dict[str, NavProcess] = {}
 
     def navigate(k: int) -> list[str]:
         name = "navigate.json" if k == 0 else f"navigate-{k}.json"
@@ -931,12 +616,12 @@ def _start_navigators(out: Path, interface: str, channel: str, profile: FramePro
 
     try:
         if batch:
-            procs["gradnav estimate"] = _start(
+            procs["gradnav estimate"] = start_process(
                 [gradnav, "estimate", *bus_args, "--nav", nav_toml, "--truth", str(out / "run"),
                  "--json", str(out / "estimate.json"), "--history", str(out / "history.npz"),
                  "--idle", "3"], "gradnav estimate", interface, channel)
         if dut == "builtin" and live.device_due(0):
-            procs["gradnav navigate"] = _start(navigate(0), "gradnav navigate", interface,
+            procs["gradnav navigate"] = start_process(navigate(0), "gradnav navigate", interface,
                                                channel)
     except BaseException:
         for p in procs.values():
@@ -945,7 +630,7 @@ def _start_navigators(out: Path, interface: str, channel: str, profile: FramePro
     return procs, navigate
 
 
-def _await_navigators(procs: dict[str, _Process], live: _Live, display: _Display) -> None:
+def _await_navigators(procs: dict[str, NavProcess], live: Exchange, display: _Display) -> None:
     """The stream ended: score the device's last answers, wait for both processes."""
     # the built-in device answers until its stream has been idle for its --idle:
     # listen while it runs (a device behind real time still has answers to give)
@@ -958,40 +643,8 @@ def _await_navigators(procs: dict[str, _Process], live: _Live, display: _Display
     display.update(force=True, estimator="solving (whole record and paper)…")
     for what, p in procs.items():
         try:
-            _finish(p, what, 600)
+            finish_process(p, what, 600)
         except InputError as exc:  # a refusal: the live score is kept, raised later
             live.refused = exc
 
 
-class _Capture:
-    """The traffic as candump would record it, written under a temporary name.
-
-    :meth:`close` renames it into place (``keep``: the run ended or was stopped between
-    two samples) or removes it (the run failed); a write that fails is one
-    :class:`~gradnav.exceptions.OutputError` naming the log.
-    """
-
-    def __init__(self, bus: can.BusABC, path: Path) -> None:
-        self.bus, self.path = bus, path
-        self.tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
-        try:
-            self.logger = can.Logger(str(self.tmp))
-        except OSError as exc:
-            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
-        self.notifier = can.Notifier(bus, [self.logger], timeout=0.05)
-
-    def close(self, keep: bool) -> None:
-        time.sleep(0.1)  # the last frames sent reach the capture socket
-        try:
-            self.notifier.stop()
-            self.logger.stop()
-            self.bus.shutdown()
-            failed = self.notifier.exception  # a write error in the notifier's thread
-            if isinstance(failed, OSError):
-                raise failed
-            if keep:
-                os.replace(self.tmp, self.path)
-        except OSError as exc:
-            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
-        finally:
-            self.tmp.unlink(missing_ok=True)
