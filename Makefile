@@ -20,8 +20,10 @@ install: $(STAMP)
 $(STAMP): $(SOURCES) $(LOCK)
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	@# pip first, at its locked version: --build-constraint (the build environment's
-	@# setuptools, wheel and mujoco-core) needs pip >= 25.3.
-	$(BIN)/python -m pip install --quiet -c $(LOCK) pip
+	@# setuptools, wheel and mujoco-core) needs pip >= 25.3; setuptools and wheel too,
+	@# so that the environment holds exactly the locked versions (not the ones the
+	@# interpreter's venv bundles)
+	$(BIN)/python -m pip install --quiet -c $(LOCK) pip setuptools wheel
 	@# A stale build/ would package files of an older tree (setuptools reuses it).
 	rm -rf build
 	$(BIN)/python -m pip install --quiet -c $(LOCK) --build-constraint $(LOCK) ".[test]"
