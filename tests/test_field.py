@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from _support import run_cli
 
+from gradnav import earth
 from gradnav.earth import EOTVOS, normal_tensor_71
 from testbed.world import field
 
@@ -60,9 +61,9 @@ def test_exact_vertical_gradient_matches_boule_normal_gravity(lat_deg):
 
 def test_exact_tensor_converges_in_the_stencil_step(monkeypatch):
     values = []
-    for step in (6400.0, 12800.0, 25600.0):
-        monkeypatch.setattr(field, "_STEP", step)
-        values.append(field.normal_tensor(LAT_PAPER, 5.0, "ellipsoid"))
+    for step in (6400.0, 12800.0, 25600.0):  # the stencil, not normal_tensor's cache
+        monkeypatch.setattr(earth, "_STEP", step)
+        values.append(earth.ellipsoid_tensor(LAT_PAPER, 5.0))
     assert np.abs(values[1] - values[2]).max() < field.ELLIPSOID_ACCURACY
     assert np.abs(values[0] - values[1]).max() < 2 * field.ELLIPSOID_ACCURACY
 

@@ -648,6 +648,8 @@ class WholeRecord(Method):
         m = cx.model.n_params
         pp[3:3 + m][~cx.model.budget_scaled] = 0.0  # what a calibration does not scale
         budget = attitude_budget(pp, sens)
+        # as nav.toml's budget_scale: a factor on the model's own budget, not the current
+        budget["budget_scale_needed"] *= cx.model.budget_scale
         refuse_unexcited(weak, budget, "whole record")
         sub = cx.measured(np.arange(0, cx.n, cx.epoch_every))
         br = cx.branch(cand, f_mat[sub], psi[sub], cx.f[sub, 0], n_c[sub])

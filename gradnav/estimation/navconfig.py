@@ -22,12 +22,12 @@ import numpy as np
 import tomli_w
 from numpy.typing import NDArray
 
-from gradnav.earth import ELLIPSOIDS, earth_rate_j, normal_tensor_71
+from gradnav.earth import ELLIPSOIDS, MODELS, earth_rate_j, normal_tensor
 from gradnav.exceptions import ConfigError
 from gradnav.model.errormodels import ERROR_MODELS, ErrorModel, error_model
 from gradnav.model.kinematics import VARIANTS
 
-FIELD_MODELS = ("paper",)
+FIELD_MODELS = tuple(MODELS)
 DEFAULT_SEGMENTS = (10.0, 40.0, 125.0)
 
 
@@ -138,13 +138,19 @@ class NavConfig:
     latitude_deg: float = _entry("position", _number(within=(-90.0, 90.0)), "deg")
     height_m: float = _entry("position", _number(), "m")
     ellipsoid: str = _entry("position", _choice(ELLIPSOIDS), " | ".join(ELLIPSOIDS), "GRS80")
-    field_model: str = _entry("field", _choice(FIELD_MODELS), '"paper": formula (7.1)',
-                              "paper", key="model")
+    field_model: str = _entry(
+        "field", _choice(FIELD_MODELS),
+        '"paper": formula (7.1) | "ellipsoid": the exact normal field (gradnav.earth)',
+        "paper", key="model")
     U: NDArray[np.float64] | None = _entry(
         "field", _array((3, 3), _anomaly), "3x3, s^-2, only when known: a map", None)
     anomaly_sigma: float = _entry(
         "field", _number(within=(-1e-30, 1e-6)),
         "s^-2, 1 sigma of an off-diagonal entry of U not known (or of the map's error)",
+        0.0)
+    deflection_sigma_arcsec: float = _entry(
+        "field", _number(within=(-1e-30, 3600.0)),
+        "arcsec, 1 sigma of each component of the deflection of the vertical not known",
         0.0)
     arms_m: NDArray[np.float64] = _entry("sensors", _array((3,), _positive_arms),
                                          "rho*, 3 values, m")
@@ -191,8 +197,8 @@ class NavConfig:
 
     @property
     def t_normal(self) -> NDArray[np.float64]:
-        """The navigator's normal tensor T_J° (7.1), ENU, s^-2."""
-        return normal_tensor_71(self.latitude, self.height_m, self.ellipsoid)
+        """The navigator's normal tensor T_J° (:attr:`field_model`), ENU, s^-2."""
+        return normal_tensor(self.latitude, self.height_m, self.field_model, self.ellipsoid)
 
     @property
     def t_j(self) -> NDArray[np.float64]:

@@ -23,6 +23,7 @@ from gradnav import __version__
 from gradnav.attitude import ARCSEC
 from gradnav.bus import frames
 from gradnav.estimation.navconfig import NavConfig, phases_for
+from gradnav.model.errormodels import Calibration
 from gradnav.record import RunRecord
 from testbed.world import motions, scenario, sensor_models
 from testbed.world.field import Field, make_field, random_anomaly
@@ -153,6 +154,66 @@ def _compass_hint(p: dict[str, Any], mat_je0: NDArray) -> NDArray[np.float64] | 
         return None
     turn = Rotation.from_euler("z", p["hint_heading_error_deg"][0], degrees=True)
     return turn.as_matrix() @ mat_je0
+
+
+def priors(p: dict[str, Any], fld: Field) -> dict[str, Any]:
+    """What a user knows of what the world hides: nav.toml's priors (issue 19).
+
+    A user without a gradient map knows the size of the anomalies of the region, not
+    their values; one who reads a datasheet knows the size of the sensor errors, not
+    the draws. So for what the world draws, the prior is the distribution's 1 sigma;
+    for what it fixes, the size of the fixed value:
+
+    - the field: the world's normal field model (both are in :data:`gradnav.earth.MODELS`);
+    - a hidden anomaly (``anomaly_known = no``): ``anomaly_sigma`` is the sigma of an
+      entry drawn uniformly in ``±anomaly_max`` (``anomaly_max / sqrt 3``), or for a
+      fixed U the sigma of the isotropic model of its size (``|U|_F / sqrt 10``: an
+      isotropic trace-0 U has ``E |U|_F^2 = 10 sigma^2``,
+      :func:`gradnav.estimation.sigma.anomaly_triu_cov`), and the two extra unknowns
+      that absorb its constant share of the invariants (the paper's remedy);
+    - the deflection of the vertical: ``deflection_sigma_arcsec``, the RMS of the
+      scenario's two components;
+    - the ``calibration`` error model's budget: ``budget_scale``, the largest ratio of
+      the world's sensor errors to the model's own budget
+      (:attr:`gradnav.model.errormodels.Calibration.BUDGET`), per coefficient block.
+
+    Returns
+    -------
+    dict
+        NavConfig fields.
+    """
+    out: dict[str, Any] = {"field_model": p["field_model"]}
+    if p["anomaly_known"] != "yes":
+        if p["anomaly_max"] > 0:
+            sigma = p["anomaly_max"] / np.sqrt(3.0)
+        else:
+            sigma = float(np.linalg.norm(fld.U)) / np.sqrt(10.0)
+        if sigma > 0:
+            out.update(anomaly_sigma=float(sigma), extra_unknowns=True)
+    defl = np.asarray(p["deflection_arcsec"], dtype=float)
+    if np.any(defl != 0):
+        out["deflection_sigma_arcsec"] = float(np.sqrt(np.mean(defl**2)))
+    if p["error_model"] == "calibration":
+        scale = calibration_budget_scale(p)
+        if scale > 0:
+            out["budget_scale"] = scale
+    return out
+
+
+def calibration_budget_scale(p: dict[str, Any], arms: float = 1.0) -> float:
+    """The ``calibration`` model's ``budget_scale`` that covers a scenario's sensor errors.
+
+    Per block, the 1 sigma the world's draws give a coefficient at ``arms`` m: the bias
+    difference of two uniform ``±bias_max`` biases (``bias_max sqrt(2/3)``), the
+    difference of two newtonmeters' scale factors or misalignments (G: their std times
+    sqrt 2) and one newtonmeter's own (H); the largest ratio to
+    :attr:`~gradnav.model.errormodels.Calibration.BUDGET` (0: no such errors).
+    """
+    budget = Calibration.BUDGET
+    own = max(p["scale_factor_std"], p["misalignment_std_rad"])
+    ratios = (p["bias_max"] * np.sqrt(2.0 / 3.0) / arms / budget["beta"],
+              own * np.sqrt(2.0) / arms / budget["G"], own / arms / budget["H"])
+    return float(max(ratios))
 
 
 def initial_attitude(sc: scenario.Scenario) -> NDArray[np.float64]:
@@ -350,7 +411,7 @@ class Prepared:
             sample_step_s=float(p["sample_step"]),
             t0_s=float(t[0]), omega0=np.asarray(omega0) + self.d_omega0,
             error_model=p["error_model"], hint_mat_je=_compass_hint(p, mat_je0),
-            **phases_for(float(t[-1] - t[0])),
+            **phases_for(float(t[-1] - t[0])), **priors(p, fld),
         ).to_dict()
 
     def record(self, readings: NDArray[np.float64], saturated: NDArray[np.bool_],
