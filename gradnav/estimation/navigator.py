@@ -63,6 +63,7 @@ from gradnav.estimation.methods import (
 )
 from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.noise import walk_step_factor
+from gradnav.estimation.sigma import attitude_error_enu, attitude_nees
 from gradnav.exceptions import ConfigError, EstimationRefused, InputError
 from gradnav.model.errormodels import ErrorModel
 from gradnav.model.quadrature import Bridge, OnlineIntegrator, bridge, bridge_nodes, half_width
@@ -125,7 +126,10 @@ class NavResult:
             :meth:`~gradnav.model.errormodels.ErrorModel.errors` (``rho_m`` (3,) m, or ``bias``
             (4, 3) m/s^2 as differences to newtonmeter 0, ...) and their largest absolute
             value ``coefficient_max_error``, ``vertical_arcsec``, ``azimuth_arcmin`` at
-            the last sample; for the paper method also the RMS of the single-epoch errors.
+            the last sample, the error rotation ``attitude_error_enu`` (3,) rad and, where
+            the method reports its covariance, its NEES (``nees``, ``nees_vertical``,
+            ``nees_azimuth``: :func:`gradnav.estimation.sigma.attitude_nees`); for the
+            paper method also the RMS of the single-epoch errors.
         """
         out = {}
         mat_true = np.asarray(truth["mat_je"])
@@ -139,6 +143,9 @@ class NavResult:
             c_end = mat_true[self.n_samples - 1]
             e["vertical_arcsec"] = float(vertical_error_arcsec(m.mat_je, c_end))
             e["azimuth_arcmin"] = float(azimuth_error_arcmin(m.mat_je, c_end))
+            e["attitude_error_enu"] = attitude_error_enu(m.mat_je, c_end)
+            if m.sigma is not None and "attitude_cov_enu" in m.sigma:
+                e.update(attitude_nees(e["attitude_error_enu"], m.sigma["attitude_cov_enu"]))
             if len(m.epoch_t):
                 idx = np.rint((m.epoch_t - self.t0) / self.h).astype(int)
                 e["single_epoch_vertical_rms_arcsec"] = float(np.sqrt(np.mean(

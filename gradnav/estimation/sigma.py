@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from gradnav.attitude import ARCMIN, ARCSEC
 from gradnav.exceptions import IllConditionedError
@@ -105,9 +106,51 @@ def residual_tensor_map(t_c: NDArray, norm: float) -> NDArray[np.float64]:
 
 
 def attitude_sigma(cov_j: NDArray) -> dict[str, float]:
-    """``vertical_arcsec`` and ``azimuth_arcmin`` from the error rotation's cov in ENU."""
+    """``vertical_arcsec`` and ``azimuth_arcmin`` from the error rotation's cov in ENU.
+
+    Also ``attitude_cov_enu``, the covariance (3, 3) itself, rad^2: what
+    :func:`attitude_nees` weighs the error with.
+    """
     return {"vertical_arcsec": float(np.sqrt(max(cov_j[0, 0] + cov_j[1, 1], 0.0)) / ARCSEC),
-            "azimuth_arcmin": float(np.sqrt(max(cov_j[2, 2], 0.0)) / ARCMIN)}
+            "azimuth_arcmin": float(np.sqrt(max(cov_j[2, 2], 0.0)) / ARCMIN),
+            "attitude_cov_enu": np.array(cov_j, dtype=float)}
+
+
+def attitude_error_enu(mat_est: NDArray, mat_true: NDArray) -> NDArray[np.float64]:
+    """The error rotation ``C_est C_true'`` as a rotation vector in ENU (3,), rad.
+
+    Its east and north components are the tilt (:func:`gradnav.attitude.vertical_error_arcsec`
+    is their length, to second order), its up component minus the azimuth error.
+    """
+    d = np.asarray(mat_est, dtype=float) @ np.asarray(mat_true, dtype=float).T
+    return Rotation.from_matrix(d).as_rotvec()
+
+
+def attitude_nees(error_enu: NDArray, cov_enu: NDArray) -> dict[str, float]:
+    """Normalized estimation error squared of an attitude error against its covariance.
+
+    ``nees = e' P^-1 e`` (chi-square with 3 degrees of freedom where the covariance is
+    honest), ``nees_vertical`` of the tilt alone (east, north: 2 degrees) and
+    ``nees_azimuth`` of the rotation about up (1 degree). Infinite where the
+    covariance is singular on the error (an attitude nothing vouches for is not
+    covered by a zero sigma); NaN where it is not finite (nothing was vouched).
+    """
+    e = np.asarray(error_enu, dtype=float)
+    p = np.asarray(cov_enu, dtype=float)
+    out = {}
+    for key, idx in (("nees", [0, 1, 2]), ("nees_vertical", [0, 1]), ("nees_azimuth", [2])):
+        sub, ee = p[np.ix_(idx, idx)], e[idx]
+        if not np.all(np.isfinite(sub)):
+            out[key] = float("nan")
+            continue
+        ev, vec = np.linalg.eigh(0.5 * (sub + sub.T))
+        proj = vec.T @ ee
+        pos = ev > 1e-300
+        val = float(np.sum(proj[pos] ** 2 / ev[pos]))
+        if np.any(np.abs(proj[~pos]) > 0):
+            val = float("inf")
+        out[key] = val
+    return out
 
 
 def anomaly_triu_cov(sigma: float) -> NDArray[np.float64]:

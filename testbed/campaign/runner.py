@@ -20,10 +20,17 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from gradnav import __version__
+from gradnav.attitude import azimuth_error_arcmin, vertical_error_arcsec
 from gradnav.estimation.methods import primary
 from gradnav.estimation.papertable import CASE_BY_NAME, evaluate
+from gradnav.estimation.sigma import attitude_error_enu, attitude_nees
 from gradnav.exceptions import InputError
+from gradnav.live.online import OnlineNavigator
+from gradnav.record import RunRecord
+from gradnav.solution import NavStatus
 from testbed.campaign.grid import Campaign, CampaignError, Job, overrides_for, uuid_of
 from testbed.campaign.store import (
     finished,
@@ -95,7 +102,8 @@ def execute(scenario: str, seed: int, duration: float | None, values: dict[str, 
                 run = run_hil(path, seed=seed, duration=duration, directory=tmp,
                               overrides=overrides_for(path, values) or None, traffic_log=False,
                               dut="none")
-            row.update(row_of(run.estimate))
+                row.update(row_of(run.estimate))
+                row.update(online_row(RunRecord.from_dir(Path(tmp) / "run")))
             row["duration_s"] = float(run.meta["duration_s"])
     except InputError as exc:  # the run's own refusal: recorded, the campaign goes on
         row.update(status="failed", error=_one_line(exc))
@@ -104,6 +112,47 @@ def execute(scenario: str, seed: int, duration: float | None, values: dict[str, 
         row.update(status="failed", error=f"{type(exc).__name__}: {_one_line(exc)} "
                    f"({Path(where.filename).name}:{where.lineno})")
     row["wall_time_s"] = time.monotonic() - t0
+    return row
+
+
+ONLINE = "online"
+"""The method name of the online navigator's columns (:func:`online_row`)."""
+
+
+def online_row(rec: RunRecord) -> dict[str, Any]:
+    """The online navigator's answer at the end of a record: its columns of a row.
+
+    The readings are replayed through :class:`gradnav.live.online.OnlineNavigator` (the
+    code of the live device under test, ``gradnav navigate``; a saturated sample is a
+    missing one, as the receiver hands it over), and its last answer scored against the
+    truth like a batch method's (``online.vertical_arcsec``, ``online.sigma.*``,
+    ``online.nees*``; ``online.refused`` when it ends without an attitude). The bus's
+    injected faults are not replayed.
+    """
+    cfg = rec.nav_config()
+    nav = OnlineNavigator(cfg)
+    bad = np.any(rec.saturated, axis=(1, 2))
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], bad, [False]]).astype(int)))
+    pos = 0
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if a > pos:
+            nav.push_many(rec.t[pos:a], rec.specific_force[pos:a])
+        nav.push_gap(int(b - a), "saturated")
+        pos = int(b)
+    if pos < len(rec.t):
+        nav.push_many(rec.t[pos:], rec.specific_force[pos:])
+    sol = nav.finish()
+    if sol.status in (NavStatus.FAULT, NavStatus.INITIALISING):
+        return {f"{ONLINE}.refused": nav.fault or f"no attitude ({sol.status.name})"}
+    mat_true = np.asarray(rec.truth["mat_je"])[sol.sample]
+    sig = nav.sigma()
+    err = attitude_error_enu(nav.mat_je, mat_true)
+    row = {f"{ONLINE}.vertical_arcsec": float(vertical_error_arcsec(nav.mat_je, mat_true)),
+           f"{ONLINE}.azimuth_arcmin": float(abs(azimuth_error_arcmin(nav.mat_je, mat_true))),
+           f"{ONLINE}.sigma.vertical_arcsec": sig["vertical_arcsec"],
+           f"{ONLINE}.sigma.azimuth_arcmin": sig["azimuth_arcmin"]}
+    row.update({f"{ONLINE}.{k}": v for k, v in attitude_nees(err, sig["attitude_cov_enu"])
+                .items()})
     return row
 
 

@@ -36,6 +36,12 @@ HEALTH_COLUMNS = ("received", "used", "rejected_total", "crc_failures", "missing
 #: The estimate JSON's sigma names -> the error columns they are the sigma of.
 SIGMA_KEYS = {"rho_m": "coefficients", "bias": "coefficients", "coefficients": "coefficients"}
 
+#: Per-method NEES columns (``<method>.<name>``: :func:`gradnav.estimation.sigma.attitude_nees`).
+NEES_COLUMNS = ("nees", "nees_vertical", "nees_azimuth")
+
+#: Sigma entries that are not the sigma of one quantity (no ``<method>.sigma.*`` column).
+NOT_SIGMA = ("attitude_cov_enu", "anomaly", "anomaly_sigma", "budget_scale_needed")
+
 
 SPEC_FILE = "campaign.json"
 
@@ -90,8 +96,13 @@ def row_of(estimate: dict[str, Any]) -> dict[str, Any]:
         row[f"{name}.delta_omega0"] = float(np.abs(err["delta_omega0"]).max())
         row[f"{name}.coefficients"] = (float(np.abs(coef).max()) if coef is not None
                                        else float("nan"))
+        for key in NEES_COLUMNS:
+            if key in err:
+                row[f"{name}.{key}"] = float(err[key])
         sigma = estimate["methods"].get(name, {}).get("sigma") or {}
         for key, value in sigma.items():
+            if key in NOT_SIGMA:
+                continue
             # numbers only: a list of poorly observed combinations is not a sigma
             try:
                 v = np.abs(np.asarray(value, dtype=float))

@@ -15,7 +15,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "campaign-report", help="median, 95th percentile and worst of a campaign's errors",
         description="Summarize the runs stored by `testbed campaign --out DIR`: median, "
         "95th percentile and worst of every error of every method, error/sigma, "
-        "histograms and errors against each varied parameter (PNG files in DIR).")
+        "histograms and errors against each varied parameter (PNG files in DIR), and how "
+        "honest each method's sigma is: the share of runs within 1, 2 and 3 sigma and a "
+        "chi-square test of the NEES (3 degrees of freedom a run).")
     p.add_argument("directory", type=Path, metavar="DIR")
     p.add_argument("--json", type=Path, metavar="FILE", help="write the summary here")
     p.set_defaults(func=run)
@@ -33,13 +35,18 @@ def report(directory: Path, console, json_path: Path | None = None) -> list[dict
     n_ok = int((df["status"] == "ok").sum())
     summary.format_summary(rows, console, f"{Path(spec['scenario']).name}: {n_ok} runs ok, "
                             f"{len(df) - n_ok} failed")
+    cover = summary.coverage(df)
+    if cover:
+        summary.format_coverage(cover, console, f"{Path(spec['scenario']).name}: how honest "
+                                "σ is (coverage, NEES)")
     for reason, count in df.loc[df["status"] != "ok", "error"].value_counts().items():
         console.print(f"failed ×{count}: {reason}", markup=False)
     plots = summary.write_plots(df, directory, spec)
     if plots:
         console.print(f"plots: {', '.join(str(p) for p in plots)}")
     if json_path is not None:
-        json_path.write_text(json.dumps({"spec": spec, "summary": rows}, indent=2) + "\n")
+        json_path.write_text(json.dumps({"spec": spec, "summary": rows, "coverage": cover},
+                                        indent=2) + "\n")
     return rows
 
 
