@@ -166,7 +166,7 @@ def make_epochs(cfg: NavConfig, model: ErrorModel, f: NDArray, y: NDArray,
 
 def method_sigma(cfg: NavConfig, model: ErrorModel, theta: NDArray, cov_th: NDArray,
                  mat_ref: NDArray, cov_body: NDArray, t_ref: float, t_end: float,
-                 hidden_u: bool = True) -> dict:
+                 hidden_u: bool = True, t_anomaly: float | None = None) -> dict:
     """The JSON ``sigma`` of an estimate whose attitude is ``C(t_end) = F C* Psi``.
 
     Parameters
@@ -184,12 +184,20 @@ def method_sigma(cfg: NavConfig, model: ErrorModel, theta: NDArray, cov_th: NDAr
     hidden_u : bool
         Add the turn of T_J's eigenframe by an anomaly of ``anomaly_sigma`` when U is
         not known (False where the method estimated U itself).
+    t_anomaly : float, optional
+        When the matched tensors are, on average, s (default ``t_ref``). A hidden U is
+        fixed in J, so it turns the attitude matched at time t about J(t)'s axes: the
+        attitude propagated to ``t_end`` carries that turn rotated by the Earth's turn
+        of J since then (over a 60 s record 15' of J turn 4 deg of azimuth error by
+        70" toward the east, which the vertical's covariance must say).
     """
     f_end = earth_increment(np.array([t_end]), t_ref, cfg.earth_rate)[0]
     a = f_end @ mat_ref  # body axes at t_ref to ENU at t_end
     cov_j = a @ cov_body @ a.T
     if hidden_u and cfg.U is None and cfg.anomaly_sigma > 0:
-        cov_j = cov_j + f_end @ anomaly_rotation_cov(cfg.t_j, cfg.anomaly_sigma) @ f_end.T
+        t_u = t_ref if t_anomaly is None else t_anomaly
+        f_u = earth_increment(np.array([t_end]), t_u, cfg.earth_rate)[0]
+        cov_j = cov_j + f_u @ anomaly_rotation_cov(cfg.t_j, cfg.anomaly_sigma) @ f_u.T
     m = model.n_params
     out: dict = attitude_sigma(cov_j)
     out["delta_omega0"] = np.sqrt(np.maximum(np.diag(cov_th)[:3], 0.0))
@@ -321,7 +329,7 @@ class MethodContext:
         return float(sigma), tensor_noise_covariance(arms, sigma), q
 
     def sigma(self, theta: NDArray, cov_th: NDArray, mat_ref: NDArray, cov_body: NDArray,
-              t_ref: float, hidden_u: bool = True) -> dict:
+              t_ref: float, hidden_u: bool = True, t_anomaly: float | None = None) -> dict:
         """The JSON ``sigma`` of an estimate (module :mod:`gradnav.estimation.sigma`).
 
         Parameters
@@ -335,9 +343,14 @@ class MethodContext:
         hidden_u : bool
             Add the turn of T_J's eigenframe by an anomaly of ``anomaly_sigma`` when U is
             not known (False where the method estimated U itself).
+        t_anomaly : float, optional
+            When the matched tensors are on average (:func:`method_sigma`); default the
+            middle of the record.
         """
+        t_end = self.cfg.t0_s + (self.n - 1) * self.h
+        t_u = 0.5 * (self.cfg.t0_s + t_end) if t_anomaly is None else t_anomaly
         return method_sigma(self.cfg, self.model, theta, cov_th, mat_ref, cov_body, t_ref,
-                            self.cfg.t0_s + (self.n - 1) * self.h, hidden_u)
+                            t_end, hidden_u, t_u)
 
     def end_axes(self, mat_ref: NDArray, t_ref: float) -> NDArray[np.float64]:
         """Body axes at ``t_ref`` (C* = ``mat_ref``) to ENU at the last sample, (3, 3)."""
@@ -591,7 +604,8 @@ class Paper(Method):
         dt6 = tensor_jacobian6(prob, ep_avg, w_c)
         cov_b = averaged_eigen_cov(np.swapaxes(vec, -1, -2), lam.mean(axis=0), psi @ vec,
                                    dt6, cov_th, sigma6, q * cx.epoch_every, q * i_star)
-        return cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_avg.t[0]))
+        return cx.sigma(match.theta, cov_th, c_star, cov_b, float(ep_avg.t[0]),
+                        t_anomaly=float(np.mean(ep_avg.t)))
 
 
 class WholeRecord(Method):

@@ -929,7 +929,8 @@ class OnlineNavigator:
         cov_th[:nc, :nc] = cov[:nc, :nc]
         t_end = self.cfg.t0_s + self._k * self.h
         sig = method_sigma(self.cfg, self.model, self._theta, cov_th, self._mat,
-                           cov[nc:nc + 3, nc:nc + 3], self.cfg.t0_s, t_end, self._hidden_u)
+                           cov[nc:nc + 3, nc:nc + 3], self.cfg.t0_s, t_end, self._hidden_u,
+                           0.5 * (self.cfg.t0_s + t_end))
         if len(self._u):
             sig["anomaly"] = self._u.tolist()
             sig["anomaly_sigma"] = np.sqrt(np.diag(cov)[nc + 3:]).tolist()
