@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``gradnav estimate``; 0 on success (bad input raises InputError: exit 2)."""
     # start-up: imported when the command runs, not when the parser is built
     from gradnav.estimation.navconfig import load
-    from gradnav.estimation.navigator import Navigator, feed_events
+    from gradnav.estimation.navigator import AllRefused, Navigator, feed_events
     from gradnav.record import READINGS, TRUTH
 
     source = _source(args)
@@ -115,7 +115,15 @@ def run(args: argparse.Namespace) -> int:
                 raise LogError(f"{args.log}: {why}")
         else:
             _run_bus(args, rx, nav)
-    res = nav.result()
+    try:
+        res = nav.result()
+    except AllRefused as exc:  # the JSON still says why, method by method
+        if args.json is not None:
+            out = nav.refusal(exc)
+            if rx is not None:
+                out["receiver"] = rx.stats.to_dict()
+            args.json.write_text(json.dumps(out, indent=2) + "\n")
+        raise
     if rx is not None:
         res.add_receiver(rx.stats.to_dict())
     if partial:

@@ -63,15 +63,15 @@ from gradnav.estimation.methods import (
 )
 from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.noise import walk_step_factor
-from gradnav.estimation.sigma import attitude_error_enu, attitude_nees
+from gradnav.estimation.sigma import UnexcitedError, attitude_error_enu, attitude_nees
 from gradnav.exceptions import ConfigError, EstimationRefused, InputError
 from gradnav.model.errormodels import ErrorModel
 from gradnav.model.quadrature import Bridge, OnlineIntegrator, bridge, bridge_nodes, half_width
 from gradnav.model.tensor import check_readings, differences, vee
 from gradnav.samples import Gap, Status
 
-__all__ = ["FROZEN_RUN", "METHODS", "MethodResult", "NavResult", "Navigator", "estimate",
-           "feed_events"]
+__all__ = ["FROZEN_RUN", "METHODS", "AllRefused", "MethodResult", "NavResult", "Navigator",
+           "estimate", "feed_events"]
 
 
 @dataclass
@@ -260,6 +260,53 @@ class NavResult:
                 for name, e in self.errors(truth).items()
             }
         return d
+
+
+class AllRefused(EstimationRefused):
+    """Every method refused: the message leads with the cause that says what to do.
+
+    The refusals are ranked (:meth:`lead`): one that names the calibration the data need
+    (an :class:`~gradnav.estimation.sigma.UnexcitedError` with ``budget_scale_needed``:
+    hull_waves' whole-record fit) before one that only names the unexcited combinations
+    (the paper's segments, solved without the budget), before any other; among equals,
+    the highest-ranked method's (:attr:`gradnav.estimation.methods.Method.rank`). A
+    method that refused because what it starts from did is never the lead: its reason
+    repeats the other's.
+
+    Attributes
+    ----------
+    reasons : dict of str
+        Every method's one-line reason, in the navigator's order (the JSON's
+        ``refused``).
+    causes : dict of EstimationRefused
+        The methods' own refusals (not those inherited from a required method).
+    lead : str
+        The method whose reason the message leads with.
+    """
+
+    def __init__(self, reasons: dict[str, str], causes: dict[str, EstimationRefused],
+                 first: EstimationRefused | None = None) -> None:
+        self.reasons, self.causes = dict(reasons), dict(causes)
+        self.lead = self.rank(causes)[0] if causes else next(iter(reasons), "")
+        head = reasons.get(self.lead) or (str(first) if first is not None else "no method")
+        others = [n for n in reasons if n != self.lead]
+        tail = (f" (every method refused; also {', '.join(others)}: see the JSON's "
+                "refused)") if others else ""
+        super().__init__(f"[{self.lead}] {head}{tail}" if self.lead else head + tail)
+
+    @staticmethod
+    def rank(causes: dict[str, EstimationRefused]) -> list[str]:
+        """The methods by how useful their refusal is to the user, most useful first."""
+        def key(name: str) -> tuple:
+            exc = causes[name]
+            named = isinstance(exc, UnexcitedError)
+            actionable = named and exc.budget_scale_needed is not None
+            try:
+                rank = METHODS.get(name).rank
+            except InputError:
+                rank = 0
+            return (not actionable, not named, -rank)
+        return sorted(causes, key=key)
 
 
 FROZEN_RUN = 10
@@ -571,13 +618,36 @@ class Navigator:
         Raises
         ------
         EstimationRefused
-            If the record is too short for anything, or every method refused (the reason
-            of the first); a method that refuses while another estimates is listed in
-            :attr:`NavResult.refused`.
+            If the record is too short for anything; :class:`AllRefused` if every method
+            refused (each one's reason, the most useful first); a method that refuses
+            while another estimates is listed in :attr:`NavResult.refused`.
         """
         nav = copy.deepcopy(self)
         nav._advance(closing=True)
         return nav._result(self._n)
+
+    def refusal(self, exc: AllRefused) -> dict:
+        """The JSON of a record every method refused (``gradnav estimate --json``).
+
+        ``method`` None, ``refused`` every method's reason, ``lead`` the one the message
+        leads with, ``refusals`` per method its kind and, for an unexcited combination,
+        ``budget_scale_needed`` and the ``combinations``, and the navigator's
+        ``health``; no attitude.
+        """
+        nav = copy.deepcopy(self)
+        nav._advance(closing=True)
+        f, y = nav._arrays()
+        detail = {}
+        for name, cause in exc.causes.items():
+            d: dict = {"kind": type(cause).__name__, "reason": exc.reasons[name]}
+            if isinstance(cause, UnexcitedError):
+                d["budget_scale_needed"] = cause.budget_scale_needed
+                d["combinations"] = cause.combinations
+            detail[name] = d
+        return {"t_s": self.cfg.t0_s + (len(f) - 1) * self.h, "n_samples": len(f),
+                "method": None, "error_model": self.model.name, "message": str(exc),
+                "lead": exc.lead, "refused": dict(exc.reasons), "refusals": detail,
+                "health": nav._health(len(f), self._n, y), "methods": {}}
 
     def _result(self, n_timeline: int) -> NavResult:
         s = half_width(self.cfg.quadrature_order)
@@ -590,6 +660,7 @@ class Navigator:
         ctx = MethodContext(self.cfg, self.problem, f, y, self.fixed_theta,
                             present=present, bridges=list(self.bridges))
         why: dict[str, str] = {}
+        causes: dict[str, EstimationRefused] = {}  # each method's own refusal
         first_error: EstimationRefused | None = None
         for name, method in self._runners.items():  # dependency order
             # One method's refusal (its system ill-conditioned or in a wrong minimum, or
@@ -603,10 +674,12 @@ class Navigator:
                 ctx.results[name] = method.estimate(ctx)
             except EstimationRefused as exc:
                 why[name] = str(exc).splitlines()[0]
+                causes[name] = exc
                 first_error = first_error or exc
         out = {name: ctx.results[name] for name in self.methods if name in ctx.results}
         if not out:
-            raise first_error
+            raise AllRefused({name: why[name] for name in self.methods if name in why},
+                             causes, first_error)
         refused = {name: why[name] for name in self.methods if name in why}
         health = self._health(n, n_timeline, y)
         return NavResult(self.cfg.t0_s + (n - 1) * self.h, n, out, health, primary(out),

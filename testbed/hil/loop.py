@@ -50,7 +50,7 @@ from gradnav.bus.navframes import NavDecoder
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
 from gradnav.bus.receiver import BusReader, Receiver
 from gradnav.estimation.navconfig import load as load_config
-from gradnav.estimation.navigator import Navigator, feed_events
+from gradnav.estimation.navigator import AllRefused, Navigator, feed_events
 from gradnav.exceptions import BusError, EstimationRefused, GradnavError, InputError
 from gradnav.live.navigate import DEFAULT_RATE_HZ, BusNavigator, single_threaded_blas
 from gradnav.record import NAV, TRUTH, read_npz, read_truth
@@ -468,6 +468,9 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
                     res = nav.result()
                 except EstimationRefused as exc:  # the live score is kept: raised later
                     live.refused = exc
+                    if isinstance(exc, AllRefused):  # estimate.json still says why
+                        (out / "estimate.json").write_text(
+                            json.dumps(nav.refusal(exc), indent=2) + "\n")
                     nav = None
     finally:
         for b in buses:
