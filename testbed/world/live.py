@@ -65,6 +65,7 @@ class LiveWorld:
         self._traj: truth.Trajectory | None = None
         self._gen = None
         self._noise = None
+        self._drift = None
         self._pending = False
         self._iterated = False
 
@@ -101,6 +102,7 @@ class LiveWorld:
         run = self.run
         self._gen = run.law.samples(run.world)
         self._noise = sensor_models.rng(run.seed, sensor_models.STREAM_NOISE)
+        self._drift = run.drift_state()
         self._pending = self._pull()
 
     def nav(self) -> dict[str, Any]:
@@ -117,7 +119,7 @@ class LiveWorld:
         except StopIteration as stop:
             self._traj = stop.value
             return False
-        f, sat = run.measure(ideal[None], self._noise)
+        f, sat = run.measure(ideal[None], self._noise, self._drift)
         self._readings[k], self._saturated[k] = f[0], sat[0]
         # The generator is suspended at sample k: data holds its state.
         qb = world.ball_qpos

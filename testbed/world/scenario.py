@@ -34,8 +34,14 @@ name                              kind   meaning (default)
 ``scale_factor_std``              num    per-axis scale errors, N(0, std^2) (0)
 ``misalignment_std_rad``          num    per-sensor small rotations, rad (0)
 ``noise_std``                     num    white noise per component, m/s^2 (0)
+``bias_instability``              num    bias instability B (flicker), m/s^2 (0)
+``bias_random_walk``              num    bias random walk K, m/s^2/sqrt(s) (0)
 ``quantization``                  num    reading LSB, m/s^2 (0: none)
 ``saturation``                    num    reading range ±this, m/s^2 (0: none)
+``instrument``                    text   an instrument file (:mod:`testbed.world.instrument`),
+                                         relative to this file: its newtonmeter set
+                                         replaces the sensor errors above and
+                                         ``arm_error_m`` (none: drawn from the seed)
 ``omega0_error_range``            num    |delta omega0_i| uniform in [lo, hi], random sign
 ``error_model``                   text   what the navigator estimates: a registered
                                          error model (``arm_lengths``, ``biases``, ...)
@@ -76,6 +82,8 @@ from testbed import plugin
 from testbed.bus.faults import parse_faults
 from testbed.world.controllers import CONTROLLERS
 from testbed.world.field import MODELS as FIELD_MODELS
+from testbed.world.instrument import Instrument
+from testbed.world.instrument import resolve as instrument_file
 from testbed.world.motions import CARRIAGES, MOTIONS
 
 if TYPE_CHECKING:
@@ -110,6 +118,9 @@ _SCHEMA: dict[str, tuple[str, int | None, Any]] = {
     "scale_factor_std": ("num", 1, 0.0),
     "misalignment_std_rad": ("num", 1, 0.0),
     "noise_std": ("num", 1, 0.0),
+    "bias_instability": ("num", 1, 0.0),
+    "bias_random_walk": ("num", 1, 0.0),
+    "instrument": ("text", None, ""),
     "quantization": ("num", 1, 0.0),
     "saturation": ("num", 1, 0.0),
     "omega0_error_range": ("num", 2, [0.0, 0.0]),
@@ -123,7 +134,7 @@ _CHOICES = {
 }
 _NONNEGATIVE = (
     "anomaly_max", "bias_max", "scale_factor_std", "misalignment_std_rad", "noise_std",
-    "quantization", "saturation", "omega0_error_range",
+    "quantization", "saturation", "omega0_error_range", "bias_instability", "bias_random_walk",
 )
 
 
@@ -140,11 +151,15 @@ class Scenario:
         float arrays.
     spec : mujoco.MjSpec
         The loaded spec (the plugin configuration is filled by :meth:`compile`).
+    instrument : Instrument or None
+        The instrument file's newtonmeter set, when the scenario names one (its arms
+        already placed in ``spec``).
     """
 
     path: Path
     params: dict[str, Any]
     spec: Any = field(repr=False)
+    instrument: Instrument | None = None
 
     def __getitem__(self, name: str) -> Any:
         return self.params[name]
@@ -249,20 +264,8 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
     ScenarioError
         One line naming the file, the element and the reason.
     """
-    # start-up: mujoco is heavy, imported only where it is used
-    import mujoco
-
-
     path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f"{path}: no such scenario file")
-    plugin.load()
-    try:
-        spec = mujoco.MjSpec.from_file(str(path))
-    except Exception as exc:  # MuJoCo's parser says what and where: keep it on one line
-        why = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
-        raise ScenarioError(f"{path}: {why}") from None
-
+    spec = _read_spec(path)
     raw: dict[str, Any] = {}
     for n in spec.numerics:
         if n.name.startswith(PREFIX):
@@ -276,44 +279,72 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
             raise _fail(path, f"override {key!r}", "unknown parameter")
         kind = schema[key][0]
         raw[key] = (kind, value if kind == "text" else list(np.ravel(value)))
-
-    params: dict[str, Any] = {}
     for key in list(raw):
         if key not in schema:
             if not _declared_by_another_law(key, laws):
                 raise _fail(path, f"<custom> {PREFIX}{key}", "unknown parameter")
             del raw[key]
-    for key, (kind, count, default) in schema.items():
-        elem = f"<{'numeric' if kind == 'num' else 'text'} name=\"{PREFIX}{key}\">"
-        if key not in raw:
-            if default is None and key != "duration":
-                raise _fail(path, elem, "required but missing")
-            value = default
-        else:
-            got_kind, value = raw[key]
-            if got_kind != kind:
-                raise _fail(path, elem, f"must be a <{'numeric' if kind == 'num' else 'text'}>")
-            if kind == "num":
-                if count is not None and len(value) != count:
-                    raise _fail(path, elem, f"expected {count} values, got {len(value)}")
-                if not np.all(np.isfinite(value)):
-                    raise _fail(path, elem, "values must be finite")
-        if key in _CHOICES and value is not None and value not in _CHOICES[key]:
-            raise _fail(path, elem, f"must be one of {', '.join(_CHOICES[key])}, got {value!r}")
-        if key == "faults" and value:
-            try:
-                parse_faults(value)
-            except InputError as exc:
-                raise _fail(path, elem, str(exc)) from None
-        if key == "error_model" and value not in ERROR_MODELS:
-            raise _fail(path, elem, f"unknown error model {value!r}: registered are "
-                        f"{', '.join(ERROR_MODELS.names())}")
-        if kind == "num" and value is not None:
-            arr = np.atleast_1d(np.asarray(value, dtype=float))
-            if key in _NONNEGATIVE and np.any(arr < 0):
-                raise _fail(path, elem, "must not be negative")
-            value = float(arr[0]) if count == 1 else arr
-        params[key] = value
+    params = {key: _value(path, raw, key, spec_) for key, spec_ in schema.items()}
+    _check_params(path, params)
+    _check_model(path, spec, params)
+    return Scenario(path=path, params=params, spec=spec,
+                    instrument=_instrument(path, spec, params,
+                                           "instrument" in (overrides or {})))
+
+
+def _read_spec(path: Path):
+    """The MJCF spec of ``path`` (the plugin loaded first)."""
+    # start-up: mujoco is heavy, imported only where it is used
+    import mujoco
+
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such scenario file")
+    plugin.load()
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except Exception as exc:  # MuJoCo's parser says what and where: keep it on one line
+        why = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        raise ScenarioError(f"{path}: {why}") from None
+
+
+def _value(path: Path, raw: dict[str, Any], key: str,
+           spec: tuple[str, int | None, Any]) -> Any:
+    """Parameter ``key``'s value: the file's (or an override's) checked, or its default."""
+    kind, count, default = spec
+    elem = f"<{'numeric' if kind == 'num' else 'text'} name=\"{PREFIX}{key}\">"
+    if key not in raw:
+        if default is None and key != "duration":
+            raise _fail(path, elem, "required but missing")
+        value = default
+    else:
+        got_kind, value = raw[key]
+        if got_kind != kind:
+            raise _fail(path, elem, f"must be a <{'numeric' if kind == 'num' else 'text'}>")
+        if kind == "num":
+            if count is not None and len(value) != count:
+                raise _fail(path, elem, f"expected {count} values, got {len(value)}")
+            if not np.all(np.isfinite(value)):
+                raise _fail(path, elem, "values must be finite")
+    if key in _CHOICES and value is not None and value not in _CHOICES[key]:
+        raise _fail(path, elem, f"must be one of {', '.join(_CHOICES[key])}, got {value!r}")
+    if key == "faults" and value:
+        try:
+            parse_faults(value)
+        except InputError as exc:
+            raise _fail(path, elem, str(exc)) from None
+    if key == "error_model" and value not in ERROR_MODELS:
+        raise _fail(path, elem, f"unknown error model {value!r}: registered are "
+                    f"{', '.join(ERROR_MODELS.names())}")
+    if kind == "num" and value is not None:
+        arr = np.atleast_1d(np.asarray(value, dtype=float))
+        if key in _NONNEGATIVE and np.any(arr < 0):
+            raise _fail(path, elem, "must not be negative")
+        value = float(arr[0]) if count == 1 else arr
+    return value
+
+
+def _check_params(path: Path, params: dict[str, Any]) -> None:
+    """The checks that involve more than one parameter, or a range."""
     if not -90.0 < params["latitude_deg"] < 90.0:
         raise _fail(path, f'<numeric name="{PREFIX}latitude_deg">',
                     f"must be in (-90, 90) degrees, got {params['latitude_deg']:g}")
@@ -329,6 +360,15 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
             path, f'<numeric name="{PREFIX}initial_euler_deg">',
             f"needs one angle per axis of initial_euler_seq {params['initial_euler_seq']!r}",
         )
+    if len(params["hint_heading_error_deg"]) > 1:
+        raise _fail(path, f'<numeric name="{PREFIX}hint_heading_error_deg">',
+                    "expected at most 1 value")
+
+
+def _check_model(path: Path, spec, params: dict[str, Any]) -> None:
+    """The MJCF's sites, sensors, plugin instance and joints."""
+    # start-up: mujoco is heavy, imported only where it is used
+    import mujoco
 
     names = [s.name for s in spec.sites]
     for site in SITES:
@@ -343,9 +383,6 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
             raise _fail(path, f'<sensor><plugin objname="{site}">', "missing gradfield sensor")
     if len([p for p in spec.plugins if p.plugin_name == plugin.PLUGIN_NAME]) != 1:
         raise _fail(path, "<extension><plugin>", f"needs exactly one {plugin.PLUGIN_NAME} instance")
-    if len(params["hint_heading_error_deg"]) > 1:
-        raise _fail(path, f'<numeric name="{PREFIX}hint_heading_error_deg">',
-                    "expected at most 1 value")
     kinds = [j.type for j in spec.joints]
     balls = kinds.count(mujoco.mjtJoint.mjJNT_BALL)
     slides = kinds.count(mujoco.mjtJoint.mjJNT_SLIDE)
@@ -357,4 +394,28 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
         raise _fail(path, "<joint>", f"carriage {params['carriage']!r} needs "
                     f"{'three slide joints (the carriage)' if moving else 'no slide joint'}, "
                     f"the model has {slides}")
-    return Scenario(path=path, params=params, spec=spec)
+
+
+def _instrument(path: Path, spec, params: dict[str, Any],
+                overridden: bool = False) -> Instrument | None:
+    """The instrument file the scenario names (None: none), its arms placed in ``spec``.
+
+    A name in the file is relative to the file's folder; one given as an override (the
+    command line's ``--instrument``, a campaign's ``--vary``) to the working directory.
+    """
+    name = params["instrument"]
+    if not name:
+        return None
+    elem = ("override 'instrument'" if overridden
+            else f'<text name="{PREFIX}instrument">')
+    file = Path(name).expanduser().resolve() if overridden else instrument_file(path, name)
+    try:
+        inst = Instrument.load(file)
+    except ScenarioError as exc:
+        raise _fail(path, elem, str(exc)) from None
+    if inst.arms is not None:
+        sites = {s.name: s for s in spec.sites}
+        base = np.asarray(sites[SITES[0]].pos, dtype=float)
+        for i, site in enumerate(SITES[1:]):
+            sites[site].pos = base + inst.arms[i] * np.eye(3)[i]
+    return inst

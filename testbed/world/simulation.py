@@ -25,7 +25,7 @@ from gradnav.bus import frames
 from gradnav.estimation.navconfig import NavConfig, phases_for
 from gradnav.model.errormodels import Calibration
 from gradnav.record import RunRecord
-from testbed.world import motions, scenario, sensor_models
+from testbed.world import instrument, motions, scenario, sensor_models
 from testbed.world.field import Field, make_field, random_anomaly
 
 #: Samples one run may hold (readings and truth are ~250 bytes a sample): ~5 GB.
@@ -324,6 +324,8 @@ class Prepared:
     arm_error: NDArray[np.float64]
     d_omega0: NDArray[np.float64]
     overrides: dict[str, Any] | None = None
+    inst: instrument.Instrument | None = None
+    drift: sensor_models.DriftState | None = None
 
     @classmethod
     def of(cls, scenario_path: str | Path, duration: float | None = None, seed: int = 0,
@@ -356,40 +358,49 @@ class Prepared:
         carriage = motions.CARRIAGES.get(p["carriage"])(p)
         world = motions.World(path, model, data, fld.earth_rate, initial_attitude(sc), t,
                               scenario.SITES, None, carriage)
+        inst = sc.instrument or instrument.drawn(p, seed, _arms(model))
         if ideal:
             errs = sensor_models.SensorErrors.none()
             arm_error = np.zeros(3)
             d_omega0 = np.zeros(3)
+            inst = instrument.Instrument(errs, inst.arms, arm_error, "<ideal>")
         else:
-            errs = sensor_models.SensorErrors.draw(
-                seed,
-                bias_max=p["bias_max"],
-                scale_factor_std=p["scale_factor_std"],
-                misalignment_std=p["misalignment_std_rad"],
-                noise_std=p["noise_std"],
-                quantization=p["quantization"],
-                saturation=p["saturation"],
-            )
-            arm_error = np.asarray(p["arm_error_m"], float)
+            errs, arm_error = inst.errors, np.asarray(inst.arm_error, float)
             lo, hi = p["omega0_error_range"]
             g = sensor_models.rng(seed, sensor_models.STREAM_OMEGA0)
             d_omega0 = g.uniform(lo, hi, 3) * g.choice([-1.0, 1.0], 3)
         return cls(path, sc, seed, ideal, t, fld, law, world, errs, arm_error, d_omega0,
-                   overrides)
+                   overrides, inst)
+
+    @property
+    def instrument(self) -> instrument.Instrument:
+        """The newtonmeter set of the run (named by the scenario, or drawn)."""
+        return self.inst
+
+    def drift_state(self) -> sensor_models.DriftState | None:
+        """The run's bias drift from sample 0, keeping its history (None: no drift)."""
+        if not self.errs.drifts:
+            return None
+        self.drift = self.errs.drift_state(self.seed, self.sample_step, keep=True)
+        return self.drift
 
     @property
     def sample_step(self) -> float:
         """h, s."""
         return float(self.sc.params["sample_step"])
 
-    def measure(self, ideal_f: NDArray[np.float64], noise: np.random.Generator | None = None
+    def measure(self, ideal_f: NDArray[np.float64], noise: np.random.Generator | None = None,
+                drift: sensor_models.DriftState | None = None
                 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """The newtonmeters' outputs for ideal readings (..., 4, 3): readings, saturated.
 
-        ``noise`` continues a noise stream sample by sample (see
-        :meth:`testbed.world.sensor_models.SensorErrors.apply`).
+        ``noise`` and ``drift`` continue a noise stream and a drift sample by sample (see
+        :meth:`testbed.world.sensor_models.SensorErrors.apply`); without them the whole
+        record is measured at once (the drift from :meth:`drift_state`).
         """
-        readings, saturated = self.errs.apply(ideal_f, self.seed, noise)
+        if drift is None and noise is None:
+            drift = self.drift_state()
+        readings, saturated = self.errs.apply(ideal_f, self.seed, noise, drift)
         if not self.ideal:
             # The newtonmeters' digital output is the bus word (48 bits, LSB from the
             # DBC), so readings.npz holds exactly what a receiver decodes.
@@ -458,6 +469,8 @@ class Prepared:
             "earth_rate": np.float64(np.linalg.norm(fld.earth_rate)),
             "noise_std": np.float64(errs.noise_std),
         }
+        if self.drift is not None:  # the biases at sample k: bias + bias_drift[k]
+            truth["bias_drift"] = self.drift.history
         nav = self.nav(omega[0], mat_je[0])
 
         meta = {
@@ -472,5 +485,6 @@ class Prepared:
             "controller": p["controller"],
             "closed_loop": world.control is not None,
             "versions": {"gradnav": __version__, "mujoco": mujoco.__version__},
+            "instrument": self.inst.to_dict() if self.inst is not None else None,
         }
         return RunRecord(t, readings, saturated, h, truth, nav, meta)
