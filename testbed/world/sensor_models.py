@@ -15,12 +15,14 @@ each of the twelve axes (:class:`DriftState`):
 
 bias instability B (m/s^2)
     flicker (1/f) noise, whose Allan deviation is flat at ``sqrt(2 ln 2 / pi) B =
-    0.664 B`` (IEEE Std 952/1293: the one-sided PSD is ``B^2 / (2 pi f)``). It is the sum
-    of :data:`FLICKER_PER_DECADE` first-order Gauss–Markov processes per decade of
-    correlation time from :data:`FLICKER_TAU_S` ``[0]`` to ``[1]``, each of variance
-    ``B^2 ln 10 / (2 pi d)`` (d per decade): their PSDs sum to ``B^2 / (2 pi f)``
-    between ``1 / (2 pi tau_max)`` and ``1 / (2 pi tau_min)``, so the Allan deviation is
-    0.664 B between about ``3 tau_min`` and ``tau_max / 3`` (it falls off outside);
+    0.664 B`` (IEEE Std 952: the two-sided PSD is ``B^2 / (2 pi f)``, the one-sided
+    ``B^2 / (pi f)``). It is the sum of :data:`FLICKER_PER_DECADE` first-order
+    Gauss–Markov processes per decade of correlation time from :data:`FLICKER_TAU_S`
+    ``[0]`` to ``[1]``, each of variance ``B^2 ln 10 / (pi d)`` (d per decade): their
+    one-sided PSDs ``4 s^2 tau / (1 + (2 pi f tau)^2)`` sum to ``B^2 / (pi f)`` between
+    ``1 / (2 pi tau_max)`` and ``1 / (2 pi tau_min)``, so the Allan deviation is 0.664 B
+    within 3 % from ~30 tau_min to ~tau_max / 3 (the sum of the processes' exact
+    Allan variances says so; it falls off outside);
 bias random walk K (m/s^2/sqrt(s), "acceleration random walk")
     a Wiener process, increments ``N(0, K^2 h)`` per sample: Allan deviation
     ``K sqrt(tau / 3)``.
@@ -40,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
 # Stream keys: fixed forever, so a seed means the same draws in every version.
@@ -49,8 +52,8 @@ STREAM_BIAS, STREAM_SCALE, STREAM_MISALIGN, STREAM_NOISE, STREAM_ANOMALY, STREAM
 STREAM_INSTABILITY, STREAM_RANDOM_WALK = 7, 8
 
 #: Correlation times spanned by the bias instability's Gauss–Markov processes, s: its
-#: Allan deviation is flat (0.664 B) from ~1 s to ~3000 s (module docstring).
-FLICKER_TAU_S = (0.3, 1e4)
+#: Allan deviation is flat (0.664 B, within 3 %) from ~3 s to ~3000 s (module docstring).
+FLICKER_TAU_S = (0.1, 1e4)
 #: Gauss–Markov processes per decade of correlation time.
 FLICKER_PER_DECADE = 3
 
@@ -92,7 +95,7 @@ class DriftState:
         h = float(sample_step)
         self.taus = flicker_taus()
         self._a = np.exp(-h / self.taus)  # (M,)
-        var = bias_instability**2 * np.log(10.0) / (2.0 * np.pi * FLICKER_PER_DECADE)
+        var = bias_instability**2 * np.log(10.0) / (np.pi * FLICKER_PER_DECADE)
         self._s = np.sqrt(var * (1.0 - self._a**2))  # each step's innovation
         self._sd = float(np.sqrt(var))
         self._k = float(bias_random_walk) * np.sqrt(h)
@@ -122,11 +125,16 @@ class DriftState:
                 self._x0 = self._x.sum(axis=1)
                 out[0] = 0.0
                 start = 1
-            x, a, s = self._x, self._a, self._s
-            for i in range(start, n):
-                x = a * x + s * z[i]
-                out[i] = x.sum(axis=1) - self._x0
-            self._x = x
+            if start < n:
+                # x_k = a x_(k-1) + s z_k for each process: lfilter's first-order recursion
+                # (the same products and sums in any split of the record into calls)
+                a, sc = self._a, self._s
+                x = np.empty((n - start, 12, m))
+                for j in range(m):
+                    x[:, :, j], _ = lfilter([sc[j]], [1.0, -a[j]], z[start:, :, j], axis=0,
+                                            zi=(a[j] * self._x[:, j])[None])
+                out[start:] = x.sum(axis=2) - self._x0
+                self._x = x[-1].copy()
         if self._gw is not None:
             steps = self._gw.normal(0.0, 1.0, (n, 12)) * self._k
             w = self._w
