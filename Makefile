@@ -13,7 +13,7 @@ STAMP  := $(VENV)/.installed
 LOCK   := constraints.txt
 REPORT ?= reports/demo-$(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: install demo test test-fast test-latest lock lint bench paper-table budget clean
+.PHONY: install demo test test-fast test-latest lock lint bench paper-table budget coverage clean
 
 install: $(STAMP)
 
@@ -89,6 +89,13 @@ paper-table: $(STAMP)
 # the dose at which the median error reaches 1" / 1' (a Dask campaign per source).
 budget: $(STAMP)
 	$(BIN)/python benchmarks/budget.py --seeds 10 --out reports/budget --json reports/budget.json
+
+# How honest sigma is: 100 seeds of every scenario in models/ and of every case of the
+# paper's table, nav.toml as written; the share of runs within 1/2/3 sigma and the NEES
+# chi-square test per method, the online navigator included (resumable).
+coverage: $(STAMP)
+	$(BIN)/python benchmarks/coverage.py --seeds 100 --out reports/coverage \
+		--json reports/coverage.json
 
 clean:
 	rm -rf $(VENV) .venv-lock .venv-latest build *.egg-info reports

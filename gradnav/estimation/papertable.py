@@ -87,6 +87,7 @@ def evaluate(case: Case, t, specific_force, truth: dict, nav: dict) -> dict:
                   "condition_number": np.nan, "refused": why}
            for name, why in res.refused.items()}
     for name, e in res.errors(truth).items():
+        sig = res.methods[name].sigma or {}
         out[name] = {
             "dw0": float(np.abs(e["delta_omega0"]).max()),
             "coef": e["coefficient_max_error"],
@@ -94,5 +95,9 @@ def evaluate(case: Case, t, specific_force, truth: dict, nav: dict) -> dict:
             "azimuth_arcmin": float(abs(e["azimuth_arcmin"])),
             "single_azimuth_arcmin": float(e.get("single_epoch_azimuth_rms_arcmin", np.nan)),
             "condition_number": float(res.methods[name].match.condition_number),
+            # how honest the sigma is (testbed.campaign.summary.coverage)
+            "sigma_vertical_arcsec": float(sig.get("vertical_arcsec", np.nan)),
+            "sigma_azimuth_arcmin": float(sig.get("azimuth_arcmin", np.nan)),
+            **{k: float(e[k]) for k in ("nees", "nees_vertical", "nees_azimuth") if k in e},
         }
     return out

@@ -25,6 +25,7 @@ import numpy as np
 from gradnav import __version__
 from gradnav.attitude import azimuth_error_arcmin, vertical_error_arcsec
 from gradnav.estimation.methods import primary
+from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.papertable import CASE_BY_NAME, evaluate
 from gradnav.estimation.sigma import attitude_error_enu, attitude_nees
 from gradnav.exceptions import InputError
@@ -33,6 +34,7 @@ from gradnav.record import RunRecord
 from gradnav.solution import NavStatus
 from testbed.campaign.grid import Campaign, CampaignError, Job, overrides_for, uuid_of
 from testbed.campaign.store import (
+    NEES_COLUMNS,
     finished,
     open_store,
     row_of,
@@ -119,7 +121,7 @@ ONLINE = "online"
 """The method name of the online navigator's columns (:func:`online_row`)."""
 
 
-def online_row(rec: RunRecord) -> dict[str, Any]:
+def online_row(rec: RunRecord, cfg: NavConfig | None = None) -> dict[str, Any]:
     """The online navigator's answer at the end of a record: its columns of a row.
 
     The readings are replayed through :class:`gradnav.live.online.OnlineNavigator` (the
@@ -127,10 +129,10 @@ def online_row(rec: RunRecord) -> dict[str, Any]:
     missing one, as the receiver hands it over), and its last answer scored against the
     truth like a batch method's (``online.vertical_arcsec``, ``online.sigma.*``,
     ``online.nees*``; ``online.refused`` when it ends without an attitude). The bus's
-    injected faults are not replayed.
+    injected faults are not replayed. ``cfg``: what it is told (default the record's
+    nav.toml).
     """
-    cfg = rec.nav_config()
-    nav = OnlineNavigator(cfg)
+    nav = OnlineNavigator(rec.nav_config() if cfg is None else cfg)
     bad = np.any(rec.saturated, axis=(1, 2))
     edges = np.flatnonzero(np.diff(np.concatenate([[False], bad, [False]]).astype(int)))
     pos = 0
@@ -176,8 +178,19 @@ def _case_row(path: Path, seed: int, duration: float | None, values: dict[str, A
         row[f"{m}.delta_omega0"] = e["dw0"]
         row[f"{m}.coefficients"] = e["coef"]
         row[f"{m}.single_azimuth_arcmin"] = e["single_azimuth_arcmin"]
+        for k in ("vertical_arcsec", "azimuth_arcmin"):
+            if np.isfinite(e.get(f"sigma_{k}", np.nan)):
+                row[f"{m}.sigma.{k}"] = e[f"sigma_{k}"]
+        for k in NEES_COLUMNS:
+            if k in e:
+                row[f"{m}.{k}"] = e[k]
     if not ok:
         raise InputError(next(iter(res.values()))["refused"])
+    if not case.uncompensated:  # the online navigator, told the same (what it runs on)
+        cfg = sim.nav_config()
+        if case.config:
+            cfg = cfg.replace(**case.config)
+        row.update(online_row(sim, cfg))
 
     row["primary"] = primary(ok)
     return row
