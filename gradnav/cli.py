@@ -1,4 +1,4 @@
-"""``gradnav``: the navigator's command line (listen to a bus, estimate, navigate live)."""
+"""``gradnav``: the navigator's command line (listen, estimate, navigate live, calibrate)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import sys
 
 from gradnav.cliutil import build_parser, dispatch
 
-COMMANDS: tuple[str, ...] = ("listen", "estimate", "navigate", "paper_table", "dbc")
+COMMANDS: tuple[str, ...] = ("listen", "estimate", "navigate", "calibrate", "paper_table",
+                             "dbc")
 
 
 def main(argv: list[str] | None = None) -> int:

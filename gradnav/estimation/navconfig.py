@@ -110,6 +110,12 @@ def _times(v: Any) -> tuple[float, ...]:
     return tuple(float(x) for x in a)
 
 
+def _path(v: Any) -> str:
+    if not isinstance(v, str) or not v.strip():
+        raise _Bad(f"must be a file name, got {v!r}")
+    return v
+
+
 def _registered_model(v: Any) -> str:
     if not isinstance(v, str) or v not in ERROR_MODELS:
         raise _Bad(f"unknown error model {v!r}: registered are "
@@ -165,6 +171,10 @@ class NavConfig:
         "estimate", _number(positive=True),
         "the error model's a priori budget as a multiple of its own (a better-calibrated "
         "instrument: below 1)", 1.0)
+    calibration: str | None = _entry(
+        "estimate", _path,
+        "a calibration file (gradnav calibrate), relative to this file: the error model's "
+        "coefficients as measured, their covariance its prior", None)
     extra_unknowns: bool = _entry("estimate", _flag, "k2, k3 absorb an unknown anomaly",
                                   False)
     invariants_use_anomaly: bool = _entry(
@@ -213,15 +223,33 @@ class NavConfig:
     def build_error_model(self) -> ErrorModel:
         """The told error model, its budget scaled by :attr:`budget_scale`.
 
+        With :attr:`calibration`, the model wrapped in its calibration
+        (:class:`gradnav.model.errormodels.Calibrated`): ``budget_scale`` then scales the
+        calibration's covariance.
+
         Raises
         ------
         ConfigError
-            For a ``budget_scale`` on a model that has no budget to scale.
+            For a ``budget_scale`` on a model that has no budget to scale, or a
+            calibration file that is missing, malformed, or of another model or arms.
         """
+        if self.calibration is not None:
+            # start-up: circular (the calibration file's reader builds on this module)
+            from gradnav.estimation.calibrate import calibrated_model
+
+            return calibrated_model(self)
         try:
             return error_model(self.error_model, self.arms_m, self.budget_scale)
         except ValueError as exc:
             raise ConfigError(f"{self.source}: [estimate] budget_scale: {exc}") from None
+
+    def calibration_path(self) -> Path:
+        """:attr:`calibration` as a path: relative to this nav.toml's folder (if a file)."""
+        p = Path(str(self.calibration)).expanduser()
+        if p.is_absolute():
+            return p
+        src = Path(self.source)
+        return (src.parent if src.is_file() else Path.cwd()) / p
 
     @property
     def earth_rate(self) -> NDArray[np.float64]:
@@ -266,8 +294,9 @@ class NavConfig:
                 except _Bad as exc:
                     raise ConfigError(f"{where}: {exc}") from None
         cfg = cls(**values, source=source)
-        if cfg.budget_scale != 1.0:
-            cfg.build_error_model()  # refused here: a scale on a model with no budget
+        if cfg.budget_scale != 1.0 or cfg.calibration is not None:
+            cfg.build_error_model()  # refused here: a scale on a model with no budget, a
+            # calibration file that cannot be read or is of another model
         return cfg
 
     @classmethod

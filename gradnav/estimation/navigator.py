@@ -432,7 +432,9 @@ class Navigator:
                              f"sample time {float(expected[k]):.9g} s (readings out of order, "
                              "or a gap not reported)")
         start = self._grow(len(f))
-        self._fb[start:self._n] = f
+        # a calibration is applied to the readings; a frozen newtonmeter is found in the
+        # raw ones (its corrected readings move with newtonmeter 0's)
+        self._fb[start:self._n] = self.model.correct(f)
         self._pb[start:self._n] = True
         self._ok[start:self._n] = True
         self._check_frozen(start, f)

@@ -448,7 +448,8 @@ class OnlineNavigator:
             self._n += len(f)  # counted, nothing more
             return
         i = self._grow(len(f))
-        self._f[i:i + len(f)] = f
+        # a calibration is applied to the readings (the frozen check takes the raw ones)
+        self._f[i:i + len(f)] = self.model.correct(f)
         self._p[i:i + len(f)] = True
         self._ok[i:i + len(f)] = True
         self._check_frozen(self._n - len(f), f)

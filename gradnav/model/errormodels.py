@@ -120,6 +120,16 @@ class ErrorModel:
         """
         return self.q_matrices(differences(f))
 
+    def correct(self, f: ArrayLike) -> NDArray[np.float64]:
+        """Readings (n, 4, 3) m/s^2 corrected by what the model already knows.
+
+        Identity here; a calibrated model (:class:`Calibrated`) removes its calibration's
+        share of the errors, as an instrument's calibration is applied to its outputs.
+        The navigators call it on every reading they are given (after their check for a
+        frozen newtonmeter, which needs the raw readings).
+        """
+        return np.asarray(f, dtype=float)
+
     @property
     def tolerance(self) -> NDArray[np.float64]:
         """A priori size (1 sigma) of every coefficient, c units (m,): the error budget.
@@ -445,17 +455,30 @@ class Calibration(ErrorModel):
         return np.concatenate([beta, g, h], axis=1)
 
     def truth(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
-        """beta, G, H from the truth's ``rho``, ``bias``, ``scale`` and ``misalignment``."""
+        """beta, G, H from the truth's ``rho``, ``bias``, ``scale`` and ``misalignment``.
+
+        Exact, not first order: newtonmeter k reads ``a_k = M_k f_k + b_k`` with
+        ``M_k = (I + S_k) R_k'`` (:mod:`testbed.world.sensor_models`), so the true
+        difference is ``f_i - f_0 = M_i^-1 D*_i + (M_i^-1 - M_0^-1) a_0 - M_i^-1 b_i +
+        M_0^-1 b_0``, affine in the raw readings with constant coefficients: the model's
+        form, exactly, with ``beta_i = (M_i^-1 b_i - M_0^-1 b_0) / rho_i``, ``G_i = (M_0^-1
+        - M_i^-1) / rho_i`` and ``H_i = I / rho_i* - M_i^-1 / rho_i`` (to first order the
+        class docstring's). A calibration's coefficients are therefore the instrument's
+        own (at the told arms), whatever the motion: they carry from a calibration run
+        to another scenario.
+        """
         for k in ("rho", "bias", "scale", "misalignment"):
             if truth.get(k) is None:
                 raise ValueError(f"the calibration model needs the true {k}")
         rho = check_arms(truth["rho"])
         b = np.asarray(truth["bias"], dtype=float)
-        e = (np.einsum("ki,ij->kij", np.asarray(truth["scale"], dtype=float), np.eye(3))
-             - skew(np.asarray(truth["misalignment"], dtype=float)))  # (4, 3, 3)
-        beta = (b[1:] - b[0]) / rho[:, None]
-        g = (e[1:] - e[0]) / rho[:, None, None]
-        h = e[1:] / rho[:, None, None] - (1.0 / rho - 1.0 / self.arms)[:, None, None] * np.eye(3)
+        rot = _rotations(np.asarray(truth["misalignment"], dtype=float))  # R_k (4, 3, 3)
+        m = (1.0 + np.asarray(truth["scale"], dtype=float))[:, :, None] * np.swapaxes(rot, 1, 2)
+        m_inv = np.linalg.inv(m)
+        mb = np.einsum("kij,kj->ki", m_inv, b)
+        beta = (mb[1:] - mb[0]) / rho[:, None]
+        g = (m_inv[0] - m_inv[1:]) / rho[:, None, None]
+        h = np.eye(3) / self.arms[:, None, None] - m_inv[1:] / rho[:, None, None]
         return np.concatenate([beta.ravel(), g.ravel(), h.ravel()])
 
     def report(self, c: ArrayLike) -> dict[str, NDArray[np.float64]]:
@@ -488,6 +511,131 @@ class Calibration(ErrorModel):
                 + " m/s^2",
                 "max |G_i| " + " ".join(f"{v:.3e}" for v in g),
                 "max |H_i| " + " ".join(f"{v:.3e}" for v in h)]
+
+
+class Calibrated(ErrorModel):
+    """An error model whose coefficients a calibration measured: its mean and covariance.
+
+    The calibration (``gradnav calibrate``: mean ``c0`` (m,) and covariance ``P`` (m, m)
+    of the base model's coefficients) is applied to the readings (:meth:`correct`: the
+    differences lose ``sum_j Q_j c0_j``, exactly the base model's correction), and what
+    is left, ``c - c0``, is estimated in the coordinates ``z`` of ``c - c0 = L z``
+    (``P = L L'``, Cholesky), whose prior is N(0, I): each ``z_k`` is coefficient k's
+    error beyond the calibration given those before it (labels ``<name>'``). A full
+    covariance becomes the diagonal prior every fit already takes (the error budget), so
+    a combination the motion does not excite keeps the calibration's sigma, and the
+    attitude's sigma carries it.
+
+    Parameters
+    ----------
+    base : ErrorModel
+        The calibrated model (at the same told arms).
+    mean : array_like, shape (m,)
+        c0, the base model's units.
+    cov : array_like, shape (m, m)
+        P; made positive definite with a jitter of 1e-12 of its largest diagonal entry
+        where rounding left it semi-definite.
+    """
+
+    def __init__(self, base: ErrorModel, mean: ArrayLike, cov: ArrayLike) -> None:
+        super().__init__(base.arms)
+        self.base = base
+        self.name = base.name
+        self.n_params = base.n_params
+        self.scale = 1.0
+        self.symbol, self.unit, self.paper_figure = base.symbol, base.unit, base.paper_figure
+        self.error_keys = base.error_keys
+        self.mean = np.asarray(mean, dtype=float)
+        p = np.asarray(cov, dtype=float)
+        if self.mean.shape != (base.n_params,) or p.shape != (base.n_params,) * 2:
+            raise ValueError(f"a calibration of {base.name!r} needs {base.n_params} "
+                             f"coefficients and a {base.n_params}x{base.n_params} covariance, "
+                             f"got {self.mean.shape} and {p.shape}")
+        p = 0.5 * (p + p.T)
+        jitter = 1e-12 * float(np.max(np.diag(p)))
+        self.chol = np.linalg.cholesky(p + jitter * np.eye(len(p)))
+
+    @property
+    def labels(self) -> list[str]:
+        """The base model's, primed: each one's error beyond the calibration."""
+        return [f"{lab}'" for lab in self.base.labels]
+
+    def c(self, z: ArrayLike) -> NDArray[np.float64]:
+        """The base model's coefficients ``c0 + L z``."""
+        return self.mean + self.chol @ np.asarray(z, dtype=float)
+
+    def q_matrices(self, d: ArrayLike) -> NDArray[np.float64]:
+        """``sum_j Q_j L_jk`` of the base model's Q_j, (n, m, 3, 3)."""
+        return np.einsum("nmij,mk->nkij", self.base.q_matrices(d), self.chol)
+
+    def q_from_readings(self, f: ArrayLike) -> NDArray[np.float64]:
+        """``sum_j Q_j L_jk`` from the readings (n, 4, 3), (n, m, 3, 3)."""
+        return np.einsum("nmij,mk->nkij", self.base.q_from_readings(f), self.chol)
+
+    def correct(self, f: ArrayLike) -> NDArray[np.float64]:
+        """The readings with the calibration's error removed from each difference.
+
+        ``D_i <- D_i - rho_i* (sum_j Q_j(f) c0_j)[:, i]``, newtonmeter 0 unchanged: the
+        differences then divided by rho* are ``N* - sum Q_j c0_j``.
+        """
+        f = np.asarray(f, dtype=float)
+        err = np.einsum("nmij,m->nij", self.base.q_from_readings(f), self.mean)
+        out = f.copy()
+        out[:, 1:] -= np.swapaxes(err * self.arms[None, None, :], 1, 2)
+        return out
+
+    @property
+    def tolerance(self) -> NDArray[np.float64]:
+        """1 (the calibration's sigma) for every z, times :attr:`budget_scale`."""
+        return np.full(self.n_params, float(self.budget_scale))
+
+    @property
+    def budget_scaled(self) -> NDArray[np.bool_]:
+        """Every coefficient: a better calibration shrinks them all."""
+        return np.ones(self.n_params, dtype=bool)
+
+    def truth(self, truth: Mapping[str, ArrayLike]) -> NDArray[np.float64]:
+        """``L^-1 (c_true - c0)``."""
+        return np.linalg.solve(self.chol, self.base.truth(truth) - self.mean)
+
+    def report(self, c: ArrayLike) -> dict[str, NDArray[np.float64]]:
+        """The base model's report of ``c0 + L z``."""
+        return self.base.report(self.c(c))
+
+    def errors(self, c: ArrayLike, truth: Mapping[str, ArrayLike]) -> dict[str, NDArray]:
+        """The base model's errors of ``c0 + L z``."""
+        return self.base.errors(self.c(c), truth)
+
+    def coefficient_errors(self, c: ArrayLike, truth: Mapping[str, ArrayLike]) -> NDArray:
+        """The base model's, of ``c0 + L z``."""
+        return self.base.coefficient_errors(self.c(c), truth)
+
+    def sigma(self, c: ArrayLike, cov: ArrayLike) -> dict[str, NDArray[np.float64]]:
+        """The base model's sigma of ``c0 + L z`` with covariance ``L cov L'``."""
+        return self.base.sigma(self.c(c), self.chol @ np.asarray(cov) @ self.chol.T)
+
+    def effective_arms(self, c: ArrayLike) -> NDArray[np.float64]:
+        """The base model's, at ``c0 + L z`` (its arm model's rescaling)."""
+        return self.base.effective_arms(self.c(c))
+
+    def lines(self, report: Mapping[str, ArrayLike]) -> list[str]:
+        """The base model's."""
+        return self.base.lines(report)
+
+    def rows(self, estimate: Mapping, truth: Mapping, errors: Mapping) -> list[tuple]:
+        """The base model's."""
+        return self.base.rows(estimate, truth, errors)
+
+
+def _rotations(rotvec: NDArray) -> NDArray[np.float64]:
+    """exp(Phi(v)) for rotation vectors (..., 3): Rodrigues' formula, (..., 3, 3)."""
+    theta = np.linalg.norm(rotvec, axis=-1)[..., None, None]
+    k = skew(rotvec)
+    small = theta < 1e-8
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    return np.eye(3) + a * k + b * (k @ k)
 
 
 ERROR_MODELS: Registry[type[ErrorModel]] = Registry("gradnav.error_models", "error model")

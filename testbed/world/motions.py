@@ -9,6 +9,7 @@ name               motion
 =================  ==============================================================
 ``sine``           prescribed omega_i = alpha_i sin(nu_i t) (paper §7): :class:`Sine`
 ``earth_fixed``    prescribed: the body held fixed on the Earth: :class:`EarthFixed`
+``positions``      prescribed: a multi-position calibration table: :class:`Positions`
 ``dynamics``       MuJoCo integrates the body (``mj_step``): :class:`Dynamics`
 =================  ==============================================================
 
@@ -309,6 +310,31 @@ class EarthFixed(Prescribed):
     def rate(self, mat_je0, earth_rate) -> truth.Motion:
         """The constant rate C(0)' u_J."""
         return truth.ConstantMotion(mat_je0.T @ earth_rate)
+
+
+class Positions(Prescribed):
+    """A multi-position calibration table (IEEE Std 1293): the 24 positions of a cube.
+
+    Held on the Earth at each for ``dwell_s``, turned to the next in ``move_s``
+    (:class:`testbed.world.truth.PositionsMotion`), the positions cycled for as long as
+    the record lasts, from C(0) (``initial_euler_*``). Parameters: ``dwell_s`` (20 s)
+    and ``move_s`` (5 s), whole numbers of samples.
+    """
+
+    PARAMS: ClassVar[Mapping[str, ParamSpec]] = {
+        "dwell_s": ("num", 1, 20.0),
+        "move_s": ("num", 1, 5.0),
+    }
+
+    def rate(self, mat_je0, earth_rate) -> truth.Motion:
+        """The table's law from C(0)."""
+        dwell, move = float(self.params["dwell_s"]), float(self.params["move_s"])
+        if not (dwell > 0 and move > 0):
+            raise ScenarioError(f"gradnav/dwell_s and gradnav/move_s must be positive, got "
+                                f"{dwell:g} and {move:g}")
+        return truth.PositionsMotion(np.asarray(mat_je0, dtype=float),
+                                     np.asarray(earth_rate, dtype=float),
+                                     truth.cube_positions(), dwell, move)
 
 
 class Dynamics(MotionLaw):

@@ -79,6 +79,76 @@ class ConstantMotion(Motion):
         return np.zeros((len(np.atleast_1d(t)), 3))
 
 
+def cube_positions() -> NDArray[np.float64]:
+    """The 24 rotations of a cube (every body axis up or down, four headings), (24, 3, 3).
+
+    In a path from the identity on which each next one is the nearest unvisited (90 or
+    120 degrees), as a multi-position calibration visits them (IEEE Std 1293).
+    """
+    group = Rotation.create_group("O").as_matrix()
+    left = list(range(len(group)))
+    start = int(np.argmin([np.abs(g - np.eye(3)).sum() for g in group]))
+    order = [start]
+    left.remove(start)
+    while left:
+        cur = group[order[-1]]
+        angles = [Rotation.from_matrix(cur.T @ group[i]).magnitude() for i in left]
+        nxt = left[int(np.argmin(np.round(angles, 9)))]
+        order.append(nxt)
+        left.remove(nxt)
+    return np.round(group[order])
+
+
+@dataclass(frozen=True)
+class PositionsMotion(Motion):
+    """A multi-position table: held on the Earth at each position, turned between them.
+
+    Position k's attitude is ``C_k = C0 P_k`` (``positions`` (K, 3, 3) body rotations,
+    cycled); it is held for ``dwell`` s (omega = C_k' u_J: fixed relative to J), then
+    turned to the next about the fixed body axis e_k of ``C_k' C_(k+1)`` by the angle
+    ``phi(x) = Phi (x - sin(2 pi x) / (2 pi))``, x = tau / move over ``move`` s, whose
+    rate and acceleration are zero at both ends. Absolute rate, body axes:
+    ``omega = e_k phi' + R(e_k phi)' C_k' u_J``.
+    """
+
+    mat_je0: NDArray[np.float64]
+    earth_rate: NDArray[np.float64]
+    positions: NDArray[np.float64]
+    dwell: float
+    move: float
+
+    def _segments(self, t: NDArray):
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        period = self.dwell + self.move
+        seg = np.floor(t / period).astype(int)
+        tau = t - seg * period
+        k = len(self.positions)
+        c_a = self.mat_je0 @ self.positions[seg % k]
+        c_b = self.mat_je0 @ self.positions[(seg + 1) % k]
+        turn = Rotation.from_matrix(np.swapaxes(c_a, 1, 2) @ c_b).as_rotvec()
+        total = np.linalg.norm(turn, axis=1)
+        axis = turn / np.where(total > 0, total, 1.0)[:, None]
+        x = np.clip((tau - self.dwell) / self.move, 0.0, 1.0)
+        moving = tau > self.dwell
+        phi = np.where(moving, total * (x - np.sin(2 * np.pi * x) / (2 * np.pi)), 0.0)
+        dphi = np.where(moving, total * (1 - np.cos(2 * np.pi * x)) / self.move, 0.0)
+        ddphi = np.where(moving, total * 2 * np.pi * np.sin(2 * np.pi * x) / self.move**2,
+                         0.0)
+        rot = Rotation.from_rotvec(axis * phi[:, None]).as_matrix()
+        u_b = np.einsum("nji,nkj,k->ni", rot, c_a, self.earth_rate)  # R' C_k' u_J
+        return axis, dphi, ddphi, u_b
+
+    def omega(self, t):
+        """The absolute rate, shape (n, 3), s^-1."""
+        axis, dphi, _, u_b = self._segments(t)
+        return axis * dphi[:, None] + u_b
+
+    def omega_dot(self, t):
+        """Its derivative ``e phi'' - phi' e x (R' C_k' u_J)``, shape (n, 3), s^-2."""
+        axis, dphi, ddphi, u_b = self._segments(t)
+        return axis * ddphi[:, None] - dphi[:, None] * np.cross(axis, u_b)
+
+
 def _qdot(q: tuple, w: tuple) -> tuple:
     # 0.5 * q (x) (0, w), scalar first; plain floats are ~10x faster than numpy here.
     q0, q1, q2, q3 = q
