@@ -20,9 +20,10 @@ import uuid
 import can
 import numpy as np
 
+from gradnav.bus.busreader import BusReader
 from gradnav.bus.bustiming import bus_load
 from gradnav.bus.profiles import PROFILES, FrameProfile, get_profile
-from gradnav.bus.receiver import BusReader, Receiver
+from gradnav.bus.receiver import Receiver
 from gradnav.samples import Sample
 from testbed.bus.streaming import stream
 
@@ -102,6 +103,14 @@ def main() -> None:
         for m in frames:
             profile.decode(m)
         t_dec = time.perf_counter() - t0
+        t_feed = float("inf")  # Receiver.feed alone: the hot path, no bus, no thread
+        for _ in range(args.rounds):
+            rx = Receiver(profile)
+            t0 = time.perf_counter()
+            for m in frames:
+                rx.feed(m)
+            t_feed = min(t_feed, time.perf_counter() - t0)
+            assert rx.stats.samples == n, rx.stats.samples
         t_pipe = t_raw = float("inf")
         for _ in range(args.rounds):
             dt, nframes = pipeline(x, profile)
@@ -113,6 +122,8 @@ def main() -> None:
               f"{100 * bus_load(REALTIME_HZ, profile):.1f} % (worst-case stuffing)")
         print(f"  encode only        {len(frames) / t_enc:10.0f} frames/s")
         print(f"  decode only        {len(frames) / t_dec:10.0f} frames/s")
+        print(f"  receiver only      {len(frames) / t_feed:10.0f} frames/s "
+              f"(Receiver.feed, best of {args.rounds})")
         print(f"  full pipeline      {pipe_fps:10.0f} frames/s "
               f"({pipe_fps / per:.0f} samples/s, {pipe_fps / need:.0f}x real time)")
         print(f"  raw virtual bus    {raw_fps:10.0f} frames/s (pre-encoded, no codec)")

@@ -24,6 +24,8 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
+from gradnav.exceptions import InputError
+
 EOTVOS = 1e-9
 """One eotvos in s^-2."""
 
@@ -192,11 +194,11 @@ def normal_tensor(
 
     Raises
     ------
-    ValueError
+    InputError
         If ``model`` is not one of :data:`MODELS`.
     """
     if model not in MODELS:
-        raise ValueError(f"field model must be one of {', '.join(MODELS)}, got {model!r}")
+        raise InputError(f"field model must be one of {', '.join(MODELS)}, got {model!r}")
     return _normal_tensor(float(latitude), float(height), model, ellipsoid_name).copy()
 
 

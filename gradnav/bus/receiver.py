@@ -23,9 +23,16 @@ messages make up a sample):
   latency behind a loss (none when nothing is lost).
 * A SYNC jumping more than ``max_jump`` samples ahead is held as implausible (a CRC-8
   collision on a corrupted frame would otherwise end the stream) until the next SYNC
-  confirms it. While it is held, its readings are rejected (``no_sync``); one whose CRC
-  holds for both the held sample and an open one (a jump of a multiple of 256 M) is
+  confirms it. While it is held, so are the readings whose CRC holds for its sample
+  (pending); confirmed, they make up that sample as if the SYNC had been plausible (a
+  long outage costs its own samples, not one more); unconfirmed, the SYNC is rejected
+  (``implausible_index``) and its readings (``no_sync``). A reading whose CRC holds for
+  both the held sample and an open one (a jump of a multiple of 256 M) is
   ``ambiguous``.
+* The ends of a record: a receiver that knows the first sample sent
+  (``first_index``) counts the samples before the first SYNC it sees as lost, and
+  ``flush(end=...)`` those after the last one (a loss running past the end): a
+  listener that joins a bus knows neither, and counts from its first SYNC to its last.
 * Every frame is accounted for: ``received == used + rejected + pending``, each
   rejection counted by :class:`~gradnav.bus.frames.Reason`; after :meth:`Receiver.flush`
   nothing is pending.
@@ -65,25 +72,21 @@ holds only a few hundred frames) and feeds the receiver in the caller's thread.
 from __future__ import annotations
 
 import math
-import queue
-import re
-import threading
-import time
-from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
 from os import PathLike
-from pathlib import Path
 
 import can
 import numpy as np
 
+from gradnav.bus.busreader import BusReader
 from gradnav.bus.bustiming import message_time
 from gradnav.bus.e2e import E2EChecker, E2EStatus
 from gradnav.bus.frames import Layout, Reading, Reason, Sync
+from gradnav.bus.logs import log_frames
 from gradnav.bus.navframes import nav_frames_of
 from gradnav.bus.profiles import DEFAULT, PROFILES, FrameProfile, get_profile
-from gradnav.exceptions import FrameError, LogError
+from gradnav.bus.rxstats import ChannelStats, ReceiverStats
+from gradnav.exceptions import FrameError, InputError
 from gradnav.samples import Gap, Sample, Status
 
 __all__ = [
@@ -105,128 +108,6 @@ _CLEAN = np.zeros((4, 3), dtype=np.uint8)
 _CLEAN.flags.writeable = False
 
 
-
-@dataclass
-class ChannelStats:
-    """Health counters of one newtonmeter (or of the SYNC frames).
-
-    ``duplicates``, ``out_of_order`` and ``counter_jumps`` classify each decoded frame
-    by its sample index against the newest earlier frame of the same Data ID: the same
-    index again (or a slot already filled) is a duplicate, an older index is out of
-    order, a step of more than one sample is a jump. The index is the SYNC's: the
-    matching open sample, the recently closed one a late frame names, or the held
-    SYNC of an unconfirmed jump; only for a reading whose SYNC never arrived is it
-    the nearest index with the frame's counter (a 4-bit counter cannot tell more).
-    A frame that overtook an older one thus counts as a jump, the older one as out
-    of order; an implausible SYNC index is not classified.
-
-    ``missing_samples`` counts lost samples in which this channel's frames were
-    missing; ``e2e`` counts the AUTOSAR E2E check status of every frame with a valid
-    length, from its counter alone (after a jump of a multiple of M it says OK or
-    REPEATED: the counter cannot see it).
-    """
-
-    frames: int = 0
-    used: int = 0
-    crc_failures: int = 0
-    wrong_length: int = 0
-    duplicates: int = 0
-    out_of_order: int = 0
-    counter_jumps: int = 0
-    missing_samples: int = 0
-    saturated_readings: int = 0
-    invalid_readings: int = 0
-    e2e: Counter[str] = field(default_factory=Counter)
-
-    def to_dict(self) -> dict[str, object]:
-        """JSON-ready copy."""
-        d = {k: v for k, v in self.__dict__.items() if k != "e2e"}
-        d["e2e"] = dict(sorted(self.e2e.items()))
-        return d
-
-
-@dataclass
-class ReceiverStats:
-    """Totals of a :class:`Receiver`; ``received == used + rejected + pending``.
-
-    ``navigator_frames`` counts the profile's navigator answers seen on the same bus
-    (:mod:`gradnav.bus.navframes`): another node's known traffic, not received here.
-
-    Times (``first_timestamp``, ``last_timestamp``) are the frames' own timestamps
-    (kernel or log time), used only for rates, bus load and silence.
-    ``bus_time_s`` sums the worst-case wire time of every received frame.
-    ``first_index`` and ``last_index`` are the indices of the first and the last
-    sample handed out (None before one is); lost samples never set them.
-    """
-
-    received: int = 0
-    used: int = 0
-    pending: int = 0
-    navigator_frames: int = 0
-    rejected: Counter[str] = field(default_factory=Counter)
-    samples: int = 0
-    missing_samples: int = 0
-    gaps: int = 0
-    duplicates: int = 0
-    out_of_order: int = 0
-    counter_jumps: int = 0
-    saturated_readings: int = 0
-    invalid_readings: int = 0
-    silences: int = 0
-    longest_silence_s: float = 0.0
-    first_timestamp: float | None = None
-    last_timestamp: float | None = None
-    bus_time_s: float = 0.0
-    first_index: int | None = None
-    last_index: int | None = None
-    sync: ChannelStats = field(default_factory=ChannelStats)
-    newtonmeters: list[ChannelStats] = field(
-        default_factory=lambda: [ChannelStats() for _ in range(4)]
-    )
-
-    @property
-    def rejected_total(self) -> int:
-        """All rejected frames."""
-        return sum(self.rejected.values())
-
-    @property
-    def crc_failures(self) -> int:
-        """Frames with a bad CRC."""
-        return self.rejected[Reason.BAD_CRC.value]
-
-    @property
-    def unknown_ids(self) -> int:
-        """Frames whose ID is not in the DBC."""
-        return self.rejected[Reason.UNKNOWN_ID.value]
-
-    @property
-    def wrong_length(self) -> int:
-        """Frames of a known ID with the wrong length."""
-        return self.rejected[Reason.WRONG_LENGTH.value]
-
-    @property
-    def span_s(self) -> float:
-        """Time between the first and the last frame, s."""
-        if self.first_timestamp is None or self.last_timestamp is None:
-            return 0.0
-        return max(0.0, self.last_timestamp - self.first_timestamp)
-
-    def to_dict(self) -> dict[str, object]:
-        """JSON-ready copy, derived totals included."""
-        d: dict[str, object] = {
-            k: v for k, v in self.__dict__.items() if k not in ("rejected", "sync", "newtonmeters")
-        }
-        d.update(
-            rejected_total=self.rejected_total,
-            rejected=dict(sorted(self.rejected.items())),
-            crc_failures=self.crc_failures,
-            unknown_ids=self.unknown_ids,
-            wrong_length=self.wrong_length,
-            span_s=self.span_s,
-            sync=self.sync.to_dict(),
-            newtonmeters=[nm.to_dict() for nm in self.newtonmeters],
-        )
-        return d
 
 
 class _Open:
@@ -303,6 +184,10 @@ class Receiver:
     stale_epochs : int
         Counter periods a reading whose CRC fails for its open sample is tried back
         as a stale frame (module docstring, Freshness); beyond, it counts ``bad_crc``.
+    first_index : int, optional
+        The index of the first sample sent, when the receiver knows it (a testbed
+        does, a listener joining a bus does not): samples before the first SYNC
+        received are then lost too.
 
     Notes
     -----
@@ -313,20 +198,20 @@ class Receiver:
     def __init__(self, profile: FrameProfile | str = DEFAULT, *, sample_step: float = 0.01,
                  window: int = 2, max_jump: int = 100, silence_periods: float = 10.0,
                  bitrate: float | None = None, data_bitrate: float | None = None,
-                 stale_epochs: int = 2) -> None:
+                 stale_epochs: int = 2, first_index: int | None = None) -> None:
         self.profile = get_profile(profile)
         self.codec = self.profile.codec
         self._frames = self.profile.frames
         readings = self._frames.readings
         self._modulus = self._frames.modulus
         if not sample_step > 0:
-            raise ValueError(f"sample_step: must be positive, got {sample_step}")
+            raise InputError(f"sample_step: must be positive, got {sample_step}")
         if not 0 <= window < self._modulus // 2:
-            raise ValueError(f"window: must be in 0..{self._modulus // 2 - 1}, got {window}")
+            raise InputError(f"window: must be in 0..{self._modulus // 2 - 1}, got {window}")
         if max_jump < window + 1:
-            raise ValueError(f"max_jump: must be > window, got {max_jump}")
+            raise InputError(f"max_jump: must be > window, got {max_jump}")
         if stale_epochs < 0:
-            raise ValueError(f"stale_epochs: must be >= 0, got {stale_epochs}")
+            raise InputError(f"stale_epochs: must be >= 0, got {stale_epochs}")
         self.stale_epochs = int(stale_epochs)
         self.h = float(sample_step)
         self.window, self.max_jump = int(window), int(max_jump)
@@ -344,9 +229,12 @@ class Receiver:
         self._open: dict[int, _Open] = {}
         self._seq: dict[str, int] = {}  # Data ID (message name) -> newest sample index
         self._by_counter: dict[int, int] = {}  # counter -> open index
-        self._next: int | None = None  # next index to hand out
+        if first_index is not None and not first_index >= 0:
+            raise InputError(f"first_index: must be >= 0, got {first_index}")
+        self._next: int | None = first_index  # next index to hand out
         self._newest: int | None = None  # largest accepted SYNC index
         self._candidate: int | None = None  # unconfirmed jump target
+        self._held: list[Reading] = []  # the readings of the candidate's sample
         self._gap_first: int | None = None
         self._gap_count = 0
         self.stats = ReceiverStats()
@@ -402,66 +290,18 @@ class Receiver:
             if hot.sync:
                 got = hot.checked(data)  # decode's accept case, no status bit set
                 if got is not None:
-                    counter, k = got
-                    lay, seq = hot.layout, self._seq
-                    if (k == self._next and k not in self._open and self._candidate is None
-                            and self._newest == k - 1 and seq.get(lay) == k - 1):
-                        # the next SYNC in order, nothing pending before it: what _on_sync
-                        # does (its _advance has nothing to hand out or declare lost)
-                        ch, checker = hot.ch, hot.checker
-                        ch.frames += 1
-                        last = checker.last
-                        if (hot.e2e_inline and last is not None
-                                and (counter - last) % hot.modulus == 1):
-                            checker.lost = 0
-                            ch.e2e[_E2E_OK] += 1
-                        else:
-                            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
-                        checker.last = counter  # the resync: k mod M is the counter
-                        seq[lay] = k
-                        self._newest = k
-                        self._open[k] = _Open(k)
-                        self._by_counter[counter] = k
-                        st.pending += 1
-                        ch.used += 1
-                        return []
-                    frame = _new_tuple(Sync, (lay, counter, k))
+                    out = self._sync_in_order(hot, got)
+                    if out is not None:
+                        return out
+                    frame = _new_tuple(Sync, (hot.layout, *got))
             elif self._candidate is None and hot.lo is not None:
                 # decode's accept case, no status bit set, and the CRC holds for the
                 # open sample its counter names (the CRC covers its freshness value)
                 got = hot.checked(data, self._by_counter)
                 if got is not None:
-                    counter, k, values = got
-                    op = self._open[k]
-                    lay, seq = hot.layout, self._seq
-                    if not op.filled & hot.bit and seq.get(lay) == k - 1:
-                        # what the general path and _on_reading do for this frame
-                        ch, checker = hot.ch, hot.checker
-                        ch.frames += 1
-                        last = checker.last
-                        if (hot.e2e_inline and last is not None
-                                and (counter - last) % hot.modulus == 1):
-                            checker.lost = 0
-                            ch.e2e[_E2E_OK] += 1
-                        else:
-                            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
-                        checker.last = counter  # the resync: k mod M is the counter
-                        seq[lay] = k
-                        op.values[hot.lo:hot.hi] = values
-                        op.filled |= hot.bit
-                        op.frames += 1
-                        st.pending += 1
-                        ch.used += 1
-                        if k != self._next or op.filled != self._full:
-                            return []
-                        if self._gap_first is not None or k + 1 in self._open:
-                            return self._advance(horizon=self._newest - self.window)
-                        # sample k complete and next, no gap before it, k + 1 not open
-                        # (so at or above the horizon): what _advance would do
-                        del self._open[k], self._by_counter[counter]
-                        st.pending -= op.frames
-                        self._next = k + 1
-                        return [self._sample(op)]
+                    out = self._reading_in_order(hot, got)
+                    if out is not None:
+                        return out
         else:
             # message_time of this format, looked up once (the flags are bools, or equal
             # to one)
@@ -471,7 +311,77 @@ class Receiver:
             if t is None:
                 t = self._times[key] = message_time(msg, self.bitrate, self.data_bitrate)
             st.bus_time_s += t
-        # ---- end of the fast path ------------------------------------------------
+        return self._general(msg, frame)
+
+    def _sync_in_order(self, hot: _Hot, got: tuple[int, int]) -> list[Sample | Gap] | None:
+        """Fast path: the next SYNC in order, nothing pending before it; None otherwise.
+
+        What :meth:`_on_sync` does for it (its ``_advance`` has nothing to hand out or
+        declare lost), without the calls.
+        """
+        counter, k = got
+        lay, seq = hot.layout, self._seq
+        if not (k == self._next and k not in self._open and self._candidate is None
+                and self._newest == k - 1 and seq.get(lay) == k - 1):
+            return None
+        ch, checker = hot.ch, hot.checker
+        ch.frames += 1
+        last = checker.last
+        if hot.e2e_inline and last is not None and (counter - last) % hot.modulus == 1:
+            checker.lost = 0
+            ch.e2e[_E2E_OK] += 1
+        else:
+            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+        checker.last = counter  # the resync: k mod M is the counter
+        seq[lay] = k
+        self._newest = k
+        self._open[k] = _Open(k)
+        self._by_counter[counter] = k
+        self.stats.pending += 1
+        ch.used += 1
+        return []
+
+    def _reading_in_order(self, hot: _Hot,
+                          got: tuple[int, int, tuple]) -> list[Sample | Gap] | None:
+        """Fast path: a clean reading continuing its open sample in order; None otherwise.
+
+        What the general path and :meth:`_on_reading` do for it (and :meth:`_advance`
+        when it completes the next sample), without the calls.
+        """
+        counter, k, values = got
+        op = self._open[k]
+        lay, seq = hot.layout, self._seq
+        if op.filled & hot.bit or seq.get(lay) != k - 1:
+            return None
+        ch, checker = hot.ch, hot.checker
+        ch.frames += 1
+        last = checker.last
+        if hot.e2e_inline and last is not None and (counter - last) % hot.modulus == 1:
+            checker.lost = 0
+            ch.e2e[_E2E_OK] += 1
+        else:
+            ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
+        checker.last = counter  # the resync: k mod M is the counter
+        seq[lay] = k
+        op.values[hot.lo:hot.hi] = values
+        op.filled |= hot.bit
+        op.frames += 1
+        st = self.stats
+        st.pending += 1
+        ch.used += 1
+        if k != self._next or op.filled != self._full:
+            return []
+        if self._gap_first is not None or k + 1 in self._open:
+            return self._advance(horizon=self._newest - self.window)
+        # sample k complete and next, no gap before it, k + 1 not open (so at or above
+        # the horizon): what _advance would do
+        del self._open[k], self._by_counter[counter]
+        st.pending -= op.frames
+        self._next = k + 1
+        return [self._sample(op)]
+
+    def _general(self, msg: can.Message, frame: Sync | Reading | None) -> list[Sample | Gap]:
+        """Every frame the fast path did not take (``frame``: its decoded SYNC, if any)."""
         if frame is None:
             try:
                 frame = self._decode(msg, self._frames)
@@ -497,11 +407,22 @@ class Receiver:
             checker.resync(newest % lay.modulus)
         return out
 
-    def flush(self) -> list[Sample | Gap]:
-        """End of input: declare every open sample lost and return what remains."""
-        if self._newest is None:
+    def flush(self, end: int | None = None) -> list[Sample | Gap]:
+        """End of input: declare every open sample lost and return what remains.
+
+        Parameters
+        ----------
+        end : int, optional
+            The index after the last sample sent, when known: samples up to it that
+            never arrived (a loss running past the record's end) are lost too.
+        """
+        self._drop_held()  # a jump never confirmed
+        if self._next is None:  # no SYNC, and no first index known
             return []
-        return self._advance(horizon=self._newest + 1, flush=True)
+        horizon = self._newest + 1 if self._newest is not None else self._next
+        if end is not None:
+            horizon = max(horizon, int(end))
+        return self._advance(horizon=horizon, flush=True)
 
     def iter(self, frames: Iterable[can.Message], *, flush: bool = True) -> Iterator[Sample | Gap]:
         """Feed ``frames`` and yield samples and gaps as they complete (offline use)."""
@@ -675,12 +596,22 @@ class Receiver:
             self._reject(Reason.DUPLICATE if dup else Reason.LATE)
             return []
         elif self._newest is not None and k > self._newest + self.max_jump:
-            confirmed = self._candidate is not None and 0 < k - self._candidate <= self.window + 1
-            if not confirmed:
-                self._candidate = k  # not classified: it may be a CRC collision
-                self._reject(Reason.IMPLAUSIBLE_INDEX)
+            cand = self._candidate
+            if not (cand is not None and 0 < k - cand <= self.window + 1):
+                self._drop_held()
+                # not classified, held with its readings: it may be a CRC collision
+                self._candidate = k
+                self.stats.pending += 1
                 return []
-        self._candidate = None
+            out = self._open_held()  # k confirms the jump
+            out += self._open_sync(k, lay, ch)
+            return out
+        self._drop_held()  # k is plausible: the held jump was not
+        return self._open_sync(k, lay, ch)
+
+    def _open_sync(self, k: int, lay: Layout, ch: ChannelStats,
+                   held: bool = False) -> list[Sample | Gap]:
+        """Open sample ``k`` (its SYNC accepted); ``held``: its SYNC is already pending."""
         self._sequence(lay, k, ch)
         if self._newest is None or k > self._newest:
             self._newest = k
@@ -690,9 +621,32 @@ class Receiver:
         out = self._advance(horizon=self._newest - self.window)
         self._open[k] = _Open(k)
         self._by_counter[k % self._modulus] = k
-        self.stats.pending += 1
+        if not held:
+            self.stats.pending += 1
         ch.used += 1
         return out
+
+    def _open_held(self) -> list[Sample | Gap]:
+        """The held jump is confirmed: open its sample with the readings held for it."""
+        k, held = self._candidate, self._held
+        assert k is not None
+        self._candidate, self._held = None, []
+        sync = self._frames.sync
+        out = self._open_sync(k, sync, self._chan[sync], held=True)
+        op = self._open[k]
+        for frame in held:  # each classified (and its duplicates rejected) as it came
+            self._fill(op, frame, self._chan[frame.layout], pending=False)
+        return out
+
+    def _drop_held(self) -> None:
+        """The held jump is not confirmed: reject its SYNC and its readings."""
+        if self._candidate is None:
+            return
+        self._reject(Reason.IMPLAUSIBLE_INDEX)
+        if self._held:
+            self._reject(Reason.NO_SYNC, len(self._held))
+        self.stats.pending -= 1 + len(self._held)
+        self._candidate, self._held = None, []
 
     def _on_reading(self, frame: Reading, ch: ChannelStats, data: bytes | bytearray,
                     checker: E2EChecker) -> list[Sample | Gap]:
@@ -713,11 +667,23 @@ class Receiver:
                 self._reject(Reason.BAD_CRC)
                 return []
             ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
-            dup = self._sequence(lay, index, ch)
-            # a sample already handed out or declared lost: stale, never replacing
-            # anything; else its SYNC has not arrived (lost, or held as a jump)
-            self._reject(Reason.DUPLICATE if dup else Reason.STALE
-                         if self._next is not None and index < self._next else Reason.NO_SYNC)
+            if self._next is not None and index < self._next:
+                # a sample already handed out or declared lost: stale, never replacing
+                # anything, and counted once (not also out of order)
+                if index == self._seq.get(lay):  # the Data ID's newest sample again
+                    ch.duplicates += 1
+                    self.stats.duplicates += 1
+                    self._reject(Reason.DUPLICATE)
+                else:
+                    self._reject(Reason.STALE)
+                return []
+            if self._sequence(lay, index, ch):
+                self._reject(Reason.DUPLICATE)
+            elif index == self._candidate:  # of the held jump's sample: held with it
+                self._held.append(frame)
+                self.stats.pending += 1
+            else:  # its SYNC has not arrived (lost)
+                self._reject(Reason.NO_SYNC)
             return []
         ch.e2e[_E2E_KEY[checker.check(counter)]] += 1
         cand = self._candidate
@@ -735,6 +701,17 @@ class Receiver:
         elif self._sequence(lay, k, ch, repeat=repeat):
             self._reject(Reason.DUPLICATE)
             return []
+        self._fill(op, frame, ch)
+        # Every _advance leaves _next at or above its horizon, and only a SYNC moves the
+        # horizon: after a reading, there is work only if it completed sample _next.
+        if k != self._next or op.filled != self._full:
+            return []
+        assert self._newest is not None  # an open sample implies a SYNC
+        return self._advance(horizon=self._newest - self.window)
+
+    def _fill(self, op: _Open, frame: Reading, ch: ChannelStats, pending: bool = True) -> None:
+        """Put a reading into its open sample (``pending``: count it pending now)."""
+        lay = frame.layout
         values = op.values
         for j, v in zip(lay.slots, frame.values, strict=True):
             values[j] = v
@@ -742,16 +719,11 @@ class Receiver:
             for j, s, iv in zip(lay.slots, frame.saturated, frame.invalid, strict=True):
                 op.status[j] = (Status.SATURATED if s else 0) | (Status.INVALID if iv else 0)
             op.flagged = True
-        op.filled |= 1 << slot
+        op.filled |= 1 << self._slot[lay]
         op.frames += 1
-        self.stats.pending += 1
+        if pending:
+            self.stats.pending += 1
         ch.used += 1
-        # Every _advance leaves _next at or above its horizon, and only a SYNC moves the
-        # horizon: after a reading, there is work only if it completed sample _next.
-        if k != self._next or op.filled != self._full:
-            return []
-        assert self._newest is not None  # an open sample implies a SYNC
-        return self._advance(horizon=self._newest - self.window)
 
     def _close(self, k: int) -> _Open | None:
         op = self._open.pop(k, None)
@@ -834,93 +806,6 @@ class Receiver:
         return Sample(op.index, op.index * self.h, values, status)
 
 
-_CANDUMP = re.compile(
-    r"^\((?P<t>[0-9]+(?:\.[0-9]*)?)\)\s+(?P<chan>\S+)\s+(?P<id>[0-9A-Fa-f]+)#"
-    r"(?P<fd>#[0-9A-Fa-f])?(?P<data>[0-9A-Fa-f]*|[Rr][0-9]*)(?:\s+[RTrt])?$")
-
-
-def _candump_line_error(line: str) -> str | None:
-    """What is wrong with one candump ``-L`` line (python-can's ``.log``), or None."""
-    m = _CANDUMP.match(line)
-    if m is not None:
-        if len(m["id"]) not in (3, 8):
-            return f"ID {m['id']!r} is not 3 (standard) or 8 (extended) hex digits"
-        if not m["data"][:1].lower() == "r" and len(m["data"]) % 2:
-            return "the data has an odd number of hex digits (cut off?)"
-        return None
-    fields = line.split()
-    if not fields or not re.fullmatch(r"\([0-9]+(?:\.[0-9]*)?\)", fields[0]):
-        head = fields[0] if fields else ""
-        return f"timestamp {head!r} is not '(seconds)'"
-    if len(fields) < 3:
-        return f"expected '(timestamp) channel id#data', got {len(fields)} field(s)"
-    if "#" not in fields[2]:
-        return f"frame {fields[2]!r} is not id#data"
-    return f"frame {fields[2]!r} is not id#data with hex digits"
-
-
-def _check_log(path: Path) -> None:
-    """Refuse a text log whose format does not match its name, or a bad candump line.
-
-    A candump ``-L`` file (``.log``) is checked line by line before python-can reads
-    it (its reader accepts a line cut in the middle of the data as a shorter frame,
-    and fails with Python's unpack error on others). candump and python-can end every
-    line with a newline: a last line without one was cut off, and is refused too.
-    """
-    suffix = path.suffix.lower()
-    if suffix not in (".log", ".asc"):
-        return
-    try:
-        text = path.read_text(encoding="ascii", errors="strict")
-    except UnicodeDecodeError as exc:
-        raise LogError(f"{path}: not a text log (byte {exc.start} is not ASCII)") from None
-    lines = text.splitlines()
-    first = next((ln.strip() for ln in lines if ln.strip()), "")
-    looks_candump = _CANDUMP.match(first) is not None
-    if suffix == ".asc":
-        if looks_candump:
-            raise LogError(f"{path}: not an ASC file: its first line looks like candump "
-                           "-L ('(time) channel id#data'): name it .log")
-        return
-    for n, line in enumerate(lines, 1):
-        s = line.strip()
-        if not s:
-            continue
-        why = _candump_line_error(s)
-        if why is None and n == len(lines) and not text.endswith(("\n", "\r")):
-            why = "the file ends inside this line (cut off?): no newline after it"
-        if why is not None:
-            if n == 1 and s.lower().startswith(("date ", "base ")):
-                why += "; the file looks like ASC: name it .asc"
-            raise LogError(f"{path}:{n}: {why}: {s[:60]!r}")
-
-
-def log_frames(path: str | PathLike[str]) -> Iterator[can.Message]:
-    """Yield the frames of a log file, turning reader failures into :class:`LogError`.
-
-    python-can's readers raise whatever their parser meets (``ValueError`` on a short
-    candump line, ``struct.error`` in a truncated BLF, ...); a user gets one line that
-    names the file and the frame after which it failed, and the frames before it. A
-    candump log (``.log``) is checked first, line by line: a bad or cut-off line is one
-    :class:`LogError` naming the file, the line and what is wrong; a candump file
-    named ``.asc`` is refused as such.
-    """
-    p = Path(path)
-    if not p.is_file():
-        raise LogError(f"{path}: no such file")
-    _check_log(p)
-    count = 0
-    try:
-        with can.LogReader(path) as reader:
-            for msg in reader:
-                count += 1
-                yield msg
-    except FileNotFoundError:
-        raise LogError(f"{path}: no such file") from None
-    except Exception as exc:  # noqa: BLE001 - any parser failure becomes one line
-        why = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise LogError(f"{path}: unreadable after {count} frames: {why}") from None
-
 
 def read_log(path: str | PathLike[str], receiver: Receiver | None = None,
              **kwargs: object) -> Iterator[Sample | Gap]:
@@ -939,148 +824,3 @@ def read_log(path: str | PathLike[str], receiver: Receiver | None = None,
     yield from rx.iter(log_frames(path))
 
 
-class BusReader:
-    """Drain a bus into a :class:`Receiver` with a background thread.
-
-    A drain thread empties the bus as fast as frames come (a SocketCAN receive socket
-    holds only a few hundred frames) into an unbounded queue, in batches: after each
-    blocking receive it takes whatever else is already waiting, so the two threads
-    hand over once per batch, not once per frame. The receiver runs in the caller's
-    thread from :meth:`events`. :meth:`stop` (or leaving the ``with`` block) stops the
-    thread; shut the bus down only after that.
-
-    Parameters
-    ----------
-    bus : can.BusABC
-    receiver : Receiver
-    poll : float
-        Receive timeout of the drain thread and queue wait, s.
-    batch : int
-        Most frames handed over at once.
-    """
-
-    def __init__(self, bus: can.BusABC, receiver: Receiver, *, poll: float = 0.05,
-                 batch: int = 256) -> None:
-        self.bus, self.receiver, self.poll, self.batch = bus, receiver, poll, batch
-        self._q: queue.SimpleQueue[list[can.Message] | None] = queue.SimpleQueue()
-        self._thread: threading.Thread | None = None
-        self._stopping = threading.Event()
-        self._lock = threading.Lock()
-        self._error: Exception | None = None
-        #: Receive errors of the bus.
-        self.errors = 0
-        #: Largest batch handed over, frames: it reaches ``batch`` when the receiver
-        #: falls behind the bus.
-        self.max_backlog = 0
-
-    @property
-    def error(self) -> Exception | None:
-        """First receive error of the bus, if any."""
-        return self._error
-
-    @property
-    def running(self) -> bool:
-        """Whether the drain thread runs."""
-        return self._thread is not None
-
-    def start(self) -> BusReader:
-        """Start the drain thread (idempotent)."""
-        with self._lock:
-            if self._thread is None:
-                self._stopping.clear()
-                self._thread = threading.Thread(target=self._drain, name="gradnav-bus-reader",
-                                                daemon=True)
-                self._thread.start()
-        return self
-
-    def stop(self) -> None:
-        """Stop the drain thread; call before ``bus.shutdown()``."""
-        with self._lock:
-            if self._thread is not None:
-                self._stopping.set()
-                self._thread.join(timeout=max(1.0, 5 * self.poll))
-                self._thread = None
-
-    def _drain(self) -> None:
-        bus, q, poll, most = self.bus, self._q, self.poll, self.batch
-        while not self._stopping.is_set():
-            got: list[can.Message] = []
-            try:
-                msg = bus.recv(poll)
-                while msg is not None:
-                    got.append(msg)
-                    if len(got) >= most:
-                        break
-                    msg = bus.recv(0)  # what is already waiting, without blocking
-            except Exception as exc:  # noqa: BLE001 - handed to the consumer, which stops
-                if got:
-                    q.put(got)  # the frames before the failure are handed out first
-                self.errors += 1
-                if self._error is None:
-                    self._error = exc
-                    q.put(None)
-                time.sleep(poll)  # a dead bus raises on every recv(): do not spin
-                continue
-            if got:
-                q.put(got)
-
-    def __enter__(self) -> BusReader:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-    def events(self, duration: float | None = None, *, until: float | None = None,
-               idle: float | None = None) -> Iterator[Sample | Gap | None]:
-        """Yield samples and gaps as frames arrive.
-
-        Parameters
-        ----------
-        duration : float, optional
-            Stop after this many seconds (wall clock).
-        until : float, optional
-            Stop at this ``time.monotonic()`` instant.
-        idle : float, optional
-            Stop after this many seconds without a frame of the stream, counted from
-            the first (a listener may start long before its sender); other nodes'
-            frames on the bus (a navigator's answers) do not count.
-
-        Yields
-        ------
-        Sample, Gap or None
-            None every ``poll`` seconds without frames, so a caller can refresh a
-            display or check a condition.
-
-        Raises
-        ------
-        can.CanError
-            If the bus failed (after the frames received before are handed out).
-        """
-        self.start()
-        feed = self.receiver.feed
-        st = self.receiver.stats
-        t0 = time.monotonic()
-        end = until if until is not None else (t0 + duration if duration is not None else None)
-        last: float | None = None
-        while end is None or time.monotonic() < end:
-            try:
-                got = self._q.get(timeout=self.poll)
-            except queue.Empty:
-                if idle is not None and last is not None and time.monotonic() - last > idle:
-                    return
-                yield None
-                continue
-            if got is None:
-                err = self._error
-                raise can.CanOperationError(f"bus receive failed: {err}") from err
-            before = st.received
-            self.max_backlog = max(self.max_backlog, len(got))
-            for msg in got:
-                out = feed(msg)
-                if out:  # most frames complete nothing
-                    yield from out
-            now = time.monotonic()
-            if st.received > before:  # another node's frames (answers) keep no stream alive
-                last = now
-            elif idle is not None and last is not None and now - last > idle:
-                return

@@ -36,12 +36,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args) -> int:
     """Simulate and save."""
     # start-up: imported when the command runs, not when the parser is built
-    from gradnav.record import check_output_dir
+    from gradnav.record import check_writable
     from testbed.world.controllers import CONTROLLERS
     from testbed.world.instrument import INSTRUMENT, Instrument
     from testbed.world.simulation import simulate
 
-    check_output_dir(args.out)  # before the simulation, not after it
+    check_writable(args.out, option="--out", directory=True)  # before the simulation
     overrides = {"instrument": str(args.instrument)} if args.instrument else None
     r = simulate(args.scenario, args.duration, args.seed, args.ideal, not args.quiet,
                  overrides=overrides)

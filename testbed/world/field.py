@@ -23,6 +23,7 @@ from gradnav.earth import (  # noqa: F401 (re-exported: the world's field models
     normal_gravity,
     normal_tensor,
 )
+from gradnav.exceptions import InputError
 
 
 def random_anomaly(u_max: float, rng: np.random.Generator) -> NDArray[np.float64]:
@@ -47,10 +48,10 @@ def check_anomaly(u: NDArray, where: str = "U") -> NDArray[np.float64]:
     if u.shape == (6,):  # e e, n n, u u, e n, e u, n u
         u = np.array([[u[0], u[3], u[4]], [u[3], u[1], u[5]], [u[4], u[5], u[2]]])
     if u.shape != (3, 3):
-        raise ValueError(f"{where}: expected 6 or 3x3 values, got shape {u.shape}")
+        raise InputError(f"{where}: expected 6 or 3x3 values, got shape {u.shape}")
     scale = max(np.abs(u).max(), 1e-300)
     if np.abs(u - u.T).max() > 1e-12 * scale or abs(np.trace(u)) > 1e-12 * scale:
-        raise ValueError(f"{where}: the anomaly must be symmetric with trace 0")
+        raise InputError(f"{where}: the anomaly must be symmetric with trace 0")
     return u
 
 

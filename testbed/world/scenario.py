@@ -278,7 +278,12 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None) -> Scenario:
         if key not in schema:
             raise _fail(path, f"override {key!r}", "unknown parameter")
         kind = schema[key][0]
-        raw[key] = (kind, value if kind == "text" else list(np.ravel(value)))
+        if kind == "num":
+            try:
+                value = [float(v) for v in np.ravel(value)]
+            except (TypeError, ValueError):
+                raise _fail(path, f"override {key!r}", f"must be a number, got {value!r}") from None
+        raw[key] = (kind, value)
     for key in list(raw):
         if key not in schema:
             if not _declared_by_another_law(key, laws):
@@ -302,7 +307,7 @@ def _read_spec(path: Path):
     plugin.load()
     try:
         return mujoco.MjSpec.from_file(str(path))
-    except Exception as exc:  # MuJoCo's parser says what and where: keep it on one line
+    except ValueError as exc:  # MuJoCo's parser says what and where: keep it on one line
         why = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
         raise ScenarioError(f"{path}: {why}") from None
 

@@ -23,6 +23,7 @@ from gradnav import __version__
 from gradnav.attitude import ARCSEC
 from gradnav.bus import frames
 from gradnav.estimation.navconfig import NavConfig, phases_for
+from gradnav.exceptions import InputError
 from gradnav.model.errormodels import Calibration
 from gradnav.record import RunRecord
 from testbed.world import instrument, motions, scenario, sensor_models
@@ -350,7 +351,7 @@ class Prepared:
             raise scenario.ScenarioError(
                 f"{path}: duration {duration:g} s is shorter than one sample step ({h:g} s)")
         if seed < 0:
-            raise ValueError(f"seed must be >= 0, got {seed}")
+            raise InputError(f"seed must be >= 0, got {seed}")
         t = np.arange(n) * h
         fld = scenario_field(sc, seed)
         model, data = compile_model(sc, fld)
@@ -429,10 +430,8 @@ class Prepared:
                traj) -> RunRecord:
         """The run's record from the measured readings (n, 4, 3) and the trajectory."""
         # start-up: mujoco is heavy, imported only where it is used
-        import mujoco
 
         path, p, t, world = self.path, self.sc.params, self.t, self.world
-        model, data, fld, errs = world.model, world.data, self.fld, self.errs
         omega, omega_dot, mat_je = traj.omega, traj.omega_dot, traj.mat_je
         pivot = traj.pivot
         if pivot is None:
@@ -441,24 +440,47 @@ class Prepared:
                     f"{path}: <text name=\"gradnav/carriage\">: motion law {p['motion']!r} "
                     "returns no pivot track, so it cannot ride a carriage")
             pivot = motions.PivotTrack.still(len(t))
-        h = p["sample_step"]
+        truth = {"t": t, "omega": omega, "omega_dot": omega_dot, "mat_je": mat_je,
+                 **self._truth_constants(),
+                 "pivot_pos": pivot.pos, "pivot_vel": pivot.vel, "pivot_acc": pivot.acc}
+        return RunRecord(t, readings, saturated, p["sample_step"], truth,
+                         self.nav(omega[0], mat_je[0]), self._meta())
+
+    def partial_record(self, readings: NDArray[np.float64], saturated: NDArray[np.bool_],
+                       mat_je: NDArray[np.float64], nav: dict[str, Any]) -> RunRecord:
+        """The record of a run stopped after ``n = len(readings)`` samples, marked so.
+
+        What is known of the first n samples: readings, attitude (``mat_je``, (n, 3, 3))
+        and the constants of the truth; the rates and the pivot's track come from the
+        motion law when it ends, and are left out (``truth_omitted`` in the metadata).
+        ``nav`` is what the navigator was told at the start.
+        """
+        n = len(readings)
+        t = self.t[:n]
+        truth = {"t": t, "mat_je": mat_je, **self._truth_constants()}
+        meta = {**self._meta(), "complete": False, "samples_of_planned": [n, len(self.t)],
+                "duration_s": float(t[-1]) if n else 0.0,
+                "truth_omitted": ["omega", "omega_dot", "pivot_pos", "pivot_vel",
+                                  "pivot_acc"]}
+        return RunRecord(t, readings, saturated, self.sc.params["sample_step"], truth, nav,
+                         meta)
+
+    def _truth_constants(self) -> dict[str, Any]:
+        """The truth's constants: field, arms, sensor errors, place (not time series)."""
+        # start-up: mujoco is heavy, imported only where it is used
+        import mujoco
+
+        p, world, fld, errs = self.sc.params, self.world, self.fld, self.errs
+        model, data = world.model, world.data
         mujoco.mj_kinematics(model, data)
         rho = _arms(model)
         m0_from_o = model.site_pos[_sites(model)[0]] - model.jnt_pos[_ball(model)]
-
-        truth = {
-            "t": t,
-            "omega": omega,
-            "omega_dot": omega_dot,
-            "mat_je": mat_je,
+        return {
             "T_J": fld.T_J,
             "T_normal": fld.T_normal,
             "U": fld.U,
             "rho": rho,
             "m0_from_o": m0_from_o,
-            "pivot_pos": pivot.pos,
-            "pivot_vel": pivot.vel,
-            "pivot_acc": pivot.acc,
             "bias": errs.bias,
             "scale": errs.scale,
             "misalignment": errs.misalignment,
@@ -468,12 +490,17 @@ class Prepared:
             "height_m": np.float64(p["height_m"]),
             "earth_rate": np.float64(np.linalg.norm(fld.earth_rate)),
             "noise_std": np.float64(errs.noise_std),
+            # the biases at sample k: bias + bias_drift[k] (as many rows as were measured)
+            **({"bias_drift": self.drift.history} if self.drift is not None else {}),
         }
-        if self.drift is not None:  # the biases at sample k: bias + bias_drift[k]
-            truth["bias_drift"] = self.drift.history
-        nav = self.nav(omega[0], mat_je[0])
 
-        meta = {
+    def _meta(self) -> dict[str, Any]:
+        """``run.json`` of the run."""
+        # start-up: mujoco is heavy, imported only where it is used
+        import mujoco
+
+        path, p, t, world = self.path, self.sc.params, self.t, self.world
+        return {
             "scenario": str(path),
             "scenario_sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
             "seed": self.seed,
@@ -487,4 +514,3 @@ class Prepared:
             "versions": {"gradnav": __version__, "mujoco": mujoco.__version__},
             "instrument": self.inst.to_dict() if self.inst is not None else None,
         }
-        return RunRecord(t, readings, saturated, h, truth, nav, meta)
