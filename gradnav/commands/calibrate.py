@@ -22,7 +22,7 @@ import numpy as np
 
 from gradnav.cliutil import add_bus_arguments, bus_config, bus_given, open_bus, positive_float
 from gradnav.exceptions import InputError, LogError, RecordError
-from gradnav.record import check_output_file, read_npz, read_readings
+from gradnav.record import check_writable, read_npz, read_readings, write_text
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -57,28 +57,24 @@ def run(args: argparse.Namespace) -> int:
     from gradnav.estimation.navconfig import load
     from gradnav.record import READINGS
 
-    given = [n for n, on in (("bus", bus_given(args) or (args.log is None and args.readings
-                                                           is None and bus_config(args)
-                                                           is not None)),
-                             ("log", args.log is not None),
-                             ("readings", args.readings is not None)) if on]
-    if len(given) != 1:
-        raise InputError("give exactly one of -i/-c (a bus), --log FILE or --readings DIR"
-                         + (f" (got {', '.join(given)})" if given else ""))
-    check_output_file(args.out)
+    source = _source(args)
+    if source == "readings" and args.readings.is_file():
+        raise RecordError(f"--readings {args.readings}: give the run directory that holds "
+                          "readings.npz, not the file")
+    check_writable(args.out, option="--out")  # before the fit
     cfg = load(args.nav)
     ref = read_npz(args.reference, ("t", "mat_je"))
-    if given[0] == "readings":
+    if source == "readings":
         t, f = read_readings(args.readings / READINGS)
-        present = np.ones(len(t), dtype=bool)
+        present = np.all(np.isfinite(f), axis=(1, 2))
     else:
-        t, f, present = _collect(args, cfg.sample_step_s, given[0])
+        t, f, present = _collect(args, cfg.sample_step_s, source)
     n = len(t)
     if len(ref["mat_je"]) < n:
         raise RecordError(f"{args.reference}: mat_je: {len(ref['mat_je'])} samples, fewer "
                           f"than the record's {n}")
     res = calibrate(cfg, t, f, np.asarray(ref["mat_je"])[:n], present)
-    res.file.save(args.out)
+    write_text(args.out, res.file.to_toml())
     info = res.file.info
     sd = np.sqrt(np.diag(res.file.covariance))
     print(f"{len(res.positions)} positions at rest, {info['samples_at_rest']} samples of "
@@ -89,6 +85,19 @@ def run(args: argparse.Namespace) -> int:
     print(f"wrote {args.out} (nav.toml: [estimate] calibration = \"{args.out}\")",
           file=sys.stderr)
     return 0
+
+
+def _source(args: argparse.Namespace) -> str:
+    """Which one of a bus, a log or a readings folder was given."""
+    bus = bus_given(args)
+    if not bus and args.log is None and args.readings is None:
+        bus = bus_config(args) is not None  # CAN_INTERFACE/CAN_CHANNEL or can.ini
+    given = [name for name, on in (("bus", bus), ("log", args.log is not None),
+                                   ("readings", args.readings is not None)) if on]
+    if len(given) != 1:
+        raise InputError("give exactly one of -i/-c (a bus), --log FILE or --readings DIR"
+                         + (f" (got {', '.join(given)})" if given else ""))
+    return given[0]
 
 
 def _blocks(labels: list[str], sd: np.ndarray) -> dict[str, float]:
@@ -102,8 +111,10 @@ def _blocks(labels: list[str], sd: np.ndarray) -> dict[str, float]:
 def _collect(args, h: float, source: str):
     """Samples from a log or a bus: t (n,), readings (n, 4, 3) (NaN where missing), present."""
     # start-up: imported when the command runs, not when the parser is built
+    from gradnav.bus.busreader import BusReader
+    from gradnav.bus.logs import log_frames
     from gradnav.bus.profiles import profile_from_args
-    from gradnav.bus.receiver import BusReader, Receiver, log_frames
+    from gradnav.bus.receiver import Receiver
     from gradnav.samples import Gap
 
     rx = Receiver(profile_from_args(args), sample_step=h)

@@ -128,7 +128,7 @@ def run(args: argparse.Namespace) -> int:
             out = nav.refusal(exc)
             if rx is not None:
                 out["receiver"] = rx.stats.to_dict()
-            args.json.write_text(json.dumps(out, indent=2) + "\n")
+            write_json(args.json, out)
         raise
     if rx is not None:
         res.add_receiver(rx.stats.to_dict())

@@ -6,9 +6,9 @@ calibration it needs). A calibration separates them by turning the instrument th
 orientations, as IEEE Std 1293's multi-position tests do: on a table (a laboratory's
 rate table or tumble fixture, models/calibration_tumble.xml) the instrument is held at
 rest, on the Earth, in positions k = 1..K whose attitudes C_k the table's encoders give
-to ~10" (:data:`REFERENCE_SIGMA`, their prior), and between them turned. At rest nothing is integrated: omega is the
-Earth's rate ``C_k' u_J`` and omega_dot zero, so each position's mean of N* is, exactly
-((3.1) and the error model),
+to ~10" (:data:`REFERENCE_SIGMA`, their prior), and between them turned. At rest
+nothing is integrated: omega is the Earth's rate ``C_k' u_J`` and omega_dot zero, so
+each position's mean of N* is, exactly ((3.1) and the error model),
 
     mean N*_k = Phi(C_k' u_J)^2 - C_k' (T_J + U) C_k + sum_j Q_j(mean f_k) c_j,
 
@@ -16,37 +16,36 @@ with ``C_k = C_ref,k exp(Phi(delta_k))``. The unknowns are the coefficients c, t
 site's anomaly U (five coordinates, :func:`gradnav.estimation.smoother.anomaly_basis`:
 a laboratory's gradient anomaly is tens of E, and the navigator's normal field, (7.1),
 is ~0.1 E off the exact one: both would alias into the biases, which need 1e-13 s^-2)
-and each position's attitude correction delta_k. The model is linear in c and U and nearly so in delta (three Gauss–Newton
-steps); each position weighs its mean by the readings' noise covariance over its
-samples (newtonmeter 0 enters every column of N). The error model's budget is the prior
-on c (it matters only for what the positions leave unexcited: H, the coefficients
-acting on the small differences D), the ``[field] anomaly_sigma`` on U.
+and each position's attitude correction delta_k. The model is linear in c and U and
+nearly so in delta (three Gauss–Newton steps); each position weighs its mean by the
+readings' noise covariance over its samples (newtonmeter 0 enters every column of N).
+The error model's budget is the prior on c (it matters only for what the positions
+leave unexcited: H, the coefficients acting on the small differences D), the ``[field]
+anomaly_sigma`` on U.
 
 Only differences of readings enter N: a bias common to the four newtonmeters, and each
 newtonmeter's own scale factor acting on g, are not in the model (as in flight).
 
-:func:`calibrate` fits a record; :class:`CalibrationFile` is what ``gradnav calibrate``
-writes and ``nav.toml``'s ``[estimate] calibration`` reads (:func:`calibrated_model`:
-the readings corrected by the mean, the covariance the prior,
+:func:`calibrate` fits a record; its :class:`gradnav.model.calibfile.CalibrationFile` is
+what ``gradnav calibrate`` writes and ``nav.toml``'s ``[estimate] calibration`` reads
+(:meth:`gradnav.estimation.navconfig.NavConfig.build_error_model`: the readings
+corrected by the mean, the covariance the prior,
 :class:`gradnav.model.errormodels.Calibrated`).
 """
 
 from __future__ import annotations
 
-import tomllib
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
-import tomli_w
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
 from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.smoother import anomaly_basis
-from gradnav.exceptions import ConfigError, EstimationRefused
-from gradnav.model.errormodels import Calibrated, error_model
+from gradnav.exceptions import EstimationRefused
+from gradnav.model.calibfile import CalibrationFile
+from gradnav.model.errormodels import error_model
 from gradnav.model.tensor import differences, skew
 
 #: A position: the reference turns by less than this, rad/s, relative to the Earth.
@@ -62,116 +61,6 @@ MAX_CHI2 = 3.0
 #: through the horizontal eigenvalues' gap (2.3 E of 3000: ~3 degrees where nothing
 #: else holds it), where a fit from the reference would leave first order.
 REFERENCE_SIGMA = 10.0 * np.pi / 180 / 3600
-
-
-@dataclass
-class CalibrationFile:
-    """A calibration: the error model's coefficients as measured, and their covariance.
-
-    Attributes
-    ----------
-    error_model : str
-        The registered model calibrated (``[estimate] error_model``).
-    arms_m : ndarray, shape (3,)
-        The told arms rho* the coefficients refer to, m.
-    labels : list of str
-        The coefficients' names.
-    mean : ndarray, shape (m,)
-    covariance : ndarray, shape (m, m)
-    info : dict
-        How it was made: samples, positions, duration, reading noise, chi-square, the
-        site's anomaly.
-    """
-
-    error_model: str
-    arms_m: NDArray[np.float64]
-    labels: list[str]
-    mean: NDArray[np.float64]
-    covariance: NDArray[np.float64]
-    info: dict[str, Any] = field(default_factory=dict)
-
-    def save(self, path: str | Path) -> Path:
-        """Write the TOML file."""
-        p = Path(path)
-        data = {"calibration": {
-            "error_model": self.error_model, "arms_m": self.arms_m.tolist(),
-            "labels": list(self.labels), "mean": self.mean.tolist(),
-            "covariance": self.covariance.tolist()}, "info": _plain(self.info)}
-        p.write_text("# A calibration of the newtonmeters (gradnav calibrate): nav.toml's "
-                     "[estimate] calibration reads it\n" + tomli_w.dumps(data))
-        return p
-
-    @classmethod
-    def load(cls, path: str | Path, where: str | None = None) -> CalibrationFile:
-        """Read a calibration file.
-
-        Raises
-        ------
-        ConfigError
-            Naming the file and the field: missing, not TOML, a wrong shape, not finite,
-            a covariance that is not symmetric positive semi-definite.
-        """
-        p = Path(path)
-        where = where or str(p)
-        try:
-            data = tomllib.loads(p.read_bytes().decode("utf-8"))
-        except FileNotFoundError:
-            raise ConfigError(f"{where}: no such calibration file") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"{where}: cannot read: {exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{where}: not valid TOML: {exc}") from None
-        cal = data.get("calibration")
-        if not isinstance(cal, dict):
-            raise ConfigError(f"{where}: [calibration]: missing (is it a calibration file?)")
-        for key in ("error_model", "arms_m", "labels", "mean", "covariance"):
-            if key not in cal:
-                raise ConfigError(f"{where}: [calibration] {key}: missing")
-        try:
-            arms = np.asarray(cal["arms_m"], dtype=float)
-            mean = np.asarray(cal["mean"], dtype=float)
-            cov = np.asarray(cal["covariance"], dtype=float)
-        except (TypeError, ValueError):
-            raise ConfigError(f"{where}: [calibration]: arms_m, mean and covariance must "
-                              "be numbers") from None
-        m = len(mean)
-        if arms.shape != (3,) or mean.shape != (m,) or cov.shape != (m, m) \
-                or len(cal["labels"]) != m:
-            raise ConfigError(f"{where}: [calibration]: shapes do not agree (arms_m "
-                              f"{arms.shape}, mean {mean.shape}, covariance {cov.shape}, "
-                              f"{len(cal['labels'])} labels)")
-        if not (np.all(np.isfinite(arms)) and np.all(np.isfinite(mean))
-                and np.all(np.isfinite(cov))):
-            raise ConfigError(f"{where}: [calibration]: values must be finite")
-        scale = max(float(np.abs(cov).max()), 1e-300)
-        ev = np.linalg.eigvalsh(0.5 * (cov + cov.T))
-        if np.abs(cov - cov.T).max() > 1e-9 * scale or ev[0] < -1e-9 * ev[-1]:
-            raise ConfigError(f"{where}: [calibration] covariance: not symmetric positive "
-                              "semi-definite")
-        return cls(str(cal["error_model"]), arms, list(cal["labels"]), mean, cov,
-                   dict(data.get("info", {})))
-
-
-def calibrated_model(cfg: NavConfig) -> Calibrated:
-    """The error model of ``cfg`` wrapped in its calibration file (``[estimate] calibration``).
-
-    Raises
-    ------
-    ConfigError
-        If the file cannot be read, or calibrates another model or other told arms.
-    """
-    where = f"{cfg.source}: [estimate] calibration: {cfg.calibration_path()}"
-    cal = CalibrationFile.load(cfg.calibration_path(), where)
-    if cal.error_model != cfg.error_model:
-        raise ConfigError(f"{where}: calibrates error model {cal.error_model!r}, nav.toml's "
-                          f"is {cfg.error_model!r}")
-    if np.abs(cal.arms_m - cfg.arms_m).max() > 1e-9:
-        raise ConfigError(f"{where}: calibrated at told arms {cal.arms_m.tolist()} m, "
-                          f"nav.toml's are {np.asarray(cfg.arms_m).tolist()}: another "
-                          "instrument, or other nominal arms")
-    model = Calibrated(error_model(cfg.error_model, cfg.arms_m), cal.mean, cal.covariance)
-    model.budget_scale = float(cfg.budget_scale)
-    return model
 
 
 @dataclass
@@ -328,13 +217,3 @@ def calibrate(cfg: NavConfig, t: ArrayLike, f: ArrayLike, reference: ArrayLike,
     file = CalibrationFile(cfg.error_model, arms.copy(), model.labels, x[:m].copy(),
                            0.5 * (cov[:m, :m] + cov[:m, :m].T), info)
     return CalibrationResult(file, u, pos, chi2)
-
-
-def _plain(v: Any) -> Any:
-    if isinstance(v, dict):
-        return {k: _plain(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [_plain(x) for x in v]
-    if isinstance(v, np.generic):
-        return v.item()
-    return v

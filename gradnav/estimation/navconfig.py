@@ -24,7 +24,8 @@ from numpy.typing import NDArray
 
 from gradnav.earth import ELLIPSOIDS, MODELS, earth_rate_j, normal_tensor
 from gradnav.exceptions import ConfigError
-from gradnav.model.errormodels import ERROR_MODELS, ErrorModel, error_model
+from gradnav.model.calibfile import CalibrationFile
+from gradnav.model.errormodels import ERROR_MODELS, Calibrated, ErrorModel, error_model
 from gradnav.model.kinematics import VARIANTS
 
 FIELD_MODELS = tuple(MODELS)
@@ -234,14 +235,30 @@ class NavConfig:
             calibration file that is missing, malformed, or of another model or arms.
         """
         if self.calibration is not None:
-            # start-up: circular (the calibration file's reader builds on this module)
-            from gradnav.estimation.calibrate import calibrated_model
-
-            return calibrated_model(self)
+            return self._calibrated_model()
         try:
             return error_model(self.error_model, self.arms_m, self.budget_scale)
         except ValueError as exc:
             raise ConfigError(f"{self.source}: [estimate] budget_scale: {exc}") from None
+
+    def _calibrated_model(self) -> Calibrated:
+        """The error model wrapped in :attr:`calibration`'s file (same model, same arms)."""
+        where = f"{self.source}: [estimate] calibration: {self.calibration_path()}"
+        cal = CalibrationFile.load(self.calibration_path(), where)
+        if cal.error_model != self.error_model:
+            raise ConfigError(f"{where}: calibrates error model {cal.error_model!r}, "
+                              f"nav.toml's is {self.error_model!r}")
+        if np.abs(cal.arms_m - self.arms_m).max() > 1e-9:
+            raise ConfigError(f"{where}: calibrated at told arms {cal.arms_m.tolist()} m, "
+                              f"nav.toml's are {np.asarray(self.arms_m).tolist()}: another "
+                              "instrument, or other nominal arms")
+        try:
+            model = Calibrated(error_model(self.error_model, self.arms_m), cal.mean,
+                               cal.covariance)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        model.budget_scale = float(self.budget_scale)
+        return model
 
     def calibration_path(self) -> Path:
         """:attr:`calibration` as a path: relative to this nav.toml's folder (if a file)."""

@@ -103,7 +103,8 @@ def execute(scenario: str, seed: int, duration: float | None, values: dict[str, 
                               overrides=overrides_for(path, values) or None, traffic_log=False,
                               dut="none")
                 row.update(row_of(run.estimate))
-                row.update(online_row(RunRecord.from_dir(Path(tmp) / "run")))
+                if (Path(tmp) / "run").is_dir():  # the record the online navigator replays
+                    row.update(online_row(RunRecord.from_dir(Path(tmp) / "run")))
             row["duration_s"] = float(run.meta["duration_s"])
     except InputError as exc:  # the run's own refusal: recorded, the campaign goes on
         row.update(status="failed", error=_one_line(exc))
