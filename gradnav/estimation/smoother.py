@@ -45,9 +45,21 @@ It grows with the record's length faster than sqrt(T) (true rates and coefficien
 seeds 0-11: 40 s 2.5' -> 1.7', 80 s 1.9' -> 0.7', 150 s 1.4' -> 0.27' RMS), so on a
 40 s record the attitude is not reliably better (rho and Delta omega0 still are).
 
-Neglected, and why: the walk's effect on Psi (``|int W dt|`` < 2e-8 rad over 150 s,
-0.003"); the correlation between a sample's tensor noise and that sample's share of the
-walk's step (one step of ~1e4).
+Long records (issue 19). Psi is integrated from omega* less the constants, so the walk
+turns it by ``eps(t) = int Psi W dt`` (t0 body axes) and a change d theta of the
+constants by ``-G d theta``, ``G = int Psi [I, r_j] dt``. Both grow with the record:
+eps is a double integral of the readings' noise, ~T^1.5 (0.003" at 150 s, 0.02" at
+600 s, 0.7" at 1 h). The banded steps leave them out (eps is dense in W); they were
+0.72" of the 0.78" vertical error of the 1 h record (paper1993, seed 3) against a sigma
+of 0.015", the sigma being C*'s alone. So after the banded steps come the full model's
+(:func:`_attitude_passes`, one :class:`gradnav.estimation.walkattitude.WalkAttitudeSRIF`
+pass over the record each): the constants, C*, ``eps_end`` and the end attitude's
+covariance, exactly; the end attitude is ``F C* exp(-Phi(eps_end)) Psi_end``. The walk
+enters Psi through eps only; its share of the rate terms is the banded steps' W,
+unchanged.
+
+Neglected, and why: the correlation between a sample's tensor noise and that sample's
+share of the walk's step (one step of ~1e4); second order in eps (~1e-6 rad) and W.
 """
 
 from __future__ import annotations
@@ -68,12 +80,16 @@ from gradnav.estimation.matching import (
 )
 from gradnav.estimation.methods import Method, MethodContext, MethodResult
 from gradnav.estimation.noise import bridge_step_var, estimate_reading_noise, noise_model
+from gradnav.estimation.walkattitude import (
+    W_SCALE,
+    WalkAttitudeSRIF,
+    attitude_sensitivity,
+    step_roots,
+)
 from gradnav.exceptions import ConvergenceError, IllConditionedError
 from gradnav.model.errormodels import corrected
 from gradnav.model.tensor import TRIU, skew
 
-W_SCALE = 1e-10
-"""Typical size of the random-walk rate error, s^-1; the solver works in units of it."""
 ATT_SCALE = 1e-6
 """Typical size of the attitude correction, rad."""
 U_SCALE = 1e-10
@@ -209,6 +225,17 @@ class SmoothResult:
     converged: bool = True
     u: NDArray[np.float64] = field(default_factory=lambda: np.empty(0))
     """The anomaly's coordinates on ``u_basis``, s^-2 (:func:`smooth`)."""
+    walk_attitude: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    """``eps_end = int_t0^t_end Psi W dt`` (t0 body axes), rad: the walk's turn of
+    Psi(t_end). The attitude at the end is ``F C* exp(-Phi(eps_end)) Psi_end``, Psi_end
+    integrated from omega* corrected for theta (:class:`Smoothed`)."""
+    end_cov: NDArray[np.float64] | None = None
+    """Covariance (3, 3), rad^2, of that end attitude's error rotation in body axes at
+    t0: C*'s error less the errors of eps_end and of the constants carried through
+    Psi(t_end), with their correlations: the end attitude's sigma."""
+    attitude_passes: int = 0
+    """Passes of :class:`~gradnav.estimation.walkattitude.WalkAttitudeSRIF` after the
+    banded Gauss–Newton steps."""
 
 
 def anomaly_basis(t_j: ArrayLike) -> NDArray[np.float64]:
@@ -235,7 +262,7 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
            reading_noise: float | None = None, fixed_theta: bool = False,
            max_iterations: int = 20, tol: float = 1e-3, present: ArrayLike | None = None,
            step_var: ArrayLike | None = None, u_basis: ArrayLike | None = None,
-           u_sd: ArrayLike | None = None) -> SmoothResult:
+           u_sd: ArrayLike | None = None, attitude_walk: bool = True) -> SmoothResult:
     """MAP estimate of the constants, the attitude C* and the rate walk (Gauss–Newton).
 
     Parameters
@@ -278,6 +305,11 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
         the rest: ``F_k' B_j F_k`` per sample, s^-2 per unit u_j; u starts at 0.
     u_sd : array_like, shape (u,), optional
         Prior 1 sigma of each u_j, s^-2 (inf: no prior, the default).
+    attitude_walk : bool
+        After the banded steps, the full model's steps (:func:`_attitude_passes`):
+        the walk's and the constants' share of Psi, the end attitude and its
+        covariance (``walk_attitude``, ``end_cov``). Off: the banded fit alone, as
+        before issue 19 (Psi as integrated from theta0, end_cov None).
 
     The error model's :attr:`~gradnav.model.errormodels.ErrorModel.tolerance` is a prior
     on the coefficients (mean 0).
@@ -287,6 +319,7 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     SmoothResult
     """
     theta = np.array(theta0, dtype=float)
+    theta_start = theta.copy()
     psi = np.asarray(psi, dtype=float)
     t_j_ref = np.asarray(t_j_ref, dtype=float)
     n, m = len(ep), problem.model.n_params
@@ -347,8 +380,82 @@ def smooth(problem: Problem, ep: Epochs, theta0: ArrayLike, mat_ref0: ArrayLike,
     cov = np.zeros((nc + 3 + nu, nc + 3 + nu))
     idx = np.concatenate([free, nc + np.arange(3 + nu)])
     cov[np.ix_(idx, idx)] = lin.theta_cov * np.outer(sc, sc)
-    return SmoothResult(theta, walk, mat, cov, float(reading_noise), rms, iterations,
-                        converged, u)
+    out = SmoothResult(theta, walk, mat, cov, float(reading_noise), rms, iterations,
+                       converged, u)
+    if converged and attitude_walk:
+        out = _attitude_passes(out, problem, ep, psi, t_j_ref, ub, used, free, sc, prior,
+                               reading_noise, h, order, step_var, theta_start, tol,
+                               max_iterations)
+    return out
+
+
+def _attitude_passes(sm: SmoothResult, problem: Problem, ep: Epochs, psi0: NDArray,
+                     t_j_ref: NDArray, ub: NDArray, used: NDArray, free: NDArray,
+                     sc: NDArray, prior: NDArray, reading_noise: float, h: float,
+                     order: int, step_var: ArrayLike | None, theta0: ArrayLike,
+                     tol: float, max_passes: int) -> SmoothResult:
+    """The full model's Gauss–Newton steps: the walk's and the constants' share of Psi.
+
+    Psi_k is integrated from omega* less the walk and the constants, so it turns by
+    ``-(eps_k + G_k d theta)`` (t0 body axes) when they change: ``eps = int Psi W dt``
+    and ``G_k = int Psi [I, r_j] dt`` (:func:`attitude_sensitivity`). The banded steps
+    of :func:`smooth` leave both out (eps is dense in W); over 1 h eps reaches ~0.7",
+    50x the attitude's sigma (issue 19). Here every step is one pass of
+    :class:`WalkAttitudeSRIF` over the record, linearized at the current constants and
+    C* and at W = eps = 0 (the model is linear in them to ~1e-9 of the noise), which
+    gives the constants, C*, eps_end and their joint covariance exactly.
+    """
+    n, nf = len(ep), len(free)
+    nc = 3 + problem.model.n_params
+    nu = ub.shape[1]
+    theta, mat, u = sm.theta.copy(), sm.mat_ref.copy(), sm.u.copy()
+    th0 = np.asarray(theta0, dtype=float)
+    g_att = attitude_sensitivity(psi0, ep.r, h)[:, :, free]  # rad per unit of theta
+    g_att_sc = g_att * (sc[:nf] / ATT_SCALE)
+    e_scale = h * W_SCALE  # eps unit: e_(k+1) = e_k + (Psi_k w_k + Psi_(k+1) w_(k+1)) / 2
+    lw, q = noise_model(problem, theta, reading_noise, h, order)
+    s_steps = step_roots(q, step_var, n)
+    p = nf + 3 + nu
+    done = False
+    passes = 0
+    for passes in range(1, max_passes + 1):  # noqa: B007 (reported)
+        turn0 = g_att @ (theta - th0)[free]  # Psi at theta (first order from theta0)
+        psi = Rotation.from_rotvec(-turn0).as_matrix() @ psi0
+        now = np.concatenate([theta[free], np.zeros(3), u]) / sc
+        srif = WalkAttitudeSRIF(p, prior, now)
+        for sl in chunks(n):
+            _, rw, jw, jt = tensor_rows(problem, ep.select(sl), theta, free, sc, mat,
+                                        psi[sl], t_j_ref[sl], lw, ub[sl], u)
+            j_att = jt[:, :, nf:nf + 3]
+            jt[:, :, :nf] -= j_att @ g_att_sc[sl]
+            rows = np.concatenate([jw, -j_att * (e_scale / ATT_SCALE), jt, rw[:, :, None]],
+                                  axis=2)
+            for i, k in enumerate(range(sl.start, sl.stop)):
+                srif.update(rows[i] if used[k] else None, s_steps[k - 1] if k else None,
+                            psi[k - 1] if k else None, psi[k])
+            del rows, jw, jt, rw
+        x, cov_x = srif.solution()
+        d_th = x[6:]
+        theta[free] += d_th[:nf] * sc[:nf]
+        mat = mat @ Rotation.from_rotvec(d_th[nf:nf + 3] * ATT_SCALE).as_matrix()
+        u = u + d_th[nf + 3:] * U_SCALE
+        eps_end = x[3:6] * e_scale
+        sd = np.sqrt(np.maximum(np.diag(cov_x)[6:], 0.0))
+        if np.all(np.abs(d_th) <= tol * sd):
+            done = True
+            break
+    # the end attitude's error rotation (t0 body axes, rad): delta - eps_end - G_end theta
+    lin = np.zeros((3, 6 + p))
+    lin[:, 3:6] = -e_scale * np.eye(3)
+    lin[:, 6:6 + nf] = -g_att[-1] * sc[:nf]
+    lin[:, 6 + nf:9 + nf] = ATT_SCALE * np.eye(3)
+    end_cov = lin @ cov_x @ lin.T
+    cov = np.zeros((nc + 3 + nu, nc + 3 + nu))
+    idx = np.concatenate([free, nc + np.arange(3 + nu)])
+    cov[np.ix_(idx, idx)] = cov_x[6:, 6:] * np.outer(sc, sc)
+    return SmoothResult(theta, sm.walk, mat, cov, sm.reading_noise, sm.rms,
+                        sm.iterations, done, u, eps_end, 0.5 * (end_cov + end_cov.T),
+                        passes)
 
 
 
@@ -397,7 +504,10 @@ class Smoothed(Method):
                                    "Gauss-Newton steps")
         dw0, c, _ = problem.split(sm.theta)
         n_c, w_c = corrected(ep_all.n_star, ep_all.omega_star, ep_all.q, ep_all.r, dw0, c)
-        psi_end = cx.psi(n_c, w_c)[-1]  # the walk's share of Psi is < 0.003" (module doc)
+        # Psi_end from the rates corrected for theta, turned back by the walk's
+        # integral (~0.7" over 1 h: issue 19; 0.003" over 150 s)
+        psi_end = (Rotation.from_rotvec(-sm.walk_attitude).as_matrix()
+                   @ cx.psi(n_c, w_c)[-1])
         del n_c, w_c
         ep_w = Epochs(ep_all.t, ep_all.n_star, ep_all.omega_star - sm.walk, ep_all.q, ep_all.r)
         nc = 3 + problem.model.n_params
@@ -415,8 +525,11 @@ class Smoothed(Method):
         p = problem.n_unknowns
         cov_th = np.zeros((p, p))
         cov_th[:nc, :nc] = sm.cov[:nc, :nc]
-        sig = cx.sigma(sm.theta, cov_th, sm.mat_ref, sm.cov[nc:nc + 3, nc:nc + 3],
-                       float(ep_all.t[0]), hidden_u=len(basis) < 5)
+        # The end attitude's sigma: C*'s with the walk's and the constants' share of
+        # Psi_end and their correlations (smooth's end_cov), not C*'s alone.
+        cov_end = sm.cov[nc:nc + 3, nc:nc + 3] if sm.end_cov is None else sm.end_cov
+        sig = cx.sigma(sm.theta, cov_th, sm.mat_ref, cov_end, float(ep_all.t[0]),
+                       hidden_u=len(basis) < 5)
         if len(basis):
             sig["anomaly"] = sm.u.tolist()
             sig["anomaly_sigma"] = np.sqrt(np.diag(sm.cov)[nc + 3:]).tolist()

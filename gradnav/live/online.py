@@ -9,13 +9,20 @@ whitened tensor components (:func:`gradnav.estimation.smoother.tensor_rows`, the
 Jacobians and priors), and the rate walk ``W(t_(k+1)) = W(t_k) + d_k``,
 ``d_k ~ N(0, Q)`` (Q from :func:`~gradnav.estimation.noise.noise_model`, plus a bridge's
 estimated error spread over the steps across its gap, as
-:func:`~gradnav.estimation.noise.bridge_step_var` does). The state is
-``x = (W_k, Delta omega0, c, delta, u)``: the walk at the current sample, the
-constants, the rotation vector of the correction of C* = C(t0) in body axes at t0, and
-the anomaly coordinates the smoothed fit would estimate. Its information is kept as an
-upper-triangular ``[R | z]`` (:class:`WalkSRIF`, Bierman's SRIF): each sample is one
-Householder QR of R, the walk's step rows and the sample's six rows, which eliminates
-``W_(k-1)``, so R stays (3 + p) x (3 + p). For a linear problem the constants and
+:func:`~gradnav.estimation.noise.bridge_step_var` does), with the smoothed fit's full
+model of Psi (issue 19): Psi_k as integrated here turns by ``G_k theta - H_k + e_k``
+(t0 body axes), ``G_k = int Psi [I, r_j] dt``, ``H_k = int Psi [I, r_j] theta_used dt``
+(the constants each kinematics step was integrated with) and ``e_k = int Psi W dt``.
+The state is ``x = (W_k, e_k, Delta omega0, c, delta, u)``: the walk at the current
+sample, its attitude integral, the constants, the rotation vector of the correction of
+C* = C(t0) in body axes at t0, and the anomaly coordinates the smoothed fit would
+estimate. Its information is kept as an upper-triangular ``[R | z]``
+(:class:`gradnav.estimation.walkattitude.WalkAttitudeSRIF`, Bierman's SRIF; e follows W
+by the trapezoid rule, substituted exactly): each sample is one Householder QR of R,
+the walk's step rows and the sample's six rows, which eliminates ``W_(k-1)``, so R
+stays (6 + p) x (6 + p). The answer is ``F C* exp(-Phi(G theta - H + e)) Psi`` and its
+sigma that of ``delta - e - G theta`` (over 1 h the walk's integral alone is ~0.4"
+here, 26 sigma, when left out). For a linear problem the constants and
 ``W_n`` this gives at the last sample *are* the batch smoother's
 (:func:`gradnav.estimation.linear.solve_linear`; tests/test_online.py checks it to rounding):
 the filter's marginal of a constant after the last sample is the smoother's.
@@ -56,8 +63,8 @@ Psi(t_k, t0) is integrated with the same kinematics, a few steps a call
 from the rates corrected
 with the estimate current when the step is integrated (the batch corrects them with
 one estimate for the whole record): the difference is the change of Delta omega0 over
-the record times its length, ~2e-10 s^-1 x 150 s = 3e-8 rad (0.006"), and the walk's
-share of Psi (< 0.003") is neglected as in the batch.
+the record times its length, ~2e-10 s^-1 x 150 s = 3e-8 rad (0.006"), which G and H
+carry (over 1 h it is ~0.07", beyond the sigma).
 
 Not done online: the noise level after the start-up (it scales every row alike, so
 only the reported sigma would change), and the paper's k2, k3 (held at the start-up
@@ -87,7 +94,8 @@ from gradnav.estimation.methods import MethodContext, WholeRecord, method_sigma
 from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.navigator import FROZEN_RUN
 from gradnav.estimation.noise import estimate_reading_noise, noise_model
-from gradnav.estimation.smoother import W_SCALE, Smoothed, tensor_rows, unknown_scales
+from gradnav.estimation.smoother import ATT_SCALE, Smoothed, tensor_rows, unknown_scales
+from gradnav.estimation.walkattitude import W_SCALE, WalkAttitudeSRIF
 from gradnav.exceptions import EstimationRefused, InputError
 from gradnav.model.errormodels import corrected
 from gradnav.model.kinematics import integrate_attitude_steps
@@ -372,7 +380,7 @@ class OnlineNavigator:
         self._bridges: list[Bridge] = []  # those made during the start-up buffer
         self._status = NavStatus.INITIALISING
         self._fault: str | None = None
-        self._filter: WalkSRIF | None = None
+        self._filter: WalkAttitudeSRIF | None = None
         self._k = -1  # the last filtered sample
         # the cost a sample adds per whitened row (~1): the last block's mean, the
         # largest of a sample and that sample
@@ -729,8 +737,16 @@ class OnlineNavigator:
                                             self.h, self.cfg.quadrature_order)
         self._s_step = np.linalg.cholesky(np.linalg.inv(self._qstep / W_SCALE**2)).T
         now = np.concatenate([self._theta[self._free], np.zeros(3), self._u]) / self._sc
-        self._filter = WalkSRIF(len(self._sc), prior, now)
+        # the walk, its attitude integral e and the constants (gradnav.smoother's full
+        # model): Psi as integrated here turns by G theta - H + e, G = int Psi [I, r_j],
+        # H = int Psi [I, r_j] theta_used (the theta each step was integrated with)
+        self._filter = WalkAttitudeSRIF(len(self._sc), prior, now)
         self._w = np.zeros(3)
+        self._e_scale = self.h * W_SCALE
+        self._g_att = np.zeros((3, nc))
+        self._h_att = np.zeros(3)
+        self._e_ref = np.zeros(3)  # e's reference at the last filtered sample, rad
+        self._prev: tuple[NDArray, NDArray, NDArray] | None = None  # Psi, g, g theta
         self._psi_q = np.array([1.0, 0.0, 0.0, 0.0])
         self._bridges = []
         # the buffer: whole kinematics steps at the start-up point, unshifted
@@ -777,13 +793,44 @@ class OnlineNavigator:
         fm = earth_increment(ep.t, cfg.t0_s, self._u_j)
         ft = np.swapaxes(fm, -1, -2)
         ub = ft[:, None] @ self._basis @ fm[:, None]
+        # Psi's turn (trapezoid, continued from the last filtered sample): G, H and
+        # e's reference (the walk's reference w integrated)
+        nc = 3 + m
+        th = self._theta[:nc]
+        g = np.concatenate([psi, np.einsum("kab,kjb->kaj", psi, ep.r)], axis=2)
+        gth = g @ th
+        first = self._prev is None  # sample 0: G, H and e start at 0 there
+        if first:
+            p_psi, p_g, p_gth = psi[:1], g[:1], gth[:1]
+        else:
+            p_psi, p_g, p_gth = (a[None] for a in self._prev)
+        half = 0.5 * self.h
+
+        def cum(prev, cur, start):
+            x = cur if first else np.concatenate([prev, cur])
+            out = np.cumsum(half * (x[1:] + x[:-1]), axis=0)
+            if first:
+                out = np.concatenate([np.zeros_like(x[:1]), out])
+            return start + out
+
+        g_k = cum(p_g, g, self._g_att)
+        h_k = cum(p_gth, gth, self._h_att)
+        e_k = cum(np.einsum("kab,b->ka", p_psi, self._w), np.einsum("kab,b->ka", psi, self._w),
+                  self._e_ref)
+        psi_m = Rotation.from_rotvec(-(g_k @ th - h_k + e_k)).as_matrix() @ psi
         epw = Epochs(ep.t, ep.n_star, ep.omega_star - self._w, ep.q, ep.r)
         _, rw, jw, jt = tensor_rows(self.problem, epw, self._theta, self._free, self._sc,
-                                    self._mat, psi, ft @ self._t_j @ fm, self._lw, ub, self._u)
-        rows = np.concatenate([jw, jt, rw[:, :, None]], axis=2)
+                                    self._mat, psi_m, ft @ self._t_j @ fm, self._lw, ub,
+                                    self._u)
+        nf = len(self._free)
+        j_att = jt[:, :, nf:nf + 3]
+        jt[:, :, :nf] -= j_att @ (g_k[:, :, self._free] * (self._sc[:nf] / ATT_SCALE))
+        rows = np.concatenate([jw, -j_att * (self._e_scale / ATT_SCALE), jt, rw[:, :, None]],
+                              axis=2)
         present = p[new]
         upd = self._filter.update
         cost = np.zeros(len(present))
+        psi_prev = p_psi[0]
         for i, kk in enumerate(k[new].tolist()):
             s_step = self._s_step
             if self._extra:
@@ -791,7 +838,8 @@ class OnlineNavigator:
                 if extra is not None:
                     s_step = np.linalg.cholesky(np.linalg.inv(
                         (self._qstep + extra[:, None] * np.eye(3)) / W_SCALE**2)).T
-            cost[i] = upd(rows[i] if present[i] else None, s_step)
+            cost[i] = upd(rows[i] if present[i] else None, s_step, psi_prev, psi[i])
+            psi_prev = psi[i]
         if present.any():
             cost /= rows.shape[1]  # per whitened row: ~1 where the model holds
             worst = int(np.argmax(cost))
@@ -806,18 +854,22 @@ class OnlineNavigator:
                 return
         self._k = int(k[-1])
         self._last = (ep.t[-1], psi[-1], fm[-1], ep.omega_star[-1], ep.r[-1])
+        self._g_att, self._h_att, self._e_ref = g_k[-1], h_k[-1], e_k[-1]
+        self._prev = (psi[-1], g[-1], gth[-1])
         if shift:
             self._shift()
 
     def _shift(self) -> None:
         """Move the linearization point to the estimate (module docstring)."""
         try:
-            w, x = self._filter.shift()
+            x = self._filter.shift()
         except np.linalg.LinAlgError:
             return  # too little information yet: keep the point
         nf = len(self._free)
+        w, e, x = x[:3], x[3:6], x[6:]
         xs = x * self._sc
         self._w = self._w + w * W_SCALE
+        self._e_ref = self._e_ref + e * self._e_scale
         self._theta[self._free] += xs[:nf]
         self._mat = self._mat @ Rotation.from_rotvec(xs[nf:nf + 3]).as_matrix()
         self._u = self._u + xs[nf + 3:]
@@ -903,15 +955,19 @@ class OnlineNavigator:
     def covariance(self) -> NDArray[np.float64]:
         """Covariance of (Delta omega0, c, attitude, u), as ``SmoothResult.cov``."""
         self._flush()
-        cov = self._filter.covariance()[3:, 3:]
+        cov = self._filter.solution()[1][6:, 6:]
         return cov * np.outer(self._sc, self._sc)
+
+    def _turn(self) -> NDArray[np.float64]:
+        """Psi's turn at the last filtered sample, ``G theta - H + e`` (t0 body axes), rad."""
+        return self._g_att @ self._theta[:3 + self.model.n_params] - self._h_att + self._e_ref
 
     @property
     def mat_je(self) -> NDArray[np.float64]:
         """The attitude at the last filtered sample, ``C = F C* Psi`` (3, 3)."""
         self._flush()
         _, psi, fm, _, _ = self._last
-        return fm @ self._mat @ psi
+        return fm @ self._mat @ Rotation.from_rotvec(-self._turn()).as_matrix() @ psi
 
     @property
     def rate(self) -> NDArray[np.float64]:
@@ -924,14 +980,23 @@ class OnlineNavigator:
     def sigma(self) -> dict:
         """1 sigma of the current answer, as the methods' ``sigma`` (``method_sigma``)."""
         nc = 3 + self.model.n_params
-        cov = self.covariance
+        self._flush()
+        cov_x = self._filter.solution()[1]
+        cov = cov_x[6:, 6:] * np.outer(self._sc, self._sc)
         p = self.problem.n_unknowns
         cov_th = np.zeros((p, p))
         cov_th[:nc, :nc] = cov[:nc, :nc]
         t_end = self.cfg.t0_s + self._k * self.h
+        # the answer's error rotation (t0 body axes): delta - e - G theta, as the batch's
+        nf = len(self._free)
+        lin = np.zeros((3, len(cov_x)))
+        lin[:, 3:6] = -self._e_scale * np.eye(3)
+        lin[:, 6:6 + nf] = -self._g_att[:, self._free] * self._sc[:nf]
+        lin[:, 6 + nf:9 + nf] = np.diag(self._sc[nf:nf + 3])
+        cov_end = lin @ cov_x @ lin.T
         sig = method_sigma(self.cfg, self.model, self._theta, cov_th, self._mat,
-                           cov[nc:nc + 3, nc:nc + 3], self.cfg.t0_s, t_end, self._hidden_u,
-                           0.5 * (self.cfg.t0_s + t_end))
+                           0.5 * (cov_end + cov_end.T), self.cfg.t0_s, t_end,
+                           self._hidden_u, 0.5 * (self.cfg.t0_s + t_end))
         if len(self._u):
             sig["anomaly"] = self._u.tolist()
             sig["anomaly_sigma"] = np.sqrt(np.diag(cov)[nc + 3:]).tolist()
