@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
 
+from gradnav.earth import ELLIPSOID_ACCURACY
 from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.smoother import anomaly_basis
 from gradnav.exceptions import EstimationRefused
@@ -167,8 +168,12 @@ def calibrate(cfg: NavConfig, t: ArrayLike, f: ArrayLike, reference: ArrayLike,
     u_j = cfg.earth_rate
     gens = skew(np.eye(3))
     tol = np.asarray(model.tolerance, dtype=float)
-    usd = np.full(5, np.sqrt(2.0) * cfg.anomaly_sigma) if cfg.anomaly_sigma > 0 \
-        else np.full(5, np.inf)
+    # the site's anomaly: under its prior; held where nav.toml gives it (a surveyed
+    # site: the tensor's own accuracy, ELLIPSOID_ACCURACY); else free
+    if cfg.anomaly_sigma > 0:
+        usd = np.full(5, np.sqrt(2.0) * cfg.anomaly_sigma)
+    else:
+        usd = np.full(5, ELLIPSOID_ACCURACY if cfg.U is not None else np.inf)
     prior = np.concatenate([1.0 / tol**2, 1.0 / usd**2,
                             np.full(3 * k_pos, 1.0 / reference_sigma**2)])
     c_ref = ref[pos[:, 0]]  # C_k at each position (held)

@@ -72,6 +72,7 @@ from gradnav.estimation.sigma import (
     refuse_unexcited,
     residual_tensor_map,
     theta_cov,
+    unexcited_budget,
 )
 from gradnav.exceptions import EstimationRefused, IllConditionedError, InputError
 from gradnav.model.errormodels import ErrorModel, corrected
@@ -665,7 +666,8 @@ class WholeRecord(Method):
         pp = self.problem.prior_precision.copy()
         m = cx.model.n_params
         pp[3:3 + m][~cx.model.budget_scaled] = 0.0  # what a calibration does not scale
-        budget = attitude_budget(pp, sens)
+        budget = (unexcited_budget(weak) if cx.model.measured_prior
+                  else attitude_budget(pp, sens))
         # as nav.toml's budget_scale: a factor on the model's own budget, not the current
         budget["budget_scale_needed"] *= cx.model.budget_scale
         refuse_unexcited(weak, budget, "whole record")

@@ -381,6 +381,24 @@ def attitude_budget(prior_precision: NDArray, sensitivity: NDArray,
     return {"vertical_arcsec": v, "azimuth_arcmin": az, "budget_scale_needed": need}
 
 
+def unexcited_budget(weak: list[dict], target: tuple[float, float] = (1.0, 1.0)) -> dict:
+    """What the combinations the motion does not excite leave to the attitude.
+
+    :func:`attitude_budget`'s result from :func:`poorly_observed`'s entries alone: their
+    effects (each at its posterior sigma) added in quadrature. For a prior that is a
+    measurement (:attr:`gradnav.model.errormodels.ErrorModel.measured_prior`): the fits
+    start at its mean, so what the motion excites starts within its sigma of the truth
+    and the iterations find it; what it does not excite stays at the start. In the
+    unexcited directions the posterior is the prior, so ``budget_scale_needed`` scales
+    with it.
+    """
+    named = [w for w in weak if "vertical_arcsec" in w]
+    v = float(np.sqrt(sum(w["vertical_arcsec"] ** 2 for w in named)))
+    az = float(np.sqrt(sum(w["azimuth_arcmin"] ** 2 for w in named)))
+    need = min(1.0, target[0] / v if v > 0 else 1.0, target[1] / az if az > 0 else 1.0)
+    return {"vertical_arcsec": v, "azimuth_arcmin": az, "budget_scale_needed": need}
+
+
 def refuse_unexcited(weak: list[dict], budget: dict, what: str) -> None:
     """Refuse (:class:`UnexcitedError`) where the budget alone leaves no first-order attitude.
 

@@ -81,6 +81,11 @@ class ErrorModel:
     budget_scale: float = 1.0
     """The budget as a multiple of the model's own (``[estimate] budget_scale``): a model
     with a budget scales :attr:`tolerance` where :attr:`budget_scaled` by it."""
+    measured_prior: ClassVar[bool] = False
+    """Whether the prior is a measurement of these coefficients (a calibration: its mean
+    is where the fits start), not a budget around zero: the fits' linear range is then
+    judged on what the motion leaves unexcited alone
+    (:func:`gradnav.estimation.sigma.unexcited_budget`)."""
 
     def __init__(self, arms: ArrayLike) -> None:
         self.arms = check_arms(arms)
@@ -533,9 +538,14 @@ class Calibrated(ErrorModel):
     mean : array_like, shape (m,)
         c0, the base model's units.
     cov : array_like, shape (m, m)
-        P; made positive definite with a jitter of 1e-12 of its largest diagonal entry
-        where rounding left it semi-definite.
+        P. Factored as its correlation matrix (each coefficient in units of its own
+        sigma: a calibration's diagonal spans ~13 decades, from the arm lengths'
+        1e-3 to the bias differences' 1e-10, and the combinations that matter, a bias
+        and the scale factor acting on g together, are known far better than either);
+        where rounding left that semi-definite, a jitter of 1e-12 on its diagonal.
     """
+
+    measured_prior = True
 
     def __init__(self, base: ErrorModel, mean: ArrayLike, cov: ArrayLike) -> None:
         super().__init__(base.arms)
@@ -552,8 +562,16 @@ class Calibrated(ErrorModel):
                              f"coefficients and a {base.n_params}x{base.n_params} covariance, "
                              f"got {self.mean.shape} and {p.shape}")
         p = 0.5 * (p + p.T)
-        jitter = 1e-12 * float(np.max(np.diag(p)))
-        self.chol = np.linalg.cholesky(p + jitter * np.eye(len(p)))
+        sd = np.sqrt(np.diag(p))
+        if not np.all(sd > 0):
+            raise ValueError(f"a calibration of {base.name!r} needs a positive variance for "
+                             "every coefficient")
+        corr = p / np.outer(sd, sd)
+        try:
+            chol = np.linalg.cholesky(corr)
+        except np.linalg.LinAlgError:
+            chol = np.linalg.cholesky(corr + 1e-12 * np.eye(len(p)))
+        self.chol = sd[:, None] * chol
 
     @property
     def labels(self) -> list[str]:
@@ -569,8 +587,30 @@ class Calibrated(ErrorModel):
         return np.einsum("nmij,mk->nkij", self.base.q_matrices(d), self.chol)
 
     def q_from_readings(self, f: ArrayLike) -> NDArray[np.float64]:
-        """``sum_j Q_j L_jk`` from the readings (n, 4, 3), (n, m, 3, 3)."""
-        return np.einsum("nmij,mk->nkij", self.base.q_from_readings(f), self.chol)
+        """``sum_j Q_j L_jk`` from the *corrected* readings (n, 4, 3), (n, m, 3, 3).
+
+        The navigators hold the readings as :meth:`correct` made them, but the base
+        model's Q_j are of the raw ones (what its coefficients, and the calibration's,
+        multiply): they are taken at :meth:`raw` of them. With Q_j of the corrected
+        readings a calibration's own error dc would leave ``Q(f - f_raw) dc`` in N:
+        ~1e-5 m/s^2 of G g in the differences times a 1e-6 error of H, 1e-11 s^-2, as
+        much as a 1" attitude allows (measured on hull_waves: 3.4' of azimuth, 3 sigma).
+        """
+        return np.einsum("nmij,mk->nkij", self.base.q_from_readings(self.raw(f)), self.chol)
+
+    def raw(self, f: ArrayLike, iterations: int = 4) -> NDArray[np.float64]:
+        """The raw readings (n, 4, 3) whose :meth:`correct` is ``f``.
+
+        By fixed-point iteration ``x <- f + (x - correct(x))``: the correction is
+        affine in the readings with a slope of the coefficients' size (H ~1e-3 at most:
+        the arm lengths), so each step gains three digits; four leave ~1e-12 of the
+        correction (~1e-17 m/s^2).
+        """
+        f = np.asarray(f, dtype=float)
+        x = f.copy()
+        for _ in range(iterations):
+            x = f + (x - self.correct(x))
+        return x
 
     def correct(self, f: ArrayLike) -> NDArray[np.float64]:
         """The readings with the calibration's error removed from each difference.
