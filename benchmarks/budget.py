@@ -65,6 +65,12 @@ SOURCES = (
     Source("misalignment", "misalignment_std_rad", decades(1e-14, 1e-10), "rad",
            "per-newtonmeter small rotations, σ"),
     Source("quantization", "quantization", decades(1e-11, 1e-8), "m/s²", "reading LSB"),
+    # drift from the first sample (issue 19): each newtonmeter's axes their own, so the
+    # bias differences wander; the navigator models none of it
+    Source("bias instability", "bias_instability", decades(1e-13, 1e-10), "m/s²",
+           "flicker B, each axis (Allan deviation floor 0.664 B)"),
+    Source("bias random walk", "bias_random_walk", decades(1e-14, 1e-11), "m/s²/√s",
+           "K, each axis (Allan deviation K √(τ/3))"),
     Source("U told", "anomaly_max", decades(1e-12, 1e-9), "s⁻²",
            "anomaly U, entries uniform in ±dose, in nav.toml", ("anomaly_known=yes",)),
     Source("U not told", "anomaly_max", decades(1e-12, 1e-9), "s⁻²",

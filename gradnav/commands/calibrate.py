@@ -82,8 +82,9 @@ def run(args: argparse.Namespace) -> int:
           f"{res.chi2:.3g}; site anomaly |U| {np.abs(res.anomaly).max():.3g} s^-2")
     blocks = _blocks(res.file.labels, sd)
     print("1 sigma: " + ", ".join(f"{k} {v:.2g}" for k, v in blocks.items()))
-    print(f"wrote {args.out} (nav.toml: [estimate] calibration = \"{args.out}\")",
-          file=sys.stderr)
+    # nav.toml reads a relative name from its own folder: the absolute one is safe
+    print(f"wrote {args.out} (nav.toml: [estimate] calibration = "
+          f"\"{args.out.resolve()}\")", file=sys.stderr)
     return 0
 
 
