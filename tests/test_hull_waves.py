@@ -80,12 +80,16 @@ def _navigate(run, cfg, methods):
 @pytest.fixture(scope="module")
 def refusal():
     """hull_waves as it is: the whole-record fit's refusal (the smoothed fit's start)."""
+    from gradnav.estimation.navigator import AllRefused
     from testbed.world.simulation import simulate
 
     run = simulate("models/hull_waves.xml", seed=SEED, duration=DURATION)
-    with pytest.raises(UnexcitedError) as info:
+    with pytest.raises(AllRefused) as info:  # every method refused: the lead is its cause
         _navigate(run, _cfg(run, False), ["whole_record", "smoothed"])
-    return run, info.value
+    assert info.value.lead == "whole_record"
+    exc = info.value.causes["whole_record"]
+    assert isinstance(exc, UnexcitedError)
+    return run, exc
 
 
 @pytest.mark.slow
@@ -100,8 +104,11 @@ def test_hull_waves_refuses_naming_the_unexcited_combinations(refusal):
     # the budget turns the attitude beyond first order: k well below 1" / LINEAR_LIMIT
     assert 0.0 < exc.budget_scale_needed < ARCSEC / LINEAR_LIMIT
     # the paper's scheme, which solves its segments without the budget, names them too
-    with pytest.raises(UnexcitedError, match="does not excite"):
+    from gradnav.estimation.navigator import AllRefused
+
+    with pytest.raises(AllRefused, match="does not excite") as info:
         _navigate(run, _cfg(run, False), ["paper"])
+    assert isinstance(info.value.causes["paper"], UnexcitedError)
 
 
 @pytest.mark.slow

@@ -16,7 +16,7 @@ from testbed.world.motions import MOTIONS, MotionLaw
 
 PAPER = ROOT / "models" / "paper1993.xml"
 MOTION_LINE = '<text name="gradnav/motion" data="sine"/>'
-BUILT_IN = ["dynamics", "earth_fixed", "sine"]
+BUILT_IN = ["dynamics", "earth_fixed", "positions", "sine"]
 RATE = (0.01, -0.02, 0.03)  # s^-1, body axes
 
 

@@ -264,7 +264,10 @@ def test_the_acceptance_suite_loads_and_covers_what_it_claims():
     faults = {f.split(":")[0] for c in s.cases for f in c.faults}
     assert faults == set(KINDS)  # every fault kind of testbed/bus/faults.py
     models = {c.scenario.name for c in s.cases}
-    assert models == {p.name for p in (ROOT / "models").glob("*.xml")}  # nominal on each
+    # nominal on each scenario a navigator flies (a calibration table's run is not one:
+    # it is gradnav calibrate's input, benchmarks/coverage.py's NOT_FLOWN)
+    assert models == {p.name for p in (ROOT / "models").glob("*.xml")
+                      if not p.name.startswith("calibration_")}
     assert any(c.dut_start > 0 for c in s.cases) and any(c.dut_restart for c in s.cases)
     names = {c.name for c in s.cases}
     assert {"moving_pivot", "closed_loop", "late_start", "restart"} <= names
