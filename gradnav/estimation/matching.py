@@ -554,6 +554,7 @@ class PiecewiseSolver:
         self._pending: list[Epochs] = []
         self.condition = float("nan")
         self.n_equations = 0
+        self.n_tried = 0  # equations of every segment tried, solved or singular
 
     @property
     def done(self) -> bool:
@@ -594,6 +595,7 @@ class PiecewiseSolver:
         ep = Epochs(*(np.concatenate([getattr(e, f) for e in self._pending])
                       for f in ("t", "n_star", "omega_star", "q", "r")))
         self._pending = []
+        self.n_tried += 3 * len(ep)
         sc = self.problem.scale
         theta = self.theta
         ata, atb, cost = self._normal(ep, theta)
@@ -646,8 +648,8 @@ class PiecewiseSolver:
         """
         self._solve()
         n_unk = self.problem.n_unknowns
-        if not self.history:
-            _refuse_if_ill(float("inf"), self.max_condition, self.n_equations, n_unk)
+        if not self.history:  # every segment singular: ill-conditioned, unless too few rows
+            _refuse_if_ill(float("inf"), self.max_condition, self.n_tried, n_unk)
         _refuse_if_ill(self.condition, self.max_condition, self.n_equations, n_unk)
         rms, ratio = np.full(3, np.nan), float("nan")
         if ep_last is not None:
