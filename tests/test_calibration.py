@@ -213,3 +213,24 @@ def test_hull_waves_calibrated_on_the_tumble_navigates_within_three_sigma(tmp_pa
         assert abs(e["azimuth_arcmin"]) < 3 * s["azimuth_arcmin"], (name, e, s)
     # the smoothed fit's vertical is the hidden anomaly's (~13"); its azimuth ~1'
     assert res.methods["smoothed"].sigma["azimuth_arcmin"] < 1.5, res.methods["smoothed"].sigma
+
+
+@pytest.mark.slow
+def test_gradnav_calibrate_from_a_can_log_is_the_readings_fit(tmp_path):
+    """The table's frames on a bus (testbed run's log) give the readings' fit exactly:
+    the bus carries the readings bit for bit."""
+    short = tmp_path / "tumble_short.xml"
+    short.write_text(TUMBLE.read_text().replace('name="gradnav/dwell_s" data="20"',
+                                                'name="gradnav/dwell_s" data="5"'))
+    run = tmp_path / "run"
+    run_cli("testbed", "run", str(short), "-i", "virtual", "-c", "caltest", "--pace", "max",
+            "--duration", "240", "--log", str(tmp_path / "t.log"), "--out", str(run))
+    common = ("--nav", str(run / "nav.toml"), "--reference", str(run / "truth.npz"))
+    run_cli("gradnav", "calibrate", "--log", str(tmp_path / "t.log"), *common, "--out",
+            str(tmp_path / "log.toml"))
+    run_cli("gradnav", "calibrate", "--readings", str(run), *common, "--out",
+            str(tmp_path / "readings.toml"))
+    a = CalibrationFile.load(tmp_path / "log.toml")
+    b = CalibrationFile.load(tmp_path / "readings.toml")
+    np.testing.assert_array_equal(a.mean, b.mean)
+    np.testing.assert_array_equal(a.covariance, b.covariance)
