@@ -27,7 +27,7 @@ MAY_IMPORT = {
     "gradnav.exceptions": set(),
     "gradnav.registry": {"gradnav.exceptions"},
     "gradnav.attitude": set(),
-    "gradnav.earth": set(),
+    "gradnav.earth": {"gradnav.exceptions"},  # a wrong model name is user input
     "gradnav.solution": {"gradnav.attitude"},
     "gradnav.samples": set(),
     "gradnav.bus": {"gradnav.exceptions", "gradnav.registry", "gradnav.solution",

@@ -22,12 +22,13 @@ import numpy as np
 import tomli_w
 from numpy.typing import NDArray
 
-from gradnav.earth import ELLIPSOIDS, earth_rate_j, normal_tensor_71
+from gradnav.earth import ELLIPSOIDS, MODELS, earth_rate_j, normal_tensor
 from gradnav.exceptions import ConfigError
-from gradnav.model.errormodels import ERROR_MODELS, ErrorModel, error_model
+from gradnav.model.calibfile import CalibrationFile
+from gradnav.model.errormodels import ERROR_MODELS, Calibrated, ErrorModel, error_model
 from gradnav.model.kinematics import VARIANTS
 
-FIELD_MODELS = ("paper",)
+FIELD_MODELS = tuple(MODELS)
 DEFAULT_SEGMENTS = (10.0, 40.0, 125.0)
 
 
@@ -110,6 +111,12 @@ def _times(v: Any) -> tuple[float, ...]:
     return tuple(float(x) for x in a)
 
 
+def _path(v: Any) -> str:
+    if not isinstance(v, str) or not v.strip():
+        raise _Bad(f"must be a file name, got {v!r}")
+    return v
+
+
 def _registered_model(v: Any) -> str:
     if not isinstance(v, str) or v not in ERROR_MODELS:
         raise _Bad(f"unknown error model {v!r}: registered are "
@@ -138,13 +145,19 @@ class NavConfig:
     latitude_deg: float = _entry("position", _number(within=(-90.0, 90.0)), "deg")
     height_m: float = _entry("position", _number(), "m")
     ellipsoid: str = _entry("position", _choice(ELLIPSOIDS), " | ".join(ELLIPSOIDS), "GRS80")
-    field_model: str = _entry("field", _choice(FIELD_MODELS), '"paper": formula (7.1)',
-                              "paper", key="model")
+    field_model: str = _entry(
+        "field", _choice(FIELD_MODELS),
+        '"paper": formula (7.1) | "ellipsoid": the exact normal field (gradnav.earth)',
+        "paper", key="model")
     U: NDArray[np.float64] | None = _entry(
         "field", _array((3, 3), _anomaly), "3x3, s^-2, only when known: a map", None)
     anomaly_sigma: float = _entry(
         "field", _number(within=(-1e-30, 1e-6)),
         "s^-2, 1 sigma of an off-diagonal entry of U not known (or of the map's error)",
+        0.0)
+    deflection_sigma_arcsec: float = _entry(
+        "field", _number(within=(-1e-30, 3600.0)),
+        "arcsec, 1 sigma of each component of the deflection of the vertical not known",
         0.0)
     arms_m: NDArray[np.float64] = _entry("sensors", _array((3,), _positive_arms),
                                          "rho*, 3 values, m")
@@ -159,6 +172,10 @@ class NavConfig:
         "estimate", _number(positive=True),
         "the error model's a priori budget as a multiple of its own (a better-calibrated "
         "instrument: below 1)", 1.0)
+    calibration: str | None = _entry(
+        "estimate", _path,
+        "a calibration file (gradnav calibrate), relative to this file: the error model's "
+        "coefficients as measured, their covariance its prior", None)
     extra_unknowns: bool = _entry("estimate", _flag, "k2, k3 absorb an unknown anomaly",
                                   False)
     invariants_use_anomaly: bool = _entry(
@@ -191,8 +208,8 @@ class NavConfig:
 
     @property
     def t_normal(self) -> NDArray[np.float64]:
-        """The navigator's normal tensor T_J° (7.1), ENU, s^-2."""
-        return normal_tensor_71(self.latitude, self.height_m, self.ellipsoid)
+        """The navigator's normal tensor T_J° (:attr:`field_model`), ENU, s^-2."""
+        return normal_tensor(self.latitude, self.height_m, self.field_model, self.ellipsoid)
 
     @property
     def t_j(self) -> NDArray[np.float64]:
@@ -207,15 +224,49 @@ class NavConfig:
     def build_error_model(self) -> ErrorModel:
         """The told error model, its budget scaled by :attr:`budget_scale`.
 
+        With :attr:`calibration`, the model wrapped in its calibration
+        (:class:`gradnav.model.errormodels.Calibrated`): ``budget_scale`` then scales the
+        calibration's covariance.
+
         Raises
         ------
         ConfigError
-            For a ``budget_scale`` on a model that has no budget to scale.
+            For a ``budget_scale`` on a model that has no budget to scale, or a
+            calibration file that is missing, malformed, or of another model or arms.
         """
+        if self.calibration is not None:
+            return self._calibrated_model()
         try:
             return error_model(self.error_model, self.arms_m, self.budget_scale)
         except ValueError as exc:
             raise ConfigError(f"{self.source}: [estimate] budget_scale: {exc}") from None
+
+    def _calibrated_model(self) -> Calibrated:
+        """The error model wrapped in :attr:`calibration`'s file (same model, same arms)."""
+        where = f"{self.source}: [estimate] calibration: {self.calibration_path()}"
+        cal = CalibrationFile.load(self.calibration_path(), where)
+        if cal.error_model != self.error_model:
+            raise ConfigError(f"{where}: calibrates error model {cal.error_model!r}, "
+                              f"nav.toml's is {self.error_model!r}")
+        if np.abs(cal.arms_m - self.arms_m).max() > 1e-9:
+            raise ConfigError(f"{where}: calibrated at told arms {cal.arms_m.tolist()} m, "
+                              f"nav.toml's are {np.asarray(self.arms_m).tolist()}: another "
+                              "instrument, or other nominal arms")
+        try:
+            model = Calibrated(error_model(self.error_model, self.arms_m), cal.mean,
+                               cal.covariance)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        model.budget_scale = float(self.budget_scale)
+        return model
+
+    def calibration_path(self) -> Path:
+        """:attr:`calibration` as a path: relative to this nav.toml's folder (if a file)."""
+        p = Path(str(self.calibration)).expanduser()
+        if p.is_absolute():
+            return p
+        src = Path(self.source)
+        return (src.parent if src.is_file() else Path.cwd()) / p
 
     @property
     def earth_rate(self) -> NDArray[np.float64]:
@@ -260,8 +311,9 @@ class NavConfig:
                 except _Bad as exc:
                     raise ConfigError(f"{where}: {exc}") from None
         cfg = cls(**values, source=source)
-        if cfg.budget_scale != 1.0:
-            cfg.build_error_model()  # refused here: a scale on a model with no budget
+        if cfg.budget_scale != 1.0 or cfg.calibration is not None:
+            cfg.build_error_model()  # refused here: a scale on a model with no budget, a
+            # calibration file that cannot be read or is of another model
         return cfg
 
     @classmethod

@@ -64,6 +64,7 @@ from gradnav.estimation.methods import (
 )
 from gradnav.estimation.navconfig import NavConfig
 from gradnav.estimation.noise import walk_step_factor
+from gradnav.estimation.sigma import UnexcitedError, attitude_error_enu, attitude_nees
 from gradnav.estimation.timeline import (
     FROZEN_RUN,
     MAX_BRIDGE_WIDTH,
@@ -79,8 +80,8 @@ from gradnav.model.errormodels import ErrorModel
 from gradnav.model.quadrature import Bridge, half_width
 from gradnav.model.tensor import check_readings, differences, vee
 
-__all__ = ["BATCH_BRIDGE_MAX_ERROR", "FROZEN_RUN", "METHODS", "MethodResult", "NavResult",
-           "Navigator", "estimate", "feed_events"]
+__all__ = ["BATCH_BRIDGE_MAX_ERROR", "FROZEN_RUN", "METHODS", "AllRefused", "MethodResult",
+           "NavResult", "Navigator", "estimate", "feed_events"]
 
 
 @dataclass
@@ -153,7 +154,10 @@ class NavResult:
             :meth:`~gradnav.model.errormodels.ErrorModel.errors` (``rho_m`` (3,) m, or ``bias``
             (4, 3) m/s^2 as differences to newtonmeter 0, ...) and their largest absolute
             value ``coefficient_max_error``, ``vertical_arcsec``, ``azimuth_arcmin`` at
-            the last sample; for the paper method also the RMS of the single-epoch errors.
+            the last sample, the error rotation ``attitude_error_enu`` (3,) rad and, where
+            the method reports its covariance, its NEES (``nees``, ``nees_vertical``,
+            ``nees_azimuth``: :func:`gradnav.estimation.sigma.attitude_nees`); for the
+            paper method also the RMS of the single-epoch errors.
         """
         out = {}
         mat_true = np.asarray(truth["mat_je"])
@@ -170,6 +174,9 @@ class NavResult:
             c_end = mat_true[self.last_index]
             e["vertical_arcsec"] = float(vertical_error_arcsec(m.mat_je, c_end))
             e["azimuth_arcmin"] = float(azimuth_error_arcmin(m.mat_je, c_end))
+            e["attitude_error_enu"] = attitude_error_enu(m.mat_je, c_end)
+            if m.sigma is not None and "attitude_cov_enu" in m.sigma:
+                e.update(attitude_nees(e["attitude_error_enu"], m.sigma["attitude_cov_enu"]))
             if len(m.epoch_t):
                 idx = np.rint((m.epoch_t - self.t0) / self.h).astype(int)  # sample indices
                 e["single_epoch_vertical_rms_arcsec"] = float(np.sqrt(np.mean(
@@ -284,6 +291,53 @@ class NavResult:
                 for name, e in self.errors(truth).items()
             }
         return d
+
+
+class AllRefused(EstimationRefused):
+    """Every method refused: the message leads with the cause that says what to do.
+
+    The refusals are ranked (:meth:`lead`): one that names the calibration the data need
+    (an :class:`~gradnav.estimation.sigma.UnexcitedError` with ``budget_scale_needed``:
+    hull_waves' whole-record fit) before one that only names the unexcited combinations
+    (the paper's segments, solved without the budget), before any other; among equals,
+    the highest-ranked method's (:attr:`gradnav.estimation.methods.Method.rank`). A
+    method that refused because what it starts from did is never the lead: its reason
+    repeats the other's.
+
+    Attributes
+    ----------
+    reasons : dict of str
+        Every method's one-line reason, in the navigator's order (the JSON's
+        ``refused``).
+    causes : dict of EstimationRefused
+        The methods' own refusals (not those inherited from a required method).
+    lead : str
+        The method whose reason the message leads with.
+    """
+
+    def __init__(self, reasons: dict[str, str], causes: dict[str, EstimationRefused],
+                 first: EstimationRefused | None = None) -> None:
+        self.reasons, self.causes = dict(reasons), dict(causes)
+        self.lead = self.rank(causes)[0] if causes else next(iter(reasons), "")
+        head = reasons.get(self.lead) or (str(first) if first is not None else "no method")
+        others = [n for n in reasons if n != self.lead]
+        tail = (f" (every method refused; also {', '.join(others)}: see the JSON's "
+                "refused)") if others else ""
+        super().__init__(f"[{self.lead}] {head}{tail}" if self.lead else head + tail)
+
+    @staticmethod
+    def rank(causes: dict[str, EstimationRefused]) -> list[str]:
+        """The methods by how useful their refusal is to the user, most useful first."""
+        def key(name: str) -> tuple:
+            exc = causes[name]
+            named = isinstance(exc, UnexcitedError)
+            actionable = named and exc.budget_scale_needed is not None
+            try:
+                rank = METHODS.get(name).rank
+            except InputError:
+                rank = 0
+            return (not actionable, not named, -rank)
+        return sorted(causes, key=key)
 
 
 BATCH_BRIDGE_MAX_ERROR = 1e-10
@@ -522,11 +576,38 @@ class Navigator:
         Raises
         ------
         EstimationRefused
-            If the record is too short for anything, or every method refused on every
-            part (the reason of the last); a method that refuses while another
-            estimates is listed in :attr:`NavResult.refused`.
+            If the record is too short for anything; :class:`AllRefused` if every method
+            refused on every part (each one's reason on the last part, the most useful
+            first); a method that refuses while another estimates is listed in
+            :attr:`NavResult.refused`.
         """
         return self._closed()._result()
+
+    def refusal(self, exc: AllRefused) -> dict:
+        """The JSON of a record every method refused (``gradnav estimate --json``).
+
+        ``method`` None, ``refused`` every method's reason, ``lead`` the one the message
+        leads with, ``refusals`` per method its kind and, for an unexcited combination,
+        ``budget_scale_needed`` and the ``combinations``, and the navigator's
+        ``health`` (the timeline's counters and parts); no attitude.
+        """
+        tl = self._closed().timeline
+        first = tl.first if tl.first is not None else 0
+        detail = {}
+        for name, cause in exc.causes.items():
+            d: dict = {"kind": type(cause).__name__, "reason": exc.reasons[name]}
+            if isinstance(cause, UnexcitedError):
+                d["budget_scale_needed"] = cause.budget_scale_needed
+                d["combinations"] = cause.combinations
+            detail[name] = d
+        health = {"samples": tl.n - first, "first_sample": first, **tl.health(),
+                  "newtonmeters": tl.newtonmeter_health(),
+                  "parts": [{"first": p.start, "samples": p.n, "after": p.after}
+                            for p in self.parts[:MAX_LISTED]]}
+        return {"t_s": self.cfg.t0_s + (tl.n - 1) * self.h, "n_samples": tl.n - first,
+                "method": None, "error_model": self.model.name, "message": str(exc),
+                "lead": exc.lead, "refused": dict(exc.reasons), "refusals": detail,
+                "health": health, "methods": {}}
 
     def _result(self) -> NavResult:
         s = half_width(self.cfg.quadrature_order)
@@ -538,22 +619,24 @@ class Navigator:
         priors: dict[str, Prior] = {}
         done = []
         for part in parts:
-            out, why, err = self._estimate_part(part, priors)
-            done.append((part, out, why, err))
+            out, why, causes = self._estimate_part(part, priors)
+            done.append((part, out, why, causes))
             for name, r in out.items():
                 if r.cov_theta is not None and self.fixed_theta is None:
                     known = np.ones(len(r.match.theta), dtype=bool)
                     known[:3] = False  # Delta omega0: the next part's rate is its own
                     priors[name] = Prior.from_posterior(r.match.theta, r.cov_theta, known)
         best = next((d for d in reversed(done) if d[1]), None)
-        if best is None:
-            raise done[-1][3]
+        if best is None:  # every method refused on every part: the last part's reasons
+            _, _, why, causes = done[-1]
+            raise AllRefused(why, causes, next(iter(causes.values()), None))
         part, out, why, _ = best
         later = [(p, w) for p, o, w, _ in done if p.start > part.start]
         return self._make_result(part, out, why, later)
 
     def _estimate_part(self, part: _Part, priors: dict[str, Prior]
-                       ) -> tuple[dict[str, MethodResult], dict[str, str], EstimationRefused]:
+                       ) -> tuple[dict[str, MethodResult], dict[str, str],
+                                  dict[str, EstimationRefused]]:
         f, y, present = part.arrays()
         y = y.copy()
         if part.start != 0:  # omega* from zero: the rate at its start from the data
@@ -572,7 +655,7 @@ class Navigator:
             where = (f"on the part from sample {part.start} ({part.n * self.h:.1f} s"
                      + (f", after {part.after}" if part.after else "") + "): ")
         why: dict[str, str] = {}
-        first_error: EstimationRefused | None = None
+        causes: dict[str, EstimationRefused] = {}  # each method's own refusal
         for name, method in self._runners.items():  # dependency order
             # One method's refusal (its system ill-conditioned or in a wrong minimum, or
             # its branch undecided) must not throw away another's estimate; only when all
@@ -585,10 +668,9 @@ class Navigator:
                 ctx.results[name] = method.estimate(ctx)
             except EstimationRefused as exc:
                 why[name] = where + str(exc).splitlines()[0]
-                if first_error is None:
-                    first_error = type(exc)(why[name])
+                causes[name] = exc
         out = {name: ctx.results[name] for name in self.methods if name in ctx.results}
-        return out, {name: why[name] for name in self.methods if name in why}, first_error
+        return out, {name: why[name] for name in self.methods if name in why}, causes
 
     def _make_result(self, part: _Part, out: dict[str, MethodResult], refused: dict[str, str],
                      later: list[tuple[_Part, dict[str, str]]]) -> NavResult:

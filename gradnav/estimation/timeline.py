@@ -328,7 +328,10 @@ class Timeline:
             return
         k = self._index(first)
         i = self._room(len(f))
-        self._f[i:i + len(f)] = f
+        # a calibration is applied to the readings (ErrorModel.correct); a frozen
+        # newtonmeter is found in the raw ones (its corrected readings move with
+        # newtonmeter 0's)
+        self._f[i:i + len(f)] = self.model.correct(f)
         self._p[i:i + len(f)] = True
         self._ok[i:i + len(f)] = True
         self._check_frozen(k, f)

@@ -50,7 +50,7 @@ from gradnav.bus.busreader import BusReader
 from gradnav.bus.profiles import DEFAULT, FrameProfile, get_profile
 from gradnav.bus.receiver import Receiver
 from gradnav.estimation.navconfig import load as load_config
-from gradnav.estimation.navigator import Navigator, feed_events
+from gradnav.estimation.navigator import AllRefused, Navigator, feed_events
 from gradnav.exceptions import (
     BusError,
     EstimationRefused,
@@ -423,6 +423,8 @@ def _virtual(world, out: Path, channel: str, profile: FrameProfile, console, bit
                     res = nav.result()
                 except EstimationRefused as exc:  # the live score is kept: raised later
                     live.refused = exc
+                    if isinstance(exc, AllRefused):  # estimate.json still says why
+                        write_json(out / "estimate.json", nav.refusal(exc))
                     nav = None
     finally:
         # the world stops after the sample it is sending (its log ends there), before

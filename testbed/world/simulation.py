@@ -24,8 +24,9 @@ from gradnav.attitude import ARCSEC
 from gradnav.bus import frames
 from gradnav.estimation.navconfig import NavConfig, phases_for
 from gradnav.exceptions import InputError
+from gradnav.model.errormodels import Calibration
 from gradnav.record import RunRecord
-from testbed.world import motions, scenario, sensor_models
+from testbed.world import instrument, motions, scenario, sensor_models
 from testbed.world.field import Field, make_field, random_anomaly
 
 #: Samples one run may hold (readings and truth are ~250 bytes a sample): ~5 GB.
@@ -156,6 +157,66 @@ def _compass_hint(p: dict[str, Any], mat_je0: NDArray) -> NDArray[np.float64] | 
     return turn.as_matrix() @ mat_je0
 
 
+def priors(p: dict[str, Any], fld: Field) -> dict[str, Any]:
+    """What a user knows of what the world hides: nav.toml's priors (issue 19).
+
+    A user without a gradient map knows the size of the anomalies of the region, not
+    their values; one who reads a datasheet knows the size of the sensor errors, not
+    the draws. So for what the world draws, the prior is the distribution's 1 sigma;
+    for what it fixes, the size of the fixed value:
+
+    - the field: the world's normal field model (both are in :data:`gradnav.earth.MODELS`);
+    - a hidden anomaly (``anomaly_known = no``): ``anomaly_sigma`` is the sigma of an
+      entry drawn uniformly in ``±anomaly_max`` (``anomaly_max / sqrt 3``), or for a
+      fixed U the sigma of the isotropic model of its size (``|U|_F / sqrt 10``: an
+      isotropic trace-0 U has ``E |U|_F^2 = 10 sigma^2``,
+      :func:`gradnav.estimation.sigma.anomaly_triu_cov`), and the two extra unknowns
+      that absorb its constant share of the invariants (the paper's remedy);
+    - the deflection of the vertical: ``deflection_sigma_arcsec``, the RMS of the
+      scenario's two components;
+    - the ``calibration`` error model's budget: ``budget_scale``, the largest ratio of
+      the world's sensor errors to the model's own budget
+      (:attr:`gradnav.model.errormodels.Calibration.BUDGET`), per coefficient block.
+
+    Returns
+    -------
+    dict
+        NavConfig fields.
+    """
+    out: dict[str, Any] = {"field_model": p["field_model"]}
+    if p["anomaly_known"] != "yes":
+        if p["anomaly_max"] > 0:
+            sigma = p["anomaly_max"] / np.sqrt(3.0)
+        else:
+            sigma = float(np.linalg.norm(fld.U)) / np.sqrt(10.0)
+        if sigma > 0:
+            out.update(anomaly_sigma=float(sigma), extra_unknowns=True)
+    defl = np.asarray(p["deflection_arcsec"], dtype=float)
+    if np.any(defl != 0):
+        out["deflection_sigma_arcsec"] = float(np.sqrt(np.mean(defl**2)))
+    if p["error_model"] == "calibration":
+        scale = calibration_budget_scale(p)
+        if scale > 0:
+            out["budget_scale"] = scale
+    return out
+
+
+def calibration_budget_scale(p: dict[str, Any], arms: float = 1.0) -> float:
+    """The ``calibration`` model's ``budget_scale`` that covers a scenario's sensor errors.
+
+    Per block, the 1 sigma the world's draws give a coefficient at ``arms`` m: the bias
+    difference of two uniform ``±bias_max`` biases (``bias_max sqrt(2/3)``), the
+    difference of two newtonmeters' scale factors or misalignments (G: their std times
+    sqrt 2) and one newtonmeter's own (H); the largest ratio to
+    :attr:`~gradnav.model.errormodels.Calibration.BUDGET` (0: no such errors).
+    """
+    budget = Calibration.BUDGET
+    own = max(p["scale_factor_std"], p["misalignment_std_rad"])
+    ratios = (p["bias_max"] * np.sqrt(2.0 / 3.0) / arms / budget["beta"],
+              own * np.sqrt(2.0) / arms / budget["G"], own / arms / budget["H"])
+    return float(max(ratios))
+
+
 def initial_attitude(sc: scenario.Scenario) -> NDArray[np.float64]:
     """C(0) = mat_je at t = 0 from ``initial_euler_seq``/``initial_euler_deg``."""
     seq = sc["initial_euler_seq"]
@@ -264,6 +325,8 @@ class Prepared:
     arm_error: NDArray[np.float64]
     d_omega0: NDArray[np.float64]
     overrides: dict[str, Any] | None = None
+    inst: instrument.Instrument | None = None
+    drift: sensor_models.DriftState | None = None
 
     @classmethod
     def of(cls, scenario_path: str | Path, duration: float | None = None, seed: int = 0,
@@ -296,40 +359,49 @@ class Prepared:
         carriage = motions.CARRIAGES.get(p["carriage"])(p)
         world = motions.World(path, model, data, fld.earth_rate, initial_attitude(sc), t,
                               scenario.SITES, None, carriage)
+        inst = sc.instrument or instrument.drawn(p, seed, _arms(model))
         if ideal:
             errs = sensor_models.SensorErrors.none()
             arm_error = np.zeros(3)
             d_omega0 = np.zeros(3)
+            inst = instrument.Instrument(errs, inst.arms, arm_error, "<ideal>")
         else:
-            errs = sensor_models.SensorErrors.draw(
-                seed,
-                bias_max=p["bias_max"],
-                scale_factor_std=p["scale_factor_std"],
-                misalignment_std=p["misalignment_std_rad"],
-                noise_std=p["noise_std"],
-                quantization=p["quantization"],
-                saturation=p["saturation"],
-            )
-            arm_error = np.asarray(p["arm_error_m"], float)
+            errs, arm_error = inst.errors, np.asarray(inst.arm_error, float)
             lo, hi = p["omega0_error_range"]
             g = sensor_models.rng(seed, sensor_models.STREAM_OMEGA0)
             d_omega0 = g.uniform(lo, hi, 3) * g.choice([-1.0, 1.0], 3)
         return cls(path, sc, seed, ideal, t, fld, law, world, errs, arm_error, d_omega0,
-                   overrides)
+                   overrides, inst)
+
+    @property
+    def instrument(self) -> instrument.Instrument:
+        """The newtonmeter set of the run (named by the scenario, or drawn)."""
+        return self.inst
+
+    def drift_state(self) -> sensor_models.DriftState | None:
+        """The run's bias drift from sample 0, keeping its history (None: no drift)."""
+        if not self.errs.drifts:
+            return None
+        self.drift = self.errs.drift_state(self.seed, self.sample_step, keep=True)
+        return self.drift
 
     @property
     def sample_step(self) -> float:
         """h, s."""
         return float(self.sc.params["sample_step"])
 
-    def measure(self, ideal_f: NDArray[np.float64], noise: np.random.Generator | None = None
+    def measure(self, ideal_f: NDArray[np.float64], noise: np.random.Generator | None = None,
+                drift: sensor_models.DriftState | None = None
                 ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """The newtonmeters' outputs for ideal readings (..., 4, 3): readings, saturated.
 
-        ``noise`` continues a noise stream sample by sample (see
-        :meth:`testbed.world.sensor_models.SensorErrors.apply`).
+        ``noise`` and ``drift`` continue a noise stream and a drift sample by sample (see
+        :meth:`testbed.world.sensor_models.SensorErrors.apply`); without them the whole
+        record is measured at once (the drift from :meth:`drift_state`).
         """
-        readings, saturated = self.errs.apply(ideal_f, self.seed, noise)
+        if drift is None and noise is None:
+            drift = self.drift_state()
+        readings, saturated = self.errs.apply(ideal_f, self.seed, noise, drift)
         if not self.ideal:
             # The newtonmeters' digital output is the bus word (48 bits, LSB from the
             # DBC), so readings.npz holds exactly what a receiver decodes.
@@ -351,7 +423,7 @@ class Prepared:
             sample_step_s=float(p["sample_step"]),
             t0_s=float(t[0]), omega0=np.asarray(omega0) + self.d_omega0,
             error_model=p["error_model"], hint_mat_je=_compass_hint(p, mat_je0),
-            **phases_for(float(t[-1] - t[0])),
+            **phases_for(float(t[-1] - t[0])), **priors(p, fld),
         ).to_dict()
 
     def record(self, readings: NDArray[np.float64], saturated: NDArray[np.bool_],
@@ -418,6 +490,8 @@ class Prepared:
             "height_m": np.float64(p["height_m"]),
             "earth_rate": np.float64(np.linalg.norm(fld.earth_rate)),
             "noise_std": np.float64(errs.noise_std),
+            # the biases at sample k: bias + bias_drift[k] (as many rows as were measured)
+            **({"bias_drift": self.drift.history} if self.drift is not None else {}),
         }
 
     def _meta(self) -> dict[str, Any]:
@@ -438,4 +512,5 @@ class Prepared:
             "controller": p["controller"],
             "closed_loop": world.control is not None,
             "versions": {"gradnav": __version__, "mujoco": mujoco.__version__},
+            "instrument": self.inst.to_dict() if self.inst is not None else None,
         }
