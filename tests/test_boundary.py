@@ -90,7 +90,7 @@ def test_more_bits_to_flip_than_a_frame_has(tmp_path, cmd):
 def test_a_record_too_damaged_to_bridge_is_a_refusal(tmp_path, fault):
     proc = run_cli("testbed", "hil", PAPER, "--duration", "20", "--quiet", "--dut", "none",
                    "--fault", fault, check=False, cwd=tmp_path)
-    one_line_error(proc, "too few samples around its gap to bridge it")
+    one_line_error(proc, "samples measured", "too few to estimate anything")
 
 
 def test_history_with_another_suffix_is_refused(run_dir, tmp_path):

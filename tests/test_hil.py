@@ -6,14 +6,17 @@ The report's numbers are checked with an independent reading of the truth files
 
 import hashlib
 import json
+from types import SimpleNamespace
 
 import can
 import numpy as np
 import pytest
 from _support import ROOT, run_cli
 
+from gradnav.bus.navframes import NavEncoder
 from gradnav.bus.profiles import get_profile
-from testbed.hil.loop import run_hil
+from gradnav.solution import NavSolution, NavStatus
+from testbed.hil.exchange import Exchange
 
 PAPER = ROOT / "models" / "paper1993.xml"
 PLOTS = ("attitude_error.png", "convergence.png", "eigen_gaps.png", "bus_health.png")
@@ -115,18 +118,49 @@ def test_hil_on_socketcan_in_separate_processes(vcan, tmp_path):
     assert (out / "live_error.png").stat().st_size > 20_000
 
 
-@pytest.mark.slow
-def test_an_answer_for_a_sample_whose_sync_was_lost_is_not_ahead_of_data(tmp_path):
-    """A device that bridges a sample whose SYNC never reached the bus answers after the
-    next SYNC: its data (what went out) was all out then, so it is not ahead of it."""
-    run = run_hil(PAPER, duration=15.0, seed=2, directory=tmp_path / "r", batch=False,
-                  faults=["sync_loss:rate=0.05"])
+def test_an_answer_about_a_sample_whose_sync_was_lost_is_not_ahead_of_data():
+    """The scorer's ahead-of-data oracle on a virtual bus, frames in a known order.
+
+    Sample 7's SYNC is lost: its readings went out before sample 8's SYNC, so an answer
+    about 7 sent after that SYNC is not ahead of its data (it counted as ahead: data_out
+    was never set); an answer about 12 sent before 12's last reading frame is ahead.
+    """
     profile = get_profile("classic")
-    sent = {profile.codec.decode(m).index for m in can.LogReader(str(run.directory / "traffic.log"))
-            if m.arbitration_id == profile.frames.sync.frame_id}
-    lost = set(range(1501)) - sent
-    live = np.load(run.directory / "live.npz")
-    answered = {int(round(t / 0.01)) for t in live["answer.t"]}
-    assert len(lost) > 40 and answered & lost  # the case occurs: answers for such samples
-    summary = json.loads((run.directory / "live.json").read_text())
-    assert summary["ahead_of_data"] == 0 and summary["verdict"] == "answered", summary["why"]
+    n = 20
+    world = SimpleNamespace(t=np.arange(n) * 0.01, sample_step=0.01,
+                            mat_je=lambda k: np.eye(3), params={"controller": "none"})
+    ctrl = SimpleNamespace(acts=False, observe=lambda *a: None, step=lambda *a: None)
+    ex = Exchange(world, ctrl, profile, 10.0)
+    tx = can.Bus(interface="virtual", channel="ahead-oracle")
+    rx = can.Bus(interface="virtual", channel="ahead-oracle")
+    ex.listen(rx)
+    enc = NavEncoder(profile)
+
+    def answer(k: int) -> None:
+        sol = NavSolution.from_mat_je(k, NavStatus.NAVIGATING, np.eye(3),
+                                      sigma_vertical_arcsec=1.0, sigma_azimuth_arcmin=1.0)
+        for msg in enc.encode(sol):
+            tx.send(msg)
+
+    try:
+        for k in range(n):
+            frames = profile.codec.encode_sample(k, np.full((4, 3), 9.8), profile.frames)
+            if k == 7:
+                frames = frames[1:]  # the SYNC lost
+            if k == 12:
+                tx.send(frames[0])
+                answer(12)  # before its readings
+                frames = frames[1:]
+            for msg in frames:
+                tx.send(msg)
+            if k == 8:
+                answer(7)  # after sample 8's SYNC
+            ex.k = k
+            ex.drain()
+        s = ex.score.series()
+    finally:
+        tx.shutdown()
+        rx.shutdown()
+    ahead = dict(zip((s["t"] / 0.01).round().astype(int).tolist(), s["ahead"].tolist(),
+                     strict=True))
+    assert ahead == {7: False, 12: True}

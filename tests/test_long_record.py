@@ -151,9 +151,6 @@ def test_an_hour_long_record_is_within_three_sigma(hour):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 19: the online navigator's full model of Psi "
-                   "(the walk's attitude integral) is not yet in live/track.py, which issue 17 "
-                   "rewrote; strict: it fails the suite once it passes, to be unmarked")
 def test_an_hour_long_record_is_within_three_sigma_online(hour):
     """The online navigator's end attitude within 3 sigma, vertical and azimuth."""
     rec, cfg, c_true = hour

@@ -134,7 +134,7 @@ def test_calibration_fit_names_what_a_one_axis_swing_cannot_excite():
     cfg = rec.config.replace(error_model="calibration")
     nav = Navigator(cfg, methods=("whole_record",))
     nav.push_many(rec.t, rec.specific_force)
-    f, y = nav._arrays()
+    f, y, _ = nav.record()
     cx = MethodContext(cfg, nav.problem, f, y)
     ep = cx.epochs(np.arange(0, cx.n, 4))
     prob = Problem(nav.problem.model, cfg.t_j)

@@ -615,7 +615,15 @@ class Navigator:
                  and np.count_nonzero(p.arrays()[2]) >= 2 * s + 1]
         if not parts:
             n_used = sum(int(np.count_nonzero(p.arrays()[2])) for p in self.parts)
-            raise EstimationRefused(f"only {n_used} samples: too few to estimate anything")
+            tl = self.timeline
+            total = tl.n - (tl.first if tl.first is not None else 0)
+            why = f"only {n_used} of the record's {total} samples measured"
+            if len(self.parts) > 1:  # the real cause: gaps that cut the record short
+                why += (f", cut into {len(self.parts)} parts by gaps too long or with too "
+                        f"few samples around them to bridge (the first: "
+                        f"{self.parts[1].after or 'a gap'}), the longest "
+                        f"{max(p.n for p in self.parts)} samples")
+            raise EstimationRefused(f"{why}: too few to estimate anything")
         priors: dict[str, Prior] = {}
         done = []
         for part in parts:

@@ -206,11 +206,12 @@ def _send(bus: can.BusABC, msg: can.Message, stats: StreamStats, send_timeout: f
         stats.longest_retry_s = max(stats.longest_retry_s, time.monotonic() - start)
 
 
-class _Log:
-    """The optional traffic log: written under a temporary name, renamed when whole.
+class StagedLog:
+    """A CAN log (python-can's writer by suffix) under a temporary name, renamed when whole.
 
-    A sample's frames are logged together once all of them are sent, so the log ends
-    at a sample boundary whenever the stream stops. :meth:`close` renames it into place
+    :func:`stream` logs a sample's frames together once all of them are sent, so its log
+    ends at a sample boundary whenever the stream stops (``testbed hil``'s traffic log
+    and capture are one too). :meth:`close` renames it into place
     when the stream ended or was interrupted (what ran, cut at a sample) and removes
     it otherwise; a write that fails (``ulimit -f``, a full disk) is one
     :class:`~gradnav.exceptions.OutputError` naming the log.
@@ -226,6 +227,7 @@ class _Log:
             raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
 
     def write(self, frames: Iterable[can.Message]) -> None:
+        """Log these frames."""
         try:
             for msg in frames:
                 self.writer.on_message_received(msg)
@@ -233,6 +235,7 @@ class _Log:
             raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
 
     def close(self, keep: bool) -> None:
+        """Stop; rename into place if ``keep``, else remove."""
         try:
             self.writer.stop()
             if keep:
@@ -361,7 +364,7 @@ def stream(
                         bus_load=bus_load(1.0 / sample_step, profile, bitrate, data_bitrate))
     sender = _Sender(bus, profile, stats, bitrate, data_bitrate, send_timeout, max_retry_s,
                      faults)
-    writer = _Shared(log) if shared else _Log(log) if log is not None else None
+    writer = _Shared(log) if shared else StagedLog(log) if log is not None else None
     mono0 = time.monotonic()
     k0: int | None = None
     last: int | None = None

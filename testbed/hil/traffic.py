@@ -7,11 +7,9 @@ renamed when whole; and the navigators started as their own processes on a real 
 
 from __future__ import annotations
 
-import os
 import subprocess
 import threading
 import time
-import uuid
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +22,7 @@ from gradnav.exceptions import (
     InputError,
     OutputError,
 )
+from testbed.bus.streaming import StagedLog
 
 
 class TrafficLog(can.Listener):
@@ -35,13 +34,7 @@ class TrafficLog(can.Listener):
     """
 
     def __init__(self, path: Path) -> None:
-        # written under a temporary name, renamed when whole (or cut at a sample)
-        self.path = path
-        self.tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
-        try:
-            self._log = can.Logger(str(self.tmp))
-        except OSError as exc:
-            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+        self._log = StagedLog(path)  # renamed when whole (or cut at a sample)
         self._last = -np.inf
 
     def on_message_received(self, msg: can.Message) -> None:
@@ -50,10 +43,7 @@ class TrafficLog(can.Listener):
         self._write(msg)
 
     def _write(self, msg: can.Message) -> None:
-        try:
-            self._log.on_message_received(msg)
-        except OSError as exc:  # ulimit -f, a full disk: one line naming the log
-            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
+        self._log.write((msg,))
 
     def answer(self, msg: can.Message) -> None:
         """Log a frame another node sent, after the newest frame logged."""
@@ -66,14 +56,7 @@ class TrafficLog(can.Listener):
 
     def close(self, keep: bool) -> None:
         """Stop; rename into place if ``keep``, else remove."""
-        try:
-            self._log.stop()
-            if keep:
-                os.replace(self.tmp, self.path)
-        except OSError as exc:
-            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
-        finally:
-            self.tmp.unlink(missing_ok=True)
+        self._log.close(keep)
 
 
 @dataclass
@@ -147,26 +130,16 @@ class TrafficCapture:
 
     def __init__(self, bus: can.BusABC, path: Path) -> None:
         self.bus, self.path = bus, path
-        self.tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex[:8]}.tmp{path.suffix}")
-        try:
-            self.logger = can.Logger(str(self.tmp))
-        except OSError as exc:
-            raise OutputError(f"{path}: cannot write: {exc.strerror or exc}") from None
-        self.notifier = can.Notifier(bus, [self.logger], timeout=0.05)
+        self.log = StagedLog(path)
+        self.notifier = can.Notifier(bus, [self.log.writer], timeout=0.05)
 
     def close(self, keep: bool) -> None:
         """Stop; rename into place if ``keep``, else remove."""
         time.sleep(0.1)  # the last frames sent reach the capture socket
-        try:
-            self.notifier.stop()
-            self.logger.stop()
-            self.bus.shutdown()
-            failed = self.notifier.exception  # a write error in the notifier's thread
-            if isinstance(failed, OSError):
-                raise failed
-            if keep:
-                os.replace(self.tmp, self.path)
-        except OSError as exc:
-            raise OutputError(f"{self.path}: cannot write: {exc.strerror or exc}") from None
-        finally:
-            self.tmp.unlink(missing_ok=True)
+        self.notifier.stop()
+        self.bus.shutdown()
+        failed = self.notifier.exception  # a write error in the notifier's thread
+        if isinstance(failed, OSError):
+            self.log.close(False)
+            raise OutputError(f"{self.path}: cannot write: {failed.strerror or failed}")
+        self.log.close(keep)
