@@ -103,13 +103,14 @@ def test_hil_on_socketcan_in_separate_processes(vcan, tmp_path):
     assert live["verdict"] == "answered" and live["dut"] == "builtin"
     assert nav["answers"] == live["answers"] >= 0.85 * live["expected_answers"]
     assert live["decoder"]["bad_crc"] == 0
-    # the first attitude names a sample just past the 10-s start-up buffer; it arrives
-    # once the start-up fit is done, which on the guest's one CPU, shared with the
+    # the start-up fit runs on the first 10 s, in the background: the navigator answers
+    # (initialising) about the newest sample meanwhile, and its first attitude names the
+    # newest sample once the fit is done, which on the guest's one CPU, shared with the
     # streamer and the batch navigator, took up to 2.4 s (12.43 s measured): a bound on
     # the navigator, not on the host's load
     series = np.load(out / "live.npz")
     first = np.flatnonzero(np.isfinite(series["answer.azimuth_arcmin"]))[0]
-    assert 10.0 <= series["answer.t"][first] < 11.0
+    assert 10.0 <= series["answer.t"][first] < 12.5
     assert live["first_attitude_s"] < 16.0
     last = live["last"]
     assert last["t"] > 29.5 and last["vertical_arcsec"] < 3 * last["sigma_vertical_arcsec"]
