@@ -38,6 +38,15 @@ from testbed.campaign.store import (
 from testbed.hil import report
 
 
+def _points(df, ok):
+    """The grid points of a campaign's rows: (the varied values, the ok rows there)."""
+    names = [f"vary.{n}" for n in varied_names(df)]
+    groups = ok.groupby(names, sort=True, dropna=False) if names else [((), ok)]
+    for key, g in groups:
+        yield dict(zip([n[len("vary."):] for n in names],
+                       key if isinstance(key, tuple) else (key,), strict=True)), g
+
+
 def methods_of(df) -> list[str]:
     """The methods with errors in ``df``, best-ranked first (the online navigator last)."""
     names = {c.split(".")[0] for c in df.columns if c.endswith(".vertical_arcsec")}
@@ -60,12 +69,8 @@ def summarize(df) -> list[dict[str, Any]]:
         about 0.67 and 1.96 when σ is honest).
     """
     ok = df[df["status"] == "ok"]
-    names = [f"vary.{n}" for n in varied_names(df)]
-    groups = ok.groupby(names, sort=True, dropna=False) if names else [((), ok)]
     out = []
-    for key, g in groups:
-        point = dict(zip([n[len("vary."):] for n in names],
-                         key if isinstance(key, tuple) else (key,), strict=True))
+    for point, g in _points(df, ok):
         for m in methods_of(ok):
             for e in ERROR_COLUMNS:
                 col = f"{m}.{e}"
@@ -184,12 +189,8 @@ def coverage(df) -> list[dict[str, Any]]:
         run), ``mean``, ``region`` (the acceptance region of the mean) and ``ok``.
     """
     ok = df[df["status"] == "ok"]
-    names = [f"vary.{n}" for n in varied_names(df)]
-    groups = ok.groupby(names, sort=True, dropna=False) if names else [((), ok)]
     out = []
-    for key, g in groups:
-        point = dict(zip([n[len("vary."):] for n in names],
-                         key if isinstance(key, tuple) else (key,), strict=True))
+    for point, g in _points(df, ok):
         for m in methods_of(ok):
             err = {e: g.get(f"{m}.{e}") for e in ("vertical_arcsec", "azimuth_arcmin")}
             sig = {e: g.get(f"{m}.sigma.{e}") for e in err}
