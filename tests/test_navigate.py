@@ -144,3 +144,29 @@ def test_navigate_json_is_plain_json_with_the_navigators_health(tmp_path, capsys
                                            "sample 0: ")
     assert d["health"]["residual_per_row_max"] is None and d["health"]["lost_samples"] == 0
     assert f"gradnav navigate: fault: {d['health']['fault']}\n" in capsys.readouterr().err
+
+
+def test_an_answer_never_names_a_sample_before_its_last_frame_is_in():
+    # The frames as a bus delivers them, one at a time (an external device may be
+    # scheduled between any two): the oracle is the stream itself, 13 frames a sample,
+    # SYNC first, so sample j is whole once frame 13 (j + 1) - 1 is in.
+    channel = "ahead-of-data"
+    run = simulate(ROOT / "models" / "paper1993.xml", duration=1.49, seed=0)
+    with can.Bus(interface="virtual", channel=channel) as tap, \
+            can.Bus(interface="virtual", channel=channel) as tx:
+        from testbed.bus.streaming import stream
+
+        stream(enumerate(run.specific_force), tx, profile="classic", sample_step=0.01)
+        frames = list(iter(lambda: tap.recv(0.0), None))
+    per = 13
+    assert len(frames) == per * len(run.specific_force)
+    with can.Bus(interface="virtual", channel=channel + "-answers") as out:
+        dut = BusNavigator(out, from_dict(run.nav), "classic")
+        seen = 0
+        for i, msg in enumerate(frames):
+            dut.handle(msg)
+            if dut.published > seen:
+                seen = dut.published
+                whole = (i + 1) // per - 1  # the newest sample whose frames are all in
+                assert 0 <= dut.last.sample <= whole, (i, dut.last.sample, whole)
+    assert seen >= 10  # it answered at its rate all along (initialising: too few to fit)

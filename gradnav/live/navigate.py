@@ -108,7 +108,7 @@ class BusNavigator:
             # newest sample decided
             self._answer_without_attitude(last - self.receiver.window)
             return
-        if n < self._next:
+        if n < max(self._next, 1):  # before the first sample is in, nothing to name
             return
         # An answer names a newer sample than the last (a receiver takes a repeated one
         # for a replay): when the estimate has not moved on yet, answer at the next

@@ -693,7 +693,9 @@ class OnlineNavigator:
         status, _ = self._now()
         tr = self._track
         if tr is None or status in (NavStatus.FAULT, NavStatus.INITIALISING):
-            return NavSolution(max(self.timeline.n - 1, 0), status, 0.0, 0.0, 0.0)
+            # the newest sample taken; before any was pushed, -1 (it names none)
+            newest = min(max(self.timeline.n - 1, 0), self.n_samples - 1)
+            return NavSolution(newest, status, 0.0, 0.0, 0.0)
         degraded = tr.k <= self.timeline.last_missing + self._degraded_n
         key = (id(tr), tr.k, self._status_of_track, degraded)
         if self._answer is not None and self._answer[0] == key:
