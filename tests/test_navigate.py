@@ -146,6 +146,40 @@ def test_navigate_json_is_plain_json_with_the_navigators_health(tmp_path, capsys
     assert f"gradnav navigate: fault: {d['health']['fault']}\n" in capsys.readouterr().err
 
 
+def test_a_silent_newtonmeter_is_said_within_the_stop_time():
+    # Newtonmeter 2 sends nothing from 20 s: the receiver hands the run of lost samples
+    # out only when it ends, while the SYNCs go on. The device must say at once (stop_s,
+    # 0.1 s, plus the receiver's window and the answer period) that it cannot vouch for
+    # the newest sample, rather than stay silent or wait for its 0.9 s hold.
+    from testbed.bus.faults import injector_for
+    from testbed.bus.streaming import stream
+
+    channel = "silent-newtonmeter"
+    run = simulate(ROOT / "models" / "paper1993.xml", duration=21.0, seed=0)
+    faults = injector_for("", ["silent:nm=2,at=20s,for=2s"], seed=0, sample_step=0.01)
+    with can.Bus(interface="virtual", channel=channel) as tap, \
+            can.Bus(interface="virtual", channel=channel) as tx:
+        stream(enumerate(run.specific_force), tx, profile="classic", sample_step=0.01,
+               faults=faults)
+        frames = list(iter(lambda: tap.recv(0.0), None))
+    onset = 2000
+    with can.Bus(interface="virtual", channel=channel + "-answers") as out:
+        dut = BusNavigator(out, from_dict(run.nav), "classic")
+        said, seen = None, 0
+        for msg in frames:
+            dut.handle(msg)
+            if dut.published > seen:
+                seen = dut.published
+                if dut.last.sample >= onset and not dut.last.has_attitude:
+                    said = (dut.last, dut.receiver.newest_index)
+                    break
+        assert said is not None
+        nav = dut.navigator
+        bound = nav.stop_samples + dut.receiver.window + dut.every
+        assert said[0].status == NavStatus.INITIALISING
+        assert said[1] - onset <= bound < nav.hold_samples, (said, bound)
+
+
 def test_an_answer_never_names_a_sample_before_its_last_frame_is_in():
     # The frames as a bus delivers them, one at a time (an external device may be
     # scheduled between any two): the oracle is the stream itself, 13 frames a sample,

@@ -196,6 +196,12 @@ def test_a_newtonmeter_silent_or_frozen_for_2_s_and_recovery(paper, kind):
     out.append((len(f) - 1, nav.finish()))
     s = score(out, run.truth)
     assert not np.any(s["z"][s["att"]] > HMI_SIGMA)
+    # the stop is said at once (stop_s, 0.1 s, and the next answer), for a sample after
+    # its start: a bench publishes only answers for newer samples, so an attitude of the
+    # old one in a new status would never reach the bus
+    said = [k for k, sol in out if k >= a and sol.sample >= a
+            and sol.status not in (NavStatus.ALIGNING, NavStatus.NAVIGATING)]
+    assert said and said[0] - a <= 0.1 / h + EVERY
     # FAULT only while the evidence lasts (1 s of it and more), NAVIGATING again after
     fault = s["k"][s["status"] == NavStatus.FAULT]
     assert not len(fault) or fault.max() < a + g + 2 * EVERY + 100
@@ -203,3 +209,22 @@ def test_a_newtonmeter_silent_or_frozen_for_2_s_and_recovery(paper, kind):
     h_ = nav.health
     assert (h_["frozen_newtonmeters"] == [nm]) if kind == "frozen" else (
         h_["flagged_newtonmeters"] == [nm])
+
+
+def test_a_refused_start_up_says_why_while_it_waits_for_more(paper, monkeypatch):
+    import gradnav.live.online as online
+    from gradnav.exceptions import EstimationRefused
+
+    def refuse(*args, **kwargs):
+        raise EstimationRefused("ill-conditioned: the first seconds tell too little")
+
+    run, cfg = paper
+    monkeypatch.setattr(online, "_start_track", refuse)
+    nav = OnlineNavigator(cfg, init_s=5.0)
+    for k in range(600):
+        nav.push_sample(k, run.specific_force[k])
+    sol = nav.solution()
+    assert sol.status == NavStatus.INITIALISING and not sol.has_attitude
+    why = nav.health["status_reason"]
+    assert "refused (ill-conditioned: the first seconds tell too little)" in why, why
+    assert "501 samples" in why and "trying again on 1001" in why, why

@@ -799,6 +799,27 @@ class Timeline:
         """Newtonmeters frozen at the newest sample."""
         return np.flatnonzero(self._fz_run >= FROZEN_RUN).tolist()
 
+    def stopped(self, samples: int) -> str | None:
+        """Why the newest ``samples`` samples are none of them usable yet, or None.
+
+        All missing (lost or flagged: the data have stopped), or a newtonmeter frozen for
+        that long up to the newest sample. Unlike :meth:`failing_now` this is no fault,
+        only no news: what comes after may still bridge it.
+        """
+        rows = self.n - self.base
+        if rows <= 0 or samples < 1:
+            return None
+        if rows >= samples and not self._p[rows - samples:rows].any():
+            present = np.flatnonzero(self._p[:rows])
+            run = rows - (int(present[-1]) + 1 if len(present) else 0)
+            return f"the newest {run * self.h:.2f} s of samples are missing"
+        frozen = [nm for nm in range(NEWTONMETERS) if self._fz_run[nm] >= max(samples,
+                                                                               FROZEN_RUN)]
+        if frozen:
+            return (f"newtonmeter {', '.join(map(str, frozen))} frozen for the newest "
+                    f"{max(self._fz_run[frozen]) * self.h:.2f} s")
+        return None
+
     def failing_now(self, samples: int) -> str | None:
         """Why a newtonmeter's every sample of the last ``samples`` failed, or None.
 

@@ -101,11 +101,11 @@ class BusNavigator:
         nav = self.navigator
         n = nav.n_samples
         last = self.receiver.newest_index
-        if last is not None and last - self.receiver.window - (n - 1) > nav.hold_samples:
+        if last is not None and last - self.receiver.window - (n - 1) > nav.stop_samples:
             # the receiver holds a run of lost samples (it hands a run out whole, when
             # it ends: a newtonmeter silent, every reading frame lost) while the SYNCs
-            # go on: the navigator has nothing newer to vouch for, and says so about the
-            # newest sample decided
+            # go on: the data stopped, the navigator has nothing newer to vouch for, and
+            # says so at once about the newest sample decided
             self._answer_without_attitude(last - self.receiver.window)
             return
         if n < max(self._next, 1):  # before the first sample is in, nothing to name

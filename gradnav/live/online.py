@@ -179,6 +179,13 @@ class OnlineNavigator:
         answer is INITIALISING at the newest sample, s: the attitude it has is of a
         sample too old to vouch for now, and a device that says nothing for long is
         taken for stopped.
+    stop_s : float
+        Where the newest samples have all been missing this long, or a newtonmeter
+        frozen (the data stopped), the answer is INITIALISING at the newest sample at
+        once rather than after ``hold_s``: nothing after the filter's last sample can be
+        vouched for, and the silence would otherwise hide it, s (at least a frozen run,
+        :data:`~gradnav.estimation.timeline.FROZEN_RUN` samples; a lost sample or two
+        is no stop).
     background : bool
         Run the start-up fits in a thread of their own (module docstring).
 
@@ -201,7 +208,8 @@ class OnlineNavigator:
     def __init__(self, config: NavConfig, init_s: float = 10.0, max_init_s: float = 40.0,
                  align_arcmin: float = 1.0, degraded_s: float = 5.0, block: int = 32,
                  max_block: int = 512, fault_s: float = 1.0, reinit_s: float = 3.0,
-                 hold_s: float = 0.5, background: bool = False) -> None:
+                 hold_s: float = 0.5, stop_s: float = 0.1,
+                 background: bool = False) -> None:
         self.cfg = config
         self.h = h = config.sample_step_s
         self.model = config.build_error_model()
@@ -222,6 +230,7 @@ class OnlineNavigator:
         self._max_block = max(self._block, step * (int(max_block) // step))
         # the answer's usual lag behind the newest sample stays below this
         self._hold_n = max(int(round(hold_s / h)), FROZEN_RUN + 2 * self._block + 4 * step)
+        self._stop_n = max(int(round(stop_s / h)), FROZEN_RUN)
         self.timeline = Timeline(config, self.model)
         self._closed = False
         # push()'s samples not yet taken in (at most a block)
@@ -497,6 +506,9 @@ class OnlineNavigator:
                 self._init_n = self._first_n()
             else:
                 self._init_n = n_next
+                self._why = (f"start-up: the fit on {job.n_buffer} samples from sample "
+                             f"{self._q0} refused ({str(exc).splitlines()[0]}); trying "
+                             f"again on {n_next}")
             return False
         self._track = track
         self._offset = offset
@@ -546,14 +558,20 @@ class OnlineNavigator:
             return NavStatus.INITIALISING, self._why
         if self._held():
             behind = self.timeline.n - 1 - self._track.k
+            stop = self.timeline.stopped(self._stop_n)
             return NavStatus.INITIALISING, (
                 f"the estimate stands at sample {self._track.k}, {behind * self.h:.2f} s "
-                "behind the newest: samples missing after it, their bridge still undecided")
+                "behind the newest: "
+                + (f"{stop}, no attitude after it can be vouched for" if stop else
+                   "samples missing after it, their bridge still undecided"))
         return self._status_of_track, ""
 
     def _held(self) -> bool:
-        return (self._track is not None
-                and self.timeline.n - 1 - self._track.k > self._hold_n)
+        if self._track is None:
+            return False
+        behind = self.timeline.n - 1 - self._track.k
+        return behind > self._hold_n or (
+            behind > 0 and self.timeline.stopped(self._stop_n) is not None)
 
     @property
     def hold_samples(self) -> int:
@@ -561,8 +579,13 @@ class OnlineNavigator:
         return self._hold_n
 
     @property
+    def stop_samples(self) -> int:
+        """``stop_s`` in samples: a run of missing samples this long is a stop."""
+        return self._stop_n
+
+    @property
     def held(self) -> bool:
-        """Whether the estimate stands more than ``hold_s`` behind the newest sample."""
+        """Whether the estimate stands behind the newest sample: ``hold_s``, or a stop."""
         self._poll()
         return self._held()
 
