@@ -440,3 +440,27 @@ def test_a_reading_spike_is_removed_before_omega_star(records):
     assert NavStatus.FAULT in statuses and blind.health["starts"] == 2
     assert statuses[-1] != NavStatus.FAULT and blind.solution().has_attitude
     assert _within(blind, run.truth)
+
+
+@pytest.mark.parametrize("after", [1, 5])
+def test_srif_constants_added_later_are_constants_with_zero_columns_before(after):
+    """add_constants: the oracle is the filter that had them from the start, its rows
+    zero in their columns until then, its prior theirs (estimate, covariance, cost)."""
+    rng = np.random.default_rng(3)
+    p, k, n = 4, 2, 9
+    prior = np.array([0.5, 0.0, 2.0, 0.3])
+    extra = np.array([4.0, 0.7])
+    s = np.linalg.cholesky(np.linalg.inv(0.3 * np.eye(3))).T
+    rows = rng.normal(size=(n, 6, 3 + p + k + 1))
+    rows[:after, :, 3 + p:3 + p + k] = 0.0
+    late, whole = WalkSRIF(p, prior), WalkSRIF(p + k, np.concatenate([prior, extra]))
+    for i in range(n):
+        if i == after:
+            late.add_constants(extra)
+        r = rows[i] if i >= after else np.delete(rows[i], np.s_[3 + p:3 + p + k], axis=1)
+        cost_late = late.update(r, s if i else None)
+        cost_whole = whole.update(rows[i], s if i else None)
+        assert cost_late == pytest.approx(cost_whole, rel=1e-9, abs=1e-12)
+    np.testing.assert_allclose(late.covariance(), whole.covariance(), rtol=1e-9, atol=1e-12)
+    for a, b in zip(late.estimate(), whole.estimate(), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12)

@@ -180,6 +180,33 @@ class WalkSRIF:
         else:
             self._rz = t * self._up
 
+    def add_constants(self, precision: ArrayLike) -> None:
+        """Append constants to theta, each with a prior N(its value now, 1 / precision).
+
+        What the filter has seen does not depend on them (zero columns), so the rows so
+        far keep their values and each new constant adds one prior row: R stays
+        upper-triangular.
+        """
+        sp = np.sqrt(np.asarray(precision, dtype=float))
+        k = len(sp)
+        if self.n <= 1:
+            r = np.zeros((self.p + k, self.p + k))
+            r[:self.p, :self.p] = self._r
+            r[self.p:, self.p:] = np.diag(sp)
+            self._r, self._z = r, np.concatenate([self._z, np.zeros(k)])
+        else:
+            np_ = 3 + self.p
+            rz = np.zeros((np_ + k, np_ + k + 1))
+            rz[:np_, :np_] = self._rz[:, :np_]
+            rz[:np_, -1] = self._rz[:, -1]
+            rz[np_:, np_:np_ + k] = np.diag(sp)
+            self._rz = rz
+        self.p += k
+        np_ = 3 + self.p
+        self._a = np.zeros((np_ + 9, np_ + 4), order="F")
+        self._up = np.triu(np.ones((np_, np_ + 1)))
+        self._s_last = None
+
     def state(self) -> tuple:
         """A copy of everything (for :meth:`restore`)."""
         return (self.n, self._r.copy(), self._z.copy(),
