@@ -30,11 +30,12 @@ def paper():
     return run, from_dict(run.nav, "run.nav")
 
 
-def answers(cfg, f, present, start=0, spoil=None):
+def answers(cfg, f, present, start=0, spoil=None, reasons=None):
     """The online navigator's answers every :data:`EVERY` samples.
 
     ``present`` (n,) bool: missing samples are reported as a lost gap; the stream
-    begins at sample ``start``. Returns (sample index asked at, answer) pairs.
+    begins at sample ``start``. Returns (sample index asked at, answer) pairs; appends
+    the health's ``status_reason`` at each answer to ``reasons`` if given.
     """
     nav = OnlineNavigator(cfg)
     out = []
@@ -53,6 +54,8 @@ def answers(cfg, f, present, start=0, spoil=None):
         k = stop
         if k % EVERY == 0 or k == n:
             out.append((k - 1, nav.solution()))
+            if reasons is not None:
+                reasons.append(nav.health["status_reason"])
     out.append((n - 1, nav.finish()))
     return nav, out
 
@@ -228,3 +231,65 @@ def test_a_refused_start_up_says_why_while_it_waits_for_more(paper, monkeypatch)
     why = nav.health["status_reason"]
     assert "refused (ill-conditioned: the first seconds tell too little)" in why, why
     assert "501 samples" in why and "trying again on 1001" in why, why
+
+
+def biased(value, nm, axis, seed, scenario="paper1993", at_s=20.0, duration=40.0,
+           reasons=None):
+    """A run whose reading ``nm``.``axis`` steps by ``value`` m/s^2 at ``at_s``, fed to the
+    navigator sample by sample: the navigator, the scored answers, the step's sample."""
+    from testbed.world.simulation import simulate
+
+    run = simulate(ROOT / "models" / f"{scenario}.xml", duration=duration, seed=seed)
+    cfg = from_dict(run.nav, "run.nav")
+    f = np.array(run.specific_force, dtype=float)
+    k0 = int(round(at_s / cfg.sample_step_s))
+    f[k0:, nm, axis] += value
+    nav, out = answers(cfg, f, np.ones(len(f), dtype=bool), reasons=reasons)
+    return nav, score(out, run.truth), k0
+
+
+def test_the_offset_test_limit_is_the_chi2_quantile_it_names():
+    from scipy.stats import chi2
+
+    from gradnav.live.track import OFFSET_LIMIT
+
+    assert OFFSET_LIMIT == pytest.approx(chi2.isf(1e-8, 6), abs=0.005)
+
+
+@pytest.mark.parametrize("scenario", ["paper1993", "pendulum", "vehicle"])
+def test_no_constant_tensor_error_is_found_where_there_is_none(scenario):
+    for seed in (0, 1):
+        nav, s, _ = biased(0.0, 0, 0, seed, scenario)
+        assert nav.health["offsets_found"] == [] and nav.starts == 1, (scenario, seed)
+        assert not np.any(s["z"][s["att"]] > HMI_SIGMA)
+
+
+@pytest.mark.parametrize("nm, axis", [(1, 0), (3, 1)])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_bias_step_the_size_of_the_noise_is_found_and_stays_covered(seed, nm, axis):
+    """1e-10 m/s^2 on one reading from 20 s (the acceptance suite's fault_bias): no
+    frame or timeline check can see it; without the windowed test it put the answers
+    45-190 sigma off. Found (within 1.1 s in five of these runs, 5.1 s in the sixth:
+    nm3.y, seed 0), as a state it keeps every answer within 5 sigma and 95 % within 3;
+    the navigator answers on (one start)."""
+    nav, s, k0 = biased(1e-10, nm, axis, seed)
+    att = s["att"]
+    assert not np.any(s["z"][att] > HMI_SIGMA), s["z"][att].max()
+    assert np.mean(s["z"][att & (s["k"] >= k0)] <= 3) >= 0.95
+    found = nav.health["offsets_found"]
+    assert found and k0 < found[0][0] <= k0 + 600 and nav.starts == 1
+    assert nav.solution().has_attitude
+    # what it cannot vouch for while the error's estimate is new costs < 1 % after 15 s
+    assert np.mean(att[s["k"] >= 1500]) >= 0.99
+
+
+def test_a_bias_step_ten_times_the_noise_found_again_and_again_stops_the_track():
+    """1e-9 on nm0.z: a tensor offset does not take it in (found again at every block
+    2 s later): the track stops there, is never misleading, and starts again without
+    the constants it had carried."""
+    reasons = []
+    nav, s, k0 = biased(1e-9, 0, 2, 0, reasons=reasons)
+    assert not np.any(s["z"][s["att"]] > HMI_SIGMA), s["z"][s["att"]].max()
+    assert nav.starts >= 2
+    stops = [r for r in reasons if "constant error of the tensor found 3 times" in r]
+    assert stops and "re-initialising after sample " in stops[0]

@@ -446,7 +446,9 @@ class OnlineNavigator:
                                        self._q0 if first is None else first, new_from)
         if why is None:
             return True
-        self._carry = self._track.carry() or self._carry
+        # a sensor that changed spoils what the track and those before it told of c
+        self._carry = None if self._track.constants_spoilt else (
+            self._track.carry() or self._carry)
         self._last_track, self._track = self._track, None
         self._fault = why
         self._why = f"re-initialising after {why}"
@@ -564,6 +566,8 @@ class OnlineNavigator:
                 "behind the newest: "
                 + (f"{stop}, no attitude after it can be vouched for" if stop else
                    "samples missing after it, their bridge still undecided"))
+        if self._track.offset_unsettled is not None:
+            return NavStatus.INITIALISING, self._track.offset_unsettled
         return self._status_of_track, ""
 
     def _held(self) -> bool:
@@ -626,8 +630,9 @@ class OnlineNavigator:
         ``residual_per_row``: the cost the last block's samples added per whitened
         tensor row (~1 where the model holds), ``residual_per_row_max`` and
         ``residual_max_sample``: the largest of one sample so far and that sample (of the
-        current track; None before its first block); ``fault``: the FAULT's reason or
-        None.
+        current track; None before its first block); ``offsets_found``: (sample, RMS in
+        s^-2) of each constant error of the tensor the current track found
+        (:data:`gradnav.live.track.OFFSET_LIMIT`); ``fault``: the FAULT's reason or None.
         """
         self._poll()
         tl = self.timeline
@@ -644,6 +649,7 @@ class OnlineNavigator:
             "residual_per_row": None if tr is None else tr.residual,
             "residual_per_row_max": None if tr is None else tr.residual_max,
             "residual_max_sample": None if tr is None else tr.residual_at,
+            "offsets_found": [] if tr is None else list(tr.offsets_found),
             "fault": why if st == NavStatus.FAULT else None,
         }
 

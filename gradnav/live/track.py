@@ -33,11 +33,17 @@ state the bridge's error of the attitude increment
 :meth:`~gradnav.live.srif.WalkSRIF.add_noise`). A sample whose tensor rows add more
 than :data:`RESIDUAL_LIMIT` times their noise to the fit's cost stops the track
 (:meth:`Track.filter_block` says why): what it told is then not used.
+
+A reading that steps (a bias the frames cannot show) is a constant error of the measured
+tensor in the body axes, below that limit sample by sample: the whitened residuals summed
+over windows (:data:`OFFSET_WINDOWS_S`, :data:`OFFSET_LIMIT`) find it, and it becomes six
+constants of the filter from then on (:meth:`WalkSRIF.add_constants`); found again and
+again (:data:`OFFSET_REPEAT`), the track stops.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,6 +73,42 @@ stops. Measured, the largest of a sample over 60 s: at most 5.3 on each scenario
 and 7.4 with an anomaly of 3e-10 s^-2 not told. A one-sample spike of 1e-8 m/s^2 on one
 reading: 605, 1e-7: 6e4; the timeline removes those before omega* (its corruption test),
 so what reaches this test is a corruption it cannot see (a step that persists)."""
+
+
+OFFSET_WINDOWS_S = (0.1, 1.0)
+"""Lengths of the windows over which the whitened tensor residuals are summed to look for
+a constant error of the measured tensor (:meth:`Track.filter_block`), s: the short one
+finds a large error before the filter has taken much of it in, the long one a small one."""
+OFFSET_LIMIT = 48.36
+"""The windows' test: ``sum' S^-1 sum`` of the summed whitened residuals (6 components)
+above this is a constant error of the tensor in the body axes: chi-square with 6
+degrees of freedom where the model holds, so 48.36 is its 1e-8 upper quantile
+(tests/test_recovery.py checks it against scipy); 11 windows a second: one false alarm in
+~1e7 s of data. Measured over 1 s windows, the largest of a 60 s run on each scenario of
+``models/`` that navigates (seeds 0-2): 11.8 to 24.0, and no find at either length over
+40 s of each (seeds 0-2); a bias step of 1e-10 m/s^2 (the noise's size) on one reading: 58
+in the first second after it, 32-95 in those that follow; of 1e-9, 630-660 in 0.1 s."""
+OFFSET_REPEAT = 3
+"""Finds of the windowed test within the longest window's length that stop the track: an
+error found again and again as soon as its estimate is tested is not a constant of the
+body axes (or too large for the linearized filter); what it moved cannot be vouched for.
+A step of 1e-9 m/s^2 on one reading: found at most twice (both lengths) where the offset
+takes it in, at every block from 2 s on where it does not."""
+OFFSET_PRIOR = 10.0
+"""The prior sigma of a constant tensor error once found: this many times the RMS of the
+mean raw residual of the window that found it (the filter had absorbed part of it)."""
+
+
+@dataclass
+class _Window:
+    """One length of the windowed residual test.
+
+    ``n`` rows a window, the sum ``total`` of the ``count`` rows so far of the current one.
+    """
+
+    n: int
+    total: NDArray = field(default_factory=lambda: np.zeros(6))
+    count: int = 0
 
 
 @dataclass
@@ -224,6 +266,24 @@ class Track:
         self.residual_max: float | None = None
         self.residual_at: int | None = None
         self._saved: tuple | None = None
+        # a constant error of the measured tensor in the body axes (a sensor bias step
+        # the frames cannot show): found by the windowed residual test, then 6 constants
+        # of the filter after u, from the block after it was found
+        self._windows = [_Window(max(1, int(round(w / self.h)))) for w in OFFSET_WINDOWS_S]
+        self._rows = 0  # tensor rows tested so far
+        # (rows before it, C*, theta) at each block's start over the last two long windows:
+        # what the samples since moved the estimate by bounds what an error found later
+        # had put in it
+        self._history: list[tuple[int, NDArray, NDArray]] = []
+        self._o = np.zeros(0)  # its current value (raw TRIU components), s^-2
+        self._o_sc = 1.0  # its unit in the filter, s^-2
+        self.offsets_found: list[tuple[int, float]] = []  # (sample, RMS s^-2) per find
+        self._o_sd = 0.0  # the prior sigma it was last given, s^-2
+        # why the attitude cannot be vouched for since the last find (None: it can): until
+        # a short window after it passes the test with the error a state
+        self.offset_unsettled: str | None = None
+        # stopped by OFFSET_REPEAT: a sensor changed, what it told of the constants is wrong
+        self.constants_spoilt = False
 
     # -- input -------------------------------------------------------------------------
     def add_bridge(self, info: Bridge) -> None:
@@ -270,8 +330,13 @@ class Track:
         epw = Epochs(ep.t, ep.n_star, ep.omega_star - self._w, ep.q, ep.r)
         _, rw, jw, jt = tensor_rows(self.problem, epw, self._theta, self._free, self._sc,
                                     self._mat, psi, ft @ self._t_j @ fm, self._lw, ub, self._u)
-        rows = np.concatenate([jw, jt, rw[:, :, None]], axis=2)
         present = p[new]
+        if len(self._o):  # r - o: rw = -r lw, so rw + o lw; d(rw)/d(o) = -lw'
+            rw = rw + self._o @ self._lw
+            jo = np.broadcast_to(-self._o_sc * self._lw.T, (len(rw), 6, 6))
+            rows = np.concatenate([jw, jt, jo, rw[:, :, None]], axis=2)
+        else:
+            rows = np.concatenate([jw, jt, rw[:, :, None]], axis=2)
         saved = self.filter.state()
         upd = self.filter.update
         cost = np.zeros(len(present))
@@ -301,6 +366,10 @@ class Track:
             self.residual = float(cost[present].mean())
             if self.residual_max is None or cost[worst] > self.residual_max:
                 self.residual_max, self.residual_at = float(cost[worst]), int(k[new][worst])
+        why = self._test_offset(rw[present], int(k[-1]))
+        if why is not None:
+            self.filter.restore(saved)
+            return why
         self._psi_q = q[-1]
         self.k = int(k[-1])
         self._last = (ep.t[-1], psi[-1], fm[-1], ep.omega_star[-1], ep.r[-1])
@@ -308,18 +377,139 @@ class Track:
             self.shift()
         return None
 
+    def _test_offset(self, rw: NDArray, k: int) -> str | None:
+        """The windowed residual test (:data:`OFFSET_LIMIT`) over the samples just filtered.
+
+        Where the model holds, each whitened residual is N(0, I) about the estimate the
+        block was linearized at, so the sum over a window of n is N(0, S), S = n I plus
+        n^2 Jo P_o Jo' once the offset is a state (its uncertainty). A constant error of
+        the tensor (a reading biased by a step) adds n times it to the sum: found, it
+        becomes (or, found again, resets) 6 constants of the filter, which the samples
+        that follow estimate with the rest; the attitude sigma then carries it. Returns
+        why the track cannot go on (:data:`OFFSET_REPEAT`), or None.
+        """
+        rows0, n_rows = self._rows, len(rw)
+        self._rows += n_rows
+        if n_rows == 0:
+            return None
+        old = [i for i, h in enumerate(self._history) if h[0] <= rows0 - 2 * self._windows[-1].n]
+        del self._history[:old[-1] if old else 0]
+        self._history.append((rows0, self._mat.copy(), self._theta.copy()))
+        for w, win in enumerate(self._windows):
+            first = win.n - win.count  # rows of this block that end the current window
+            if n_rows < first:
+                win.total += rw.sum(axis=0)
+                win.count += n_rows
+                continue
+            ends = np.arange(first, n_rows + 1, win.n)
+            part = np.add.reduceat(rw[:ends[-1]], np.concatenate([[0], ends[:-1]]), axis=0)
+            part[0] += win.total
+            rest = n_rows - ends[-1]
+            win.total = rw[ends[-1]:].sum(axis=0) if rest else np.zeros(6)
+            win.count = rest
+            stat = self._window_stats(win.n, part)
+            if stat is None:
+                continue
+            over = np.flatnonzero(stat > OFFSET_LIMIT)
+            if not len(over):
+                if w == 0:
+                    self.offset_unsettled = None
+                continue
+            i = int(over[0])
+            recent = [kk for kk, _ in self.offsets_found if k - kk < self._windows[-1].n]
+            if len(recent) + 1 >= OFFSET_REPEAT:
+                self.constants_spoilt = True
+                return (f"sample {k}: a constant error of the tensor found "
+                        f"{len(recent) + 1} times in {OFFSET_WINDOWS_S[-1]:g} s (its "
+                        f"windows' test {stat[i]:.3g} > {OFFSET_LIMIT:g}): a reading "
+                        "corrupted past the frames' and the timeline's checks, changing "
+                        "or too large to be estimated")
+            # from the start of the window before the one that found it
+            since = rows0 + int(ends[i]) - 2 * win.n
+            _, mat0, theta0 = next((h for h in reversed(self._history) if h[0] <= since),
+                                   self._history[0])
+            self._take_offset(part[i] / win.n, (mat0, theta0), k, w == 0)
+            for v in self._windows:
+                v.total, v.count = np.zeros(6), 0
+            return None
+        return None
+
+    def _window_stats(self, n: int, sums: NDArray) -> NDArray | None:
+        """``sum' S^-1 sum`` of full windows of ``n`` rows, their sums ``sums`` (m, 6).
+
+        None: S is not known yet (the offset's covariance cannot be formed).
+        """
+        s = n * np.eye(6)
+        if len(self._o):
+            try:
+                cov = self.filter.covariance()[-6:, -6:]
+            except np.linalg.LinAlgError:
+                return None
+            jo = -self._o_sc * self._lw.T
+            s = s + n**2 * jo @ cov @ jo.T
+        return np.einsum("ij,ji->i", sums, np.linalg.solve(s, sums.T))
+
+    def _take_offset(self, mean_rw: NDArray, since: tuple[NDArray, NDArray], k: int,
+                     hold: bool) -> None:
+        """Take in the constant error a window found.
+
+        Its mean whitened residual ``mean_rw`` (6,) sizes it: it becomes a state, or its
+        state is reset; what it moved ``since`` (C*, theta) gets process noise.
+
+        ``hold``: the short window found it, an error that shows within 0.1 s (~10 times
+        the noise or more), whose pull on the samples before it the cover may not bound;
+        the attitude is not vouched for until a short window passes with it a state (at
+        1e-9 and 1e-8 m/s^2: 8 answers over 5 sigma in 3 runs of 3 without this). A long
+        window's find (under the noise per sample) moved the estimate slowly: no hold.
+        """
+        mean_r = -np.linalg.solve(self._lw.T, mean_rw)  # rw = -r lw
+        found = float(np.sqrt(np.mean(mean_r**2)))
+        self.offsets_found.append((k, found))
+        # found again: it was larger than its last prior said (the filter had taken
+        # part of it into the rest), so the prior does not shrink
+        sd = self._o_sd = max(OFFSET_PRIOR * found, self._o_sd)
+        if len(self._o):
+            cols = np.arange(self.filter.p - 6, self.filter.p)
+            self.filter.add_noise(cols, (sd / self._o_sc) ** 2 * np.eye(6))
+        else:
+            self._o, self._o_sc = np.zeros(6), sd
+            self.filter.add_constants(np.ones(6))
+        self._cover_what_it_moved(since)
+        if hold:
+            self.offset_unsettled = (f"a constant error of the tensor ({found:.2g} s^-2 RMS) "
+                                     f"found at sample {k}: the attitude it moved is "
+                                     "being re-estimated")
+
+    def _cover_what_it_moved(self, since: tuple[NDArray, NDArray]) -> None:
+        """Process noise on the attitude and c: what the samples moved them by.
+
+        ``since``: C*, theta at the start of the window before the one that found the
+        error (which was in the samples since, unmodelled).
+        """
+        mat0, theta0 = since
+        nf = len(self._free)
+        moved = np.linalg.norm(Rotation.from_matrix(mat0.T @ self._mat).as_rotvec())
+        var = np.full(3, (moved / ATT_SCALE) ** 2 + 1e-30)
+        self.filter.add_noise(nf + np.arange(3), np.diag(var))
+        dc = np.abs(self._theta[self._free] - theta0[self._free]) / self._sc[:nf]
+        cols = np.flatnonzero(dc > 0)
+        if len(cols):
+            self.filter.add_noise(cols, np.diag(dc[cols] ** 2))
+
     def shift(self) -> None:
         """Move the linearization point to the estimate (module docstring)."""
         try:
             w, x = self.filter.shift()
         except np.linalg.LinAlgError:
             return  # too little information yet: keep the point
-        nf = len(self._free)
-        xs = x * self._sc
+        nf, ns = len(self._free), len(self._sc)
+        xs = x[:ns] * self._sc
         self._w = self._w + w * W_SCALE
         self._theta[self._free] += xs[:nf]
         self._mat = self._mat @ Rotation.from_rotvec(xs[nf:nf + 3]).as_matrix()
         self._u = self._u + xs[nf + 3:]
+        if len(self._o):
+            self._o = self._o + x[ns:] * self._o_sc
 
     def set_psi(self, q: NDArray) -> None:
         """Psi at the row 0 of the next block (the record's tail re-runs a step)."""
@@ -344,7 +534,8 @@ class Track:
     @property
     def covariance(self) -> NDArray[np.float64]:
         """Covariance of (Delta omega0, c, attitude, u), as ``SmoothResult.cov``."""
-        cov = self.filter.covariance()[3:, 3:]
+        ns = len(self._sc)  # the tensor's offset, if any, is after them
+        cov = self.filter.covariance()[3:3 + ns, 3:3 + ns]
         return cov * np.outer(self._sc, self._sc)
 
     @property
