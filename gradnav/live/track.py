@@ -94,6 +94,10 @@ error found again and again as soon as its estimate is tested is not a constant 
 body axes (or too large for the linearized filter); what it moved cannot be vouched for.
 A step of 1e-9 m/s^2 on one reading: found at most twice (both lengths) where the offset
 takes it in, at every block from 2 s on where it does not."""
+OFFSET_SETTLE_S = 2.0
+"""After a bridged gap the windows start again this long after its end, s: the walk's and
+the attitude's added uncertainty make the residuals larger than their noise while the
+filter settles (a 1.5 s outage, bridged: a false find 0.8 s after it, without this)."""
 OFFSET_PRIOR = 10.0
 """The prior sigma of a constant tensor error once found: this many times the RMS of the
 mean raw residual of the window that found it (the filter had absorbed part of it)."""
@@ -271,6 +275,7 @@ class Track:
         # of the filter after u, from the block after it was found
         self._windows = [_Window(max(1, int(round(w / self.h)))) for w in OFFSET_WINDOWS_S]
         self._rows = 0  # tensor rows tested so far
+        self._settle_to = 0  # the first sample the windows may test (OFFSET_SETTLE_S)
         # (rows before it, C*, theta) at each block's start over the last two long windows:
         # what the samples since moved the estimate by bounds what an error found later
         # had put in it
@@ -295,6 +300,7 @@ class Track:
         for j in range(lo, hi):
             self._extra[j] = self._extra.get(j, 0.0) + var
         self._att[hi] = gap_attitude_sd(info, self.h)
+        self._settle_to = max(self._settle_to, hi + int(round(OFFSET_SETTLE_S / self.h)))
 
     def filter_block(self, f: NDArray, y: NDArray, p: NDArray, first: int,
                      new_from: int = 1, shift: bool = True) -> str | None:
@@ -366,7 +372,7 @@ class Track:
             self.residual = float(cost[present].mean())
             if self.residual_max is None or cost[worst] > self.residual_max:
                 self.residual_max, self.residual_at = float(cost[worst]), int(k[new][worst])
-        why = self._test_offset(rw[present], int(k[-1]))
+        why = self._test_offset(rw[present], k[new][present], int(k[-1]))
         if why is not None:
             self.filter.restore(saved)
             return why
@@ -377,7 +383,7 @@ class Track:
             self.shift()
         return None
 
-    def _test_offset(self, rw: NDArray, k: int) -> str | None:
+    def _test_offset(self, rw: NDArray, ks: NDArray, k: int) -> str | None:
         """The windowed residual test (:data:`OFFSET_LIMIT`) over the samples just filtered.
 
         Where the model holds, each whitened residual is N(0, I) about the estimate the
@@ -385,9 +391,14 @@ class Track:
         n^2 Jo P_o Jo' once the offset is a state (its uncertainty). A constant error of
         the tensor (a reading biased by a step) adds n times it to the sum: found, it
         becomes (or, found again, resets) 6 constants of the filter, which the samples
-        that follow estimate with the rest; the attitude sigma then carries it. Returns
-        why the track cannot go on (:data:`OFFSET_REPEAT`), or None.
+        that follow estimate with the rest; the attitude sigma then carries it. ``ks``:
+        the rows' samples; ``k``: the block's last. Returns why the track cannot go on
+        (:data:`OFFSET_REPEAT`), or None.
         """
+        if len(ks) and ks[0] < self._settle_to:  # a bridge settling: start again after it
+            rw = rw[ks >= self._settle_to]
+            for v in self._windows:
+                v.total, v.count = np.zeros(6), 0
         rows0, n_rows = self._rows, len(rw)
         self._rows += n_rows
         if n_rows == 0:
@@ -488,10 +499,16 @@ class Track:
         """
         mat0, theta0 = since
         nf = len(self._free)
-        moved = np.linalg.norm(Rotation.from_matrix(mat0.T @ self._mat).as_rotvec())
+        try:  # the estimate now: the point plus what the filter holds beyond it
+            xs = self.filter.estimate()[1][:nf + 3] * self._sc[:nf + 3]
+        except np.linalg.LinAlgError:
+            xs = np.zeros(nf + 3)
+        mat = self._mat @ Rotation.from_rotvec(xs[nf:]).as_matrix()
+        moved = np.linalg.norm(Rotation.from_matrix(mat0.T @ mat).as_rotvec())
         var = np.full(3, (moved / ATT_SCALE) ** 2 + 1e-30)
         self.filter.add_noise(nf + np.arange(3), np.diag(var))
-        dc = np.abs(self._theta[self._free] - theta0[self._free]) / self._sc[:nf]
+        theta = self._theta[self._free] + xs[:nf]
+        dc = np.abs(theta - theta0[self._free]) / self._sc[:nf]
         cols = np.flatnonzero(dc > 0)
         if len(cols):
             self.filter.add_noise(cols, np.diag(dc[cols] ** 2))
