@@ -124,6 +124,8 @@ def test_an_outage_is_never_misleading_and_recovery_is_faster_than_a_cold_start(
     s = score(out, run.truth)
     # HMI 0: no answer with an attitude more than 5 sigma off
     assert not np.any(s["z"][s["att"]] > HMI_SIGMA), (s["z"].max(), outage_s, at_s)
+    # a bridged gap is no constant error of the tensor (the windows wait for it to settle)
+    assert nav.health["offsets_found"] == []
     # no attitude answered for a sample inside the outage
     sample = np.array([sol.sample for _, sol in out])
     has = np.array([sol.has_attitude for _, sol in out])
