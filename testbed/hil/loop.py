@@ -13,7 +13,8 @@ the bus (the testbed only listens); ``none`` runs no live navigator.
 
 * On python-can's in-process ``virtual`` bus (the default) the world and the built-in
   device run in a thread, the batch estimator in the main thread of one process, at
-  full speed.
+  full speed; with an external device (another thread) the world paces at the sample
+  rate, as it does not wait for it.
 * On SocketCAN (``-i socketcan -c vcan0``) the built-in device is its own process
   (``gradnav navigate``), and so is the batch estimator (``gradnav estimate``), as
   navigation computers would be; the world paces at the sample rate, and another
@@ -449,11 +450,17 @@ def _world_thread(world, tx_bus, out: Path, profile: FrameProfile, bitrate, data
                   result: dict[str, Any]) -> None:
     """The world's thread: step, stream and score each sample; the record at the end."""
     keep = False  # the traffic log: kept whole, or cut at a sample when interrupted
+    # an external device is not polled between samples: the world does not wait for it,
+    # as on a real bus (at full speed it would outrun a device in another thread, and the
+    # latency in sample time would measure the host)
+    pace = "realtime" if dut == "external" else "max"
     try:
         result["stats"] = stream(iter(world), tx_bus, profile=profile,
-                                 sample_step=world.sample_step, pace="max", log=log,
+                                 sample_step=world.sample_step, pace=pace, log=log,
                                  bitrate=bitrate, data_bitrate=data_bitrate, faults=faults,
                                  progress=lambda done, _n: live.after(done - 1))
+        if pace == "realtime":
+            live.score.lateness_s = np.asarray(result["stats"].lateness_s, dtype=float)
         live.finish(0.0 if dut != "external" else GRACE_S)
         world.record().save(out / "run")
         live.recorded = True
