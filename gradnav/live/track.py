@@ -114,6 +114,10 @@ class _Window:
     total: NDArray = field(default_factory=lambda: np.zeros(6))
     count: int = 0
 
+    def restart(self) -> None:
+        """An empty window from the next row on."""
+        self.total, self.count = np.zeros(6), 0
+
 
 @dataclass
 class StartPoint:
@@ -398,7 +402,7 @@ class Track:
         if len(ks) and ks[0] < self._settle_to:  # a bridge settling: start again after it
             rw = rw[ks >= self._settle_to]
             for v in self._windows:
-                v.total, v.count = np.zeros(6), 0
+                v.restart()
         rows0, n_rows = self._rows, len(rw)
         self._rows += n_rows
         if n_rows == 0:
@@ -406,6 +410,12 @@ class Track:
         old = [i for i, h in enumerate(self._history) if h[0] <= rows0 - 2 * self._windows[-1].n]
         del self._history[:old[-1] if old else 0]
         self._history.append((rows0, self._mat.copy(), self._theta.copy()))
+        cov_o, known = None, True  # the offset's covariance, once for both lengths
+        if len(self._o):
+            try:
+                cov_o = self.filter.covariance()[-6:, -6:]
+            except np.linalg.LinAlgError:
+                known = False  # S not known yet: the windows go on, untested
         for w, win in enumerate(self._windows):
             first = win.n - win.count  # rows of this block that end the current window
             if n_rows < first:
@@ -418,9 +428,9 @@ class Track:
             rest = n_rows - ends[-1]
             win.total = rw[ends[-1]:].sum(axis=0) if rest else np.zeros(6)
             win.count = rest
-            stat = self._window_stats(win.n, part)
-            if stat is None:
+            if not known:
                 continue
+            stat = self._window_stats(win.n, part, cov_o)
             over = np.flatnonzero(stat > OFFSET_LIMIT)
             if not len(over):
                 if w == 0:
@@ -441,23 +451,19 @@ class Track:
                                    self._history[0])
             self._take_offset(part[i] / win.n, (mat0, theta0), k, w == 0)
             for v in self._windows:
-                v.total, v.count = np.zeros(6), 0
+                v.restart()
             return None
         return None
 
-    def _window_stats(self, n: int, sums: NDArray) -> NDArray | None:
+    def _window_stats(self, n: int, sums: NDArray, cov_o: NDArray | None) -> NDArray:
         """``sum' S^-1 sum`` of full windows of ``n`` rows, their sums ``sums`` (m, 6).
 
-        None: S is not known yet (the offset's covariance cannot be formed).
+        ``cov_o``: the offset's covariance (6, 6) once it is a state, else None.
         """
         s = n * np.eye(6)
-        if len(self._o):
-            try:
-                cov = self.filter.covariance()[-6:, -6:]
-            except np.linalg.LinAlgError:
-                return None
+        if cov_o is not None:
             jo = -self._o_sc * self._lw.T
-            s = s + n**2 * jo @ cov @ jo.T
+            s = s + n**2 * jo @ cov_o @ jo.T
         return np.einsum("ij,ji->i", sums, np.linalg.solve(s, sums.T))
 
     def _take_offset(self, mean_rw: NDArray, since: tuple[NDArray, NDArray], k: int,
