@@ -295,3 +295,12 @@ def test_a_bias_step_ten_times_the_noise_found_again_and_again_stops_the_track()
     assert nav.starts >= 2
     stops = [r for r in reasons if "constant error of the tensor found 3 times" in r]
     assert stops and "re-initialising after sample " in stops[0]
+
+
+def test_a_step_the_timeline_also_takes_for_a_spike_is_tested_at_once():
+    """3e-9 on nm1.x: its first sample is removed and bridged as a spike; a bridge of one
+    sample leaves the windowed test running (2 s untested: 20 answers over 5 sigma)."""
+    nav, s, k0 = biased(3e-9, 1, 0, 0)
+    assert not np.any(s["z"][s["att"]] > HMI_SIGMA), s["z"][s["att"]].max()
+    found = nav.health["offsets_found"]
+    assert found and found[0][0] <= k0 + 50

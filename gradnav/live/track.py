@@ -95,9 +95,12 @@ body axes (or too large for the linearized filter); what it moved cannot be vouc
 A step of 1e-9 m/s^2 on one reading: found at most twice (both lengths) where the offset
 takes it in, at every block from 2 s on where it does not."""
 OFFSET_SETTLE_S = 2.0
-"""After a bridged gap the windows start again this long after its end, s: the walk's and
-the attitude's added uncertainty make the residuals larger than their noise while the
-filter settles (a 1.5 s outage, bridged: a false find 0.8 s after it, without this)."""
+"""After a bridged gap the windows start again as long after its end as the gap lasted, at
+most this, s: the walk's and the attitude's added uncertainty, which grow with the gap,
+make the residuals larger than their noise while the filter settles (a 1.5 s outage,
+bridged: a false find 0.8 s after it, without this). A reading the timeline removed (one
+sample bridged) leaves the test at once: a step of 3e-9 m/s^2 is also such a spike at its
+first sample, and 2 s untested then cost 16-20 answers over 5 sigma."""
 OFFSET_PRIOR = 10.0
 """The prior sigma of a constant tensor error once found: this many times the RMS of the
 mean raw residual of the window that found it (the filter had absorbed part of it)."""
@@ -304,7 +307,8 @@ class Track:
         for j in range(lo, hi):
             self._extra[j] = self._extra.get(j, 0.0) + var
         self._att[hi] = gap_attitude_sd(info, self.h)
-        self._settle_to = max(self._settle_to, hi + int(round(OFFSET_SETTLE_S / self.h)))
+        settle = min(info.count, int(round(OFFSET_SETTLE_S / self.h)))
+        self._settle_to = max(self._settle_to, hi + settle)
 
     def filter_block(self, f: NDArray, y: NDArray, p: NDArray, first: int,
                      new_from: int = 1, shift: bool = True) -> str | None:
